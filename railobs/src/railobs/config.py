@@ -1,0 +1,220 @@
+"""Strict conversion of TOML tables into frozen dataclasses, with errors a user can act on.
+
+Every configuration a user writes (scenarios, parameter files, later the
+gateway's config) goes through :func:`build`. A key that is unknown, missing,
+of the wrong type or out of its range raises :class:`ConfigError` naming the
+file, the dotted key and what was expected; an unknown key that looks like a
+known one (``duration_ms`` for ``duration_s``) gets a suggestion, which is how a
+wrong unit shows up, since every key carries its unit.
+
+Ranges live on the dataclass fields: ``field(metadata=bounds(gt=0))``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import enum
+import math
+import operator
+import tomllib
+import types
+import typing
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any, TypeVar
+
+T = TypeVar("T")
+
+UNIT_SUFFIXES = {
+    "_s": "seconds",
+    "_hz": "hertz",
+    "_mps": "metres per second",
+    "_kmh": "kilometres per hour",
+    "_radps": "radians per second",
+    "_radps2": "radians per second squared",
+    "_mps2": "metres per second squared",
+    "_m": "metres",
+    "_m2": "square metres",
+    "_n": "newtons",
+    "_nm": "newton metres",
+    "_kg": "kilograms",
+    "_kgm2": "kilogram square metres",
+    "_bar": "bar",
+    "_pa": "pascals",
+    "_w": "watts",
+    "_per_m": "per metre",
+    "_s_per_m": "seconds per metre",
+}
+
+
+class ConfigError(ValueError):
+    """A configuration value a user must fix: names the file, the key and the expectation."""
+
+    def __init__(self, source: str, key: str, message: str) -> None:
+        self.source = source
+        self.key = key
+        self.message = message
+        where = f"{source}: {key}" if key else source
+        super().__init__(f"{where}: {message}")
+
+
+def bounds(
+    *,
+    gt: float | None = None,
+    ge: float | None = None,
+    lt: float | None = None,
+    le: float | None = None,
+) -> dict[str, float]:
+    """Field metadata for a numeric range: ``field(metadata=bounds(gt=0))``."""
+    limits = {"gt": gt, "ge": ge, "lt": lt, "le": le}
+    return {name: value for name, value in limits.items() if value is not None}
+
+
+def unit_of(key: str) -> str | None:
+    """The unit a key's suffix names, longest suffix first (``_s_per_m`` before ``_m``)."""
+    for suffix in sorted(UNIT_SUFFIXES, key=len, reverse=True):
+        if key.endswith(suffix):
+            return UNIT_SUFFIXES[suffix]
+    return None
+
+
+def load_toml(path: Path) -> dict[str, Any]:
+    """Read a TOML file, turning a syntax error into a :class:`ConfigError`."""
+    try:
+        with path.open("rb") as handle:
+            return tomllib.load(handle)
+    except tomllib.TOMLDecodeError as error:
+        raise ConfigError(str(path), "", f"not valid TOML: {error}") from error
+    except OSError as error:
+        raise ConfigError(str(path), "", f"cannot be read: {error.strerror}") from error
+
+
+def build(cls: type[T], data: Mapping[str, Any], *, source: str, prefix: str = "") -> T:
+    """Build dataclass ``cls`` from ``data``, strictly.
+
+    Fields with defaults may be left out; every other key must be a field.
+    Nested dataclasses are built from nested tables.
+    """
+    if not isinstance(data, Mapping):
+        raise ConfigError(source, prefix, f"expected a table, got {_describe(data)}")
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    for key in data:
+        if key not in fields:
+            raise ConfigError(source, _join(prefix, key), _unknown_key_message(key, fields))
+    values: dict[str, Any] = {}
+    for name, spec in fields.items():
+        key = _join(prefix, name)
+        if name not in data:
+            if spec.default is dataclasses.MISSING and spec.default_factory is dataclasses.MISSING:
+                raise ConfigError(
+                    source, key, f"missing; expected {_expectation(hints[name], name)}"
+                )
+            continue
+        values[name] = _convert(hints[name], data[name], source=source, key=key, name=name)
+        _check_bounds(spec.metadata, values[name], source=source, key=key)
+    return cls(**values)
+
+
+def _join(prefix: str, key: str) -> str:
+    return f"{prefix}.{key}" if prefix else key
+
+
+def _unknown_key_message(key: str, fields: Mapping[str, dataclasses.Field[Any]]) -> str:
+    known = sorted(fields)
+    close = difflib.get_close_matches(key, known, n=1, cutoff=0.6)
+    hint = f"; did you mean '{close[0]}'?" if close else ""
+    unit = unit_of(close[0]) if close else None
+    unit_hint = f" (in {unit})" if unit and close and close[0] != key else ""
+    return f"unknown key{hint}{unit_hint} known keys: {', '.join(known)}"
+
+
+def _describe(value: Any) -> str:
+    if isinstance(value, Mapping):
+        return "a table"
+    if isinstance(value, list):
+        return "a list"
+    return f"{type(value).__name__} {value!r}"
+
+
+def _expectation(hint: Any, name: str) -> str:
+    origin = typing.get_origin(hint)
+    unit = unit_of(name)
+    unit_text = f" in {unit}" if unit else ""
+    if hint is float:
+        return f"a number{unit_text}"
+    if hint is int:
+        return "a whole number"
+    if hint is bool:
+        return "true or false"
+    if hint is str:
+        return "a string"
+    if isinstance(hint, type) and issubclass(hint, enum.Enum):
+        return "one of " + ", ".join(repr(m.value) for m in hint)
+    if isinstance(hint, type) and dataclasses.is_dataclass(hint):
+        return "a table"
+    if origin is tuple:
+        return f"a list of {_expectation(typing.get_args(hint)[0], name)}s"
+    if origin in (typing.Union, types.UnionType):
+        options = [a for a in typing.get_args(hint) if a is not type(None)]
+        return _expectation(options[0], name) + " (optional)"
+    return str(hint)
+
+
+def _convert(hint: Any, value: Any, *, source: str, key: str, name: str) -> Any:
+    origin = typing.get_origin(hint)
+    wrong = ConfigError(source, key, f"expected {_expectation(hint, name)}, got {_describe(value)}")
+    if origin in (typing.Union, types.UnionType):
+        options = [a for a in typing.get_args(hint) if a is not type(None)]
+        return _convert(options[0], value, source=source, key=key, name=name)
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise wrong
+        if not math.isfinite(value):
+            raise ConfigError(source, key, f"expected a finite number, got {value!r}")
+        return float(value)
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise wrong
+        return value
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise wrong
+        return value
+    if hint is str:
+        if not isinstance(value, str):
+            raise wrong
+        return value
+    if isinstance(hint, type) and issubclass(hint, enum.Enum):
+        try:
+            return hint(value)
+        except ValueError:
+            raise wrong from None
+    if isinstance(hint, type) and dataclasses.is_dataclass(hint):
+        return build(hint, value, source=source, prefix=key)
+    if origin is tuple:
+        if not isinstance(value, list):
+            raise wrong
+        (item,) = [a for a in typing.get_args(hint) if a is not Ellipsis]
+        return tuple(
+            _convert(item, element, source=source, key=f"{key}[{i}]", name=name)
+            for i, element in enumerate(value)
+        )
+    raise TypeError(f"config field {key} has an unsupported type {hint!r}")
+
+
+def _check_bounds(metadata: Mapping[str, Any], value: Any, *, source: str, key: str) -> None:
+    items = value if isinstance(value, tuple) else (value,)
+    for item in items:
+        if not isinstance(item, int | float):
+            return
+        checks = (
+            ("gt", operator.gt, "greater than"),
+            ("ge", operator.ge, "at least"),
+            ("lt", operator.lt, "less than"),
+            ("le", operator.le, "at most"),
+        )
+        for name, passes, words in checks:
+            if name in metadata and not passes(item, metadata[name]):
+                raise ConfigError(source, key, f"must be {words} {metadata[name]}, got {item!r}")

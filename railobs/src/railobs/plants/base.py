@@ -1,0 +1,73 @@
+"""What the simulator and the observers need of a plant, whichever plant it is."""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+from railobs.contact.polach import FloatArray
+
+
+class Plant(Protocol):
+    """A plant bound to its parameters: pure dynamics plus the quantities a run records.
+
+    ``mu0`` is the track's static friction under each contact (shape
+    ``(len(contact_names),)``): an exogenous input that the track profile sets.
+    """
+
+    @property
+    def name(self) -> str:
+        """The plant's registry name (``running-gear``, ...)."""
+        ...
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        """State names, with units."""
+        ...
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        """Input names, with units."""
+        ...
+
+    @property
+    def contact_names(self) -> tuple[str, ...]:
+        """The wheels (plant A) or the wheelset or axle that touch the rail."""
+        ...
+
+    def derivative(self, x: FloatArray, u: FloatArray, mu0: FloatArray) -> FloatArray:
+        """``dx/dt``."""
+        ...
+
+    def linearise(
+        self, x: FloatArray, u: FloatArray, mu0: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        """``dx/dt`` and its analytic Jacobian ``d(dx/dt)/dx``, in one evaluation."""
+        ...
+
+    def applied_input(self, x: FloatArray, u: FloatArray) -> FloatArray:
+        """The inputs the plant actually receives for commands ``u`` (actuator limits)."""
+        ...
+
+    def creep_force_n(self, x: FloatArray, mu0: FloatArray) -> FloatArray:
+        """Creep force per contact (N), positive against positive slip.
+
+        Takes one state ``(n_x,)`` with ``mu0`` ``(n_c,)``, or a series
+        ``(N, n_x)`` with ``(N, n_c)``, returning ``(n_c,)`` or ``(N, n_c)``.
+        """
+        ...
+
+    def normal_force_n(self) -> FloatArray:
+        """Normal force per contact (N)."""
+        ...
+
+    def reference_speed_mps(self, x: FloatArray) -> FloatArray:
+        """The speed the wheels roll over, roller surface or vehicle (m/s): ``()`` or ``(N,)``."""
+        ...
+
+    def wheel_speed_mps(self, x: FloatArray) -> FloatArray:
+        """Circumferential speed of each contact's wheel (m/s): ``(n_c,)`` or ``(N, n_c)``."""
+        ...
+
+    def initial_state(self, speed_mps: float) -> FloatArray:
+        """The state rolling without slip at ``speed_mps``."""
+        ...

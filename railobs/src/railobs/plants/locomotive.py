@@ -1,0 +1,229 @@
+"""Plant C: a locomotive's longitudinal dynamics with LuGre wheel-rail friction (paper 3).
+
+All ``n_w`` axles are powered and behave alike, so one axle stands for all.
+States ``x = [omega, v, p]``: wheel angular speed (rad/s), vehicle speed
+(m/s), LuGre bristle state (m). Input: the motor torque command per motor
+(N m), limited by the drive's envelope (starting torque, then constant
+power). Only the wheel (motor) speed is measured on a real vehicle.
+
+.. math::
+
+    J \\dot\\omega = n_g T_m - R F_x, \\qquad J = n_g^2 J_m       (P3-1, P3-15)
+
+    M \\dot v = n_w F_x - F_R(v)                                 (P3-2)
+
+    v_r = R\\omega - v, \\quad F_x = (\\sigma_0 p + \\sigma_1 \\dot p + \\sigma_2 v_r) F_z,
+    \\quad \\dot p = v_r - \\sigma_0 \\frac{|v_r|}{h(v_r)} p            (P3-4, P3-5)
+
+with ``F_R`` the Davis resistance (P3-3) and ``F_z = M g / n_w``. The track's
+``mu0`` sets LuGre's ``mu_s = mu0`` and ``mu_c = A(mu0) mu0``, ``A`` from
+Polach's full-scale sets.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from railobs.config import bounds
+from railobs.contact.lugre import LuGreParams, slip_magnitude_mps
+from railobs.contact.polach import FloatArray, FullScaleContact, full_scale_coefficients
+from railobs.resistance import DavisResistance
+
+STATE_NAMES = ("omega_wheel_radps", "vehicle_speed_mps", "bristle_m")
+INPUT_NAMES = ("motor_torque_nm",)
+CONTACTS = ("axle",)
+GRAVITY_MPS2 = 9.81
+
+
+@dataclass(frozen=True)
+class DriveParams:
+    """Each motor's torque envelope: ``|T| <= min(T_max, P_max / |omega_m|)``."""
+
+    max_torque_nm: float = field(metadata=bounds(gt=0))
+    max_power_w: float = field(metadata=bounds(gt=0))
+
+
+@dataclass(frozen=True)
+class LocomotiveParams:
+    """Plant C's parameters (``railobs/params/locomotive.toml``)."""
+
+    mass_kg: float = field(metadata=bounds(gt=0))
+    axles: int = field(metadata=bounds(ge=1))
+    wheel_radius_m: float = field(metadata=bounds(gt=0))
+    gear_ratio: float = field(metadata=bounds(gt=0))
+    motor_inertia_kgm2: float = field(metadata=bounds(gt=0))
+    frontal_area_m2: float = field(metadata=bounds(gt=0))
+    drive: DriveParams
+    friction: LuGreParams
+    polach_reference: FullScaleContact
+    """The Polach contact the LuGre parameters are fitted to (``railobs fit-lugre``)."""
+
+    def wheel_inertia_kgm2(self) -> float:
+        """``J = n_g^2 J_m`` (P3-15)."""
+        return self.gear_ratio**2 * self.motor_inertia_kgm2
+
+    def axle_load_n(self) -> float:
+        """``F_z = M g / n_w``."""
+        return self.mass_kg * GRAVITY_MPS2 / self.axles
+
+    def wheel_load_n(self) -> float:
+        """The load on one wheel, ``F_z / 2``."""
+        return self.axle_load_n() / 2.0
+
+    def resistance(self) -> DavisResistance:
+        return DavisResistance(self.mass_kg, self.axles, self.frontal_area_m2)
+
+
+@dataclass(frozen=True)
+class _Contact:
+    """LuGre quantities at one state, with what the Jacobian needs."""
+
+    relative_velocity_mps: float
+    h: float
+    bristle_rate_mps: float
+    force_n: float
+    dpdot_dvr: float
+    dpdot_dp: float
+    dforce_dvr: float
+    dforce_dp: float
+
+
+def motor_torque_nm(command_nm: float, omega_wheel_radps: float, params: LocomotiveParams) -> float:
+    """The torque the drive delivers for a command: clipped to its envelope."""
+    limit = _torque_limit_nm(omega_wheel_radps, params)
+    return float(np.clip(command_nm, -limit, limit))
+
+
+def _torque_limit_nm(omega_wheel_radps: float, params: LocomotiveParams) -> float:
+    omega_motor = abs(params.gear_ratio * omega_wheel_radps)
+    drive = params.drive
+    return min(drive.max_torque_nm, drive.max_power_w / max(omega_motor, 1e-9))
+
+
+def _contact(x: FloatArray, mu0: float, params: LocomotiveParams) -> _Contact:
+    """LuGre at state ``x``, with ``|vr|`` regularised (``slip_magnitude_mps``) throughout."""
+    lugre = params.friction
+    vr = params.wheel_radius_m * float(x[0]) - float(x[1])
+    p = float(x[2])
+    mu_c = full_scale_coefficients(mu0).friction_ratio_A * mu0
+    magnitude = float(slip_magnitude_mps(vr, lugre))
+    ratio = (magnitude / lugre.stribeck_velocity_mps) ** lugre.stribeck_exponent
+    h = mu_c + (mu0 - mu_c) * np.exp(-ratio)
+    f = magnitude / h
+    pdot = vr - lugre.sigma0_per_m * f * p
+    fz = params.axle_load_n()
+    force = (lugre.sigma0_per_m * p + lugre.sigma1_s_per_m * pdot + lugre.sigma2_s_per_m * vr) * fz
+    dmagnitude_dvr = vr / magnitude
+    dh_dvr = (
+        -(mu0 - mu_c) * np.exp(-ratio) * lugre.stribeck_exponent * ratio / magnitude
+    ) * dmagnitude_dvr
+    df_dvr = dmagnitude_dvr / h - magnitude * dh_dvr / (h * h)
+    dpdot_dvr = 1.0 - lugre.sigma0_per_m * p * df_dvr
+    dpdot_dp = -lugre.sigma0_per_m * f
+    return _Contact(
+        relative_velocity_mps=vr,
+        h=float(h),
+        bristle_rate_mps=float(pdot),
+        force_n=float(force),
+        dpdot_dvr=float(dpdot_dvr),
+        dpdot_dp=float(dpdot_dp),
+        dforce_dvr=fz * float(lugre.sigma1_s_per_m * dpdot_dvr + lugre.sigma2_s_per_m),
+        dforce_dp=fz * float(lugre.sigma0_per_m + lugre.sigma1_s_per_m * dpdot_dp),
+    )
+
+
+def derivative(
+    x: FloatArray, u: FloatArray, mu0: FloatArray, params: LocomotiveParams
+) -> FloatArray:
+    """``dx/dt`` for a motor torque command ``u[0]`` (N m per motor)."""
+    contact = _contact(x, float(mu0[0]), params)
+    torque = motor_torque_nm(float(u[0]), float(x[0]), params)
+    resistance = params.resistance().force_n(float(x[1]))
+    return np.array(
+        [
+            (params.gear_ratio * torque - params.wheel_radius_m * contact.force_n)
+            / params.wheel_inertia_kgm2(),
+            (params.axles * contact.force_n - resistance) / params.mass_kg,
+            contact.bristle_rate_mps,
+        ]
+    )
+
+
+def jacobian(x: FloatArray, u: FloatArray, mu0: FloatArray, params: LocomotiveParams) -> FloatArray:
+    """``d(dx/dt)/dx``, analytic (including the drive's constant-power branch)."""
+    contact = _contact(x, float(mu0[0]), params)
+    R, J, M = params.wheel_radius_m, params.wheel_inertia_kgm2(), params.mass_kg
+    dtorque_domega = _torque_slope(float(u[0]), float(x[0]), params)
+    dfx_domega = contact.dforce_dvr * R
+    dfx_dv = -contact.dforce_dvr
+    dres_dv = params.resistance().slope_n_per_mps(float(x[1]))
+    return np.array(
+        [
+            [
+                (params.gear_ratio * dtorque_domega - R * dfx_domega) / J,
+                -R * dfx_dv / J,
+                -R * contact.dforce_dp / J,
+            ],
+            [
+                params.axles * dfx_domega / M,
+                (params.axles * dfx_dv - dres_dv) / M,
+                params.axles * contact.dforce_dp / M,
+            ],
+            [contact.dpdot_dvr * R, -contact.dpdot_dvr, contact.dpdot_dp],
+        ]
+    )
+
+
+def _torque_slope(command_nm: float, omega_wheel_radps: float, params: LocomotiveParams) -> float:
+    """``dT/domega`` of the envelope: nonzero only where the power limit clips the command."""
+    limit = _torque_limit_nm(omega_wheel_radps, params)
+    if abs(command_nm) <= limit or limit >= params.drive.max_torque_nm:
+        return 0.0
+    # T = sgn(cmd) P / (n_g |omega|)  =>  dT/domega = -sgn(cmd) sgn(omega) P / (n_g omega^2)
+    return float(
+        -np.sign(command_nm)
+        * np.sign(omega_wheel_radps)
+        * params.drive.max_power_w
+        / (params.gear_ratio * omega_wheel_radps**2)
+    )
+
+
+@dataclass(frozen=True)
+class LocomotivePlant:
+    """Plant C bound to its parameters, as the simulator drives it."""
+
+    params: LocomotiveParams
+    name: str = "locomotive"
+    state_names: tuple[str, ...] = STATE_NAMES
+    input_names: tuple[str, ...] = INPUT_NAMES
+    contact_names: tuple[str, ...] = CONTACTS
+
+    def derivative(self, x: FloatArray, u: FloatArray, mu0: FloatArray) -> FloatArray:
+        return derivative(x, u, mu0, self.params)
+
+    def linearise(
+        self, x: FloatArray, u: FloatArray, mu0: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        return derivative(x, u, mu0, self.params), jacobian(x, u, mu0, self.params)
+
+    def applied_input(self, x: FloatArray, u: FloatArray) -> FloatArray:
+        return np.array([motor_torque_nm(float(u[0]), float(x[0]), self.params)])
+
+    def creep_force_n(self, x: FloatArray, mu0: FloatArray) -> FloatArray:
+        if x.ndim == 2:
+            return np.array([self.creep_force_n(row, m) for row, m in zip(x, mu0, strict=True)])
+        return np.array([_contact(x, float(mu0[0]), self.params).force_n])
+
+    def normal_force_n(self) -> FloatArray:
+        return np.array([self.params.axle_load_n()])
+
+    def reference_speed_mps(self, x: FloatArray) -> FloatArray:
+        return np.asarray(x[..., 1], dtype=float)
+
+    def wheel_speed_mps(self, x: FloatArray) -> FloatArray:
+        return np.asarray(self.params.wheel_radius_m * x[..., 0:1], dtype=float)
+
+    def initial_state(self, speed_mps: float) -> FloatArray:
+        return np.array([speed_mps / self.params.wheel_radius_m, speed_mps, 0.0])

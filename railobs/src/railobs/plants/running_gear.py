@@ -1,0 +1,161 @@
+"""Plant A: the DLR 1:5 running gear with four independently rotating wheels on a roller rig.
+
+States ``x = [omega_lr, omega_ll, omega_tr, omega_tl, omega_R]`` (rad/s):
+wheels leading/trailing right/left, and the roller. Inputs: the four in-wheel
+motor torques (N m). All five speeds are measured (``C = I``, P1-2).
+
+Forward-positive convention (paper 1 adds the speeds because wheel and
+roller turn in opposite directions; this is the same law):
+
+.. math::
+
+    w_{ij} = r_W \\omega_{ij} - r_R \\omega_R, \\qquad v_R = r_R \\omega_R
+
+    J_W \\dot\\omega_{ij} = \\tau_{ij} - r_W F_{x,ij}(w_{ij}, v_R, \\mu_{0,ij})   (P1-9)
+
+    J_R \\dot\\omega_R = r_R \\sum_{ij} F_{x,ij}                              (P1-9)
+
+``Fx`` is Polach's law in paper 1's gradient form (P1-7). The rig has no
+longitudinal motion, so the load shift of (P1-1) is absent.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from railobs.config import bounds
+from railobs.contact.polach import (
+    CreepForce,
+    FloatArray,
+    PolachParams,
+    creep_force,
+    creep_force_with_partials,
+)
+
+WHEELS = ("lr", "ll", "tr", "tl")
+STATE_NAMES = (*(f"omega_{wheel}_radps" for wheel in WHEELS), "omega_roller_radps")
+INPUT_NAMES = tuple(f"motor_torque_{wheel}_nm" for wheel in WHEELS)
+_WHEEL_INDEX = np.arange(4)
+
+
+@dataclass(frozen=True)
+class RunningGearParams:
+    """Plant A's parameters (``railobs/params/running_gear.toml``)."""
+
+    wheel_inertia_kgm2: float = field(metadata=bounds(gt=0))
+    roller_inertia_kgm2: float = field(metadata=bounds(gt=0))
+    wheel_radius_m: float = field(metadata=bounds(gt=0))
+    roller_radius_m: float = field(metadata=bounds(gt=0))
+    normal_force_n: float = field(metadata=bounds(gt=0))
+    """Load on each wheel."""
+    contact: PolachParams
+
+
+def slip(x: FloatArray, params: RunningGearParams) -> tuple[FloatArray, FloatArray]:
+    """Slip velocities ``w_ij`` (m/s, four wheels) and the roller surface speed ``v_R`` (m/s).
+
+    ``x`` may be one state or a series of states (rows).
+    """
+    roller_speed = params.roller_radius_m * x[..., 4:5]
+    return params.wheel_radius_m * x[..., :4] - roller_speed, roller_speed
+
+
+def creep_forces(x: FloatArray, mu0: FloatArray, params: RunningGearParams) -> CreepForce:
+    """The four creep forces and their partials; ``mu0`` is the track friction under each wheel."""
+    w, v = slip(x, params)
+    return creep_force_with_partials(w, v, params.normal_force_n, mu0, params.contact)
+
+
+def derivative(
+    x: FloatArray, u: FloatArray, mu0: FloatArray, params: RunningGearParams
+) -> FloatArray:
+    """``dx/dt`` of (P1-9) for motor torques ``u`` (N m) and track friction ``mu0``."""
+    w, v = slip(x, params)
+    fx = creep_force(w, v, params.normal_force_n, mu0, params.contact)
+    dx = np.empty(5)
+    dx[:4] = (u - params.wheel_radius_m * fx) / params.wheel_inertia_kgm2
+    dx[4] = params.roller_radius_m * float(fx.sum()) / params.roller_inertia_kgm2
+    return dx
+
+
+def linearise(
+    x: FloatArray, u: FloatArray, mu0: FloatArray, params: RunningGearParams
+) -> tuple[FloatArray, FloatArray]:
+    """``dx/dt`` and its Jacobian ``d(dx/dt)/dx``, analytic through Polach's partials.
+
+    The Jacobian is an arrowhead: each wheel couples only to itself and the roller.
+    """
+    partials = creep_forces(x, mu0, params)
+    rW, rR = params.wheel_radius_m, params.roller_radius_m
+    JW, JR = params.wheel_inertia_kgm2, params.roller_inertia_kgm2
+    fx = partials.force_n
+    rate = np.empty(5)
+    rate[:4] = (u - rW * fx) / JW
+    rate[4] = rR * float(fx.sum()) / JR
+    # dFx/domega_ij = dFx/dw * rW; dFx/domega_R = rR * (dFx/dv - dFx/dw)
+    dfx_dwheel = partials.d_slip_velocity * rW
+    dfx_droller = rR * (partials.d_reference_speed - partials.d_slip_velocity)
+    jac = np.zeros((5, 5))
+    jac.flat[0:24:6] = -rW * dfx_dwheel / JW  # the wheels' diagonal
+    jac[:4, 4] = -rW * dfx_droller / JW
+    jac[4, :4] = rR * dfx_dwheel / JR
+    jac[4, 4] = rR * float(dfx_droller.sum()) / JR
+    return rate, jac
+
+
+def mu0_jacobian(x: FloatArray, mu0: FloatArray, params: RunningGearParams) -> FloatArray:
+    """``d(dx/dt)/dmu0`` (5 x 4): how each wheel's friction moves the states."""
+    d_mu0 = creep_forces(x, mu0, params).d_mu0
+    jac = np.zeros((5, 4))
+    jac[_WHEEL_INDEX, _WHEEL_INDEX] = -params.wheel_radius_m * d_mu0 / params.wheel_inertia_kgm2
+    jac[4, :] = params.roller_radius_m * d_mu0 / params.roller_inertia_kgm2
+    return jac
+
+
+def kinetic_energy_j(x: FloatArray, params: RunningGearParams) -> float:
+    """Rotational energy of wheels and roller (J); its rate is input power minus friction loss."""
+    return 0.5 * (
+        params.wheel_inertia_kgm2 * float(np.sum(x[:4] ** 2))
+        + params.roller_inertia_kgm2 * float(x[4]) ** 2
+    )
+
+
+@dataclass(frozen=True)
+class RunningGearPlant:
+    """Plant A bound to its parameters, as the simulator drives it."""
+
+    params: RunningGearParams
+    name: str = "running-gear"
+    state_names: tuple[str, ...] = STATE_NAMES
+    input_names: tuple[str, ...] = INPUT_NAMES
+    contact_names: tuple[str, ...] = WHEELS
+
+    def derivative(self, x: FloatArray, u: FloatArray, mu0: FloatArray) -> FloatArray:
+        return derivative(x, u, mu0, self.params)
+
+    def linearise(
+        self, x: FloatArray, u: FloatArray, mu0: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        return linearise(x, u, mu0, self.params)
+
+    def applied_input(self, x: FloatArray, u: FloatArray) -> FloatArray:
+        return u
+
+    def creep_force_n(self, x: FloatArray, mu0: FloatArray) -> FloatArray:
+        w, v = slip(x, self.params)
+        return creep_force(w, v, self.params.normal_force_n, mu0, self.params.contact)
+
+    def normal_force_n(self) -> FloatArray:
+        return np.full(4, self.params.normal_force_n)
+
+    def reference_speed_mps(self, x: FloatArray) -> FloatArray:
+        return np.asarray(self.params.roller_radius_m * x[..., 4], dtype=float)
+
+    def wheel_speed_mps(self, x: FloatArray) -> FloatArray:
+        return np.asarray(self.params.wheel_radius_m * x[..., :4], dtype=float)
+
+    def initial_state(self, speed_mps: float) -> FloatArray:
+        wheel = speed_mps / self.params.wheel_radius_m
+        return np.array([wheel, wheel, wheel, wheel, speed_mps / self.params.roller_radius_m])

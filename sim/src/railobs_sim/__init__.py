@@ -1,0 +1,1 @@
+"""railobs-sim: scenarios, slip/slide controllers, sensor models and the offline simulator."""

@@ -1,0 +1,101 @@
+"""The traction and brake controllers a scenario drives its plant with (MODELS.md sec. 8).
+
+They stand in for what a real vehicle's traction and brake control does, so
+they belong to the simulator, not to the observers, which only see the
+torque and pressure commands. They act on the true speeds of the plant.
+
+- :class:`ReadhesionController`: the rule-based slip/slide control after
+  Kadowaki et al. (2007). When a wheel's slip (or slide) velocity or its
+  rate passes a threshold, the command for that wheel is cut by a factor;
+  once the slip is back below the threshold the command is restored
+  stepwise.
+- :class:`SpeedLimiter`: a traction demand fades out over a band below a
+  speed limit, and a braking torque fades out over a band above standstill,
+  so that a wheel driven by a constant demand neither overspeeds nor turns
+  backwards.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from railobs.config import bounds
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class ReadhesionSettings:
+    """Thresholds and steps of the rule-based slip/slide control."""
+
+    period_s: float = field(default=0.005, metadata=bounds(gt=0, le=0.1))
+    slip_threshold_mps: float = field(default=0.15, metadata=bounds(gt=0))
+    slip_rate_threshold_mps2: float = field(default=5.0, metadata=bounds(gt=0))
+    """Detects a slip that builds up fast, before it passes the velocity threshold."""
+    cut_factor: float = field(default=0.8, metadata=bounds(gt=0, lt=1))
+    """The command factor is multiplied by this at each control period with a detection."""
+    min_factor: float = field(default=0.1, metadata=bounds(ge=0, lt=1))
+    restore_step: float = field(default=0.05, metadata=bounds(gt=0, le=1))
+    """Added to the factor after each quiet restore interval."""
+    restore_interval_s: float = field(default=0.05, metadata=bounds(gt=0))
+
+
+class ReadhesionController:
+    """Per-channel command factors in ``[min_factor, 1]`` from the slip velocities."""
+
+    def __init__(self, settings: ReadhesionSettings, channels: int) -> None:
+        self.settings = settings
+        self.factor = np.ones(channels)
+        self._quiet_s = np.zeros(channels)
+        self._last_slip: FloatArray | None = None
+
+    def update(self, slip_mps: FloatArray, direction: FloatArray) -> FloatArray:
+        """Advance one control period; returns the factors.
+
+        ``direction`` is +1 where the channel drives (a wheel slips ahead,
+        ``slip > 0``) and -1 where it brakes (a wheel slides behind): only a
+        slip in that direction counts, so a wheel recovering from a slide does
+        not trigger a release.
+        """
+        s = self.settings
+        rate = (
+            np.zeros_like(slip_mps)
+            if self._last_slip is None
+            else (slip_mps - self._last_slip) / s.period_s
+        )
+        self._last_slip = slip_mps.copy()
+        detected = (direction * slip_mps > s.slip_threshold_mps) | (
+            direction * rate > s.slip_rate_threshold_mps2
+        )
+        self.factor = np.where(
+            detected, np.maximum(s.min_factor, self.factor * s.cut_factor), self.factor
+        )
+        self._quiet_s = np.where(detected, 0.0, self._quiet_s + s.period_s)
+        restore = self._quiet_s >= s.restore_interval_s - 1e-12
+        self.factor = np.where(restore, np.minimum(1.0, self.factor + s.restore_step), self.factor)
+        self._quiet_s = np.where(restore, 0.0, self._quiet_s)
+        return self.factor
+
+
+@dataclass(frozen=True)
+class SpeedLimiter:
+    """Fades traction out below ``max_speed_mps`` and braking torque out near standstill.
+
+    Forward running: a positive demand is traction, a negative one braking.
+    """
+
+    band_mps: float = field(default=0.2, metadata=bounds(gt=0))
+    max_speed_mps: float | None = field(default=None, metadata=bounds(gt=0))
+
+    def scale(self, demand: FloatArray, wheel_speed_mps: FloatArray) -> FloatArray:
+        """The factor in ``[0, 1]`` for each channel's demand at its wheel's speed."""
+        braking = np.minimum(np.abs(wheel_speed_mps) / self.band_mps, 1.0)
+        if self.max_speed_mps is None:
+            traction = np.ones_like(demand)
+        else:
+            headroom = (self.max_speed_mps - wheel_speed_mps) / self.band_mps
+            traction = np.minimum(np.maximum(headroom, 0.0), 1.0)
+        return np.where(demand >= 0.0, traction, braking)

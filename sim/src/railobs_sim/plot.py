@@ -1,0 +1,74 @@
+"""The figure a rig engineer expects of a run (paper 1, Fig. 3 style).
+
+Four panels over time: speeds (wheels' circumference and the roller or
+vehicle), creep forces per contact, friction (the track's ``mu0`` and the
+adhesion each contact uses, ``Fx / Fz``), and the commands.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from railobs.runfile import Run
+
+KMH_PER_MPS = 3.6
+
+
+def plot_run(run: Run, path: Path) -> None:
+    """Draw ``run`` into ``path`` (PNG, or any format matplotlib knows by the suffix)."""
+    full_scale = run.meta.get("plant") != "running-gear"
+    speed_scale, speed_unit = (KMH_PER_MPS, "km/h") if full_scale else (1.0, "m/s")
+    force_scale, force_unit = (1e-3, "kN") if full_scale else (1.0, "N")
+    t = run.time_s
+
+    fig, axes = plt.subplots(4, 1, sharex=True, figsize=(9, 10), constrained_layout=True)
+    fig.suptitle(f"{run.meta.get('scenario', '')}: {run.meta.get('description', '')}", fontsize=10)
+
+    speed_ax, force_ax, friction_ax, input_ax = axes
+    for c, contact in enumerate(run.contact_names):
+        speed_ax.plot(t, run.wheel_speed_mps[:, c] * speed_scale, lw=1, label=f"wheel {contact}")
+    reference = (
+        "roller" if not full_scale or run.meta.get("plant") == "braked-wheelset" else "vehicle"
+    )
+    speed_ax.plot(t, run.reference_speed_mps * speed_scale, "k--", lw=1.2, label=reference)
+    speed_ax.set_ylabel(f"speed [{speed_unit}]")
+
+    for c, contact in enumerate(run.contact_names):
+        force_ax.plot(t, run.creep_force_n[:, c] * force_scale, lw=1, label=contact)
+    force_ax.set_ylabel(f"creep force [{force_unit}]")
+
+    friction_ax.plot(t, run.mu0[:, 0], "k--", lw=1.2, label="track mu0")
+    adhesion = run.creep_force_n / run.normal_force_n
+    for c, contact in enumerate(run.contact_names):
+        friction_ax.plot(t, np.abs(adhesion[:, c]), lw=1, label=f"|Fx/Fz| {contact}")
+    friction_ax.set_ylabel("friction [-]")
+
+    _plot_inputs(input_ax, run)
+    input_ax.set_xlabel("time [s]")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper right", fontsize=7, ncol=3)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _plot_inputs(ax: plt.Axes, run: Run) -> None:
+    pressure = [i for i, name in enumerate(run.input_names) if name.endswith("_bar")]
+    torque = [i for i in range(len(run.input_names)) if i not in pressure]
+    for i in torque:
+        ax.plot(run.time_s, run.input[:, i], lw=1, label=run.input_names[i])
+    ax.set_ylabel("torque [N m]")
+    if pressure:
+        twin = ax.twinx()
+        for i in pressure:
+            twin.plot(run.time_s, run.input[:, i], "r", lw=1, label=run.input_names[i])
+        twin.set_ylabel("pressure [bar]", color="r")
+        twin.legend(loc="lower right", fontsize=7)

@@ -1,0 +1,159 @@
+"""The offline simulator: a scenario in, a run (truth, inputs, measurements) out.
+
+The plant is integrated with the L-stable ROS2 method at the scenario's
+``step_s``; the commands are computed at the controller period and held;
+the track friction is taken at each step's midpoint. The truth is then put
+on the uniform output grid (states interpolated linearly, inputs held) and
+the sensor models sample it.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from tqdm import tqdm
+
+import railobs
+from railobs.integrate import ros2_step
+from railobs.runfile import Run
+from railobs_sim.command import CommandSource
+from railobs_sim.scenario import Scenario
+from railobs_sim.sensors import Truth, measure
+from railobs_sim.wiring import WIRING
+
+FloatArray = NDArray[np.float64]
+PROGRESS_DELAY_S = 2.0
+
+
+class SimulationError(RuntimeError):
+    """The plant left the range its model holds in (a state went non-finite)."""
+
+
+@dataclass
+class _StepRecord:
+    time_s: list[float]
+    state: list[FloatArray]
+    input: list[FloatArray]
+
+
+def simulate(scenario: Scenario, *, progress: bool = False) -> Run:
+    """Run ``scenario``; ``progress`` shows a bar on runs that take longer than a few seconds."""
+    settings = scenario.settings
+    plant = scenario.plant
+    step = settings.simulation.step_s
+    steps = max(1, round(settings.scenario.duration_s / step))
+    command = CommandSource(scenario)
+    steps_per_command = round(command.period_s / step)
+    n_contacts = len(plant.contact_names)
+
+    x = plant.initial_state(settings.initial.speed_mps)
+    u = command(0.0, x)
+    record = _StepRecord([], [], [])
+    bar = tqdm(
+        total=steps,
+        desc=scenario.name,
+        unit="step",
+        delay=PROGRESS_DELAY_S,
+        disable=not progress,
+        file=sys.stderr,
+        leave=False,
+    )
+    with bar:
+        for n in range(steps):
+            t = n * step
+            if n % steps_per_command == 0:
+                u = command(t, x)
+            record.time_s.append(t)
+            record.state.append(x)
+            record.input.append(plant.applied_input(x, u))
+            mu0 = np.full(n_contacts, scenario.track(t + 0.5 * step))
+
+            def derivative(
+                state: FloatArray, u: FloatArray = u, mu0: FloatArray = mu0
+            ) -> FloatArray:
+                return plant.derivative(state, u, mu0)
+
+            def linearise(
+                state: FloatArray, u: FloatArray = u, mu0: FloatArray = mu0
+            ) -> tuple[FloatArray, FloatArray]:
+                return plant.linearise(state, u, mu0)
+
+            x = ros2_step(derivative, linearise, x, step)
+            if not np.isfinite(x).all():
+                raise SimulationError(
+                    f"{scenario.source}: the plant state went non-finite at t = {t + step:.4f} s"
+                )
+            if n % 1000 == 999:
+                bar.update(1000)
+            if (
+                settings.simulation.stop_at_standstill
+                and float(plant.reference_speed_mps(x)) < settings.simulation.standstill_speed_mps
+            ):
+                break
+        record.time_s.append((n + 1) * step)
+        record.state.append(x)
+        record.input.append(plant.applied_input(x, u))
+    return _to_run(scenario, record)
+
+
+def _to_run(scenario: Scenario, record: _StepRecord) -> Run:
+    settings = scenario.settings
+    plant = scenario.plant
+    step_time = np.asarray(record.time_s)
+    step_state = np.asarray(record.state)
+    step_input = np.asarray(record.input)
+
+    period = 1.0 / settings.simulation.output_rate_hz
+    time_s = np.arange(int(np.floor(step_time[-1] / period + 1e-9)) + 1) * period
+    state = np.column_stack(
+        [np.interp(time_s, step_time, step_state[:, i]) for i in range(step_state.shape[1])]
+    )
+    held = np.clip(np.searchsorted(step_time, time_s + 1e-12, side="right") - 1, 0, None)
+    inputs = step_input[held]
+    mu0 = np.repeat(scenario.track.sample(time_s)[:, None], len(plant.contact_names), axis=1)
+    creep = plant.creep_force_n(state, mu0)
+    normal = np.broadcast_to(plant.normal_force_n(), creep.shape).copy()
+
+    truth = Truth(
+        time_s,
+        state,
+        plant.state_names,
+        inputs,
+        plant.input_names,
+        creep,
+        normal,
+        plant.contact_names,
+    )
+    rng = np.random.default_rng(settings.scenario.seed)
+    measurements = measure(truth, WIRING[plant.name].sensors, settings.sensors, rng)
+    meta = {
+        "scenario": scenario.name,
+        "description": settings.scenario.description,
+        "plant": plant.name,
+        "seed": settings.scenario.seed,
+        "step_s": settings.simulation.step_s,
+        "output_rate_hz": settings.simulation.output_rate_hz,
+        "observer_initial_speed_mps": scenario.observer_initial_speed_mps(),
+        "observer_initial_mu0": scenario.observer_initial_mu0(),
+        "scenario_source": scenario.source,
+        "scenario_text": scenario.text,
+        "railobs_version": railobs.__version__,
+    }
+    return Run(
+        meta=meta,
+        time_s=time_s,
+        state=state,
+        state_names=plant.state_names,
+        input=inputs,
+        input_names=plant.input_names,
+        contact_names=plant.contact_names,
+        mu0=mu0,
+        creep_force_n=creep,
+        normal_force_n=normal,
+        reference_speed_mps=plant.reference_speed_mps(state),
+        wheel_speed_mps=plant.wheel_speed_mps(state),
+        measurements=measurements,
+    )

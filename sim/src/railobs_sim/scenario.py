@@ -1,0 +1,228 @@
+"""Scenario files: what a user writes to describe a run of a plant.
+
+A scenario is a TOML file (examples in ``sim/scenarios/``)::
+
+    [scenario]            name, plant, duration_s, description, seed
+    [plant]               plain-valued overrides of the plant's parameter file
+    [initial]             speed_mps: rolling without slip at t = 0
+    [track]               time_s, mu0: the track friction, piecewise linear over time
+    [command]             time_s and the demand of each plant input, piecewise linear
+    [command.readhesion]  optional: rule-based slip/slide control of the demand
+    [command.speed_limiter] optional: traction fades below a limit, braking near standstill
+    [simulation]          step_s, output_rate_hz, stop_at_standstill
+    [sensors.*]           wheel_encoder, reference_encoder, torque, pressure, force
+    [observer]            the observer's initial beliefs: initial_speed_mps, initial_mu0
+
+Every key is checked: an unknown key, a missing one, a wrong type or unit,
+or an impossible value raises :class:`railobs.config.ConfigError` naming the
+file, the key and what was expected.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from railobs.config import ConfigError, bounds, build, load_toml
+from railobs.plants import PLANTS, Plant, load_plant
+from railobs_sim.controllers import ReadhesionSettings, SpeedLimiter
+from railobs_sim.profiles import PiecewiseLinear
+from railobs_sim.sensors import Sensors
+from railobs_sim.wiring import WIRING
+
+
+@dataclass(frozen=True)
+class ScenarioHeader:
+    name: str
+    plant: str
+    duration_s: float = field(metadata=bounds(gt=0, le=3600))
+    description: str = ""
+    seed: int = field(default=0, metadata=bounds(ge=0))
+
+
+@dataclass(frozen=True)
+class SimulationSettings:
+    step_s: float = field(default=0.001, metadata=bounds(gt=0, le=0.01))
+    output_rate_hz: float = field(default=1000.0, metadata=bounds(gt=0, le=10000))
+    stop_at_standstill: bool = False
+    """End the run once the reference speed falls below ``standstill_speed_mps`` (stop brakings)."""
+    standstill_speed_mps: float = field(default=0.05, metadata=bounds(gt=0))
+
+
+@dataclass(frozen=True)
+class InitialConditions:
+    speed_mps: float = field(metadata=bounds(ge=0))
+
+
+@dataclass(frozen=True)
+class TrackSettings:
+    time_s: tuple[float, ...]
+    mu0: tuple[float, ...] = field(metadata=bounds(gt=0, le=1))
+
+
+@dataclass(frozen=True)
+class CommandSettings:
+    time_s: tuple[float, ...]
+    motor_torque_nm: tuple[float, ...] | None = None
+    roller_torque_nm: tuple[float, ...] | None = None
+    brake_pressure_bar: tuple[float, ...] | None = field(default=None, metadata=bounds(ge=0))
+    readhesion: ReadhesionSettings | None = None
+    speed_limiter: SpeedLimiter | None = None
+
+
+@dataclass(frozen=True)
+class ObserverBeliefs:
+    """What the observer is told at start-up (paper 1, Table 2's cases)."""
+
+    initial_speed_mps: float | None = field(default=None, metadata=bounds(ge=0))
+    """Defaults to the plant's true initial speed."""
+    initial_mu0: float | None = field(default=None, metadata=bounds(gt=0, le=1))
+    """Defaults to the track's friction at t = 0."""
+
+
+@dataclass(frozen=True)
+class ScenarioSettings:
+    scenario: ScenarioHeader
+    initial: InitialConditions
+    track: TrackSettings
+    command: CommandSettings
+    simulation: SimulationSettings = field(default_factory=SimulationSettings)
+    sensors: Sensors = field(default_factory=Sensors)
+    observer: ObserverBeliefs = field(default_factory=ObserverBeliefs)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario with its plant built and its profiles parsed."""
+
+    settings: ScenarioSettings
+    plant: Plant
+    track: PiecewiseLinear
+    demands: tuple[PiecewiseLinear, ...]
+    """One profile per demand channel of the plant (``WIRING[plant].demand_channels``)."""
+    source: str
+    text: str
+
+    @property
+    def name(self) -> str:
+        return self.settings.scenario.name
+
+    def observer_initial_speed_mps(self) -> float:
+        belief = self.settings.observer.initial_speed_mps
+        return self.settings.initial.speed_mps if belief is None else belief
+
+    def observer_initial_mu0(self) -> float:
+        belief = self.settings.observer.initial_mu0
+        return self.track(0.0) if belief is None else belief
+
+
+def bundled_scenarios() -> dict[str, Path]:
+    """The scenarios shipped with railobs-sim, by name."""
+    from importlib import resources
+
+    folder = Path(str(resources.files("railobs_sim.scenarios")))
+    return {path.stem: path for path in sorted(folder.glob("*.toml"))}
+
+
+def resolve(name_or_path: str) -> Path:
+    """A scenario file path, or the name of a shipped scenario (``paper1-case1``)."""
+    path = Path(name_or_path)
+    if path.exists() or path.suffix == ".toml":
+        return path
+    shipped = bundled_scenarios()
+    if name_or_path in shipped:
+        return shipped[name_or_path]
+    raise ConfigError(
+        name_or_path, "", f"no such file or shipped scenario; shipped: {', '.join(shipped)}"
+    )
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """Read, validate and build a scenario file."""
+    path = resolve(str(name_or_path))
+    source = str(path)
+    document = load_toml(path)
+    text = path.read_text(encoding="utf-8")
+    return parse_scenario(document, source=source, text=text)
+
+
+def parse_scenario(document: Mapping[str, Any], *, source: str, text: str = "") -> Scenario:
+    """Build a scenario from an already parsed TOML document."""
+    body = dict(document)
+    overrides = body.pop("plant", {})
+    settings = build(ScenarioSettings, body, source=source)
+    header = settings.scenario
+    if header.plant not in PLANTS:
+        raise ConfigError(
+            source, "scenario.plant", f"expected one of {', '.join(PLANTS)}, got {header.plant!r}"
+        )
+    if not isinstance(overrides, Mapping):
+        raise ConfigError(source, "plant", "expected a table of parameter overrides")
+    plant = load_plant(header.plant, overrides, overrides_source=source, overrides_prefix="plant")
+    track = PiecewiseLinear.from_lists(
+        settings.track.time_s, settings.track.mu0, source=source, key="track.mu0"
+    )
+    demands = _demand_profiles(settings.command, header.plant, source)
+    _check_sampling(settings, source)
+    return Scenario(settings, plant, track, demands, source, text)
+
+
+def _demand_profiles(
+    command: CommandSettings, plant_name: str, source: str
+) -> tuple[PiecewiseLinear, ...]:
+    wanted = WIRING[plant_name].demand_channels
+    given = {
+        name: getattr(command, name)
+        for name in ("motor_torque_nm", "roller_torque_nm", "brake_pressure_bar")
+        if getattr(command, name) is not None
+    }
+    for name in given:
+        if name not in wanted:
+            raise ConfigError(
+                source,
+                f"command.{name}",
+                f"plant {plant_name!r} has no such input; it takes {', '.join(wanted)}",
+            )
+    profiles = []
+    for name in wanted:
+        if name not in given:
+            raise ConfigError(source, f"command.{name}", f"missing; plant {plant_name!r} needs it")
+        profiles.append(
+            PiecewiseLinear.from_lists(
+                command.time_s, given[name], source=source, key=f"command.{name}"
+            )
+        )
+    return tuple(profiles)
+
+
+def _check_sampling(settings: ScenarioSettings, source: str) -> None:
+    """Controllers act on whole steps; sensors sample no faster than the output grid."""
+    step = settings.simulation.step_s
+    output_rate = settings.simulation.output_rate_hz
+    for key, rate in settings.sensors.sample_rates_hz().items():
+        if rate > output_rate:
+            raise ConfigError(
+                source,
+                f"{key}.sample_rate_hz",
+                f"must be at most simulation.output_rate_hz = {output_rate:g}, got {rate:g}",
+            )
+    if (
+        settings.command.speed_limiter is not None
+        and not WIRING[settings.scenario.plant].torque_controlled
+    ):
+        raise ConfigError(
+            source,
+            "command.speed_limiter",
+            f"acts on motor torques; plant {settings.scenario.plant!r} has none",
+        )
+    readhesion = settings.command.readhesion
+    if readhesion is not None:
+        per_step = readhesion.period_s / step
+        if abs(per_step - round(per_step)) > 1e-6 or round(per_step) < 1:
+            raise ConfigError(
+                source,
+                "command.readhesion.period_s",
+                f"must be a whole number of steps of {step:g} s, got {readhesion.period_s:g} s",
+            )

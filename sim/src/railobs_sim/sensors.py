@@ -1,0 +1,177 @@
+"""Sensor models: what the rig's sensors report, as the CAN frames would carry it.
+
+- Speeds come from incremental encoders: the pulse count over a window
+  ``T_w`` gives ``omega = 2 pi dN / (N_ppr T_w)``, quantised at
+  ``2 pi / (N_ppr T_w)`` and late by ``T_w / 2``.
+- Torques, pressures and forces are sampled values.
+
+Each channel then gets additive white noise and is rounded to the resolution
+of its CAN signal, at its own sample rate (the frame's cycle time).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from railobs.config import bounds
+from railobs.runfile import Measurement
+from railobs_sim.wiring import SensorLayout
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class EncoderSettings:
+    pulses_per_rev: int = field(default=4096, metadata=bounds(ge=1))
+    window_s: float = field(default=0.004, metadata=bounds(gt=0, le=1))
+    sample_rate_hz: float = field(default=500.0, metadata=bounds(gt=0))
+    noise_radps: float = field(default=0.0, metadata=bounds(ge=0))
+    resolution_radps: float = field(default=0.001, metadata=bounds(gt=0))
+
+
+@dataclass(frozen=True)
+class TorqueSensorSettings:
+    sample_rate_hz: float = field(default=500.0, metadata=bounds(gt=0))
+    noise_nm: float = field(default=0.0, metadata=bounds(ge=0))
+    resolution_nm: float = field(default=0.01, metadata=bounds(gt=0))
+
+
+@dataclass(frozen=True)
+class PressureSensorSettings:
+    sample_rate_hz: float = field(default=100.0, metadata=bounds(gt=0))
+    noise_bar: float = field(default=0.0, metadata=bounds(ge=0))
+    resolution_bar: float = field(default=0.01, metadata=bounds(gt=0))
+
+
+@dataclass(frozen=True)
+class ForceSensorSettings:
+    sample_rate_hz: float = field(default=500.0, metadata=bounds(gt=0))
+    noise_n: float = field(default=0.0, metadata=bounds(ge=0))
+    resolution_n: float = field(default=0.1, metadata=bounds(gt=0))
+
+
+@dataclass(frozen=True)
+class Sensors:
+    """The sensor models of a scenario; ``reference_encoder`` is the roller's."""
+
+    wheel_encoder: EncoderSettings = field(default_factory=EncoderSettings)
+    reference_encoder: EncoderSettings = field(default_factory=EncoderSettings)
+    torque: TorqueSensorSettings = field(default_factory=TorqueSensorSettings)
+    pressure: PressureSensorSettings = field(default_factory=PressureSensorSettings)
+    force: ForceSensorSettings = field(default_factory=ForceSensorSettings)
+
+    def sample_rates_hz(self) -> dict[str, float]:
+        """Each sensor's sample rate, by its scenario key."""
+        return {
+            "sensors.wheel_encoder": self.wheel_encoder.sample_rate_hz,
+            "sensors.reference_encoder": self.reference_encoder.sample_rate_hz,
+            "sensors.torque": self.torque.sample_rate_hz,
+            "sensors.pressure": self.pressure.sample_rate_hz,
+            "sensors.force": self.force.sample_rate_hz,
+        }
+
+
+@dataclass(frozen=True)
+class Truth:
+    """The true signals on the simulator's uniform output grid."""
+
+    time_s: FloatArray
+    state: FloatArray
+    state_names: tuple[str, ...]
+    input: FloatArray
+    input_names: tuple[str, ...]
+    creep_force_n: FloatArray
+    normal_force_n: FloatArray
+    contact_names: tuple[str, ...]
+
+
+def measure(
+    truth: Truth, layout: SensorLayout, sensors: Sensors, rng: np.random.Generator
+) -> dict[str, Measurement]:
+    """Every sensor channel of ``layout`` over the run, by channel name."""
+    channels: dict[str, Measurement] = {}
+    for states, encoder in (
+        (layout.wheel_states, sensors.wheel_encoder),
+        (layout.reference_states, sensors.reference_encoder),
+    ):
+        for index in states:
+            name = truth.state_names[index]
+            channels[name] = _encoder(truth.time_s, truth.state[:, index], encoder, rng)
+    for index in layout.torque_inputs:
+        t = sensors.torque
+        channels[truth.input_names[index]] = _sampled(
+            truth.time_s, truth.input[:, index], t.sample_rate_hz, t.noise_nm, t.resolution_nm, rng
+        )
+    for index in layout.pressure_inputs:
+        p = sensors.pressure
+        channels[truth.input_names[index]] = _sampled(
+            truth.time_s,
+            truth.input[:, index],
+            p.sample_rate_hz,
+            p.noise_bar,
+            p.resolution_bar,
+            rng,
+        )
+    if layout.force_torque_sensors:
+        f = sensors.force
+        for c, contact in enumerate(truth.contact_names):
+            for quantity, values in (
+                ("creep_force", truth.creep_force_n[:, c]),
+                ("normal_force", truth.normal_force_n[:, c]),
+            ):
+                channels[f"{quantity}_{contact}_n"] = _sampled(
+                    truth.time_s, values, f.sample_rate_hz, f.noise_n, f.resolution_n, rng
+                )
+    return channels
+
+
+def _sample_times(time_s: FloatArray, rate_hz: float) -> FloatArray:
+    count = int(np.floor((time_s[-1] - time_s[0]) * rate_hz + 1e-9)) + 1
+    return np.asarray(time_s[0] + np.arange(count) / rate_hz, dtype=float)
+
+
+def _noisy_quantised(
+    values: FloatArray, noise: float, resolution: float, rng: np.random.Generator
+) -> FloatArray:
+    noisy = values + rng.normal(0.0, noise, values.shape) if noise > 0 else values
+    return np.asarray(np.round(noisy / resolution) * resolution, dtype=float)
+
+
+def _sampled(
+    time_s: FloatArray,
+    values: FloatArray,
+    rate_hz: float,
+    noise: float,
+    resolution: float,
+    rng: np.random.Generator,
+) -> Measurement:
+    times = _sample_times(time_s, rate_hz)
+    exact = np.interp(times, time_s, values)
+    return Measurement(times, _noisy_quantised(exact, noise, resolution, rng))
+
+
+def _encoder(
+    time_s: FloatArray, omega_radps: FloatArray, encoder: EncoderSettings, rng: np.random.Generator
+) -> Measurement:
+    """Pulse counting over a sliding window; before t = 0 the wheel turned at its initial speed."""
+    angle = np.concatenate(
+        ([0.0], np.cumsum(0.5 * (omega_radps[1:] + omega_radps[:-1]) * np.diff(time_s)))
+    )
+    angle += rng.uniform(0.0, 2.0 * np.pi)  # where the first pulse edge lies is arbitrary
+
+    def angle_at(t: FloatArray) -> FloatArray:
+        inside = np.interp(t, time_s, angle)
+        before = angle[0] + omega_radps[0] * (t - time_s[0])
+        return np.where(t < time_s[0], before, inside)
+
+    times = _sample_times(time_s, encoder.sample_rate_hz)
+    pulses_per_rad = encoder.pulses_per_rev / (2.0 * np.pi)
+    counts_now = np.floor(angle_at(times) * pulses_per_rad)
+    counts_then = np.floor(angle_at(times - encoder.window_s) * pulses_per_rad)
+    speed = (counts_now - counts_then) / (pulses_per_rad * encoder.window_s)
+    return Measurement(
+        times, _noisy_quantised(speed, encoder.noise_radps, encoder.resolution_radps, rng)
+    )
