@@ -1,4 +1,4 @@
-"""LuGre: the quasi-static form is the distributed model's steady state; its shape is paper 3's Fig. 2."""
+"""LuGre: the quasi-static form is the distributed steady state, shaped as paper 3's Fig. 2."""
 
 from dataclasses import replace
 
@@ -31,7 +31,9 @@ MU_S, MU_C, FZ = 0.9, 0.5, 1000.0
 
 
 @pytest.mark.parametrize(("v_vehicle", "slip_ratio"), [(10.0, 0.01), (10.0, 0.05), (20.0, 0.2)])
-def test_quasi_static_form_is_the_distributed_steady_state(v_vehicle: float, slip_ratio: float) -> None:
+def test_quasi_static_form_is_the_distributed_steady_state(
+    v_vehicle: float, slip_ratio: float
+) -> None:
     vr = slip_ratio * v_vehicle
     rolling = v_vehicle  # |omega R| with s = vr / v, as in the fit
     h = float(stribeck(vr, MU_S, MU_C, TYRE))
@@ -40,7 +42,9 @@ def test_quasi_static_form_is_the_distributed_steady_state(v_vehicle: float, sli
     def rate(_t: float, z: np.ndarray) -> np.ndarray:
         return distributed_bristle_rate(z, vr, rolling, h, TYRE)
 
-    upwind = diags([np.ones(cells), np.ones(cells - 1)], [0, -1])  # each cell sees only its upstream
+    upwind = diags(
+        [np.ones(cells), np.ones(cells - 1)], [0, -1]
+    )  # each cell sees only its upstream
     settle = solve_ivp(
         rate, (0, 0.5), np.zeros(cells), method="BDF", jac_sparsity=upwind, rtol=1e-8, atol=1e-12
     )
@@ -56,7 +60,9 @@ def test_lumped_steady_state_is_the_large_patch_limit() -> None:
     assert float(lumped_bristle_rate(vr, p_steady, h, TYRE)) == pytest.approx(0.0, abs=1e-5)
     lumped = float(lumped_force(vr, p_steady, 0.0, FZ, TYRE))
     long_patch = replace(TYRE, contact_length_m=1e4)
-    assert float(quasi_static_force(vr, 0.05, FZ, MU_S, MU_C, long_patch)) == pytest.approx(lumped, rel=1e-3)
+    assert float(quasi_static_force(vr, 0.05, FZ, MU_S, MU_C, long_patch)) == pytest.approx(
+        lumped, rel=1e-3
+    )
 
 
 def test_quasi_static_form_is_odd_and_finite_at_zero_slip() -> None:

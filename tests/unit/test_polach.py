@@ -33,7 +33,9 @@ mu0 = st.floats(0.05, 0.6)
 @pytest.mark.parametrize("name", PARAMETER_SETS)
 @settings(max_examples=200, deadline=None)
 @given(w=slip, v=speed, mu=mu0)
-def test_contact_only_dissipates_and_stays_below_coulomb(name: str, w: float, v: float, mu: float) -> None:
+def test_contact_only_dissipates_and_stays_below_coulomb(
+    name: str, w: float, v: float, mu: float
+) -> None:
     params, fz = PARAMETER_SETS[name]
     fx = float(creep_force(w, v, fz, mu, params))
     assert math.isfinite(fx)
@@ -72,8 +74,10 @@ def test_bracket_has_ka_eps_squared_not_ka_times_eps_squared() -> None:
     """(P1-6) by hand at one point: the denominator is 1 + (kA eps)^2."""
     params, fz = RIG, 85.0
     w, v, mu_0 = 0.01, 2.0, 0.3
-    mu = mu_0 * ((1 - params.friction_ratio_A) * math.exp(-params.friction_decay_B_s_per_m * w)
-                 + params.friction_ratio_A)
+    mu = mu_0 * (
+        (1 - params.friction_ratio_A) * math.exp(-params.friction_decay_B_s_per_m * w)
+        + params.friction_ratio_A
+    )
     ka, ks = params.reduction_adhesion_kA, params.reduction_slip_kS
     v_reg = math.hypot(v, params.min_reference_speed_mps)
     eps = (80.8e9 * math.pi * 1e-7 * 4.346 / (4 * fz * mu)) * (ka + ks) / 2 * (w / v_reg)
@@ -99,8 +103,11 @@ def test_partials_match_finite_differences(name: str, w: float, v: float) -> Non
 
     def central(f: float, df_args: tuple[float, float, float]) -> float:
         return float(
-            (creep_force(w + df_args[0], v + df_args[1], fz, mu + df_args[2], params)
-             - creep_force(w - df_args[0], v - df_args[1], fz, mu - df_args[2], params)) / (2 * f)
+            (
+                creep_force(w + df_args[0], v + df_args[1], fz, mu + df_args[2], params)
+                - creep_force(w - df_args[0], v - df_args[1], fz, mu - df_args[2], params)
+            )
+            / (2 * f)
         )
 
     assert float(got.d_slip_velocity) == pytest.approx(central(h, (h, 0, 0)), rel=1e-5)

@@ -116,7 +116,7 @@ def fit_lugre(
     conditions: tuple[FullScaleCondition, ...] = DEFAULT_CONDITIONS,
     max_iterations: int = 5000,
 ) -> LuGreFit:
-    """Nelder-Mead fit of ``sigma0, sigma2, v_s, gamma`` from ``initial``; ``sigma1``, ``L`` held."""
+    """Nelder-Mead fit of ``sigma0, sigma2, v_s, gamma`` from ``initial`` (sigma1, L held)."""
     target, vr, s, mu_s, mu_c = adhesion_grids(
         contact, wheel_load_n, speeds_mps, slip_ratios, conditions
     )
