@@ -28,7 +28,7 @@ def plot_run(run: Run, path: Path) -> None:
     force_scale, force_unit = (1e-3, "kN") if full_scale else (1.0, "N")
     t = run.time_s
 
-    fig, axes = plt.subplots(4, 1, sharex=True, figsize=(9, 10), constrained_layout=True)
+    fig, axes = plt.subplots(4, 1, sharex=True, figsize=(10.5, 10), constrained_layout=True)
     fig.suptitle(f"{run.meta.get('scenario', '')}: {run.meta.get('description', '')}", fontsize=10)
 
     speed_ax, force_ax, friction_ax, input_ax = axes
@@ -54,7 +54,7 @@ def plot_run(run: Run, path: Path) -> None:
     input_ax.set_xlabel("time [s]")
     for ax in axes:
         ax.grid(True, alpha=0.3)
-        ax.legend(loc="upper right", fontsize=7, ncol=3)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -71,4 +71,4 @@ def _plot_inputs(ax: plt.Axes, run: Run) -> None:
         for i in pressure:
             twin.plot(run.time_s, run.input[:, i], "r", lw=1, label=run.input_names[i])
         twin.set_ylabel("pressure [bar]", color="r")
-        twin.legend(loc="lower right", fontsize=7)
+        twin.legend(loc="lower left", bbox_to_anchor=(1.06, 0.0), fontsize=7)
