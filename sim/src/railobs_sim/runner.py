@@ -26,6 +26,7 @@ from railobs_sim.wiring import WIRING
 
 FloatArray = NDArray[np.float64]
 PROGRESS_DELAY_S = 2.0
+PROGRESS_EVERY_STEPS = 1000
 
 
 class SimulationError(RuntimeError):
@@ -53,11 +54,12 @@ def simulate(scenario: Scenario, *, progress: bool = False) -> Run:
     u = command(0.0, x)
     record = _StepRecord([], [], [])
     bar = tqdm(
-        total=steps,
+        total=round(settings.scenario.duration_s, 3),
         desc=scenario.name,
-        unit="step",
+        unit=" simulated s",
+        bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f}{unit} [{elapsed}<{remaining}]",
         delay=PROGRESS_DELAY_S,
-        disable=not progress,
+        disable=not (progress and sys.stderr.isatty()),
         file=sys.stderr,
         leave=False,
     )
@@ -86,8 +88,8 @@ def simulate(scenario: Scenario, *, progress: bool = False) -> Run:
                 raise SimulationError(
                     f"{scenario.source}: the plant state went non-finite at t = {t + step:.4f} s"
                 )
-            if n % 1000 == 999:
-                bar.update(1000)
+            if n % PROGRESS_EVERY_STEPS == PROGRESS_EVERY_STEPS - 1:
+                bar.update(PROGRESS_EVERY_STEPS * step)
             if (
                 settings.simulation.stop_at_standstill
                 and float(plant.reference_speed_mps(x)) < settings.simulation.standstill_speed_mps

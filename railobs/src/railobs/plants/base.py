@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Protocol
+
+import numpy as np
 
 from railobs.contact.polach import FloatArray
 
@@ -71,3 +74,16 @@ class Plant(Protocol):
     def initial_state(self, speed_mps: float) -> FloatArray:
         """The state rolling without slip at ``speed_mps``."""
         ...
+
+
+def row_by_row(
+    single: Callable[[FloatArray, FloatArray], FloatArray], x: FloatArray, mu0: FloatArray
+) -> FloatArray:
+    """Apply a one-state function to a series of states ``(N, n_x)`` with ``mu0`` ``(N, n_c)``.
+
+    For plants whose contact law is scalar (the full-scale coefficients
+    follow each instant's ``mu0``); a one-state call passes straight through.
+    """
+    if x.ndim == 1:
+        return single(x, mu0)
+    return np.array([single(row, m) for row, m in zip(x, mu0, strict=True)])

@@ -37,6 +37,7 @@ from railobs.contact.polach import (
     FullScaleContact,
     creep_force_with_partials,
 )
+from railobs.plants.base import row_by_row
 
 STATE_NAMES = ("omega_wheelset_radps", "omega_roller_radps")
 INPUT_NAMES = ("roller_torque_nm", "brake_pressure_bar")
@@ -190,9 +191,9 @@ class BrakedWheelsetPlant:
         return u
 
     def creep_force_n(self, x: FloatArray, mu0: FloatArray) -> FloatArray:
-        if x.ndim == 2:
-            return np.array([self.creep_force_n(row, m) for row, m in zip(x, mu0, strict=True)])
-        return creep_force(x, float(mu0[0]), self.params).force_n
+        return row_by_row(
+            lambda state, mu: creep_force(state, float(mu[0]), self.params).force_n, x, mu0
+        )
 
     def normal_force_n(self) -> FloatArray:
         return np.array([2.0 * self.params.wheel_load_n])

@@ -29,6 +29,7 @@ import numpy as np
 from railobs.config import bounds
 from railobs.contact.lugre import LuGreParams, slip_magnitude_mps
 from railobs.contact.polach import FloatArray, FullScaleContact, full_scale_coefficients
+from railobs.plants.base import row_by_row
 from railobs.resistance import DavisResistance
 
 STATE_NAMES = ("omega_wheel_radps", "vehicle_speed_mps", "bristle_m")
@@ -212,9 +213,11 @@ class LocomotivePlant:
         return np.array([motor_torque_nm(float(u[0]), float(x[0]), self.params)])
 
     def creep_force_n(self, x: FloatArray, mu0: FloatArray) -> FloatArray:
-        if x.ndim == 2:
-            return np.array([self.creep_force_n(row, m) for row, m in zip(x, mu0, strict=True)])
-        return np.array([_contact(x, float(mu0[0]), self.params).force_n])
+        return row_by_row(
+            lambda state, mu: np.array([_contact(state, float(mu[0]), self.params).force_n]),
+            x,
+            mu0,
+        )
 
     def normal_force_n(self) -> FloatArray:
         return np.array([self.params.axle_load_n()])
