@@ -27,6 +27,9 @@ from railobs_sim.wiring import WIRING
 FloatArray = NDArray[np.float64]
 PROGRESS_DELAY_S = 2.0
 PROGRESS_EVERY_STEPS = 1000
+PROGRESS_FORMAT = (
+    "{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f}{unit} [{elapsed}<{remaining}]"
+)
 
 
 class SimulationError(RuntimeError):
@@ -57,7 +60,7 @@ def simulate(scenario: Scenario, *, progress: bool = False) -> Run:
         total=round(settings.scenario.duration_s, 3),
         desc=scenario.name,
         unit=" simulated s",
-        bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f}{unit} [{elapsed}<{remaining}]",
+        bar_format=PROGRESS_FORMAT,
         delay=PROGRESS_DELAY_S,
         disable=not (progress and sys.stderr.isatty()),
         file=sys.stderr,
