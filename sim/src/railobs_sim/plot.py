@@ -16,6 +16,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from railobs.evaluation import EstimateSeries
 from railobs.runfile import Run
 
 KMH_PER_MPS = 3.6
@@ -72,3 +73,49 @@ def _plot_inputs(ax: plt.Axes, run: Run) -> None:
             twin.plot(run.time_s, run.input[:, i], "r", lw=1, label=run.input_names[i])
         twin.set_ylabel("pressure [bar]", color="r")
         twin.legend(loc="lower left", bbox_to_anchor=(1.06, 0.0), fontsize=7)
+
+
+def plot_estimates(run: Run, estimates: EstimateSeries, path: Path) -> None:
+    """An observer's estimates against the truth: speeds, friction and creep forces."""
+    t = estimates.time_s
+    panels = [
+        ("speed [rad/s]", [n for n in run.state_names if n.endswith("_radps")], run.state_of),
+        (
+            "friction [-]",
+            [f"mu_{c}" for c in run.contact_names],
+            lambda n: _contact_truth(run, run.mu0, n),
+        ),
+        (
+            "creep force [N]",
+            [f"creep_force_{c}_n" for c in run.contact_names],
+            lambda n: _contact_truth(run, run.creep_force_n, n),
+        ),
+    ]
+    panels = [p for p in panels if any(name in estimates.names for name in p[1])]
+    fig, axes = plt.subplots(
+        len(panels),
+        1,
+        sharex=True,
+        figsize=(10.5, 3 * len(panels)),
+        constrained_layout=True,
+        squeeze=False,
+    )
+    fig.suptitle(f"{run.meta.get('scenario', '')}: estimates (solid) against truth (dashed)")
+    for ax, (label, names, truth_of) in zip(axes[:, 0], panels, strict=True):
+        for name in names:
+            if name not in estimates.names:
+                continue
+            line = ax.plot(t, estimates.column(name), lw=1, label=name)[0]
+            ax.plot(run.time_s, truth_of(name), "--", lw=1, color=line.get_color())
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7)
+    axes[-1, 0].set_xlabel("time [s]")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _contact_truth(run: Run, series: np.ndarray, name: str) -> np.ndarray:
+    contact = next(c for c in run.contact_names if f"_{c}" in name)
+    return series[:, run.contact_names.index(contact)]

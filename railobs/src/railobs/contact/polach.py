@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import enum
 import functools
+import math
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -204,6 +205,44 @@ def creep_force_with_partials(
         d_slip_velocity=(2.0 / np.pi) * c.fz * dmu_dw * g + scale_mu * dg * d_eps_dw,
         d_reference_speed=-scale_mu * dg * c.eps * c.v / (c.v_reg * c.v_reg),
         d_mu0=scale_mu / c.mu0 * (g - c.eps * dg),
+    )
+
+
+def creep_force_point(
+    slip_velocity_mps: float,
+    reference_speed_mps: float,
+    normal_force_n: float,
+    mu0: float,
+    params: PolachParams,
+) -> tuple[float, float, float, float]:
+    """:func:`creep_force_with_partials` for one contact, on Python floats.
+
+    Returns ``(Fx, dFx/dw, dFx/dv, dFx/dmu0)``. The fixed-rate paths (the
+    observers' step, the simulator's step) evaluate four wheels at a time,
+    where NumPy's per-call overhead makes the vectorised form ~7 times slower
+    than this; a test pins the two to each other.
+    """
+    w, v = slip_velocity_mps, reference_speed_mps
+    A, B = params.friction_ratio_A, params.friction_decay_B_s_per_m
+    kA, kS = params.reduction_adhesion_kA, params.reduction_slip_kS
+    decay = math.exp(-B * abs(w))
+    mu = mu0 * ((1.0 - A) * decay + A)
+    v_reg2 = v * v + params.min_reference_speed_mps**2
+    v_reg = math.sqrt(v_reg2)
+    gain = params.gradient_factor_n / normal_force_n
+    eps = gain * w / (v_reg * mu)
+    kae2 = (kA * eps) ** 2
+    kse = kS * eps
+    g = kA * eps / (1.0 + kae2) + math.atan(kse)
+    dg = kA * (1.0 - kae2) / (1.0 + kae2) ** 2 + kS / (1.0 + kse * kse)
+    dmu_dw = -(1.0 - A) * B * mu0 * math.copysign(decay, w) if w else 0.0
+    scale_mu = (2.0 / math.pi) * normal_force_n * mu
+    d_eps_dw = gain / (v_reg * mu) - eps * dmu_dw / mu
+    return (
+        scale_mu * g,
+        (2.0 / math.pi) * normal_force_n * dmu_dw * g + scale_mu * dg * d_eps_dw,
+        -scale_mu * dg * eps * v / v_reg2,
+        scale_mu / mu0 * (g - eps * dg),
     )
 
 

@@ -21,6 +21,7 @@ longitudinal motion, so the load shift of (P1-1) is absent.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -31,6 +32,7 @@ from railobs.contact.polach import (
     FloatArray,
     PolachParams,
     creep_force,
+    creep_force_point,
     creep_force_with_partials,
 )
 
@@ -68,40 +70,62 @@ def creep_forces(x: FloatArray, mu0: FloatArray, params: RunningGearParams) -> C
     return creep_force_with_partials(w, v, params.normal_force_n, mu0, params.contact)
 
 
+Contact = tuple[float, float, float, float]
+"""One wheel's ``(Fx, dFx/dw, dFx/dv, dFx/dmu0)``."""
+
+
+def wheel_contacts(
+    x: FloatArray, mu0: FloatArray | Sequence[float], params: RunningGearParams
+) -> list[Contact]:
+    """Each wheel's creep force and partials at state ``x`` (Python floats: the hot path)."""
+    speeds = x.tolist()
+    frictions = mu0.tolist() if isinstance(mu0, np.ndarray) else mu0
+    rW, fz, contact = params.wheel_radius_m, params.normal_force_n, params.contact
+    v = params.roller_radius_m * speeds[4]
+    return [creep_force_point(rW * speeds[i] - v, v, fz, frictions[i], contact) for i in range(4)]
+
+
 def derivative(
     x: FloatArray, u: FloatArray, mu0: FloatArray, params: RunningGearParams
 ) -> FloatArray:
     """``dx/dt`` of (P1-9) for motor torques ``u`` (N m) and track friction ``mu0``."""
-    w, v = slip(x, params)
-    fx = creep_force(w, v, params.normal_force_n, mu0, params.contact)
-    dx = np.empty(5)
-    dx[:4] = (u - params.wheel_radius_m * fx) / params.wheel_inertia_kgm2
-    dx[4] = params.roller_radius_m * float(fx.sum()) / params.roller_inertia_kgm2
-    return dx
+    return assemble(x, u, wheel_contacts(x, mu0, params), params)[0]
 
 
 def linearise(
     x: FloatArray, u: FloatArray, mu0: FloatArray, params: RunningGearParams
 ) -> tuple[FloatArray, FloatArray]:
-    """``dx/dt`` and its Jacobian ``d(dx/dt)/dx``, analytic through Polach's partials.
+    """``dx/dt`` and its Jacobian ``d(dx/dt)/dx``, analytic through Polach's partials."""
+    return assemble(x, u, wheel_contacts(x, mu0, params), params)
 
-    The Jacobian is an arrowhead: each wheel couples only to itself and the roller.
+
+def assemble(
+    x: FloatArray, u: FloatArray, contacts: list[Contact], params: RunningGearParams
+) -> tuple[FloatArray, FloatArray]:
+    """``dx/dt`` and the Jacobian from the wheels' contacts.
+
+    The Jacobian is an arrowhead: each wheel couples only to itself and the
+    roller, with ``dFx/domega_ij = r_W dFx/dw`` and
+    ``dFx/domega_R = r_R (dFx/dv - dFx/dw)``.
     """
-    partials = creep_forces(x, mu0, params)
+    del x  # the state enters through the contacts
     rW, rR = params.wheel_radius_m, params.roller_radius_m
     JW, JR = params.wheel_inertia_kgm2, params.roller_inertia_kgm2
-    fx = partials.force_n
+    torques = u.tolist()
     rate = np.empty(5)
-    rate[:4] = (u - rW * fx) / JW
-    rate[4] = rR * float(fx.sum()) / JR
-    # dFx/domega_ij = dFx/dw * rW; dFx/domega_R = rR * (dFx/dv - dFx/dw)
-    dfx_dwheel = partials.d_slip_velocity * rW
-    dfx_droller = rR * (partials.d_reference_speed - partials.d_slip_velocity)
     jac = np.zeros((5, 5))
-    jac.flat[0:24:6] = -rW * dfx_dwheel / JW  # the wheels' diagonal
-    jac[:4, 4] = -rW * dfx_droller / JW
-    jac[4, :4] = rR * dfx_dwheel / JR
-    jac[4, 4] = rR * float(dfx_droller.sum()) / JR
+    roller_force = roller_slope = 0.0
+    for i, (fx, d_w, d_v, _) in enumerate(contacts):
+        d_wheel = d_w * rW
+        d_roller = rR * (d_v - d_w)
+        rate[i] = (torques[i] - rW * fx) / JW
+        jac[i, i] = -rW * d_wheel / JW
+        jac[i, 4] = -rW * d_roller / JW
+        jac[4, i] = rR * d_wheel / JR
+        roller_force += fx
+        roller_slope += d_roller
+    rate[4] = rR * roller_force / JR
+    jac[4, 4] = rR * roller_slope / JR
     return rate, jac
 
 

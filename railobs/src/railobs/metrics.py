@@ -1,0 +1,160 @@
+"""How far an observer's estimates are from a run's truth (the fields of ``railobs eval --json``).
+
+Every metric compares the estimates at the observer's ticks with the truth
+interpolated there; a metric the observer or the run cannot support is None.
+
+- ``speed_rms_rel_err_pct``: the worst, over the estimated speed states, of
+  RMS(error) / RMS(truth), in %.
+- ``mu_mae``, ``mu_max_err``: friction coefficient error (estimate against the
+  track's ``mu0`` under each contact) while that contact transmits force,
+  ``|Fx|`` above 20 % of its maximum; mean and maximum over contacts.
+- ``creep_force_err_norm``: paper 2's ``int |dFx| dt / (t_end mean|Fx|)``,
+  averaged over contacts.
+- ``brake_distance_err_m``: ``|int v_hat dt - int v dt|`` from the last maximum
+  of the reference speed to the end, when the run brakes to a stop.
+- ``vehicle_speed_max_err_kmh``, ``vehicle_speed_max_err_pct``: the largest
+  reference (vehicle or roller) speed error while the truth is above 10 km/h.
+- ``finite``: no NaN or infinity in any estimate.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from railobs.contact.polach import FloatArray
+from railobs.evaluation import EstimateSeries
+from railobs.runfile import Run
+
+FORCE_SHARE = 0.2
+VEHICLE_SPEED_FLOOR_KMH = 10.0
+STOPPED_MPS = 0.1
+KMH_PER_MPS = 3.6
+
+AtTicks = Callable[[FloatArray], FloatArray]
+"""A truth series, interpolated at the observer's ticks."""
+
+
+@dataclass(frozen=True)
+class Metrics:
+    observer: str
+    scenario: str
+    speed_rms_rel_err_pct: float | None
+    mu_mae: float | None
+    mu_max_err: float | None
+    creep_force_err_norm: float | None
+    brake_distance_err_m: float | None
+    vehicle_speed_max_err_kmh: float | None
+    vehicle_speed_max_err_pct: float | None
+    finite: bool
+
+    def as_dict(self) -> dict[str, object]:
+        return asdict(self)
+
+
+def evaluate(run: Run, estimates: EstimateSeries, observer: str) -> Metrics:
+    """All metrics of ``estimates`` against ``run``'s truth."""
+    t = estimates.time_s
+
+    def truth(series: FloatArray) -> FloatArray:
+        return np.interp(t, run.time_s, series)
+
+    finite = bool(np.isfinite(estimates.values).all())
+    speed = _speed_error(run, estimates, truth)
+    mu_mae, mu_max = _friction_error(run, estimates, truth)
+    force = _force_error(run, estimates, truth)
+    distance = _brake_distance_error(run, estimates, truth)
+    vehicle_kmh, vehicle_pct = _vehicle_speed_error(run, estimates, truth)
+    return Metrics(
+        observer=observer,
+        scenario=str(run.meta.get("scenario", "")),
+        speed_rms_rel_err_pct=speed,
+        mu_mae=mu_mae,
+        mu_max_err=mu_max,
+        creep_force_err_norm=force,
+        brake_distance_err_m=distance,
+        vehicle_speed_max_err_kmh=vehicle_kmh,
+        vehicle_speed_max_err_pct=vehicle_pct,
+        finite=finite,
+    )
+
+
+def _speed_error(run: Run, estimates: EstimateSeries, truth: AtTicks) -> float | None:
+    worst = None
+    for name in run.state_names:
+        if name in estimates.names and name.endswith(("_radps", "_mps")):
+            actual = truth(run.state_of(name))
+            error = estimates.column(name) - actual
+            relative = 100.0 * _rms(error) / max(_rms(actual), 1e-12)
+            worst = relative if worst is None else max(worst, relative)
+    return worst
+
+
+def _friction_error(
+    run: Run, estimates: EstimateSeries, truth: AtTicks
+) -> tuple[float | None, float | None]:
+    errors = []
+    for c, contact in enumerate(run.contact_names):
+        name = f"mu_{contact}"
+        if name not in estimates.names:
+            continue
+        force = np.abs(truth(run.creep_force_n[:, c]))
+        loaded = force > FORCE_SHARE * force.max()
+        actual = truth(run.mu0[:, c])
+        errors.append(np.abs(estimates.column(name) - actual)[loaded])
+    if not errors:
+        return None, None
+    joined = np.concatenate(errors)
+    return float(joined.mean()), float(joined.max())
+
+
+def _force_error(run: Run, estimates: EstimateSeries, truth: AtTicks) -> float | None:
+    scores = []
+    duration = float(estimates.time_s[-1] - estimates.time_s[0])
+    for c, contact in enumerate(run.contact_names):
+        name = f"creep_force_{contact}_n"
+        if name not in estimates.names:
+            continue
+        actual = truth(run.creep_force_n[:, c])
+        error = np.abs(estimates.column(name) - actual)
+        scores.append(
+            float(np.trapezoid(error, estimates.time_s))
+            / (duration * max(float(np.mean(np.abs(actual))), 1e-12))
+        )
+    return float(np.mean(scores)) if scores else None
+
+
+def _brake_distance_error(run: Run, estimates: EstimateSeries, truth: AtTicks) -> float | None:
+    speed = run.reference_speed_mps
+    if "reference_speed_mps" not in estimates.names or speed[-1] > STOPPED_MPS:
+        return None
+    start_s = float(run.time_s[int(np.argmax(speed))])
+    braking = estimates.time_s >= start_s
+    if braking.sum() < 2:
+        return None
+    t = estimates.time_s[braking]
+    actual = truth(speed)[braking]
+    estimated = estimates.column("reference_speed_mps")[braking]
+    return abs(float(np.trapezoid(estimated, t)) - float(np.trapezoid(actual, t)))
+
+
+def _vehicle_speed_error(
+    run: Run, estimates: EstimateSeries, truth: AtTicks
+) -> tuple[float | None, float | None]:
+    if "reference_speed_mps" not in estimates.names:
+        return None, None
+    actual = truth(run.reference_speed_mps)
+    moving = actual * KMH_PER_MPS > VEHICLE_SPEED_FLOOR_KMH
+    if not moving.any():
+        return None, None
+    error = np.abs(estimates.column("reference_speed_mps") - actual)[moving]
+    return (
+        float(error.max() * KMH_PER_MPS),
+        float(100.0 * np.max(error / actual[moving])),
+    )
+
+
+def _rms(values: FloatArray) -> float:
+    return float(np.sqrt(np.mean(values * values)))

@@ -1,0 +1,115 @@
+"""The observers, by name, loaded lazily (python-can's backend registry, for estimators).
+
+========================  ================  =========================================
+name                      plants            what
+========================  ================  =========================================
+``ekf-pe``                running-gear      paper 1: EKF + friction parameter estimator
+``open-loop``             all               the model without feedback (the baseline)
+========================  ================  =========================================
+
+Each observer module provides ``build(settings, plant, tuning, initial_speed_mps,
+initial_mu0)``; its tuning is a frozen dataclass built strictly from a TOML
+table (a tuned file's ``[tuning]``).
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from railobs.config import ConfigError, build, load_toml
+from railobs.observers.base import Estimate, Health, Observer, ObserverSettings
+from railobs.plants import PLANTS, Plant
+
+ALL_PLANTS = tuple(PLANTS)
+
+
+@dataclass(frozen=True)
+class ObserverKind:
+    """Where an observer lives and what it observes."""
+
+    plants: tuple[str, ...]
+    module: str
+    tuning_class: str | None
+    """``Name`` of the tuning dataclass inside ``module``, or None when nothing is tuned."""
+    description: str
+
+    def tuning_type(self) -> type[Any] | None:
+        if self.tuning_class is None:
+            return None
+        return getattr(importlib.import_module(self.module), self.tuning_class)
+
+
+OBSERVERS: Mapping[str, ObserverKind] = {
+    "ekf-pe": ObserverKind(
+        ("running-gear",),
+        "railobs.observers.ekf_pe",
+        "EkfPeTuning",
+        "paper 1: EKF on the running gear with the friction parameter estimator",
+    ),
+    "open-loop": ObserverKind(
+        ALL_PLANTS, "railobs.observers.open_loop", None, "the plant model without feedback"
+    ),
+}
+
+
+def parse_tuning(name: str, table: Mapping[str, Any], *, source: str) -> Any:
+    """Observer ``name``'s tuning from a TOML table (empty: the defaults)."""
+    tuning_type = OBSERVERS[name].tuning_type()
+    if tuning_type is None:
+        if table:
+            raise ConfigError(source, "tuning", f"observer {name!r} has nothing to tune")
+        return None
+    return build(tuning_type, table, source=source, prefix="tuning")
+
+
+def load_tuned_file(path: Path) -> tuple[str, Any]:
+    """A tuned file: ``observer = "NAME"`` and a ``[tuning]`` table; returns both, checked."""
+    document = load_toml(path)
+    name = document.get("observer")
+    if not isinstance(name, str) or name not in OBSERVERS:
+        raise ConfigError(
+            str(path), "observer", f"expected one of {', '.join(OBSERVERS)}, got {name!r}"
+        )
+    unknown = set(document) - {"observer", "tuning"}
+    if unknown:
+        raise ConfigError(str(path), sorted(unknown)[0], "unknown key; expected observer, tuning")
+    return name, parse_tuning(name, document.get("tuning", {}), source=str(path))
+
+
+def build_observer(
+    name: str,
+    plant: Plant,
+    *,
+    settings: ObserverSettings,
+    tuning: Any,
+    initial_speed_mps: float,
+    initial_mu0: float,
+) -> Observer:
+    """Observer ``name`` on ``plant``; raises ``ValueError`` naming what does not fit."""
+    if name not in OBSERVERS:
+        raise ValueError(f"unknown observer {name!r}; known: {', '.join(OBSERVERS)}")
+    kind = OBSERVERS[name]
+    if plant.name not in kind.plants:
+        raise ValueError(f"observer {name!r} observes {', '.join(kind.plants)}, not {plant.name!r}")
+    if tuning is None and kind.tuning_type() is not None:
+        tuning = kind.tuning_type()()  # type: ignore[misc]
+    module = importlib.import_module(kind.module)
+    observer: Observer = module.build(settings, plant, tuning, initial_speed_mps, initial_mu0)
+    return observer
+
+
+__all__ = [
+    "OBSERVERS",
+    "Estimate",
+    "Health",
+    "Observer",
+    "ObserverKind",
+    "ObserverSettings",
+    "build_observer",
+    "load_tuned_file",
+    "parse_tuning",
+]

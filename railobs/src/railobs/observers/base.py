@@ -1,0 +1,186 @@
+"""One interface for every observer (python-can's bus pattern, applied to estimators).
+
+The public :meth:`Observer.step` does what every observer needs: it checks the
+time step, treats NaN and stale values as missing, records diagnostics and
+never lets a non-finite estimate out. Each observer implements only
+``_predict`` (the model over one step, with the inputs it was given) and
+``_correct`` (the measurement update with the measurements that are valid).
+
+Inputs and measurements arrive as arrays in the order the observer names
+them (:attr:`Observer.input_names`, :attr:`Observer.measurement_names`),
+each with its age in seconds; NaN or ``inf`` age means missing. Mapping
+channel names to positions happens once, at the edge (the offline
+evaluation, the gateway), not in the fixed-rate path.
+"""
+
+from __future__ import annotations
+
+import abc
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from railobs.config import bounds
+from railobs.contact.polach import FloatArray
+
+DT_TOLERANCE = 0.25
+"""A step may differ from the nominal period by this fraction before it is flagged."""
+
+
+@dataclass(frozen=True)
+class ObserverSettings:
+    """How an observer runs, whichever it is."""
+
+    rate_hz: float = field(default=500.0, metadata=bounds(ge=100.0, le=2000.0))
+    max_measurement_age_s: float = field(default=0.02, metadata=bounds(gt=0))
+    """A measurement older than this is stale and not used."""
+    max_input_age_s: float = field(default=0.05, metadata=bounds(gt=0))
+    """An input older than this is stale: the observer predicts with its last good value."""
+    max_prediction_s: float = field(default=0.2, metadata=bounds(gt=0))
+    """How long estimates stay valid on prediction alone, with no measurement at all."""
+
+    @property
+    def period_s(self) -> float:
+        return 1.0 / self.rate_hz
+
+
+class Health:
+    """Bits of :attr:`Estimate.health`."""
+
+    OK = 0
+    MEASUREMENT_STALE = 1 << 0
+    """At least one measurement was missing or stale: the update used the rest."""
+    NO_MEASUREMENT = 1 << 1
+    """No measurement at all: prediction only."""
+    INPUT_STALE = 1 << 2
+    """An input was missing or stale: its last good value was held."""
+    TIME_STEP = 1 << 3
+    """The step differed from the nominal period by more than ``DT_TOLERANCE``."""
+    REJECTED = 1 << 4
+    """The step gave a non-finite estimate: the previous step's state was kept instead."""
+
+
+@dataclass
+class Estimate:
+    """What one step reports. ``valid`` is per value; a value flagged invalid is not to be used."""
+
+    time_s: float
+    values: FloatArray
+    valid: np.ndarray
+    health: int
+    innovation: FloatArray
+    """Measurement minus prediction, NaN where a measurement was not used."""
+    nis: float
+    """Normalised innovation squared of the used measurements (NaN when none)."""
+    used_measurements: np.ndarray
+    used_inputs: np.ndarray
+
+
+class Observer(abc.ABC):
+    """The base of every observer; subclasses implement ``_predict`` and ``_correct``."""
+
+    name: str = ""
+    input_names: tuple[str, ...] = ()
+    measurement_names: tuple[str, ...] = ()
+    estimate_names: tuple[str, ...] = ()
+
+    def __init__(self, settings: ObserverSettings) -> None:
+        self.settings = settings
+        self._last_time_s: float | None = None
+        self._last_measured_s = -math.inf
+        self._held_inputs = np.zeros(len(self.input_names))
+        self._all_valid = np.ones(len(self.estimate_names), dtype=bool)
+        self._none_valid = np.zeros(len(self.estimate_names), dtype=bool)
+        self._all_valid.flags.writeable = self._none_valid.flags.writeable = False
+
+    def step(
+        self,
+        time_s: float,
+        inputs: FloatArray,
+        input_ages_s: FloatArray,
+        measurements: FloatArray,
+        measurement_ages_s: FloatArray,
+    ) -> Estimate:
+        """Advance to ``time_s`` with the latest inputs and measurements and their ages."""
+        health = Health.OK
+        dt = self._time_step(time_s)
+        if abs(dt - self.settings.period_s) > DT_TOLERANCE * self.settings.period_s:
+            health |= Health.TIME_STEP
+
+        # NaN compares False, so one comparison each rejects missing and stale values.
+        good_inputs = (input_ages_s <= self.settings.max_input_age_s) & np.isfinite(inputs)
+        if good_inputs.all():
+            self._held_inputs = inputs
+        else:
+            health |= Health.INPUT_STALE
+            self._held_inputs = np.where(good_inputs, inputs, self._held_inputs)
+
+        snapshot = self._snapshot()
+        self._predict(dt, self._held_inputs)
+        usable = (measurement_ages_s <= self.settings.max_measurement_age_s) & np.isfinite(
+            measurements
+        )
+        nis = math.nan
+        if usable.all():
+            innovation, nis = self._correct(measurements, usable)
+        elif usable.any():
+            health |= Health.MEASUREMENT_STALE
+            innovation = np.full(len(self.measurement_names), np.nan)
+            innovation[usable], nis = self._correct(np.where(usable, measurements, 0.0), usable)
+        else:
+            health |= Health.NO_MEASUREMENT
+            innovation = np.full(len(self.measurement_names), np.nan)
+        if usable.any() or not usable.size:  # an observer without measurements is never stale
+            self._last_measured_s = time_s
+        values = self._estimates()
+        if not np.isfinite(values).all():
+            self._restore(snapshot)  # hold the last good estimate rather than publish NaN
+            health |= Health.REJECTED
+            values = self._estimates()
+        return Estimate(
+            time_s=time_s,
+            values=values,
+            valid=self._validity(time_s - self._last_measured_s <= self.settings.max_prediction_s),
+            health=health,
+            innovation=innovation,
+            nis=nis,
+            used_measurements=usable,
+            used_inputs=good_inputs,
+        )
+
+    def _time_step(self, time_s: float) -> float:
+        if self._last_time_s is None:
+            dt = self.settings.period_s
+        else:
+            dt = time_s - self._last_time_s
+            if not dt > 0:
+                raise ValueError(
+                    f"{self.name}: time must advance, got {time_s} s after {self._last_time_s} s"
+                )
+        self._last_time_s = time_s
+        return dt
+
+    @abc.abstractmethod
+    def _predict(self, dt_s: float, inputs: FloatArray) -> None:
+        """Propagate the state (and covariance) over ``dt_s`` with ``inputs``."""
+
+    @abc.abstractmethod
+    def _correct(self, measurements: FloatArray, usable: np.ndarray) -> tuple[FloatArray, float]:
+        """Update with the usable measurements; return their innovation and the NIS."""
+
+    @abc.abstractmethod
+    def _estimates(self) -> FloatArray:
+        """The current estimates, in :attr:`estimate_names` order."""
+
+    @abc.abstractmethod
+    def _snapshot(self) -> object:
+        """Whatever :meth:`_restore` needs to undo a rejected step."""
+
+    @abc.abstractmethod
+    def _restore(self, snapshot: object) -> None:
+        """Return to the state of ``snapshot``."""
+
+    def _validity(self, recently_measured: bool) -> np.ndarray:
+        """Which estimates are valid; by default all, while measurements are recent enough."""
+        return self._all_valid if recently_measured else self._none_valid

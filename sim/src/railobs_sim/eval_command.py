@@ -1,0 +1,85 @@
+"""Run an observer over a run file or a scenario and score it against the truth.
+
+    railobs eval TARGET --observer NAME [--tuning FILE] [--rate HZ] [--json] [--plot FILE.png]
+
+TARGET is a run file (``.npz``), a scenario file, or a shipped scenario's name
+(simulated on the fly). The metrics are those of :mod:`railobs.metrics`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tomllib
+from pathlib import Path
+
+from railobs.config import ConfigError, build
+from railobs.evaluation import run_observer
+from railobs.metrics import evaluate
+from railobs.observers import OBSERVERS, ObserverSettings, build_observer, load_tuned_file
+from railobs.plants import Plant
+from railobs.runfile import Run, RunFileError, load_run
+from railobs_sim.runner import simulate
+from railobs_sim.scenario import load_scenario, parse_scenario
+
+EXIT_BAD_INPUT = 2
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("target", help="run file (.npz), scenario file or shipped scenario name")
+    parser.add_argument("--observer", required=True, choices=sorted(OBSERVERS))
+    parser.add_argument("--tuning", type=Path, help="a tuned file (railobs tune) for the observer")
+    parser.add_argument("--rate", type=float, default=500.0, help="observer rate, Hz (100-2000)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--plot", type=Path, help="draw estimates against the truth (.png)")
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        recorded, plant = load_target(args.target)
+        tuning = None
+        if args.tuning is not None:
+            tuned_for, tuning = load_tuned_file(args.tuning)
+            if tuned_for != args.observer:
+                raise ConfigError(
+                    str(args.tuning), "observer", f"tuned for {tuned_for!r}, not {args.observer!r}"
+                )
+        settings = build(ObserverSettings, {"rate_hz": args.rate}, source="--rate")
+        observer = build_observer(
+            args.observer,
+            plant,
+            settings=settings,
+            tuning=tuning,
+            initial_speed_mps=float(recorded.meta["observer_initial_speed_mps"]),
+            initial_mu0=float(recorded.meta["observer_initial_mu0"]),
+        )
+    except (RunFileError, ValueError) as error:
+        print(f"railobs eval: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    estimates = run_observer(observer, recorded.measurements, 0.0, float(recorded.time_s[-1]))
+    metrics = evaluate(recorded, estimates, args.observer)
+    if args.json:
+        print(json.dumps(metrics.as_dict()))
+    else:
+        for key, value in metrics.as_dict().items():
+            shown = (
+                "-" if value is None else (f"{value:.4g}" if isinstance(value, float) else value)
+            )
+            print(f"{key:28s} {shown}")
+    if args.plot is not None:
+        from railobs_sim.plot import plot_estimates
+
+        plot_estimates(recorded, estimates, args.plot)
+    return 0 if metrics.finite else 1
+
+
+def load_target(target: str) -> tuple[Run, Plant]:
+    """The run to evaluate on and the plant model of its scenario (with its overrides)."""
+    if target.endswith(".npz"):
+        recorded = load_run(Path(target))
+        source = str(recorded.meta.get("scenario_source", target))
+        scenario = parse_scenario(tomllib.loads(str(recorded.meta["scenario_text"])), source=source)
+        return recorded, scenario.plant
+    scenario = load_scenario(target)
+    return simulate(scenario, progress=True), scenario.plant

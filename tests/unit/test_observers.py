@@ -1,0 +1,188 @@
+"""Every observer: the shared step contract, and the Kalman filters against filterpy."""
+
+import functools
+
+import numpy as np
+import pytest
+from filterpy.kalman import ExtendedKalmanFilter
+
+from railobs.evaluation import latest_values
+from railobs.observers import (
+    OBSERVERS,
+    Health,
+    ObserverSettings,
+    build_observer,
+    load_tuned_file,
+)
+from railobs.observers.ekf_pe import EkfPe, EkfPeTuning
+from railobs.plants import load_plant
+from railobs.plants.running_gear import linearise
+from railobs.runfile import Run
+from railobs_sim.runner import simulate
+from railobs_sim.scenario import load_scenario
+
+SCENARIO_OF_PLANT = {
+    "running-gear": "paper1-case1",
+    "braked-wheelset": "paper2-wet-80",
+    "locomotive": "paper3-case2",
+}
+COMBINATIONS = [(name, plant) for name, kind in OBSERVERS.items() for plant in kind.plants]
+
+
+@functools.cache
+def _run(scenario: str) -> Run:
+    return simulate(load_scenario(scenario))
+
+
+def _observer(name: str, plant_name: str, *, speed_factor: float = 1.0):  # type: ignore[no-untyped-def]
+    run = _run(SCENARIO_OF_PLANT[plant_name])
+    return build_observer(
+        name,
+        load_plant(plant_name),
+        settings=ObserverSettings(),
+        tuning=None,
+        initial_speed_mps=float(run.meta["observer_initial_speed_mps"]) * speed_factor,
+        initial_mu0=float(run.meta["observer_initial_mu0"]),
+    ), run
+
+
+def _drive(observer, run: Run, end_s: float, gap: tuple[float, float] | None = None):  # type: ignore[no-untyped-def]
+    ticks = 0.002 * np.arange(1, round(end_s / 0.002) + 1)
+    u, u_age = latest_values(run.measurements, observer.input_names, ticks)
+    y, y_age = latest_values(run.measurements, observer.measurement_names, ticks)
+    if gap is not None:
+        inside = (ticks > gap[0]) & (ticks <= gap[1])
+        y[inside] = np.nan
+        u_age[inside] += 1.0  # the inputs go stale too
+    return ticks, [
+        observer.step(float(t), u[k], u_age[k], y[k], y_age[k]) for k, t in enumerate(ticks)
+    ]
+
+
+def _speed_error(run: Run, observer, ticks: np.ndarray, estimates) -> np.ndarray:  # type: ignore[no-untyped-def]
+    names = [n for n in run.state_names if n in observer.estimate_names and n.endswith("_radps")]
+    columns = [observer.estimate_names.index(n) for n in names]
+    truth = np.column_stack([np.interp(ticks, run.time_s, run.state_of(n)) for n in names])
+    values = np.array([e.values[columns] for e in estimates])
+    return np.max(np.abs(values - truth) / (np.abs(truth) + 1.0), axis=1)
+
+
+@pytest.mark.parametrize(("name", "plant"), COMBINATIONS)
+def test_a_50_ms_gap_is_flagged_and_recovered(name: str, plant: str) -> None:
+    observer, run = _observer(name, plant)
+    ticks, estimates = _drive(observer, run, 4.0, gap=(2.0, 2.05))
+    assert all(np.isfinite(e.values).all() for e in estimates)
+    in_gap = [e for t, e in zip(ticks, estimates, strict=True) if 2.0 < t <= 2.05]
+    assert all(e.health & Health.INPUT_STALE for e in in_gap)
+    if observer.measurement_names:
+        assert all(e.health & Health.NO_MEASUREMENT for e in in_gap)
+    assert all(e.valid.all() for e in in_gap)  # 50 ms of prediction is still an estimate
+    with_gap = _speed_error(run, observer, ticks, estimates)
+    undisturbed, _ = _observer(name, plant)
+    without_gap = _speed_error(run, undisturbed, ticks, _drive(undisturbed, run, 4.0)[1])
+    assert with_gap[(ticks > 2.0) & (ticks < 2.3)].max() < 0.05  # no run-away while blind
+    assert np.abs(with_gap - without_gap)[ticks > 2.5].max() < 2e-3  # and the gap is forgotten
+
+
+@pytest.mark.parametrize(("name", "plant"), COMBINATIONS)
+def test_ten_percent_initial_error_is_survived(name: str, plant: str) -> None:
+    observer, run = _observer(name, plant, speed_factor=1.1)
+    ticks, estimates = _drive(observer, run, 3.0)
+    assert all(np.isfinite(e.values).all() for e in estimates)
+    error = _speed_error(run, observer, ticks, estimates)
+    if observer.measurement_names:  # a closed loop converges; the open loop only stays bounded
+        assert error[ticks > 2.0].max() < 0.2 * error[0] + 0.01
+
+
+def test_missing_and_stale_measurements_are_masked() -> None:
+    observer, _ = _observer("ekf-pe", "running-gear")
+    u, y = np.full(4, 1.0), observer.x.copy()
+    fresh = np.zeros(5)
+    estimate = observer.step(0.002, u, np.zeros(4), np.where(np.arange(5) == 1, np.nan, y), fresh)
+    assert estimate.health & Health.MEASUREMENT_STALE
+    assert np.isnan(estimate.innovation[1]) and np.isfinite(estimate.innovation[[0, 2, 3, 4]]).all()
+    stale = fresh.copy()
+    stale[4] = 1.0
+    estimate = observer.step(0.004, u, np.zeros(4), y, stale)
+    assert not estimate.used_measurements[4] and estimate.used_measurements[:4].all()
+
+
+def test_absurd_measurements_never_give_a_non_finite_estimate() -> None:
+    observer, _ = _observer("ekf-pe", "running-gear")
+    for k, value in enumerate([1e300, -1e300, 1e308]):
+        with np.errstate(over="ignore", invalid="ignore"):  # the overflow is the point
+            estimate = observer.step(
+                0.002 * (k + 1), np.ones(4), np.zeros(4), np.full(5, value), np.zeros(5)
+            )
+        assert np.isfinite(estimate.values).all()
+
+
+def test_time_must_advance() -> None:
+    observer, _ = _observer("ekf-pe", "running-gear")
+    observer.step(0.002, np.ones(4), np.zeros(4), observer.x.copy(), np.zeros(5))
+    with pytest.raises(ValueError, match="time must advance"):
+        observer.step(0.002, np.ones(4), np.zeros(4), observer.x.copy(), np.zeros(5))
+
+
+def test_registry_refuses_what_does_not_fit(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    with pytest.raises(ValueError, match="unknown observer"):
+        build_observer(
+            "ekf-xyz",
+            load_plant("running-gear"),
+            settings=ObserverSettings(),
+            tuning=None,
+            initial_speed_mps=1.0,
+            initial_mu0=0.3,
+        )
+    with pytest.raises(ValueError, match=r"observes running-gear, not 'locomotive'"):
+        build_observer(
+            "ekf-pe",
+            load_plant("locomotive"),
+            settings=ObserverSettings(),
+            tuning=None,
+            initial_speed_mps=1.0,
+            initial_mu0=0.3,
+        )
+    tuned = tmp_path / "tuned.toml"
+    tuned.write_text('observer = "ekf-pe"\n[tuning]\ngain_leading_whel = 1.0\n', encoding="utf-8")
+    from railobs.config import ConfigError
+
+    with pytest.raises(ConfigError, match=r"tuning\.gain_leading_whel: unknown key; did you mean"):
+        load_tuned_file(tuned)
+
+
+class _PlantEkf(ExtendedKalmanFilter):  # type: ignore[misc]
+    """filterpy's EKF with ekf-pe's prediction: implicit Euler on plant A."""
+
+    def __init__(self, params, mu0: np.ndarray, dt_s: float, q_rate: np.ndarray) -> None:  # type: ignore[no-untyped-def]
+        super().__init__(dim_x=5, dim_z=5)
+        self.params, self.mu0, self.dt_s, self.q_rate = params, mu0, dt_s, q_rate
+
+    def predict_x(self, u: np.ndarray) -> None:
+        rate, jac = linearise(self.x, u, self.mu0, self.params)
+        self.F = np.linalg.inv(np.eye(5) - self.dt_s * jac)
+        self.x = self.x + self.dt_s * (self.F @ rate)
+        self.Q = self.F @ (self.q_rate * self.dt_s) @ self.F.T  # ekf-pe adds Q before propagating
+
+
+def test_ekf_pe_is_filterpys_ekf_when_the_estimator_is_off() -> None:
+    run = _run("paper1-case1")
+    plant = load_plant("running-gear")
+    tuning = EkfPeTuning(
+        gain_leading_wheel=1e-300,
+        gain_leading_roller=1e-300,
+        gain_trailing_wheel=1e-300,
+        gain_trailing_roller=1e-300,
+    )
+    ours = EkfPe(ObserverSettings(), plant.params, tuning, 0.1, 0.3)  # type: ignore[attr-defined]
+    theirs = _PlantEkf(plant.params, np.full(4, 0.3), 0.002, np.diag(tuning.process_noise))  # type: ignore[attr-defined]
+    theirs.x, theirs.P, theirs.R = ours.x.copy(), ours.p.copy(), np.diag(tuning.measurement_noise)
+    ticks = 0.002 * np.arange(1, 1501)
+    u, u_age = latest_values(run.measurements, ours.input_names, ticks)
+    y, y_age = latest_values(run.measurements, ours.measurement_names, ticks)
+    for k, t in enumerate(ticks):
+        ours.step(float(t), u[k], u_age[k], y[k], y_age[k])
+        theirs.predict(u=u[k])
+        theirs.update(y[k], HJacobian=lambda x: np.eye(5), Hx=lambda x: x)
+        np.testing.assert_allclose(ours.x, theirs.x, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(ours.p, theirs.P, rtol=1e-9, atol=1e-12)
