@@ -79,7 +79,7 @@ def test_wrong_type(tmp_path: Path) -> None:
             "sensors.wheel_encoder.pulses_per_rev",
             "at least 1",
         ),
-        ("step_s = 0.01", "step_s = 0.5", "simulation.step_s", "at most 0.01"),
+        ("step_s = 0.005", "step_s = 0.5", "simulation.step_s", "at most 0.01"),
     ],
 )
 def test_impossible_values(tmp_path: Path, old: str, new: str, key: str, words: str) -> None:
@@ -131,7 +131,7 @@ def test_sensor_faster_than_the_output_grid(tmp_path: Path) -> None:
 
 
 def test_controller_period_must_be_whole_steps(tmp_path: Path) -> None:
-    error = _rejection(_edited(tmp_path, "period_s = 0.01", "period_s = 0.015"))
+    error = _rejection(_edited(tmp_path, "period_s = 0.01", "period_s = 0.0125"))
     assert error.key == "command.readhesion.period_s"
 
 
