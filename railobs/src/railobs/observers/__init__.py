@@ -4,6 +4,7 @@
 name                      plants            what
 ========================  ================  =========================================
 ``ekf-pe``                running-gear      paper 1: EKF + friction parameter estimator
+``robust-lmi``            locomotive        paper 3: robust H-infinity vehicle-speed estimator
 ``open-loop``             all               the model without feedback (the baseline)
 ========================  ================  =========================================
 
@@ -49,6 +50,12 @@ OBSERVERS: Mapping[str, ObserverKind] = {
         "railobs.observers.ekf_pe",
         "EkfPeTuning",
         "paper 1: EKF on the running gear with the friction parameter estimator",
+    ),
+    "robust-lmi": ObserverKind(
+        ("locomotive",),
+        "railobs.observers.robust_lmi",
+        "RobustLmiTuning",
+        "paper 3: LMI H-infinity estimator of vehicle speed from wheel speed and torque",
     ),
     "open-loop": ObserverKind(
         ALL_PLANTS, "railobs.observers.open_loop", None, "the plant model without feedback"

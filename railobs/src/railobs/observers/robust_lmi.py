@@ -1,0 +1,123 @@
+"""``robust-lmi``: paper 3's robust estimator of vehicle speed from wheel speed and motor torque.
+
+The service runs the synthesised linear estimator only (:mod:`railobs.synthesis`
+makes it, offline), discretised exactly for its rate:
+
+.. math::
+
+    x_e^+ = \\Phi x_e + G_y \\, \\omega_{meas} + G_w \\, [T_m, 0]^T, \\qquad
+    [\\hat v, \\hat\\omega] = C_e x_e, \\qquad \\hat v_r = R\\hat\\omega - \\hat v
+
+Without a wheel-speed measurement it feeds back its own ``omega_hat``
+(prediction on the model alone) and says so in its health.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from railobs.config import ConfigError, load_toml
+from railobs.contact.polach import FloatArray
+from railobs.observers.base import Observer, ObserverSettings
+from railobs.plants.base import Plant
+from railobs.plants.locomotive import LocomotivePlant
+from railobs.synthesis import Estimator, discretise
+
+BUNDLED = Path(__file__).resolve().parent.parent / "params" / "robust_lmi.toml"
+
+
+@dataclass(frozen=True)
+class RobustLmiTuning:
+    """Which synthesised estimator to run (``railobs synth robust-lmi`` writes one)."""
+
+    estimator_file: str = str(BUNDLED)
+
+
+def load_estimator(path: Path) -> Estimator:
+    """A synthesised estimator file; a missing or malformed one is a :class:`ConfigError`."""
+    document = load_toml(path)
+    try:
+        table = document["estimator"]
+        matrices = {k: np.array(table[k], dtype=float) for k in ("a_e", "b_ey", "b_ew", "c_e")}
+        gamma = float(table["gamma"])
+    except (KeyError, TypeError, ValueError) as error:
+        raise ConfigError(
+            str(path), "estimator", f"not a synthesised estimator ({error})"
+        ) from None
+    n = matrices["a_e"].shape
+    if len(n) != 2 or n[0] != n[1] or matrices["c_e"].shape != (2, n[0]):
+        raise ConfigError(str(path), "estimator", "matrix shapes do not fit together")
+    return Estimator(gamma=gamma, **matrices)
+
+
+class RobustLmi(Observer):
+    """The discretised robust estimator on plant C."""
+
+    name = "robust-lmi"
+    input_names = ("motor_torque_nm",)
+    measurement_names = ("omega_wheel_radps",)
+    estimate_names = (
+        "omega_wheel_radps",
+        "slip_velocity_mps",
+        "vehicle_speed_mps",
+        "reference_speed_mps",
+    )
+
+    def __init__(
+        self,
+        settings: ObserverSettings,
+        estimator: Estimator,
+        wheel_radius_m: float,
+        initial_speed_mps: float,
+    ) -> None:
+        super().__init__(settings)
+        self._phi, self._g_y, self._g_w = discretise(estimator, settings.period_s)
+        self._c_e = estimator.c_e
+        self._radius = wheel_radius_m
+        # Start rolling without slip: the least-norm x_e with C_e x_e = [v, v / R].
+        start = np.array([initial_speed_mps, initial_speed_mps / wheel_radius_m])
+        self.x_e = np.linalg.lstsq(self._c_e, start, rcond=None)[0]
+        self._omega_before = float(start[1])
+
+    def _predict(self, dt_s: float, inputs: FloatArray) -> None:
+        """Advance as if the wheel speed were the estimator's own; ``_correct`` adds the rest."""
+        self._omega_before = float(self._c_e[1] @ self.x_e)
+        self.x_e = (
+            self._phi @ self.x_e
+            + self._g_y[:, 0] * self._omega_before
+            + self._g_w[:, 0] * float(inputs[0])
+        )
+
+    def _correct(self, measurements: FloatArray, usable: np.ndarray) -> tuple[FloatArray, float]:
+        """The estimator is linear: the measured speed enters as its difference from the own."""
+        innovation = float(measurements[0]) - self._omega_before
+        self.x_e = self.x_e + self._g_y[:, 0] * innovation
+        return np.array([innovation]), float("nan")
+
+    def _estimates(self) -> FloatArray:
+        vehicle, omega = (self._c_e @ self.x_e).tolist()
+        return np.array([omega, self._radius * omega - vehicle, vehicle, vehicle])
+
+    def _snapshot(self) -> object:
+        return self.x_e.copy()
+
+    def _restore(self, snapshot: object) -> None:
+        self.x_e = np.array(snapshot)
+
+
+def build(
+    settings: ObserverSettings,
+    plant: Plant,
+    tuning: RobustLmiTuning,
+    initial_speed_mps: float,
+    initial_mu0: float,
+) -> RobustLmi:
+    """The registry's constructor (see :mod:`railobs.observers`)."""
+    del initial_mu0  # the estimator is robust to friction: it has no friction belief
+    if not isinstance(plant, LocomotivePlant):
+        raise TypeError("robust-lmi observes the locomotive (plant C) only")
+    estimator = load_estimator(Path(tuning.estimator_file))
+    return RobustLmi(settings, estimator, plant.params.wheel_radius_m, initial_speed_mps)
