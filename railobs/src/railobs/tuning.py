@@ -2,8 +2,8 @@
 
 The tuner variables are the fields a tuning dataclass lists in its ``TUNED``
 class attribute (for ``ekf-pe`` the 14 of paper 1: the diagonals of ``Q`` and
-``Z`` and the four gains of ``P``), all positive, searched in their logarithms
-by Nelder-Mead.
+``Z`` and the four gains of ``P``), searched by Nelder-Mead in the logarithms
+of their magnitudes: each keeps its sign, as a gain's sign is physics.
 The objective is the worst case over the given runs of
 
 .. math::
@@ -78,6 +78,7 @@ def tune(
 ) -> TuningResult:
     """Minimise the worst case's objective over the tuning's positive numbers."""
     names, start = _flatten(initial)
+    signs = np.sign(start)
 
     def per_case(tuning: Any) -> list[float]:
         scores = []
@@ -92,12 +93,12 @@ def tune(
     def worst(logs: FloatArray) -> float:
         nonlocal evaluations
         evaluations += 1
-        value = max(per_case(_unflatten(initial, names, np.exp(logs))))
+        value = max(per_case(_unflatten(initial, names, signs * np.exp(logs))))
         if progress is not None:
             progress(evaluations, value)
         return value
 
-    start_logs = np.log(start)
+    start_logs = np.log(np.abs(start))
     initial_objective = worst(start_logs)
     result = minimize(
         worst,
@@ -105,9 +106,8 @@ def tune(
         method="Nelder-Mead",
         options={"maxfev": max(max_evaluations - 1, 1), "xatol": 1e-3, "fatol": 1e-6},
     )
-    best = (
-        _unflatten(initial, names, np.exp(result.x)) if result.fun < initial_objective else initial
-    )
+    improved = result.fun < initial_objective
+    best = _unflatten(initial, names, signs * np.exp(result.x)) if improved else initial
     scores = per_case(best)
     return TuningResult(best, initial_objective, max(scores), evaluations, tuple(scores))
 
@@ -120,8 +120,8 @@ def _flatten(tuning: Any) -> tuple[list[tuple[str, int | None]], FloatArray]:
         value = getattr(tuning, name)
         elements = [(None, value)] if isinstance(value, float) else list(enumerate(value))
         for index, element in elements:
-            if not element > 0:
-                raise ValueError(f"tuner variable {name} must be positive, got {element}")
+            if not element:
+                raise ValueError(f"tuner variable {name} is zero: its sign cannot be tuned")
             names.append((name, index))
             values.append(float(element))
     return names, np.array(values)

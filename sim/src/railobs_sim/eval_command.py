@@ -80,6 +80,6 @@ def load_target(target: str) -> tuple[Run, Plant]:
         recorded = load_run(Path(target))
         source = str(recorded.meta.get("scenario_source", target))
         scenario = parse_scenario(tomllib.loads(str(recorded.meta["scenario_text"])), source=source)
-        return recorded, scenario.plant
+        return recorded, scenario.observer_plant
     scenario = load_scenario(target)
-    return simulate(scenario, progress=True), scenario.plant
+    return simulate(scenario, progress=True), scenario.observer_plant

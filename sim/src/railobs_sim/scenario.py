@@ -12,6 +12,7 @@ A scenario is a TOML file (examples in ``sim/scenarios/``)::
     [simulation]          step_s, output_rate_hz, stop_at_standstill
     [sensors.*]           wheel_encoder, reference_encoder, torque, pressure, force
     [observer]            the observer's initial beliefs: initial_speed_mps, initial_mu0
+    [observer.model]      where the observers' plant model differs from the plant (unknowns)
 
 Every key is checked: an unknown key, a missing one, a wrong type or unit,
 or an impossible value raises :class:`railobs.config.ConfigError` naming the
@@ -99,6 +100,8 @@ class Scenario:
 
     settings: ScenarioSettings
     plant: Plant
+    observer_plant: Plant
+    """The plant as the observers believe it: ``[plant]`` with ``[observer.model]`` over it."""
     track: PiecewiseLinear
     demands: tuple[PiecewiseLinear, ...]
     """One profile per demand channel of the plant (``WIRING[plant].demand_channels``)."""
@@ -152,21 +155,43 @@ def parse_scenario(document: Mapping[str, Any], *, source: str, text: str = "") 
     """Build a scenario from an already parsed TOML document."""
     body = dict(document)
     overrides = body.pop("plant", {})
+    model_overrides: Any = {}
+    if isinstance(body.get("observer"), Mapping):
+        observer_table = dict(body["observer"])
+        model_overrides = observer_table.pop("model", {})
+        body["observer"] = observer_table
     settings = build(ScenarioSettings, body, source=source)
     header = settings.scenario
     if header.plant not in PLANTS:
         raise ConfigError(
             source, "scenario.plant", f"expected one of {', '.join(PLANTS)}, got {header.plant!r}"
         )
-    if not isinstance(overrides, Mapping):
-        raise ConfigError(source, "plant", "expected a table of parameter overrides")
+    for key, table in (("plant", overrides), ("observer.model", model_overrides)):
+        if not isinstance(table, Mapping):
+            raise ConfigError(source, key, "expected a table of parameter overrides")
     plant = load_plant(header.plant, overrides, overrides_source=source, overrides_prefix="plant")
+    observer_plant = load_plant(
+        header.plant,
+        _merged(overrides, model_overrides),
+        overrides_source=source,
+        overrides_prefix="observer.model",
+    )
     track = PiecewiseLinear.from_lists(
         settings.track.time_s, settings.track.mu0, source=source, key="track.mu0"
     )
     demands = _demand_profiles(settings.command, header.plant, source)
     _check_sampling(settings, source)
-    return Scenario(settings, plant, track, demands, source, text)
+    return Scenario(settings, plant, observer_plant, track, demands, source, text)
+
+
+def _merged(base: Mapping[str, Any], extra: Mapping[str, Any]) -> dict[str, Any]:
+    merged = dict(base)
+    for key, value in extra.items():
+        if isinstance(value, Mapping) and isinstance(merged.get(key), Mapping):
+            merged[key] = _merged(merged[key], value)
+        else:
+            merged[key] = value
+    return merged
 
 
 def _demand_profiles(

@@ -5,12 +5,15 @@ name                      plants            what
 ========================  ================  =========================================
 ``ekf-pe``                running-gear      paper 1: EKF + friction parameter estimator
 ``robust-lmi``            locomotive        paper 3: robust H-infinity vehicle-speed estimator
+``pe-pi``                 braked-wheelset   paper 2: parameter estimator, PI feedback
+``disturbance-kf``        braked-wheelset   paper 2: Kalman filter with friction disturbances
 ``open-loop``             all               the model without feedback (the baseline)
 ========================  ================  =========================================
 
-Each observer module provides ``build(settings, plant, tuning, initial_speed_mps,
-initial_mu0)``; its tuning is a frozen dataclass built strictly from a TOML
-table (a tuned file's ``[tuning]``).
+Each observer module provides a constructor ``build(settings, plant, tuning,
+initial_speed_mps, initial_mu0)`` (named in its :class:`ObserverKind`); its
+tuning is a frozen dataclass built strictly from a TOML table (a tuned file's
+``[tuning]``).
 """
 
 from __future__ import annotations
@@ -37,6 +40,8 @@ class ObserverKind:
     tuning_class: str | None
     """``Name`` of the tuning dataclass inside ``module``, or None when nothing is tuned."""
     description: str
+    builder: str = "build"
+    """The constructor inside ``module``."""
 
     def tuning_type(self) -> type[Any] | None:
         if self.tuning_class is None:
@@ -56,6 +61,20 @@ OBSERVERS: Mapping[str, ObserverKind] = {
         "railobs.observers.robust_lmi",
         "RobustLmiTuning",
         "paper 3: LMI H-infinity estimator of vehicle speed from wheel speed and torque",
+    ),
+    "pe-pi": ObserverKind(
+        ("braked-wheelset",),
+        "railobs.observers.wheelset",
+        "PePiTuning",
+        "paper 2: parameter estimator with PI feedback",
+        builder="build_pe_pi",
+    ),
+    "disturbance-kf": ObserverKind(
+        ("braked-wheelset",),
+        "railobs.observers.wheelset",
+        "DisturbanceKfTuning",
+        "paper 2: Kalman filter on the state augmented with friction disturbances",
+        builder="build_disturbance_kf",
     ),
     "open-loop": ObserverKind(
         ALL_PLANTS, "railobs.observers.open_loop", None, "the plant model without feedback"
@@ -105,7 +124,8 @@ def build_observer(
     if tuning is None and kind.tuning_type() is not None:
         tuning = kind.tuning_type()()  # type: ignore[misc]
     module = importlib.import_module(kind.module)
-    observer: Observer = module.build(settings, plant, tuning, initial_speed_mps, initial_mu0)
+    constructor = getattr(module, kind.builder)
+    observer: Observer = constructor(settings, plant, tuning, initial_speed_mps, initial_mu0)
     return observer
 
 

@@ -126,7 +126,9 @@ class EkfPe(Observer):
         self.plant = plant
         self.tuning = tuning
         self._q_rate = np.diag(tuning.process_noise)
+        self._q_step = self._q_rate * settings.period_s
         self._z = np.diag(tuning.measurement_noise)
+        self._z_diagonal = np.array(tuning.measurement_noise)
         self._gain_wheel = [tuning.gain_leading_wheel] * 2 + [tuning.gain_trailing_wheel] * 2
         self._gain_roller = [tuning.gain_leading_roller] * 2 + [tuning.gain_trailing_roller] * 2
         self._mu_belief = initial_mu0
@@ -143,9 +145,12 @@ class EkfPe(Observer):
     def _predict(self, dt_s: float, inputs: FloatArray) -> None:
         self._contacts = wheel_contacts(self.x, self.mu, self.plant)
         rate, jac = assemble(self.x, inputs, self._contacts, self.plant)
-        phi = _inverse(self._identity - dt_s * jac)
+        w = jac * -dt_s
+        w.flat[::6] += 1.0  # I - h J
+        phi = _inverse(w)
         self.x = self.x + dt_s * (phi @ rate)
-        self.p = phi @ (self.p + self._q_rate * dt_s) @ phi.T
+        q = self._q_step if dt_s == self.settings.period_s else self._q_rate * dt_s
+        self.p = phi @ (self.p + q) @ phi.T
         self._dt_s = dt_s
         self._forces = [c[0] for c in self._contacts]
 
@@ -156,7 +161,10 @@ class EkfPe(Observer):
             gain, nis = self._gain_and_nis(self.p, self._z, self.p, innovation)
             self.x = prior + gain @ innovation
             i_kh = self._identity - gain
-            self.p = i_kh @ self.p @ i_kh.T + gain @ self._z @ gain.T
+            self.p = i_kh @ self.p @ i_kh.T + (gain * self._z_diagonal) @ gain.T
+            self._move_forces(self.x - prior)
+            self._estimate_friction(innovation.tolist())
+            return innovation, nis
         else:
             used = np.flatnonzero(usable)
             innovation = measurements[used] - prior[used]
@@ -199,17 +207,19 @@ class EkfPe(Observer):
     def _estimate_friction(self, dy: list[float]) -> None:
         fz = self.plant.normal_force_n
         integral = self.tuning.law is EstimatorLaw.INTEGRAL
-        low, high = self.tuning.mu_min, self.tuning.mu_max
+        low, high, belief = self.tuning.mu_min, self.tuning.mu_max, self._mu_belief
+        mu, integrals = [], []
         for i, contact in enumerate(self._contacts):
             sensitivity = contact[3] / fz  # computed at the prior: uncorrelated with dy
             delta = sensitivity * (self._gain_roller[i] * dy[4] - self._gain_wheel[i] * dy[i])
             if integral:
-                self._integral[i] += delta * self._dt_s
-                mu = min(max(self._mu_belief + self._integral[i], low), high)
-                self._integral[i] = mu - self._mu_belief  # no wind-up at the bounds
+                value = min(max(belief + self._integral[i] + delta * self._dt_s, low), high)
+                integrals.append(value - belief)  # no wind-up at the bounds
             else:
-                mu = min(max(self._mu_belief + delta, low), high)
-            self.mu[i] = mu
+                value = min(max(belief + delta, low), high)
+                integrals.append(0.0)
+            mu.append(value)
+        self.mu, self._integral = mu, integrals
 
     def _estimates(self) -> FloatArray:
         return np.array(
@@ -217,7 +227,8 @@ class EkfPe(Observer):
         )
 
     def _snapshot(self) -> object:
-        return self.x.copy(), self.p.copy(), list(self.mu), list(self._integral), list(self._forces)
+        # Every step rebinds these to new objects, never mutates them: references suffice.
+        return self.x, self.p, self.mu, self._integral, self._forces
 
     def _restore(self, snapshot: object) -> None:
         self.x, self.p, self.mu, self._integral, self._forces = snapshot  # type: ignore[misc]

@@ -1,0 +1,139 @@
+"""The cost of one observer step, each against a baseline measured in the same run.
+
+- ``ekf-pe`` against filterpy's ``ExtendedKalmanFilter`` running the same model (plant A's
+  vectorised NumPy linearisation, the same implicit-Euler prediction, filterpy's predict and
+  update; the friction estimator left out of the baseline, so the ratio is conservative).
+  Targets: ekf-pe at least 3x faster, under 50 us a step.
+- ``robust-lmi``: target under 10 us a step.
+- ``open-loop`` on each plant.
+
+Each observer is stepped over recorded measurements of its shipped scenario; the figure is
+the best of several repeats (microseconds per step). Run with ``make bench``.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import time
+
+import numpy as np
+from filterpy.kalman import ExtendedKalmanFilter
+
+from railobs.contact.polach import creep_force_with_partials
+from railobs.evaluation import latest_values
+from railobs.observers import ObserverSettings, build_observer
+from railobs.observers.ekf_pe import EkfPeTuning
+from railobs_sim.runner import simulate
+from railobs_sim.scenario import load_scenario
+
+STEPS = 3000
+REPEATS = 5
+
+
+def _recorded(scenario_name: str, names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
+    run = simulate(load_scenario(scenario_name))
+    ticks = 0.002 * np.arange(1, STEPS + 1)
+    values, ages = latest_values(run.measurements, names, ticks)
+    return values, ages
+
+
+def time_observer(name: str, scenario_name: str) -> float:
+    scenario = load_scenario(scenario_name)
+    best = np.inf
+    for _ in range(REPEATS):
+        observer = build_observer(
+            name,
+            scenario.plant,
+            settings=ObserverSettings(),
+            tuning=None,
+            initial_speed_mps=scenario.settings.initial.speed_mps,
+            initial_mu0=0.3,
+        )
+        u, u_age = _recorded(scenario_name, observer.input_names)
+        y, y_age = _recorded(scenario_name, observer.measurement_names)
+        started = time.perf_counter()
+        for k in range(STEPS):
+            observer.step(0.002 * (k + 1), u[k], u_age[k], y[k], y_age[k])
+        best = min(best, (time.perf_counter() - started) / STEPS)
+    return best * 1e6
+
+
+def time_filterpy_ekf() -> float:
+    """filterpy's EKF with plant A's model, as one would write it with that library."""
+    scenario = load_scenario("paper1-case1")
+    params = scenario.plant.params  # type: ignore[attr-defined]
+    tuning = EkfPeTuning()
+    names_u = tuple(f"motor_torque_{w}_nm" for w in ("lr", "ll", "tr", "tl"))
+    names_y = (*(f"omega_{w}_radps" for w in ("lr", "ll", "tr", "tl")), "omega_roller_radps")
+    u, _ = _recorded("paper1-case1", names_u)
+    y, _ = _recorded("paper1-case1", names_y)
+    q_rate, dt = np.diag(tuning.process_noise), 0.002
+    mu0 = np.full(4, 0.3)
+
+    def fx_jacobian(x: np.ndarray, torques: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        w = params.wheel_radius_m * x[:4] - params.roller_radius_m * x[4]
+        v = params.roller_radius_m * x[4]
+        c = creep_force_with_partials(w, v, params.normal_force_n, mu0, params.contact)
+        rate = np.empty(5)
+        rate[:4] = (torques - params.wheel_radius_m * c.force_n) / params.wheel_inertia_kgm2
+        rate[4] = params.roller_radius_m * c.force_n.sum() / params.roller_inertia_kgm2
+        jac = np.zeros((5, 5))
+        d_wheel = c.d_slip_velocity * params.wheel_radius_m
+        d_roller = params.roller_radius_m * (c.d_reference_speed - c.d_slip_velocity)
+        jac[np.arange(4), np.arange(4)] = (
+            -params.wheel_radius_m * d_wheel / params.wheel_inertia_kgm2
+        )
+        jac[:4, 4] = -params.wheel_radius_m * d_roller / params.wheel_inertia_kgm2
+        jac[4, :4] = params.roller_radius_m * d_wheel / params.roller_inertia_kgm2
+        jac[4, 4] = params.roller_radius_m * d_roller.sum() / params.roller_inertia_kgm2
+        return rate, jac
+
+    class PlantEkf(ExtendedKalmanFilter):  # type: ignore[misc]
+        def predict_x(self, torques: np.ndarray) -> None:
+            rate, jac = fx_jacobian(self.x, torques)
+            self.F = np.linalg.inv(np.eye(5) - dt * jac)
+            self.x = self.x + dt * (self.F @ rate)
+            self.Q = self.F @ (q_rate * dt) @ self.F.T
+
+    best = np.inf
+    for _ in range(REPEATS):
+        ekf = PlantEkf(dim_x=5, dim_z=5)
+        ekf.x = np.array([1.0, 1.0, 1.0, 1.0, 0.1 / 0.18])
+        ekf.P = np.eye(5) * 0.1
+        ekf.R = np.diag(tuning.measurement_noise)
+        started = time.perf_counter()
+        for k in range(STEPS):
+            ekf.predict(u=u[k])
+            ekf.update(y[k], HJacobian=lambda x: np.eye(5), Hx=lambda x: x)
+        best = min(best, (time.perf_counter() - started) / STEPS)
+    return best * 1e6
+
+
+def main() -> None:
+    baseline = time_filterpy_ekf()
+    ekf = time_observer("ekf-pe", "paper1-case1")
+    lmi = time_observer("robust-lmi", "paper3-case2")
+    print(f"observer step cost, best of {REPEATS} x {STEPS} steps on recorded measurements:")
+    print(f"  filterpy EKF, same model (baseline) {baseline:7.1f} us")
+    print(
+        f"  ekf-pe                              {ekf:7.1f} us   {baseline / ekf:4.1f}x faster "
+        f"than the baseline (target >= 3x, < 50 us)"
+    )
+    print(
+        f"  robust-lmi                          {lmi:7.1f} us   {baseline / lmi:4.1f}x faster "
+        f"than the baseline (target < 10 us)"
+    )
+    for plant, scenario in (
+        ("running-gear", "paper1-case1"),
+        ("braked-wheelset", "paper2-wet-80"),
+        ("locomotive", "paper3-case2"),
+    ):
+        cost = time_observer("open-loop", scenario)
+        print(f"  open-loop on {plant:22s} {cost:7.1f} us   {baseline / cost:4.1f}x")
+
+
+if __name__ == "__main__":
+    main()

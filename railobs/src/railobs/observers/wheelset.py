@@ -1,0 +1,331 @@
+"""Paper 2's observers of the braked wheelset (plant B): ``pe-pi`` and ``disturbance-kf``.
+
+Both correct the model's two uncertain frictions, the wheel-rail
+``mu_WRI = mu_belief + Delta mu_WRI`` and the brake pads'
+``mu_BU = mu_BU,nom (1 + Delta mu_BU)`` (relative), from the two measured
+speeds ``y = [omega_W, omega_R]``.
+
+``pe-pi`` (paper 2, eq. 3) runs the model open loop with the extra inputs
+
+.. math::
+
+    u_S = [\\Delta\\mu_{WRI}, \\Delta\\mu_{BU}]^T = L_{PE} \\, [dy; \\textstyle\\int dy\\,dt],
+    \\qquad dy = y - \\hat y, \\quad L_{PE} \\in \\mathbb{R}^{2 \\times 4}
+
+``disturbance-kf`` (paper 2, eq. 4) is an extended Kalman filter (filterpy's)
+on the state augmented with the disturbances, whose dynamics are an
+exponential regression ``d(x_S)/dt = -x_S / T_S``, with diagonal ``Q`` (4) and
+``R`` (2). Both predict with the linearly implicit Euler step, L-stable on
+the stiff slip mode.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Any, ClassVar
+
+import numpy as np
+from filterpy.kalman import ExtendedKalmanFilter
+
+from railobs.config import bounds
+from railobs.contact.polach import FloatArray, creep_force_with_partials
+from railobs.observers.base import Observer, ObserverSettings
+from railobs.plants.base import Plant
+from railobs.plants.braked_wheelset import (
+    INPUT_NAMES,
+    STATE_NAMES,
+    BrakedWheelsetParams,
+    BrakedWheelsetPlant,
+    brake_torque_nm,
+    derivative,
+    jacobian,
+)
+
+ESTIMATE_NAMES = (
+    *STATE_NAMES,
+    "creep_force_wheelset_n",
+    "mu_wheelset",
+    "pad_friction_correction",
+    "reference_speed_mps",
+)
+
+
+@dataclass(frozen=True)
+class PePiTuning:
+    """``L_PE``'s 8 gains: rows ``Delta mu_WRI``, ``Delta mu_BU``; columns ``dy``, ``int dy``.
+
+    The defaults' signs are a braked wheelset's: a roller slower than modelled means more
+    force at the rail (more pad friction, or more adhesion while the wheel slides); a wheel
+    slower than modelled with the roller as modelled means less adhesion.
+    """
+
+    wheel_rail_gains: tuple[float, ...] = (0.02, -0.05, 0.02, -0.2)
+    pad_gains: tuple[float, ...] = (-0.01, -0.1, -0.02, -0.5)
+    mu_min: float = field(default=0.02, metadata=bounds(gt=0))
+    mu_max: float = field(default=1.0, metadata=bounds(gt=0))
+
+    TUNED: ClassVar[tuple[str, ...]] = ("wheel_rail_gains", "pad_gains")
+
+
+@dataclass(frozen=True)
+class DisturbanceKfTuning:
+    """``Q`` (4), ``R`` (2) and the two time constants of the disturbance regression."""
+
+    process_noise: tuple[float, ...] = (1.0, 0.01, 1e-3, 1e-3)
+    """Diagonal of ``Q``: (rad/s)^2/s for the speeds, 1/s for the two disturbances."""
+    measurement_noise: tuple[float, ...] = (0.01, 0.001)
+    """Diagonal of ``R``, (rad/s)^2."""
+    wheel_rail_time_constant_s: float = field(default=5.0, metadata=bounds(gt=0))
+    pad_time_constant_s: float = field(default=20.0, metadata=bounds(gt=0))
+    initial_disturbance_variance: float = field(default=0.01, metadata=bounds(gt=0))
+    mu_min: float = field(default=0.02, metadata=bounds(gt=0))
+    mu_max: float = field(default=1.0, metadata=bounds(gt=0))
+
+    TUNED: ClassVar[tuple[str, ...]] = (
+        "process_noise",
+        "measurement_noise",
+        "wheel_rail_time_constant_s",
+        "pad_time_constant_s",
+    )
+
+
+class _WheelsetModel:
+    """Plant B with corrected frictions: the part both observers share."""
+
+    def __init__(
+        self, params: BrakedWheelsetParams, mu_belief: float, mu_bounds: tuple[float, float]
+    ) -> None:
+        self.params = params
+        self.mu_belief = mu_belief
+        self.mu_bounds = mu_bounds
+
+    def mu(self, wheel_rail_correction: float) -> float:
+        low, high = self.mu_bounds
+        return min(max(self.mu_belief + wheel_rail_correction, low), high)
+
+    def with_pads(self, pad_correction: float) -> BrakedWheelsetParams:
+        brake = self.params.brake
+        nominal = brake.pad_friction_nominal * max(1.0 + pad_correction, 0.05)
+        return replace(self.params, brake=replace(brake, pad_friction_nominal=min(nominal, 0.99)))
+
+    def step(
+        self, x: FloatArray, u: FloatArray, corrections: tuple[float, float], dt_s: float
+    ) -> tuple[FloatArray, FloatArray]:
+        """Linearly implicit Euler step of the speeds; returns the new speeds and ``Phi``."""
+        params = self.with_pads(corrections[1])
+        mu0 = np.array([self.mu(corrections[0])])
+        rate = derivative(x, u, mu0, params)
+        phi = np.asarray(np.linalg.inv(np.eye(2) - dt_s * jacobian(x, u, mu0, params)), dtype=float)
+        return x + dt_s * (phi @ rate), phi
+
+    def creep_force(self, x: FloatArray, wheel_rail_correction: float) -> float:
+        mu = self.mu(wheel_rail_correction)
+        w = self.params.wheel_radius_m * x[0] - self.params.roller_radius_m * x[1]
+        v = self.params.roller_radius_m * x[1]
+        part = creep_force_with_partials(
+            w, v, self.params.wheel_load_n, mu, self.params.contact.at(mu)
+        )
+        return 2.0 * float(part.force_n)
+
+    def estimates(self, x: FloatArray, corrections: tuple[float, float]) -> FloatArray:
+        return np.array(
+            [
+                x[0],
+                x[1],
+                self.creep_force(x, corrections[0]),
+                self.mu(corrections[0]),
+                corrections[1],
+                self.params.roller_radius_m * x[1],
+            ]
+        )
+
+    def disturbance_jacobian(
+        self, x: FloatArray, u: FloatArray, corrections: tuple[float, float]
+    ) -> FloatArray:
+        """``d(dx/dt) / d[Delta mu_WRI, Delta mu_BU]`` (2 x 2)."""
+        p = self.params
+        mu = self.mu(corrections[0])
+        w = p.wheel_radius_m * x[0] - p.roller_radius_m * x[1]
+        v = p.roller_radius_m * x[1]
+        d_mu = 2.0 * float(
+            creep_force_with_partials(w, v, p.wheel_load_n, mu, p.contact.at(mu)).d_mu0
+        )
+        pads = self.with_pads(corrections[1])
+        torque_per_unit = brake_torque_nm(float(x[0]), float(u[1]), pads) / max(
+            1.0 + corrections[1], 0.05
+        )
+        return np.array(
+            [
+                [
+                    -p.wheel_radius_m * d_mu / p.wheelset_inertia_kgm2,
+                    -torque_per_unit / p.wheelset_inertia_kgm2,
+                ],
+                [p.roller_radius_m * d_mu / p.roller_inertia_kgm2, 0.0],
+            ]
+        )
+
+
+class PePi(Observer):
+    """Paper 2's parameter estimator with PI feedback."""
+
+    name = "pe-pi"
+    input_names = INPUT_NAMES
+    measurement_names = STATE_NAMES
+    estimate_names = ESTIMATE_NAMES
+
+    def __init__(
+        self,
+        settings: ObserverSettings,
+        params: BrakedWheelsetParams,
+        tuning: PePiTuning,
+        initial_speed_mps: float,
+        initial_mu0: float,
+    ) -> None:
+        super().__init__(settings)
+        if len(tuning.wheel_rail_gains) != 4 or len(tuning.pad_gains) != 4:
+            raise ValueError("pe-pi: wheel_rail_gains and pad_gains need 4 values each")
+        self.model = _WheelsetModel(params, initial_mu0, (tuning.mu_min, tuning.mu_max))
+        self.gains = np.array([tuning.wheel_rail_gains, tuning.pad_gains])
+        self.x = BrakedWheelsetPlant(params).initial_state(initial_speed_mps)
+        self.integral = np.zeros(2)
+        self.corrections = (0.0, 0.0)
+        self._dt_s = settings.period_s
+        self._started = False
+
+    def _predict(self, dt_s: float, inputs: FloatArray) -> None:
+        self.x, _ = self.model.step(self.x, inputs, self.corrections, dt_s)
+        self._dt_s = dt_s
+
+    def _correct(self, measurements: FloatArray, usable: np.ndarray) -> tuple[FloatArray, float]:
+        if not self._started and usable.all():
+            # The model runs open loop: it starts from the first complete measurement, since
+            # only the friction inputs could pull a wrong start back, and slowly.
+            self.x, self._started = measurements.copy(), True
+        dy = np.where(usable, measurements - self.x, 0.0)
+        self.integral = self.integral + dy * self._dt_s
+        u_s = self.gains @ np.concatenate((dy, self.integral))
+        self.corrections = (float(u_s[0]), float(u_s[1]))
+        return dy[usable], float("nan")
+
+    def _estimates(self) -> FloatArray:
+        return self.model.estimates(self.x, self.corrections)
+
+    def _snapshot(self) -> object:
+        return self.x, self.integral, self.corrections, self._started
+
+    def _restore(self, snapshot: object) -> None:
+        self.x, self.integral, self.corrections, self._started = snapshot  # type: ignore[misc]
+
+
+class _AugmentedEkf(ExtendedKalmanFilter):  # type: ignore[misc]
+    """filterpy's EKF with the augmented wheelset model's prediction."""
+
+    x: Any  # filterpy's own attributes, untyped there
+    F: Any
+    Q: Any
+
+    def __init__(self, model: _WheelsetModel, tuning: DisturbanceKfTuning) -> None:
+        super().__init__(dim_x=4, dim_z=2)
+        self.model = model
+        self.q_rate = np.diag(tuning.process_noise)
+        self.decay_per_s = np.array(
+            [1.0 / tuning.wheel_rail_time_constant_s, 1.0 / tuning.pad_time_constant_s]
+        )
+        self.dt_s = 0.0
+        self.inputs = np.zeros(2)
+
+    def predict_x(self, u: object = None) -> None:
+        x, dt, inputs = self.x, self.dt_s, self.inputs
+        corrections = (float(x[2]), float(x[3]))
+        speeds, _ = self.model.step(x[:2], inputs, corrections, dt)
+        decay = 1.0 / (1.0 + dt * self.decay_per_s)  # implicit Euler of -x_S / T_S
+        jac = np.zeros((4, 4))
+        params = self.model.with_pads(corrections[1])
+        mu0 = np.array([self.model.mu(corrections[0])])
+        jac[:2, :2] = jacobian(x[:2], inputs, mu0, params)
+        jac[:2, 2:] = self.model.disturbance_jacobian(x[:2], inputs, corrections)
+        jac[2, 2], jac[3, 3] = -self.decay_per_s
+        self.F = np.linalg.inv(np.eye(4) - dt * jac)
+        self.x = np.concatenate((speeds, x[2:] * decay))
+        self.Q = self.F @ (self.q_rate * dt) @ self.F.T
+
+
+class DisturbanceKf(Observer):
+    """Paper 2's disturbance observer: an EKF on speeds and friction disturbances."""
+
+    name = "disturbance-kf"
+    input_names = INPUT_NAMES
+    measurement_names = STATE_NAMES
+    estimate_names = ESTIMATE_NAMES
+    _H = np.hstack([np.eye(2), np.zeros((2, 2))])
+
+    def __init__(
+        self,
+        settings: ObserverSettings,
+        params: BrakedWheelsetParams,
+        tuning: DisturbanceKfTuning,
+        initial_speed_mps: float,
+        initial_mu0: float,
+    ) -> None:
+        super().__init__(settings)
+        if len(tuning.process_noise) != 4 or len(tuning.measurement_noise) != 2:
+            raise ValueError("disturbance-kf: process_noise needs 4 values, measurement_noise 2")
+        self.model = _WheelsetModel(params, initial_mu0, (tuning.mu_min, tuning.mu_max))
+        self.ekf = _AugmentedEkf(self.model, tuning)
+        self.ekf.x = np.concatenate(
+            (BrakedWheelsetPlant(params).initial_state(initial_speed_mps), [0.0, 0.0])
+        )
+        self.ekf.P = np.diag(
+            [0.01, 0.01, tuning.initial_disturbance_variance, tuning.initial_disturbance_variance]
+        )
+        self.ekf.R = np.diag(tuning.measurement_noise)
+
+    def _predict(self, dt_s: float, inputs: FloatArray) -> None:
+        self.ekf.dt_s, self.ekf.inputs = dt_s, inputs
+        self.ekf.predict()
+
+    def _correct(self, measurements: FloatArray, usable: np.ndarray) -> tuple[FloatArray, float]:
+        h = self._H[usable]
+        r = self.ekf.R[np.ix_(usable, usable)]
+        self.ekf.update(measurements[usable], HJacobian=lambda _x: h, Hx=lambda x: h @ x, R=r)
+        innovation = np.asarray(self.ekf.y, dtype=float)
+        nis = float(innovation @ np.linalg.solve(self.ekf.S, innovation))
+        return innovation, nis
+
+    def _estimates(self) -> FloatArray:
+        x: FloatArray = self.ekf.x
+        return self.model.estimates(x[:2], (float(x[2]), float(x[3])))
+
+    def _snapshot(self) -> object:
+        return self.ekf.x.copy(), self.ekf.P.copy()
+
+    def _restore(self, snapshot: object) -> None:
+        self.ekf.x, self.ekf.P = snapshot  # type: ignore[misc]
+
+
+def _params_of(plant: Plant, observer: str) -> BrakedWheelsetParams:
+    if not isinstance(plant, BrakedWheelsetPlant):
+        raise TypeError(f"{observer} observes the braked wheelset (plant B) only")
+    return plant.params
+
+
+def build_pe_pi(
+    settings: ObserverSettings,
+    plant: Plant,
+    tuning: PePiTuning,
+    initial_speed_mps: float,
+    initial_mu0: float,
+) -> PePi:
+    return PePi(settings, _params_of(plant, "pe-pi"), tuning, initial_speed_mps, initial_mu0)
+
+
+def build_disturbance_kf(
+    settings: ObserverSettings,
+    plant: Plant,
+    tuning: DisturbanceKfTuning,
+    initial_speed_mps: float,
+    initial_mu0: float,
+) -> DisturbanceKf:
+    return DisturbanceKf(
+        settings, _params_of(plant, "disturbance-kf"), tuning, initial_speed_mps, initial_mu0
+    )
