@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.installed
 SCENARIO ?= sim/scenarios/paper1-case1.toml
 RUN_DIR  := runs
 
-.PHONY: demo test lint typecheck unit bench figures clean
+.PHONY: demo test lint typecheck unit bench report figures clean
 
 $(STAMP): pyproject.toml railobs/pyproject.toml sim/pyproject.toml service/pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -35,6 +35,11 @@ typecheck: $(STAMP)
 ## bench: speed figures as ratios against a baseline measured in the same run
 bench: $(STAMP)
 	$(BIN)/python bench/sim_speed.py
+	$(BIN)/python bench/observer_step.py
+
+## report: every observer on every shipped scenario, beside the papers' numbers (docs/results.md)
+report: $(STAMP)
+	$(BIN)/railobs report -o docs/results.md
 
 ## figures: regenerate the committed figures and the parameter table under docs/
 FIGURES := paper1-case1 paper2-wet-120 paper3-case1 paper3-case2

@@ -5,6 +5,7 @@ name                      plants            what
 ========================  ================  =========================================
 ``ekf-pe``                running-gear      paper 1: EKF + friction parameter estimator
 ``robust-lmi``            locomotive        paper 3: robust H-infinity vehicle-speed estimator
+``wheel-speed``           locomotive        paper 3's naive baseline, ``v = R omega``
 ``pe-pi``                 braked-wheelset   paper 2: parameter estimator, PI feedback
 ``disturbance-kf``        braked-wheelset   paper 2: Kalman filter with friction disturbances
 ``open-loop``             all               the model without feedback (the baseline)
@@ -75,6 +76,12 @@ OBSERVERS: Mapping[str, ObserverKind] = {
         "DisturbanceKfTuning",
         "paper 2: Kalman filter on the state augmented with friction disturbances",
         builder="build_disturbance_kf",
+    ),
+    "wheel-speed": ObserverKind(
+        ("locomotive",),
+        "railobs.observers.wheel_speed",
+        None,
+        "paper 3's naive baseline: vehicle speed = wheel circumferential speed",
     ),
     "open-loop": ObserverKind(
         ALL_PLANTS, "railobs.observers.open_loop", None, "the plant model without feedback"

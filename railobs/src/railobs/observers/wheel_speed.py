@@ -1,0 +1,61 @@
+"""``wheel-speed``: the naive vehicle speed, the wheel's circumferential speed ``R omega``.
+
+Paper 3's point of comparison: right while the wheels roll, wrong by the
+whole slip velocity while they slip or slide. It holds its last value
+while the wheel speed is missing.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from railobs.contact.polach import FloatArray
+from railobs.observers.base import Observer, ObserverSettings
+from railobs.plants.base import Plant
+from railobs.plants.locomotive import LocomotivePlant
+
+
+class WheelSpeed(Observer):
+    name = "wheel-speed"
+    input_names = ()
+    measurement_names = ("omega_wheel_radps",)
+    estimate_names = ("omega_wheel_radps", "vehicle_speed_mps", "reference_speed_mps")
+
+    def __init__(
+        self, settings: ObserverSettings, wheel_radius_m: float, initial_speed_mps: float
+    ) -> None:
+        super().__init__(settings)
+        self._radius = wheel_radius_m
+        self.omega = initial_speed_mps / wheel_radius_m
+
+    def _predict(self, dt_s: float, inputs: FloatArray) -> None:
+        """Nothing to predict: the last wheel speed stands."""
+
+    def _correct(self, measurements: FloatArray, usable: np.ndarray) -> tuple[FloatArray, float]:
+        innovation = float(measurements[0]) - self.omega
+        self.omega = float(measurements[0])
+        return np.array([innovation]), float("nan")
+
+    def _estimates(self) -> FloatArray:
+        speed = self._radius * self.omega
+        return np.array([self.omega, speed, speed])
+
+    def _snapshot(self) -> object:
+        return self.omega
+
+    def _restore(self, snapshot: object) -> None:
+        self.omega = float(snapshot)  # type: ignore[arg-type]
+
+
+def build(
+    settings: ObserverSettings,
+    plant: Plant,
+    tuning: None,
+    initial_speed_mps: float,
+    initial_mu0: float,
+) -> WheelSpeed:
+    """The registry's constructor (see :mod:`railobs.observers`)."""
+    del tuning, initial_mu0
+    if not isinstance(plant, LocomotivePlant):
+        raise TypeError("wheel-speed is the locomotive's naive baseline (plant C) only")
+    return WheelSpeed(settings, plant.params.wheel_radius_m, initial_speed_mps)
