@@ -73,7 +73,8 @@ def test_a_50_ms_gap_is_flagged_and_recovered(name: str, plant: str) -> None:
     ticks, estimates = _drive(observer, run, 4.0, gap=(2.0, 2.05))
     assert all(np.isfinite(e.values).all() for e in estimates)
     in_gap = [e for t, e in zip(ticks, estimates, strict=True) if 2.0 < t <= 2.05]
-    assert all(e.health & Health.INPUT_STALE for e in in_gap)
+    if observer.input_names:
+        assert all(e.health & Health.INPUT_STALE for e in in_gap)
     if observer.measurement_names:
         assert all(e.health & Health.NO_MEASUREMENT for e in in_gap)
     assert all(e.valid.all() for e in in_gap)  # 50 ms of prediction is still an estimate
