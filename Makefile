@@ -15,11 +15,14 @@ $(STAMP): pyproject.toml railobs/pyproject.toml sim/pyproject.toml service/pypro
 		-e railobs -e sim -e service
 	touch $(STAMP)
 
-## demo: simulate the paper 1 scenario and write its figure (the gateway joins in a later issue)
+## demo: simulate paper 1's scenario, run ekf-pe over it, print its errors, draw both
+##       (the rig emulator, gateway and live monitor join with the CAN and gateway issues)
 demo: $(STAMP)
 	mkdir -p $(RUN_DIR)
 	$(BIN)/railobs-sim run $(SCENARIO) -o $(RUN_DIR)/demo.npz --plot $(RUN_DIR)/demo.png
-	@echo "figure: $(RUN_DIR)/demo.png   run file: $(RUN_DIR)/demo.npz"
+	$(BIN)/railobs eval $(RUN_DIR)/demo.npz --observer ekf-pe --tuning docs/tuned/ekf-pe.toml \
+		--plot $(RUN_DIR)/demo-ekf-pe.png
+	@echo "figures: $(RUN_DIR)/demo.png (the run), $(RUN_DIR)/demo-ekf-pe.png (the estimates)"
 
 ## test: lint, type-check and the whole test suite
 test: lint typecheck
