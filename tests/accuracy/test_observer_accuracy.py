@@ -11,8 +11,9 @@ import pytest
 
 from railobs.evaluation import run_observer
 from railobs.metrics import Metrics, evaluate
-from railobs.observers import ObserverSettings, build_observer, load_tuned_file
+from railobs.observers import build_observer, load_tuned_file
 from railobs.observers.ekf_pe import EkfPeTuning, EstimatorLaw
+from railobs_sim.eval_command import observer_settings
 from railobs_sim.runner import simulate
 from railobs_sim.scenario import bundled_scenarios, load_scenario
 
@@ -31,7 +32,7 @@ def _metrics(name: str, observer: str, tuning: object = None) -> Metrics:
     built = build_observer(
         observer,
         scenario.observer_plant,
-        settings=ObserverSettings(),
+        settings=observer_settings(scenario),
         tuning=tuning,
         initial_speed_mps=float(run.meta["observer_initial_speed_mps"]),
         initial_mu0=float(run.meta["observer_initial_mu0"]),
@@ -78,7 +79,13 @@ def test_paper2_observers_against_the_optimised_model(name: str) -> None:
     assert disturbance.creep_force_err_norm is not None
     assert disturbance.creep_force_err_norm < 0.39  # paper 2's own mean
     assert disturbance.brake_distance_err_m is not None
-    assert disturbance.brake_distance_err_m <= 0.5  # regression: 0.32 m mean; the issue asks 0.08
+    assert disturbance.brake_distance_err_m <= 0.16  # paper 2's own maximum
+
+
+def test_paper2_disturbance_observer_brake_distance_mean() -> None:
+    errors = [_metrics(name, "disturbance-kf").brake_distance_err_m for name in PAPER2]
+    assert all(e is not None for e in errors)
+    assert sum(errors) / len(errors) <= 0.08  # type: ignore[arg-type]  # paper 2's mean
 
 
 def test_paper3_robust_estimator_beats_the_naive_one_while_slipping() -> None:

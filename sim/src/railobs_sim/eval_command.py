@@ -18,10 +18,9 @@ from railobs.config import ConfigError, build
 from railobs.evaluation import run_observer
 from railobs.metrics import evaluate
 from railobs.observers import OBSERVERS, ObserverSettings, build_observer, load_tuned_file
-from railobs.plants import Plant
 from railobs.runfile import Run, RunFileError, load_run
 from railobs_sim.runner import simulate
-from railobs_sim.scenario import load_scenario, parse_scenario
+from railobs_sim.scenario import Scenario, load_scenario, parse_scenario
 
 EXIT_BAD_INPUT = 2
 
@@ -37,7 +36,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     try:
-        recorded, plant = load_target(args.target)
+        recorded, scenario = load_target(args.target)
         tuning = None
         if args.tuning is not None:
             tuned_for, tuning = load_tuned_file(args.tuning)
@@ -45,11 +44,10 @@ def run(args: argparse.Namespace) -> int:
                 raise ConfigError(
                     str(args.tuning), "observer", f"tuned for {tuned_for!r}, not {args.observer!r}"
                 )
-        settings = build(ObserverSettings, {"rate_hz": args.rate}, source="--rate")
         observer = build_observer(
             args.observer,
-            plant,
-            settings=settings,
+            scenario.observer_plant,
+            settings=observer_settings(scenario, args.rate),
             tuning=tuning,
             initial_speed_mps=float(recorded.meta["observer_initial_speed_mps"]),
             initial_mu0=float(recorded.meta["observer_initial_mu0"]),
@@ -74,12 +72,22 @@ def run(args: argparse.Namespace) -> int:
     return 0 if metrics.finite else 1
 
 
-def load_target(target: str) -> tuple[Run, Plant]:
-    """The run to evaluate on and the plant model of its scenario (with its overrides)."""
+def load_target(target: str) -> tuple[Run, Scenario]:
+    """The run to evaluate on and its scenario (whose observer plant model and sensors count)."""
     if target.endswith(".npz"):
         recorded = load_run(Path(target))
         source = str(recorded.meta.get("scenario_source", target))
         scenario = parse_scenario(tomllib.loads(str(recorded.meta["scenario_text"])), source=source)
-        return recorded, scenario.observer_plant
+        return recorded, scenario
     scenario = load_scenario(target)
-    return simulate(scenario, progress=True), scenario.observer_plant
+    return simulate(scenario, progress=True), scenario
+
+
+def observer_settings(scenario: Scenario, rate_hz: float = 500.0) -> ObserverSettings:
+    """The observer's settings for a scenario: its rate, and its encoders' lag (half a window).
+
+    One lag serves every speed channel: the mean of the wheel and reference encoders'.
+    """
+    sensors = scenario.settings.sensors
+    lag = 0.25 * (sensors.wheel_encoder.window_s + sensors.reference_encoder.window_s)
+    return build(ObserverSettings, {"rate_hz": rate_hz, "measurement_lag_s": lag}, source="--rate")

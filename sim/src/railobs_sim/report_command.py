@@ -18,9 +18,10 @@ import numpy as np
 
 from railobs.evaluation import EstimateSeries, run_observer
 from railobs.metrics import Metrics, evaluate
-from railobs.observers import OBSERVERS, ObserverSettings, build_observer, load_tuned_file
+from railobs.observers import OBSERVERS, build_observer, load_tuned_file
 from railobs.observers.ekf_pe import EkfPeTuning, EstimatorLaw
 from railobs.runfile import Run
+from railobs_sim.eval_command import observer_settings
 from railobs_sim.runner import simulate
 from railobs_sim.scenario import Scenario, bundled_scenarios, load_scenario
 
@@ -44,7 +45,7 @@ def _estimate(name: str, observer: str, tuning: Any) -> tuple[Metrics, EstimateS
     built = build_observer(
         observer,
         scenario.observer_plant,
-        settings=ObserverSettings(),
+        settings=observer_settings(scenario),
         tuning=tuning,
         initial_speed_mps=float(run.meta["observer_initial_speed_mps"]),
         initial_mu0=float(run.meta["observer_initial_mu0"]),

@@ -16,10 +16,10 @@ from typing import Any
 from tqdm import tqdm
 
 from railobs.config import ConfigError
-from railobs.observers import OBSERVERS, ObserverSettings, build_observer, load_tuned_file
+from railobs.observers import OBSERVERS, build_observer, load_tuned_file
 from railobs.runfile import Run
 from railobs.tuning import render_tuned_file, tune
-from railobs_sim.eval_command import load_target
+from railobs_sim.eval_command import load_target, observer_settings
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -36,7 +36,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"railobs tune: observer {args.observer!r} has nothing to tune", file=sys.stderr)
         return 2
     targets = [load_target(case) for case in args.cases]
-    plants = {id(run): plant for run, plant in targets}
+    scenarios = {id(run): scenario for run, scenario in targets}
     start: Any = kind.tuning_type()()  # type: ignore[misc]
     if args.start is not None:
         tuned_for, start = load_tuned_file(args.start)
@@ -44,10 +44,11 @@ def run(args: argparse.Namespace) -> int:
             raise ConfigError(str(args.start), "observer", f"tuned for {tuned_for!r}")
 
     def factory(tuning: Any, recorded: Run) -> Any:
+        scenario = scenarios[id(recorded)]
         return build_observer(
             args.observer,
-            plants[id(recorded)],
-            settings=ObserverSettings(),
+            scenario.observer_plant,
+            settings=observer_settings(scenario),
             tuning=tuning,
             initial_speed_mps=float(recorded.meta["observer_initial_speed_mps"]),
             initial_mu0=float(recorded.meta["observer_initial_mu0"]),

@@ -39,6 +39,9 @@ class ObserverSettings:
     """An input older than this is stale: the observer predicts with its last good value."""
     max_prediction_s: float = field(default=0.2, metadata=bounds(gt=0))
     """How long estimates stay valid on prediction alone, with no measurement at all."""
+    measurement_lag_s: float = field(default=0.0, metadata=bounds(ge=0, le=0.1))
+    """How much older a measured value is than its sample: an encoder counting pulses
+    over a window ``T_w`` reports the mean speed over it, ``T_w / 2`` late."""
 
     @property
     def period_s(self) -> float:
@@ -121,6 +124,11 @@ class Observer(abc.ABC):
         usable = (measurement_ages_s <= self.settings.max_measurement_age_s) & np.isfinite(
             measurements
         )
+        rates = self._measured_rates()
+        if rates is not None:  # bring each measured value forward to now along the model
+            measurements = (
+                measurements + (measurement_ages_s + self.settings.measurement_lag_s) * rates
+            )
         nis = math.nan
         if usable.all():
             innovation, nis = self._correct(measurements, usable)
@@ -180,6 +188,14 @@ class Observer(abc.ABC):
     @abc.abstractmethod
     def _restore(self, snapshot: object) -> None:
         """Return to the state of ``snapshot``."""
+
+    def _measured_rates(self) -> FloatArray | None:
+        """The model's rate of change of each measured quantity over the last prediction.
+
+        With it, a measurement that is ``age + measurement_lag_s`` old is compared with the
+        prediction at its own time rather than now. None: no such compensation.
+        """
+        return None
 
     def _validity(self, recently_measured: bool) -> np.ndarray:
         """Which estimates are valid; by default all, while measurements are recent enough."""

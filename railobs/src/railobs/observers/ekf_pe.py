@@ -34,7 +34,10 @@ paper's tuned values (P1-13); ``Q`` is read as a continuous-time intensity,
 slip, whose creep force then swings by tens of newtons while coasting).
 The creep forces reported after the update are the prior's, moved by the
 update along their partials (first order: the update moves the slip by
-~1e-4 m/s).
+~1e-4 m/s). Measurements are not brought forward by their lag
+(``measurement_lag_s``): tried, it cost 0.03 points of speed error, the
+wheels' slip changing too fast over the few milliseconds for a linear
+extrapolation.
 """
 
 from __future__ import annotations

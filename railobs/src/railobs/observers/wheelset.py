@@ -191,10 +191,16 @@ class PePi(Observer):
         self.corrections = (0.0, 0.0)
         self._dt_s = settings.period_s
         self._started = False
+        self._rates = np.zeros(2)
 
     def _predict(self, dt_s: float, inputs: FloatArray) -> None:
+        before = self.x
         self.x, _ = self.model.step(self.x, inputs, self.corrections, dt_s)
+        self._rates = (self.x - before) / dt_s
         self._dt_s = dt_s
+
+    def _measured_rates(self) -> FloatArray:
+        return self._rates
 
     def _correct(self, measurements: FloatArray, usable: np.ndarray) -> tuple[FloatArray, float]:
         if not self._started and usable.all():
@@ -279,10 +285,16 @@ class DisturbanceKf(Observer):
             [0.01, 0.01, tuning.initial_disturbance_variance, tuning.initial_disturbance_variance]
         )
         self.ekf.R = np.diag(tuning.measurement_noise)
+        self._rates = np.zeros(2)
 
     def _predict(self, dt_s: float, inputs: FloatArray) -> None:
+        before = self.ekf.x[:2].copy()
         self.ekf.dt_s, self.ekf.inputs = dt_s, inputs
         self.ekf.predict()
+        self._rates = (self.ekf.x[:2] - before) / dt_s
+
+    def _measured_rates(self) -> FloatArray:
+        return self._rates
 
     def _correct(self, measurements: FloatArray, usable: np.ndarray) -> tuple[FloatArray, float]:
         h = self._H[usable]
