@@ -9,11 +9,10 @@ from pathlib import Path
 
 import pytest
 
-from railobs.evaluation import run_observer
-from railobs.metrics import Metrics, evaluate
-from railobs.observers import build_observer, load_tuned_file
+from railobs.metrics import Metrics
+from railobs.observers import load_tuned_file
 from railobs.observers.ekf_pe import EkfPeTuning, EstimatorLaw
-from railobs_sim.eval_command import observer_settings
+from railobs_sim.eval_command import build_for, score
 from railobs_sim.runner import simulate
 from railobs_sim.scenario import bundled_scenarios, load_scenario
 
@@ -28,18 +27,8 @@ def _simulated(name: str):  # type: ignore[no-untyped-def]
 
 
 def _metrics(name: str, observer: str, tuning: object = None) -> Metrics:
-    scenario, run = _simulated(name)
-    built = build_observer(
-        observer,
-        scenario.observer_plant,
-        settings=observer_settings(scenario),
-        tuning=tuning,
-        initial_speed_mps=float(run.meta["observer_initial_speed_mps"]),
-        initial_mu0=float(run.meta["observer_initial_mu0"]),
-    )
-    return evaluate(
-        run, run_observer(built, run.measurements, 0.0, float(run.time_s[-1])), observer
-    )
+    scenario, recorded = _simulated(name)
+    return score(build_for(observer, scenario, recorded, tuning), recorded)[0]
 
 
 @functools.cache

@@ -67,3 +67,96 @@ def test_fit_lugre_reproduces_the_shipped_parameters(tmp_path: Path) -> None:
         shipped = tomllib.load(handle)["friction"]
     for key in ("sigma0_per_m", "sigma2_s_per_m", "stribeck_velocity_mps", "stribeck_exponent"):
         assert fitted[key]["value"] == pytest.approx(shipped[key]["value"], rel=1e-4), key
+
+
+METRIC_KEYS = {
+    "observer",
+    "scenario",
+    "speed_rms_rel_err_pct",
+    "mu_mae",
+    "mu_max_err",
+    "creep_force_err_norm",
+    "brake_distance_err_m",
+    "vehicle_speed_max_err_kmh",
+    "vehicle_speed_max_err_pct",
+    "finite",
+}
+
+
+def test_eval_of_a_run_file_equals_eval_of_its_scenario(tmp_path: Path) -> None:
+    import json
+
+    run_file = tmp_path / "run.npz"
+    assert (
+        _command("railobs-sim", "run", "paper2-wet-80", "-q", "-o", str(run_file)).returncode == 0
+    )
+    from_file = _command("railobs", "eval", str(run_file), "--observer", "pe-pi", "--json")
+    from_scenario = _command("railobs", "eval", "paper2-wet-80", "--observer", "pe-pi", "--json")
+    assert from_file.returncode == 0, from_file.stderr
+    metrics = json.loads(from_file.stdout)
+    assert set(metrics) == METRIC_KEYS
+    assert metrics == json.loads(from_scenario.stdout)
+    assert metrics["finite"] is True and metrics["brake_distance_err_m"] < 1.0
+
+
+def test_eval_refuses_an_observer_of_another_plant() -> None:
+    done = _command("railobs", "eval", "paper1-case1", "--observer", "robust-lmi")
+    assert done.returncode == 2
+    assert "robust-lmi' observes locomotive, not 'running-gear'" in done.stderr
+    assert "Traceback" not in done.stderr
+
+
+def test_a_tuned_file_is_accepted_by_eval(tmp_path: Path) -> None:
+    tuned = tmp_path / "tuned.toml"
+    done = _command(
+        "railobs",
+        "tune",
+        "paper2-dry-80",
+        "--observer",
+        "disturbance-kf",
+        "-o",
+        str(tuned),
+        "--evaluations",
+        "3",
+    )
+    assert done.returncode == 0, done.stderr
+    assert "worst-case objective" in done.stdout
+    evaluated = _command(
+        "railobs",
+        "eval",
+        "paper2-dry-80",
+        "--observer",
+        "disturbance-kf",
+        "--tuning",
+        str(tuned),
+        "--json",
+    )
+    assert evaluated.returncode == 0, evaluated.stderr
+    wrong = _command(
+        "railobs", "eval", "paper2-dry-80", "--observer", "pe-pi", "--tuning", str(tuned)
+    )
+    assert wrong.returncode == 2 and "tuned for 'disturbance-kf'" in wrong.stderr
+
+
+def test_synth_prints_gamma_and_its_verification(tmp_path: Path) -> None:
+    output = tmp_path / "estimator.toml"
+    done = _command("railobs", "synth", "robust-lmi", "-o", str(output))
+    assert done.returncode == 0, done.stderr
+    assert re.search(r"gamma = [\d.e-]+", done.stdout)
+    assert "verification on 201 values of delta in [0, 5]: stable True" in done.stdout
+    assert "<= gamma" in done.stdout and output.exists()
+    tuned = tmp_path / "use.toml"
+    tuned.write_text(
+        f'observer = "robust-lmi"\n[tuning]\nestimator_file = "{output}"\n', encoding="utf-8"
+    )
+    evaluated = _command(
+        "railobs",
+        "eval",
+        "paper3-case2",
+        "--observer",
+        "robust-lmi",
+        "--tuning",
+        str(tuned),
+        "--json",
+    )
+    assert evaluated.returncode == 0, evaluated.stderr

@@ -67,7 +67,7 @@ def load_parameters(
     if overrides:
         source, prefix = overrides_source or str(path), overrides_prefix
         _check_override_keys(values, overrides, source=source, prefix=prefix)
-        values = _merge(values, overrides)
+        values = merge_tables(values, overrides)
     return build(cls, values, source=source, prefix=prefix)
 
 
@@ -110,11 +110,12 @@ def _check_override_keys(
             _check_override_keys(base[key], value, source=source, prefix=dotted)
 
 
-def _merge(base: Mapping[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
+def merge_tables(base: Mapping[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """``base`` with ``overrides`` laid over it, nested tables merged key by key."""
     merged = dict(base)
     for key, value in overrides.items():
         if isinstance(value, Mapping) and isinstance(merged.get(key), Mapping):
-            merged[key] = _merge(merged[key], value)
+            merged[key] = merge_tables(merged[key], value)
         else:
             merged[key] = value
     return merged

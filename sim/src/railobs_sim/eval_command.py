@@ -13,11 +13,18 @@ import json
 import sys
 import tomllib
 from pathlib import Path
+from typing import Any
 
 from railobs.config import ConfigError, build
-from railobs.evaluation import run_observer
-from railobs.metrics import evaluate
-from railobs.observers import OBSERVERS, ObserverSettings, build_observer, load_tuned_file
+from railobs.evaluation import EstimateSeries, run_observer
+from railobs.metrics import Metrics, evaluate
+from railobs.observers import (
+    OBSERVERS,
+    Observer,
+    ObserverSettings,
+    build_observer,
+    load_tuned_file,
+)
 from railobs.runfile import Run, RunFileError, load_run
 from railobs_sim.runner import simulate
 from railobs_sim.scenario import Scenario, load_scenario, parse_scenario
@@ -55,8 +62,7 @@ def run(args: argparse.Namespace) -> int:
     except (RunFileError, ValueError) as error:
         print(f"railobs eval: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    estimates = run_observer(observer, recorded.measurements, 0.0, float(recorded.time_s[-1]))
-    metrics = evaluate(recorded, estimates, args.observer)
+    metrics, estimates = score(observer, recorded)
     if args.json:
         print(json.dumps(metrics.as_dict()))
     else:
@@ -91,3 +97,21 @@ def observer_settings(scenario: Scenario, rate_hz: float = 500.0) -> ObserverSet
     sensors = scenario.settings.sensors
     lag = 0.25 * (sensors.wheel_encoder.window_s + sensors.reference_encoder.window_s)
     return build(ObserverSettings, {"rate_hz": rate_hz, "measurement_lag_s": lag}, source="--rate")
+
+
+def build_for(observer: str, scenario: Scenario, recorded: Run, tuning: Any = None) -> Observer:
+    """Observer ``observer`` as the scenario's observers are: its model, beliefs and lag."""
+    return build_observer(
+        observer,
+        scenario.observer_plant,
+        settings=observer_settings(scenario),
+        tuning=tuning,
+        initial_speed_mps=float(recorded.meta["observer_initial_speed_mps"]),
+        initial_mu0=float(recorded.meta["observer_initial_mu0"]),
+    )
+
+
+def score(observer: Observer, recorded: Run) -> tuple[Metrics, EstimateSeries]:
+    """Run ``observer`` over the whole recording and score it against its truth."""
+    estimates = run_observer(observer, recorded.measurements, 0.0, float(recorded.time_s[-1]))
+    return evaluate(recorded, estimates, observer.name), estimates

@@ -16,12 +16,12 @@ from typing import Any
 
 import numpy as np
 
-from railobs.evaluation import EstimateSeries, run_observer
-from railobs.metrics import Metrics, evaluate
-from railobs.observers import OBSERVERS, build_observer, load_tuned_file
+from railobs.evaluation import EstimateSeries
+from railobs.metrics import Metrics
+from railobs.observers import OBSERVERS, load_tuned_file
 from railobs.observers.ekf_pe import EkfPeTuning, EstimatorLaw
 from railobs.runfile import Run
-from railobs_sim.eval_command import observer_settings
+from railobs_sim.eval_command import build_for, score
 from railobs_sim.runner import simulate
 from railobs_sim.scenario import Scenario, bundled_scenarios, load_scenario
 
@@ -41,17 +41,8 @@ def _scenario(name: str) -> tuple[Scenario, Run]:
 
 
 def _estimate(name: str, observer: str, tuning: Any) -> tuple[Metrics, EstimateSeries]:
-    scenario, run = _scenario(name)
-    built = build_observer(
-        observer,
-        scenario.observer_plant,
-        settings=observer_settings(scenario),
-        tuning=tuning,
-        initial_speed_mps=float(run.meta["observer_initial_speed_mps"]),
-        initial_mu0=float(run.meta["observer_initial_mu0"]),
-    )
-    estimates = run_observer(built, run.measurements, 0.0, float(run.time_s[-1]))
-    return evaluate(run, estimates, observer), estimates
+    scenario, recorded = _scenario(name)
+    return score(build_for(observer, scenario, recorded, tuning), recorded)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from railobs.config import ConfigError, bounds, build, load_toml
+from railobs.parameters import merge_tables
 from railobs.plants import PLANTS, Plant, load_plant
 from railobs_sim.controllers import ReadhesionSettings, SpeedLimiter
 from railobs_sim.profiles import PiecewiseLinear
@@ -172,7 +173,7 @@ def parse_scenario(document: Mapping[str, Any], *, source: str, text: str = "") 
     plant = load_plant(header.plant, overrides, overrides_source=source, overrides_prefix="plant")
     observer_plant = load_plant(
         header.plant,
-        _merged(overrides, model_overrides),
+        merge_tables(overrides, model_overrides),
         overrides_source=source,
         overrides_prefix="observer.model",
     )
@@ -182,16 +183,6 @@ def parse_scenario(document: Mapping[str, Any], *, source: str, text: str = "") 
     demands = _demand_profiles(settings.command, header.plant, source)
     _check_sampling(settings, source)
     return Scenario(settings, plant, observer_plant, track, demands, source, text)
-
-
-def _merged(base: Mapping[str, Any], extra: Mapping[str, Any]) -> dict[str, Any]:
-    merged = dict(base)
-    for key, value in extra.items():
-        if isinstance(value, Mapping) and isinstance(merged.get(key), Mapping):
-            merged[key] = _merged(merged[key], value)
-        else:
-            merged[key] = value
-    return merged
 
 
 def _demand_profiles(

@@ -16,10 +16,10 @@ from typing import Any
 from tqdm import tqdm
 
 from railobs.config import ConfigError
-from railobs.observers import OBSERVERS, build_observer, load_tuned_file
+from railobs.observers import OBSERVERS, load_tuned_file
 from railobs.runfile import Run
 from railobs.tuning import render_tuned_file, tune
-from railobs_sim.eval_command import load_target, observer_settings
+from railobs_sim.eval_command import build_for, load_target
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -44,15 +44,7 @@ def run(args: argparse.Namespace) -> int:
             raise ConfigError(str(args.start), "observer", f"tuned for {tuned_for!r}")
 
     def factory(tuning: Any, recorded: Run) -> Any:
-        scenario = scenarios[id(recorded)]
-        return build_observer(
-            args.observer,
-            scenario.observer_plant,
-            settings=observer_settings(scenario),
-            tuning=tuning,
-            initial_speed_mps=float(recorded.meta["observer_initial_speed_mps"]),
-            initial_mu0=float(recorded.meta["observer_initial_mu0"]),
-        )
+        return build_for(args.observer, scenarios[id(recorded)], recorded, tuning)
 
     with tqdm(
         total=args.evaluations,
