@@ -77,12 +77,12 @@ def test_paper2_disturbance_observer_brake_distance_mean() -> None:
     assert sum(errors) / len(errors) <= 0.08  # type: ignore[arg-type]  # paper 2's mean
 
 
-def test_paper3_robust_estimator_beats_the_naive_one_while_slipping() -> None:
-    """Regression: neither meets the 3 % bound yet (see docs/results.md)."""
-    robust = _metrics("paper3-case1", "robust-lmi")
-    naive = _metrics("paper3-case1", "wheel-speed")
+@pytest.mark.parametrize("case", [1, 2])
+def test_paper3_vehicle_speed_within_the_bound_where_the_naive_one_fails(case: int) -> None:
+    """3 % above 10 km/h (the issue's fallback: the standards give no citable number)."""
+    robust = _metrics(f"paper3-case{case}", "robust-lmi")
+    naive = _metrics(f"paper3-case{case}", "wheel-speed")
     assert robust.finite and naive.finite
-    assert (
-        robust.vehicle_speed_max_err_kmh is not None and naive.vehicle_speed_max_err_kmh is not None
-    )
-    assert robust.vehicle_speed_max_err_kmh < 0.5 * naive.vehicle_speed_max_err_kmh
+    assert robust.vehicle_speed_max_err_pct is not None
+    assert naive.vehicle_speed_max_err_pct is not None
+    assert robust.vehicle_speed_max_err_pct <= 3.0 < naive.vehicle_speed_max_err_pct

@@ -143,7 +143,7 @@ def test_synth_prints_gamma_and_its_verification(tmp_path: Path) -> None:
     done = _command("railobs", "synth", "robust-lmi", "-o", str(output))
     assert done.returncode == 0, done.stderr
     assert re.search(r"gamma = [\d.e-]+", done.stdout)
-    assert "verification on 201 values of delta in [0, 5]: stable True" in done.stdout
+    assert "verification on 201 values of delta in [0, 50]: stable True" in done.stdout
     assert "<= gamma" in done.stdout and output.exists()
     tuned = tmp_path / "use.toml"
     tuned.write_text(

@@ -98,6 +98,7 @@ def test_exact_discretisation() -> None:
 
 def test_the_bundled_estimator_is_still_verified() -> None:
     estimator = load_estimator(BUNDLED)
-    assert verify(MODEL, estimator, points=201).passed
-    a_cl, _, _ = closed_loop(MODEL, estimator, 2.5)
+    bundled_range = replace(MODEL, delta_max=50.0)
+    assert verify(bundled_range, estimator, points=201).passed
+    a_cl, _, _ = closed_loop(bundled_range, estimator, 25.0)
     assert np.max(np.linalg.eigvals(a_cl).real) < 0

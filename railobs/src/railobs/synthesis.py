@@ -6,15 +6,21 @@ few decades), ``f = |vr| / h`` the uncertain parameter ``delta``:
 
 .. math::
 
-    \dot x = A(\delta) x + B w, \quad y = C x = \omega, \quad w = [T_m, 0]
+    \dot x = A(\delta) x + B w, \quad y = C x = \omega, \quad
+    w = [T_m, \; F_R(v) - M \rho g v]
 
     A(\delta) = \begin{bmatrix}
         0 & -c\sigma_3 & -c + c\sigma_1\delta \\
         \rho g R & -a\sigma_3 - \rho g & -a + a\sigma_1\delta \\
         0 & \sigma_0 & -\sigma_0\delta \end{bmatrix},\quad
-    B = \begin{bmatrix} n_g/J & 0 \\ R n_g/J & 0 \\ 0 & 0 \end{bmatrix}
+    B = \begin{bmatrix} n_g/J & 0 \\ R n_g/J & 1/M \\ 0 & 0 \end{bmatrix}
 
 with ``c = R Fz / J``, ``a = (R^2/J + n_w/M) Fz``, ``sigma3 = sigma1 + sigma2``.
+Paper 3's ``B`` has a zero second column; ours carries there the part of the
+Davis resistance (P3-3) that its linearisation ``M rho g v`` misses, which the
+estimator evaluates at its own speed estimate: with ``rho = 0.002`` the linear
+term alone is seven times the Davis force at 80 km/h, a bias the estimator
+otherwise turns into a phantom slip.
 The estimator ``x_e' = A_e x_e + B_ey y + B_ew w``, ``u = C_e x_e`` makes the
 error ``z = x - u`` small in the L2-gain sense for every ``delta`` in
 ``[delta_min, delta_max]``.
@@ -70,6 +76,8 @@ class UncertainModel:
     c: FloatArray
     delta_min: float
     delta_max: float
+    rolling_resistance: float
+    """``rho`` of the linearised resistance ``F_R = M rho g v`` inside ``A``."""
     performance: FloatArray
     """``C_z``: what the estimator reports, ``u ~ C_z x``: vehicle speed and wheel speed."""
 
@@ -86,6 +94,8 @@ class Estimator:
     b_ew: FloatArray
     c_e: FloatArray
     gamma: float
+    rolling_resistance: float
+    """``rho`` the estimator was synthesised with: its second input is ``F_R - M rho g v``."""
 
 
 @dataclass(frozen=True)
@@ -135,9 +145,18 @@ def uncertain_model(
             [0.0, 0.0, -sigma0],
         ]
     )
-    b = np.array([[n_g / j, 0.0], [r * n_g / j, 0.0], [0.0, 0.0]])
+    b = np.array([[n_g / j, 0.0], [r * n_g / j, 1.0 / m], [0.0, 0.0]])
     performance = np.array([[r, -1.0, 0.0], [1.0, 0.0, 0.0]])  # v = R omega - vr, and omega
-    return UncertainModel(a0, a1, b, np.array([[1.0, 0.0, 0.0]]), delta_min, delta_max, performance)
+    return UncertainModel(
+        a0=a0,
+        a1=a1,
+        b=b,
+        c=np.array([[1.0, 0.0, 0.0]]),
+        delta_min=delta_min,
+        delta_max=delta_max,
+        rolling_resistance=rolling_resistance,
+        performance=performance,
+    )
 
 
 def synthesise(model: UncertainModel, *, variable_bound: float = 1e6) -> Estimator:
@@ -199,6 +218,7 @@ def synthesise(model: UncertainModel, *, variable_bound: float = 1e6) -> Estimat
         b_ew=u_inv @ n_var.value,
         c_e=(cz - m_var.value.T) @ y,
         gamma=float(np.sqrt(gamma2.value)),
+        rolling_resistance=model.rolling_resistance,
     )
 
 

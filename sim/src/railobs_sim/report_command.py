@@ -229,10 +229,11 @@ def _paper3(tuned: dict[str, Any], figures: Path) -> str:
         "",
         "`open-loop` integrates the plant itself with the true parameters: it is not "
         "available on a vehicle, whose friction is unknown, and is shown for scale only. "
-        "The synthesised `robust-lmi` does not yet meet the bound (see the issue notes): its "
-        "linear model's slip at steady braking is biased, and case 1's slip velocity "
-        "(up to 30 m/s, `delta` up to ~1200) lies far outside the polytope it is robust over "
-        "(`delta` in [0, 5]).",
+        "`robust-lmi` is synthesised for `delta = |vr| / h` in [0, 50] (case 2 reaches 13; "
+        "case 1's run-away wheel reaches ~1200, outside, yet the estimate holds); its second "
+        "input is the part of the Davis resistance that the linear model's `M rho g v` "
+        "misses. Without it, `rho = 0.002` alone is seven times the Davis force at 80 km/h and "
+        "the estimate was 77 % and 94 % off.",
         "",
     ]
     return "\n".join(lines)

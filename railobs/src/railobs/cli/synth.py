@@ -34,7 +34,9 @@ GRID_POINTS = 201
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("observer", choices=["robust-lmi"])
     parser.add_argument("-o", "--output", type=Path, required=True)
-    parser.add_argument("--delta-max", type=float, default=5.0, help="largest |vr| / h (1/(m/s))")
+    parser.add_argument(
+        "--delta-max", type=float, default=50.0, help="largest f = |vr| / h, in s/m"
+    )
     parser.add_argument(
         "--rolling-resistance", type=float, default=0.002, help="rho of F_R = M rho g v"
     )
@@ -98,6 +100,7 @@ def render(
             f"{check.worst_gain:.6g} <= gamma.",
             "[estimator]",
             f"gamma = {estimator.gamma!r}",
+            f"rolling_resistance = {estimator.rolling_resistance!r}",
             f"a_e = {matrix(estimator.a_e)}",
             f"b_ey = {matrix(estimator.b_ey)}",
             f"b_ew = {matrix(estimator.b_ew)}",

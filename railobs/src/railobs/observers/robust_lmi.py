@@ -5,7 +5,8 @@ makes it, offline), discretised exactly for its rate:
 
 .. math::
 
-    x_e^+ = \\Phi x_e + G_y \\, \\omega_{meas} + G_w \\, [T_m, 0]^T, \\qquad
+    x_e^+ = \\Phi x_e + G_y \\, \\omega_{meas}
+            + G_w \\, [T_m, \\; F_R(\\hat v) - M \\rho g \\hat v]^T, \\qquad
     [\\hat v, \\hat\\omega] = C_e x_e, \\qquad \\hat v_r = R\\hat\\omega - \\hat v
 
 Without a wheel-speed measurement it feeds back its own ``omega_hat``
@@ -23,7 +24,7 @@ from railobs.config import ConfigError, load_toml
 from railobs.contact.polach import FloatArray
 from railobs.observers.base import Observer, ObserverSettings
 from railobs.plants.base import Plant
-from railobs.plants.locomotive import LocomotivePlant
+from railobs.plants.locomotive import GRAVITY_MPS2, LocomotiveParams, LocomotivePlant
 from railobs.synthesis import Estimator, discretise
 
 BUNDLED = Path(__file__).resolve().parent.parent / "params" / "robust_lmi.toml"
@@ -43,6 +44,7 @@ def load_estimator(path: Path) -> Estimator:
         table = document["estimator"]
         matrices = {k: np.array(table[k], dtype=float) for k in ("a_e", "b_ey", "b_ew", "c_e")}
         gamma = float(table["gamma"])
+        rolling_resistance = float(table["rolling_resistance"])
     except (KeyError, TypeError, ValueError) as error:
         raise ConfigError(
             str(path), "estimator", f"not a synthesised estimator ({error})"
@@ -50,7 +52,9 @@ def load_estimator(path: Path) -> Estimator:
     n = matrices["a_e"].shape
     if len(n) != 2 or n[0] != n[1] or matrices["c_e"].shape != (2, n[0]):
         raise ConfigError(str(path), "estimator", "matrix shapes do not fit together")
-    return Estimator(gamma=gamma, **matrices)
+    if matrices["b_ew"].shape != (n[0], 2):
+        raise ConfigError(str(path), "estimator", "b_ew must have two columns: torque, resistance")
+    return Estimator(gamma=gamma, rolling_resistance=rolling_resistance, **matrices)
 
 
 class RobustLmi(Observer):
@@ -70,10 +74,15 @@ class RobustLmi(Observer):
         self,
         settings: ObserverSettings,
         estimator: Estimator,
-        wheel_radius_m: float,
+        plant: LocomotiveParams,
         initial_speed_mps: float,
     ) -> None:
         super().__init__(settings)
+        wheel_radius_m = plant.wheel_radius_m
+        self._resistance = plant.resistance()
+        self._linear_resistance_per_mps = (
+            plant.mass_kg * estimator.rolling_resistance * GRAVITY_MPS2
+        )
         self._phi, self._g_y, self._g_w = discretise(estimator, settings.period_s)
         self._c_e = estimator.c_e
         self._radius = wheel_radius_m
@@ -85,10 +94,14 @@ class RobustLmi(Observer):
     def _predict(self, dt_s: float, inputs: FloatArray) -> None:
         """Advance as if the wheel speed were the estimator's own; ``_correct`` adds the rest."""
         self._omega_before = float(self._c_e[1] @ self.x_e)
+        speed = float(self._c_e[0] @ self.x_e)
+        resistance_beyond_linear = (
+            self._resistance.force_n(speed) - self._linear_resistance_per_mps * speed
+        )
         self.x_e = (
             self._phi @ self.x_e
             + self._g_y[:, 0] * self._omega_before
-            + self._g_w[:, 0] * float(inputs[0])
+            + self._g_w @ np.array([float(inputs[0]), resistance_beyond_linear])
         )
 
     def _correct(self, measurements: FloatArray, usable: np.ndarray) -> tuple[FloatArray, float]:
@@ -120,4 +133,4 @@ def build(
     if not isinstance(plant, LocomotivePlant):
         raise TypeError("robust-lmi observes the locomotive (plant C) only")
     estimator = load_estimator(Path(tuning.estimator_file))
-    return RobustLmi(settings, estimator, plant.params.wheel_radius_m, initial_speed_mps)
+    return RobustLmi(settings, estimator, plant.params, initial_speed_mps)
