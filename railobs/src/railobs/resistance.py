@@ -14,9 +14,8 @@ so that it never drives a vehicle at rest.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
-
-import numpy as np
 
 KMH_PER_MPS = 3.6
 SIGN_SMOOTHING_MPS = 0.05
@@ -42,12 +41,13 @@ class DavisResistance:
 
     def force_n(self, speed_mps: float) -> float:
         """The resistance with the sign of the motion (N), smooth through standstill."""
-        return self.magnitude_n(speed_mps) * float(np.tanh(speed_mps / SIGN_SMOOTHING_MPS))
+        return self.magnitude_n(speed_mps) * math.tanh(speed_mps / SIGN_SMOOTHING_MPS)
 
     def slope_n_per_mps(self, speed_mps: float) -> float:
         """``dF_R/dv`` of :meth:`force_n`."""
-        sign = float(np.tanh(speed_mps / SIGN_SMOOTHING_MPS))
+        sign = math.tanh(speed_mps / SIGN_SMOOTHING_MPS)
         v_kmh = abs(speed_mps) * KMH_PER_MPS
         dmag_dabs = (9.1e-5 * self.mass_kg + 2 * 0.045 * self.frontal_area_m2 * v_kmh) * KMH_PER_MPS
         dsign = (1.0 - sign * sign) / SIGN_SMOOTHING_MPS
-        return dmag_dabs * float(np.sign(speed_mps)) * sign + self.magnitude_n(speed_mps) * dsign
+        direction = math.copysign(1.0, speed_mps) if speed_mps else 0.0
+        return dmag_dabs * direction * sign + self.magnitude_n(speed_mps) * dsign

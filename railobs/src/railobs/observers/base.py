@@ -64,7 +64,7 @@ class Health:
     """The step gave a non-finite estimate: the previous step's state was kept instead."""
 
 
-@dataclass
+@dataclass(slots=True)
 class Estimate:
     """What one step reports. ``valid`` is per value; a value flagged invalid is not to be used."""
 

@@ -78,47 +78,57 @@ class RobustLmi(Observer):
         initial_speed_mps: float,
     ) -> None:
         super().__init__(settings)
-        wheel_radius_m = plant.wheel_radius_m
         self._resistance = plant.resistance()
         self._linear_resistance_per_mps = (
             plant.mass_kg * estimator.rolling_resistance * GRAVITY_MPS2
         )
-        self._phi, self._g_y, self._g_w = discretise(estimator, settings.period_s)
-        self._c_e = estimator.c_e
-        self._radius = wheel_radius_m
+        phi, g_y, g_w = discretise(estimator, settings.period_s)
+        # Three states and one output at a time: plain floats, several times cheaper than
+        # NumPy's per-call overhead on arrays this small.
+        self._phi = phi.tolist()
+        self._g_y = g_y[:, 0].tolist()
+        self._g_torque, self._g_resistance = g_w.T.tolist()
+        self._speed_row, self._omega_row = estimator.c_e.tolist()
+        self._radius = plant.wheel_radius_m
         # Start rolling without slip: the least-norm x_e with C_e x_e = [v, v / R].
-        start = np.array([initial_speed_mps, initial_speed_mps / wheel_radius_m])
-        self.x_e = np.linalg.lstsq(self._c_e, start, rcond=None)[0]
+        start = np.array([initial_speed_mps, initial_speed_mps / plant.wheel_radius_m])
+        self.x_e: list[float] = np.linalg.lstsq(estimator.c_e, start, rcond=None)[0].tolist()
         self._omega_before = float(start[1])
+
+    @staticmethod
+    def _dot(row: list[float], x: list[float]) -> float:
+        return row[0] * x[0] + row[1] * x[1] + row[2] * x[2]
 
     def _predict(self, dt_s: float, inputs: FloatArray) -> None:
         """Advance as if the wheel speed were the estimator's own; ``_correct`` adds the rest."""
-        self._omega_before = float(self._c_e[1] @ self.x_e)
-        speed = float(self._c_e[0] @ self.x_e)
-        resistance_beyond_linear = (
-            self._resistance.force_n(speed) - self._linear_resistance_per_mps * speed
-        )
-        self.x_e = (
-            self._phi @ self.x_e
-            + self._g_y[:, 0] * self._omega_before
-            + self._g_w @ np.array([float(inputs[0]), resistance_beyond_linear])
-        )
+        x = self.x_e
+        omega = self._omega_before = self._dot(self._omega_row, x)
+        speed = self._dot(self._speed_row, x)
+        resistance = self._resistance.force_n(speed) - self._linear_resistance_per_mps * speed
+        torque = float(inputs[0])
+        self.x_e = [
+            self._dot(row, x) + gy * omega + gt * torque + gr * resistance
+            for row, gy, gt, gr in zip(
+                self._phi, self._g_y, self._g_torque, self._g_resistance, strict=True
+            )
+        ]
 
     def _correct(self, measurements: FloatArray, usable: np.ndarray) -> tuple[FloatArray, float]:
         """The estimator is linear: the measured speed enters as its difference from the own."""
         innovation = float(measurements[0]) - self._omega_before
-        self.x_e = self.x_e + self._g_y[:, 0] * innovation
+        self.x_e = [v + gy * innovation for v, gy in zip(self.x_e, self._g_y, strict=True)]
         return np.array([innovation]), float("nan")
 
     def _estimates(self) -> FloatArray:
-        vehicle, omega = (self._c_e @ self.x_e).tolist()
+        vehicle = self._dot(self._speed_row, self.x_e)
+        omega = self._dot(self._omega_row, self.x_e)
         return np.array([omega, self._radius * omega - vehicle, vehicle, vehicle])
 
     def _snapshot(self) -> object:
-        return self.x_e.copy()
+        return self.x_e  # rebound, never mutated, by every step
 
     def _restore(self, snapshot: object) -> None:
-        self.x_e = np.array(snapshot)
+        self.x_e = list(snapshot)  # type: ignore[call-overload]
 
 
 def build(
