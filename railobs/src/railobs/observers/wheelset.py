@@ -28,7 +28,7 @@ import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
 from railobs.config import bounds
-from railobs.contact.polach import FloatArray, creep_force_with_partials
+from railobs.contact.polach import FloatArray
 from railobs.observers.base import Observer, ObserverSettings
 from railobs.plants.base import Plant
 from railobs.plants.braked_wheelset import (
@@ -37,6 +37,7 @@ from railobs.plants.braked_wheelset import (
     BrakedWheelsetParams,
     BrakedWheelsetPlant,
     brake_torque_nm,
+    creep_force,
     derivative,
     jacobian,
 )
@@ -119,13 +120,7 @@ class _WheelsetModel:
         return x + dt_s * (phi @ rate), phi
 
     def creep_force(self, x: FloatArray, wheel_rail_correction: float) -> float:
-        mu = self.mu(wheel_rail_correction)
-        w = self.params.wheel_radius_m * x[0] - self.params.roller_radius_m * x[1]
-        v = self.params.roller_radius_m * x[1]
-        part = creep_force_with_partials(
-            w, v, self.params.wheel_load_n, mu, self.params.contact.at(mu)
-        )
-        return 2.0 * float(part.force_n)
+        return float(creep_force(x, self.mu(wheel_rail_correction), self.params).force_n[0])
 
     def estimates(self, x: FloatArray, corrections: tuple[float, float]) -> FloatArray:
         return np.array(
@@ -144,12 +139,7 @@ class _WheelsetModel:
     ) -> FloatArray:
         """``d(dx/dt) / d[Delta mu_WRI, Delta mu_BU]`` (2 x 2)."""
         p = self.params
-        mu = self.mu(corrections[0])
-        w = p.wheel_radius_m * x[0] - p.roller_radius_m * x[1]
-        v = p.roller_radius_m * x[1]
-        d_mu = 2.0 * float(
-            creep_force_with_partials(w, v, p.wheel_load_n, mu, p.contact.at(mu)).d_mu0
-        )
+        d_mu = float(creep_force(x, self.mu(corrections[0]), p).d_mu0[0])
         pads = self.with_pads(corrections[1])
         torque_per_unit = brake_torque_nm(float(x[0]), float(u[1]), pads) / max(
             1.0 + corrections[1], 0.05

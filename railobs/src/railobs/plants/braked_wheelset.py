@@ -60,11 +60,10 @@ class BrakeParams:
     standstill_speed_radps: float = field(metadata=bounds(gt=0))
     """``omega_eps`` of the Coulomb regularisation."""
 
-    def torque_per_bar_nm(self) -> float:
-        """Brake torque per bar at nominal pad friction, ``mu_BU A eta i n r`` (N m / bar)."""
+    def torque_per_bar_per_friction_nm(self) -> float:
+        """``A eta i n r``: brake torque per bar and per unit of pad friction (N m / bar)."""
         return (
-            self.pad_friction_nominal
-            * PASCAL_PER_BAR
+            PASCAL_PER_BAR
             * self.cylinder_area_m2
             * self.efficiency
             * self.lever_ratio
@@ -99,8 +98,7 @@ def brake_torque_nm(
     brake = params.brake
     wheel_speed = params.wheel_radius_m * omega_wheelset_radps
     return (
-        brake.torque_per_bar_nm()
-        / brake.pad_friction_nominal
+        brake.torque_per_bar_per_friction_nm()
         * brake.pad_friction(wheel_speed)
         * max(pressure_bar, 0.0)
         * float(np.tanh(omega_wheelset_radps / brake.standstill_speed_radps))
@@ -153,7 +151,7 @@ def _brake_torque_slope(omega: float, pressure_bar: float, params: BrakedWheelse
     """``d tau_B / d omega_W`` through the ``tanh`` and the pad friction's speed dependence."""
     brake = params.brake
     rW = params.wheel_radius_m
-    per_bar_unit_friction = brake.torque_per_bar_nm() / brake.pad_friction_nominal
+    per_bar_unit_friction = brake.torque_per_bar_per_friction_nm()
     pressure = max(pressure_bar, 0.0)
     tanh = float(np.tanh(omega / brake.standstill_speed_radps))
     mu_bu = brake.pad_friction(rW * omega)
