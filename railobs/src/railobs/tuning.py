@@ -33,6 +33,10 @@ from railobs.observers import Observer
 from railobs.runfile import Run
 
 FRICTION_WEIGHT = 10.0
+RANGE_DECADES = 2.0
+"""Each variable stays within this many decades of its default (the paper's value). Unbounded, a run
+on paper 1 drove the roller's measurement noise to 1e25, ignoring its (precise) encoder: right
+only because the simulated model is exact, and no tuning to put beside a real rig."""
 
 ObserverFactory = Callable[[Any, Run], Observer]
 """Builds the observer with a candidate tuning for one run."""
@@ -79,6 +83,10 @@ def tune(
     """Minimise the worst case's objective over the tuning's positive numbers."""
     names, start = _flatten(initial)
     signs = np.sign(start)
+    start_logs = np.log(np.abs(start))
+    _, defaults = _flatten(type(initial)())
+    span = RANGE_DECADES * np.log(10.0)
+    low, high = np.log(np.abs(defaults)) - span, np.log(np.abs(defaults)) + span
 
     def per_case(tuning: Any) -> list[float]:
         scores = []
@@ -93,12 +101,12 @@ def tune(
     def worst(logs: FloatArray) -> float:
         nonlocal evaluations
         evaluations += 1
+        logs = np.clip(logs, low, high)
         value = max(per_case(_unflatten(initial, names, signs * np.exp(logs))))
         if progress is not None:
             progress(evaluations, value)
         return value
 
-    start_logs = np.log(np.abs(start))
     initial_objective = worst(start_logs)
     result = minimize(
         worst,
@@ -107,7 +115,8 @@ def tune(
         options={"maxfev": max(max_evaluations - 1, 1), "xatol": 1e-3, "fatol": 1e-6},
     )
     improved = result.fun < initial_objective
-    best = _unflatten(initial, names, signs * np.exp(result.x)) if improved else initial
+    best_logs = np.clip(result.x, low, high)
+    best = _unflatten(initial, names, signs * np.exp(best_logs)) if improved else initial
     scores = per_case(best)
     return TuningResult(best, initial_objective, max(scores), evaluations, tuple(scores))
 
