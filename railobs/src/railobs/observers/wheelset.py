@@ -90,6 +90,12 @@ class DisturbanceKfTuning:
     )
 
 
+def _implicit_euler(x: FloatArray, rate: FloatArray, jac: FloatArray, dt_s: float) -> FloatArray:
+    """``x + h (I - h J)^-1 f``: the linearly implicit Euler step, L-stable on the slip mode."""
+    phi = np.linalg.inv(np.eye(x.shape[0]) - dt_s * jac)
+    return np.asarray(x + dt_s * (phi @ rate), dtype=float)
+
+
 class _WheelsetModel:
     """Plant B with corrected frictions: the part both observers share."""
 
@@ -109,15 +115,20 @@ class _WheelsetModel:
         nominal = brake.pad_friction_nominal * max(1.0 + pad_correction, 0.05)
         return replace(self.params, brake=replace(brake, pad_friction_nominal=min(nominal, 0.99)))
 
-    def step(
-        self, x: FloatArray, u: FloatArray, corrections: tuple[float, float], dt_s: float
+    def linearise(
+        self, x: FloatArray, u: FloatArray, corrections: tuple[float, float]
     ) -> tuple[FloatArray, FloatArray]:
-        """Linearly implicit Euler step of the speeds; returns the new speeds and ``Phi``."""
+        """The speeds' rate and its Jacobian, with the frictions corrected."""
         params = self.with_pads(corrections[1])
         mu0 = np.array([self.mu(corrections[0])])
-        rate = derivative(x, u, mu0, params)
-        phi = np.asarray(np.linalg.inv(np.eye(2) - dt_s * jacobian(x, u, mu0, params)), dtype=float)
-        return x + dt_s * (phi @ rate), phi
+        return derivative(x, u, mu0, params), jacobian(x, u, mu0, params)
+
+    def step(
+        self, x: FloatArray, u: FloatArray, corrections: tuple[float, float], dt_s: float
+    ) -> FloatArray:
+        """Linearly implicit Euler step of the speeds."""
+        rate, jac = self.linearise(x, u, corrections)
+        return _implicit_euler(x, rate, jac, dt_s)
 
     def creep_force(self, x: FloatArray, wheel_rail_correction: float) -> float:
         return float(creep_force(x, self.mu(wheel_rail_correction), self.params).force_n[0])
@@ -185,7 +196,7 @@ class PePi(Observer):
 
     def _predict(self, dt_s: float, inputs: FloatArray) -> None:
         before = self.x
-        self.x, _ = self.model.step(self.x, inputs, self.corrections, dt_s)
+        self.x = self.model.step(self.x, inputs, self.corrections, dt_s)
         self._rates = (self.x - before) / dt_s
         self._dt_s = dt_s
 
@@ -233,12 +244,11 @@ class _AugmentedEkf(ExtendedKalmanFilter):  # type: ignore[misc]
     def predict_x(self, u: object = None) -> None:
         x, dt, inputs = self.x, self.dt_s, self.inputs
         corrections = (float(x[2]), float(x[3]))
-        speeds, _ = self.model.step(x[:2], inputs, corrections, dt)
+        rate, speed_jacobian = self.model.linearise(x[:2], inputs, corrections)
+        speeds = _implicit_euler(x[:2], rate, speed_jacobian, dt)
         decay = 1.0 / (1.0 + dt * self.decay_per_s)  # implicit Euler of -x_S / T_S
         jac = np.zeros((4, 4))
-        params = self.model.with_pads(corrections[1])
-        mu0 = np.array([self.model.mu(corrections[0])])
-        jac[:2, :2] = jacobian(x[:2], inputs, mu0, params)
+        jac[:2, :2] = speed_jacobian
         jac[:2, 2:] = self.model.disturbance_jacobian(x[:2], inputs, corrections)
         jac[2, 2], jac[3, 3] = -self.decay_per_s
         self.F = np.linalg.inv(np.eye(4) - dt * jac)
