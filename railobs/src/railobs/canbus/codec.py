@@ -1,0 +1,267 @@
+"""Frames to typed readings and estimates to frames, compiled once from the DBC.
+
+Decoding is all or nothing. A frame is checked, in this order, for a known id,
+its DBC length, its checksum, its rolling counter and every signal's DBC
+range; the first failure rejects the whole frame with a :class:`Reject`
+reason, and the caller counts it. A frame that passes becomes a
+:class:`Reading` of channel values (the plant's channel names, through a
+:class:`~railobs.canbus.channels.ChannelMap`), so nothing downstream sees a
+signal name.
+
+The rolling counter must advance by one modulo 16. A repeat is rejected; a
+jump is rejected too (the frames in between were lost, and this one may be a
+stray) and the receiver resynchronises on it, so the next in-sequence frame
+passes. After a silence of :data:`RESYNC_CYCLES` cycle times (a sender that
+restarted) the next frame starts a new sequence.
+
+Encoding is strict too: a value that is missing, non-finite or outside its
+signal's range raises :class:`EncodeError`. Estimates go through
+:class:`EstimateEncoder`, which sends an unusable value as 0 with its
+``...Valid`` flag cleared, so that no NaN and no clipped number reaches the bus.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import cast
+
+import numpy as np
+from cantools.database.can import Database, Message
+
+from railobs.canbus.channels import ChannelMap
+from railobs.canbus.checksum import frame_checksum
+from railobs.canbus.database import CHECKSUM, COUNTER, VALID_SUFFIX
+
+COUNTER_MODULUS = 16
+RESYNC_CYCLES = 10
+EVENT_RESYNC_S = 1.0
+"""Silence after which an event frame's counter starts a new sequence."""
+
+
+class Reject(enum.Enum):
+    """Why a frame was rejected; the value is the name counters and logs use."""
+
+    UNKNOWN_ID = "unknown-id"
+    WRONG_LENGTH = "wrong-length"
+    BAD_CHECKSUM = "bad-checksum"
+    COUNTER_REPEAT = "counter-repeat"
+    COUNTER_JUMP = "counter-jump"
+    OUT_OF_RANGE = "out-of-range"
+
+
+class EncodeError(ValueError):
+    """A value that the DBC cannot carry (missing, non-finite or out of range)."""
+
+
+@dataclass(frozen=True, slots=True)
+class Reading:
+    """One accepted frame: its channels' values at the frame's time."""
+
+    message: str
+    time_s: float
+    channels: tuple[str, ...]
+    values: tuple[float, ...]
+
+
+@dataclass(frozen=True, slots=True)
+class Rejection:
+    reason: Reject
+    message: str | None
+    """The frame's DBC name, when its id is known."""
+    detail: str
+
+
+@dataclass
+class _Sequence:
+    last_counter: int | None = None
+    last_time_s: float = -math.inf
+
+
+@dataclass(frozen=True)
+class _RxFrame:
+    message: Message
+    resync_s: float
+    ranges: tuple[tuple[str, float, float], ...]
+    channel_signals: tuple[str, ...]
+    channels: tuple[str, ...]
+
+
+class FrameDecoder:
+    """Decodes the frames a channel map names into readings; one instance per receiver."""
+
+    def __init__(self, database: Database, channel_map: ChannelMap) -> None:
+        self._frames: dict[int, _RxFrame] = {}
+        for message in database.messages:
+            mapped = [
+                (signal, channel_map.inputs[(message.name, signal)])
+                for signal in message.signal_tree
+                if isinstance(signal, str) and (message.name, signal) in channel_map.inputs
+            ]
+            cycle_s = (message.cycle_time or 0) / 1000.0
+            self._frames[message.frame_id] = _RxFrame(
+                message=message,
+                resync_s=RESYNC_CYCLES * cycle_s if cycle_s else EVENT_RESYNC_S,
+                ranges=tuple(
+                    (s.name, float(s.minimum), float(s.maximum))
+                    for s in message.signals
+                    if s.minimum is not None and s.maximum is not None
+                ),
+                channel_signals=tuple(signal for signal, _ in mapped),
+                channels=tuple(channel for _, channel in mapped),
+            )
+        self._sequences = {frame_id: _Sequence() for frame_id in self._frames}
+
+    def decode(self, frame_id: int, data: bytes, time_s: float) -> Reading | Rejection:
+        """Check and decode one frame received at ``time_s`` (seconds, any monotonic origin)."""
+        frame = self._frames.get(frame_id)
+        if frame is None:
+            return Rejection(Reject.UNKNOWN_ID, None, f"id 0x{frame_id:03X} is not in the DBC")
+        message = frame.message
+        if len(data) != message.length:
+            return Rejection(
+                Reject.WRONG_LENGTH,
+                message.name,
+                f"{len(data)} bytes, the DBC says {message.length}",
+            )
+        expected = frame_checksum(frame_id, data)
+        if data[-1] != expected:
+            return Rejection(
+                Reject.BAD_CHECKSUM,
+                message.name,
+                f"checksum 0x{data[-1]:02X}, computed 0x{expected:02X}",
+            )
+        decoded = cast(
+            "Mapping[str, float]", message.decode_simple(data, decode_choices=False, scaling=True)
+        )
+        rejection = self._check_sequence(frame, int(decoded[COUNTER]), time_s)
+        if rejection is not None:
+            return rejection
+        for name, low, high in frame.ranges:
+            value = float(decoded[name])
+            if not low <= value <= high:
+                return Rejection(
+                    Reject.OUT_OF_RANGE,
+                    message.name,
+                    f"{name} = {value:g} outside [{low:g}, {high:g}]",
+                )
+        return Reading(
+            message.name,
+            time_s,
+            frame.channels,
+            tuple(float(decoded[signal]) for signal in frame.channel_signals),
+        )
+
+    def _check_sequence(self, frame: _RxFrame, counter: int, time_s: float) -> Rejection | None:
+        sequence = self._sequences[frame.message.frame_id]
+        previous, silent_s = sequence.last_counter, time_s - sequence.last_time_s
+        sequence.last_counter, sequence.last_time_s = counter, time_s
+        if previous is None or silent_s > frame.resync_s:
+            return None
+        if counter == previous:
+            return Rejection(Reject.COUNTER_REPEAT, frame.message.name, f"counter {counter} again")
+        if counter != (previous + 1) % COUNTER_MODULUS:
+            return Rejection(
+                Reject.COUNTER_JUMP,
+                frame.message.name,
+                f"counter {counter} after {previous}",
+            )
+        return None
+
+
+class FrameEncoder:
+    """Encodes frames by DBC name with their rolling counter and checksum; one per sender."""
+
+    def __init__(self, database: Database) -> None:
+        self._database = database
+        self._counters: dict[str, int] = {}
+
+    def message(self, name: str) -> Message:
+        return self._database.get_message_by_name(name)
+
+    def encode(self, name: str, values: Mapping[str, float]) -> tuple[int, bytes]:
+        """``(frame id, data)`` of frame ``name`` carrying ``values`` (every payload signal)."""
+        message = self.message(name)
+        for signal, value in values.items():
+            if not math.isfinite(value):
+                raise EncodeError(f"{name}.{signal}: {value} is not a number the bus can carry")
+        counter = self._counters.get(name, 0)
+        try:
+            data = bytearray(
+                message.encode({**values, COUNTER: counter, CHECKSUM: 0}, scaling=True, strict=True)
+            )
+        except Exception as error:  # cantools raises EncodeError, KeyError and others
+            raise EncodeError(f"{name}: {error}") from error
+        data[-1] = frame_checksum(message.frame_id, bytes(data))
+        self._counters[name] = (counter + 1) % COUNTER_MODULUS
+        return message.frame_id, bytes(data)
+
+
+@dataclass(frozen=True)
+class _TxFrame:
+    name: str
+    positions: tuple[int, ...]
+    """For each signal below, the estimate's index; -1 where the plant has no such estimate."""
+    signals: tuple[str, ...]
+    ranges: tuple[tuple[float, float], ...]
+
+
+class EstimateEncoder:
+    """An observer's estimates to the gateway's output frames.
+
+    A value the observer flags invalid, a non-finite value or one outside its
+    signal's range goes out as 0 with its valid flag cleared.
+    """
+
+    def __init__(
+        self, encoder: FrameEncoder, channel_map: ChannelMap, estimate_names: Sequence[str]
+    ) -> None:
+        self._encoder = encoder
+        by_frame: dict[str, dict[str, int]] = {}
+        for index, name in enumerate(estimate_names):
+            target = channel_map.outputs.get(name)
+            if target is not None:
+                by_frame.setdefault(target[0], {})[target[1]] = index
+        self._frames = []
+        for frame_name, used in by_frame.items():
+            message = encoder.message(frame_name)
+            signals = tuple(
+                s.name
+                for s in message.signals
+                if f"{s.name}{VALID_SUFFIX}" in {t.name for t in message.signals}
+            )
+            self._frames.append(
+                _TxFrame(
+                    name=frame_name,
+                    positions=tuple(used.get(s, -1) for s in signals),
+                    signals=signals,
+                    ranges=tuple(
+                        (
+                            float(message.get_signal_by_name(s).minimum or -math.inf),
+                            float(message.get_signal_by_name(s).maximum or math.inf),
+                        )
+                        for s in signals
+                    ),
+                )
+            )
+
+    @property
+    def frame_names(self) -> tuple[str, ...]:
+        return tuple(frame.name for frame in self._frames)
+
+    def encode(self, values: np.ndarray, valid: np.ndarray) -> list[tuple[int, bytes]]:
+        """Every output frame for one step's ``values`` and ``valid`` (estimate order)."""
+        frames = []
+        for frame in self._frames:
+            payload: dict[str, float] = {}
+            for signal, position, (low, high) in zip(
+                frame.signals, frame.positions, frame.ranges, strict=True
+            ):
+                value = float(values[position]) if position >= 0 else math.nan
+                usable = position >= 0 and bool(valid[position]) and low <= value <= high
+                payload[signal] = value if usable else 0.0
+                payload[f"{signal}{VALID_SUFFIX}"] = 1.0 if usable else 0.0
+            frames.append(self._encoder.encode(frame.name, payload))
+        return frames
