@@ -42,7 +42,7 @@ def every_signal_map() -> ChannelMap:
     inputs = {
         (m.name, s.name): f"{m.name}.{s.name}" for m in DATABASE.messages for s in PAYLOAD[m.name]
     }
-    return ChannelMap("every-signal", inputs, {})
+    return ChannelMap("every-signal", inputs, {}, {})
 
 
 def raw_frame(message: Message, raw: dict[str, int], counter: int = 0) -> bytes:
@@ -240,7 +240,12 @@ def test_every_observer_reads_its_channels_from_the_bus(observer: str) -> None:
 
 def test_every_mapped_signal_is_in_the_dbc() -> None:
     for channel_map in CHANNEL_MAPS.values():
-        for frame, signal in [*channel_map.inputs, *channel_map.outputs.values()]:
+        mapped = [
+            *channel_map.inputs,
+            *channel_map.outputs.values(),
+            *channel_map.commands.values(),
+        ]
+        for frame, signal in mapped:
             assert signal in {s.name for s in DATABASE.get_message_by_name(frame).signals}
 
 
@@ -257,7 +262,7 @@ def test_every_frame_has_a_counter_a_checksum_and_a_cycle_time_unless_it_is_an_e
         names = [s.name for s in message.signals]
         assert COUNTER in names and CHECKSUM in names, message.name
         assert message.senders, message.name
-        if message.name != "GwCommand":
+        if message.name != "GwCommand":  # the one event frame
             assert message.cycle_time, message.name
 
 
@@ -277,3 +282,8 @@ def test_the_installed_package_carries_the_dbc() -> None:
 
     packaged = files("railobs.canbus").joinpath("railobs.dbc").read_bytes()
     assert packaged == (ROOT / "dbc" / "railobs.dbc").read_bytes()
+
+
+def test_a_closed_loop_rig_takes_a_command_for_every_plant_input() -> None:
+    for plant, channel_map in CHANNEL_MAPS.items():
+        assert set(channel_map.commands) == set(load_plant(plant).input_names)

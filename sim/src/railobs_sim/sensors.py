@@ -48,7 +48,7 @@ class PressureSensorSettings:
 
 @dataclass(frozen=True)
 class ForceSensorSettings:
-    sample_rate_hz: float = field(default=500.0, metadata=bounds(gt=0))
+    sample_rate_hz: float = field(default=100.0, metadata=bounds(gt=0))
     noise_n: float = field(default=0.0, metadata=bounds(ge=0))
     resolution_n: float = field(default=0.1, metadata=bounds(gt=0))
 

@@ -30,6 +30,12 @@ _MOTOR_FRAME = {
     4: "RigMotorTorque34",
 }
 _EST_SPEED_FRAME = {1: "GwSpeed12", 2: "GwSpeed12", 3: "GwSpeed34", 4: "GwSpeed34"}
+_TORQUE_COMMAND_FRAME = {
+    1: "CtrlTorqueCommand12",
+    2: "CtrlTorqueCommand12",
+    3: "CtrlTorqueCommand34",
+    4: "CtrlTorqueCommand34",
+}
 _EST_FORCE_FRAME = {
     1: "GwCreepForce12",
     2: "GwCreepForce12",
@@ -45,6 +51,8 @@ class ChannelMap:
     """Received signal to measurement channel."""
     outputs: Mapping[str, Signal]
     """Estimate name to the signal that publishes it."""
+    commands: Mapping[str, Signal]
+    """Plant input to the command signal that sets it on a closed-loop rig."""
 
     @property
     def input_frames(self) -> tuple[str, ...]:
@@ -84,6 +92,10 @@ def _wheel_inputs(
     return mapped
 
 
+def _torque_command(slot: int) -> Signal:
+    return (_TORQUE_COMMAND_FRAME[slot], f"Motor{slot}TorqueCommand")
+
+
 def _wheel_outputs(slot: int, speed: str, contact: str, mu: bool) -> dict[str, Signal]:
     mapped = {
         speed: (_EST_SPEED_FRAME[slot], f"EstWheel{slot}Speed"),
@@ -103,7 +115,11 @@ def _running_gear() -> ChannelMap:
     for slot, wheel in enumerate(("lr", "ll", "tr", "tl"), start=1):
         inputs |= _wheel_inputs(slot, f"omega_{wheel}_radps", f"motor_torque_{wheel}_nm", wheel)
         outputs |= _wheel_outputs(slot, f"omega_{wheel}_radps", wheel, mu=True)
-    return ChannelMap("running-gear", inputs, outputs)
+    commands = {
+        f"motor_torque_{wheel}_nm": _torque_command(slot)
+        for slot, wheel in enumerate(("lr", "ll", "tr", "tl"), start=1)
+    }
+    return ChannelMap("running-gear", inputs, outputs, commands)
 
 
 def _braked_wheelset() -> ChannelMap:
@@ -116,7 +132,11 @@ def _braked_wheelset() -> ChannelMap:
         "omega_roller_radps": ("GwVehicleSpeed", "EstRollerSpeed"),
         "reference_speed_mps": ("GwVehicleSpeed", "EstVehicleSpeed"),
     }
-    return ChannelMap("braked-wheelset", inputs, outputs)
+    commands = {
+        "roller_torque_nm": ("CtrlBrakeCommand", "RollerTorqueCommand"),
+        "brake_pressure_bar": ("CtrlBrakeCommand", "BrakePressureCommand"),
+    }
+    return ChannelMap("braked-wheelset", inputs, outputs, commands)
 
 
 def _locomotive() -> ChannelMap:
@@ -124,7 +144,7 @@ def _locomotive() -> ChannelMap:
     outputs = _wheel_outputs(1, "omega_wheel_radps", "axle", mu=False) | {
         "reference_speed_mps": ("GwVehicleSpeed", "EstVehicleSpeed"),
     }
-    return ChannelMap("locomotive", inputs, outputs)
+    return ChannelMap("locomotive", inputs, outputs, {"motor_torque_nm": _torque_command(1)})
 
 
 CHANNEL_MAPS: Mapping[str, ChannelMap] = {

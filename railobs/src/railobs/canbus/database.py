@@ -6,8 +6,8 @@ from importlib.resources import files
 from pathlib import Path
 
 import cantools
-from cantools.database.errors import UnsupportedDatabaseFormatError
 from cantools.database.can import Database
+from cantools.database.errors import UnsupportedDatabaseFormatError
 
 DBC_NAME = "railobs.dbc"
 COUNTER = "Counter"
