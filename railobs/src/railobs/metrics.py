@@ -2,6 +2,8 @@
 
 Every metric compares the estimates at the observer's ticks with the truth
 interpolated there; a metric the observer or the run cannot support is None.
+A recorded CAN log has no truth: its reference (encoders, force-torque
+sensors) leaves unknown series NaN, and the metrics that need them are None.
 
 - ``speed_rms_rel_err_pct``: the worst, over the estimated speed states, of
   RMS(error) / RMS(truth), in %.
@@ -84,7 +86,11 @@ def evaluate(run: Run, estimates: EstimateSeries, observer: str) -> Metrics:
 def _speed_error(run: Run, estimates: EstimateSeries, truth: AtTicks) -> float | None:
     worst = None
     for name in run.state_names:
-        if name in estimates.names and name.endswith(("_radps", "_mps")):
+        if (
+            name in estimates.names
+            and name.endswith(("_radps", "_mps"))
+            and _known(run.state_of(name))
+        ):
             actual = truth(run.state_of(name))
             error = estimates.column(name) - actual
             relative = 100.0 * _rms(error) / max(_rms(actual), 1e-12)
@@ -98,7 +104,7 @@ def _friction_error(
     errors = []
     for c, contact in enumerate(run.contact_names):
         name = f"mu_{contact}"
-        if name not in estimates.names:
+        if name not in estimates.names or not _known(run.mu0[:, c], run.creep_force_n[:, c]):
             continue
         force = np.abs(truth(run.creep_force_n[:, c]))
         loaded = force > FORCE_SHARE * force.max()
@@ -115,7 +121,7 @@ def _force_error(run: Run, estimates: EstimateSeries, truth: AtTicks) -> float |
     duration = float(estimates.time_s[-1] - estimates.time_s[0])
     for c, contact in enumerate(run.contact_names):
         name = f"creep_force_{contact}_n"
-        if name not in estimates.names:
+        if name not in estimates.names or not _known(run.creep_force_n[:, c]):
             continue
         actual = truth(run.creep_force_n[:, c])
         error = np.abs(estimates.column(name) - actual)
@@ -128,7 +134,7 @@ def _force_error(run: Run, estimates: EstimateSeries, truth: AtTicks) -> float |
 
 def _brake_distance_error(run: Run, estimates: EstimateSeries, truth: AtTicks) -> float | None:
     speed = run.reference_speed_mps
-    if "reference_speed_mps" not in estimates.names or speed[-1] > STOPPED_MPS:
+    if not _known(speed) or "reference_speed_mps" not in estimates.names or speed[-1] > STOPPED_MPS:
         return None
     start_s = float(run.time_s[int(np.argmax(speed))])
     braking = estimates.time_s >= start_s
@@ -143,7 +149,7 @@ def _brake_distance_error(run: Run, estimates: EstimateSeries, truth: AtTicks) -
 def _vehicle_speed_error(
     run: Run, estimates: EstimateSeries, truth: AtTicks
 ) -> tuple[float | None, float | None]:
-    if "reference_speed_mps" not in estimates.names:
+    if "reference_speed_mps" not in estimates.names or not _known(run.reference_speed_mps):
         return None, None
     actual = truth(run.reference_speed_mps)
     moving = actual * KMH_PER_MPS > VEHICLE_SPEED_FLOOR_KMH
@@ -154,6 +160,10 @@ def _vehicle_speed_error(
         float(error.max() * KMH_PER_MPS),
         float(100.0 * np.max(error / actual[moving])),
     )
+
+
+def _known(*series: FloatArray) -> bool:
+    return all(bool(np.isfinite(s).all()) for s in series)
 
 
 def _rms(values: FloatArray) -> float:

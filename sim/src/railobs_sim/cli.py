@@ -3,6 +3,7 @@
     railobs-sim run SCENARIO -o RUN.npz [--plot FIGURE.png]
     railobs-sim check SCENARIO...
     railobs-sim list
+    railobs-sim rig SCENARIO [-i socketcan] [-c vcan0] [--speed 1.0] [--closed-loop] [--record LOG]
 
 SCENARIO is a scenario file or the name of a shipped one (``paper1-case1``).
 """
@@ -16,8 +17,10 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from railobs.config import ConfigError
-from railobs_sim.runner import SimulationError, simulate
+from railobs_sim import rig_command
+from railobs_sim.runner import simulate
 from railobs_sim.scenario import bundled_scenarios, load_scenario
+from railobs_sim.stepper import SimulationError
 
 EXIT_BAD_INPUT = 2
 
@@ -37,10 +40,15 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     commands.add_parser("list", help="list the shipped scenarios")
 
+    rig = commands.add_parser("rig", help="emulate the rig on a CAN bus, in real time")
+    rig_command.add_arguments(rig)
+
     args = parser.parse_args(argv)
     try:
         if args.command == "run":
             return _run(args.scenario, args.output, args.plot, quiet=args.quiet)
+        if args.command == "rig":
+            return rig_command.run(args)
         if args.command == "check":
             for name in args.scenarios:
                 scenario = load_scenario(name)

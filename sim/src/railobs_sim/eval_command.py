@@ -1,9 +1,13 @@
 """Run an observer over a run file or a scenario and score it against the truth.
 
-    railobs eval TARGET --observer NAME [--tuning FILE] [--rate HZ] [--json] [--plot FILE.png]
+    railobs eval TARGET --observer NAME [--scenario S] [--tuning FILE] [--rate HZ] [--json]
+                 [--plot FILE.png]
 
-TARGET is a run file (``.npz``), a scenario file, or a shipped scenario's name
-(simulated on the fly). The metrics are those of :mod:`railobs.metrics`.
+TARGET is a run file (``.npz``), a scenario file, a shipped scenario's name
+(simulated on the fly), or a recorded CAN log (``.log``, ``.asc``, ``.blf``),
+for which ``--scenario`` names the rig (its plant model, sensors and the
+observer's beliefs) and the rig's own sensors are the reference
+(:mod:`railobs_sim.canlog`). The metrics are those of :mod:`railobs.metrics`.
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ from railobs.observers import (
     load_tuned_file,
 )
 from railobs.runfile import Run, RunFileError, load_run
+from railobs_sim.canlog import is_log, read_log, reference_run
 from railobs_sim.runner import simulate
 from railobs_sim.scenario import Scenario, load_scenario, parse_scenario
 
@@ -35,6 +40,7 @@ EXIT_BAD_INPUT = 2
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("target", help="run file (.npz), scenario file or shipped scenario name")
     parser.add_argument("--observer", required=True, choices=sorted(OBSERVERS))
+    parser.add_argument("--scenario", help="for a CAN log: the scenario that describes the rig")
     parser.add_argument("--tuning", type=Path, help="a tuned file (railobs tune) for the observer")
     parser.add_argument("--rate", type=float, default=500.0, help="observer rate, Hz (100-2000)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
@@ -43,7 +49,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     try:
-        recorded, scenario = load_target(args.target)
+        recorded, scenario = load_target(args.target, args.scenario)
         tuning = None
         if args.tuning is not None:
             tuned_for, tuning = load_tuned_file(args.tuning)
@@ -62,6 +68,14 @@ def run(args: argparse.Namespace) -> int:
     except (RunFileError, ValueError) as error:
         print(f"railobs eval: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    if "log_frames" in recorded.meta:
+        frames = recorded.meta["log_frames"]
+        rejected = ", ".join(f"{reason} {n}" for reason, n in sorted(frames["rejected"].items()))
+        print(
+            f"railobs eval: {args.target}: {frames['received']} frames, {frames['used']} used, "
+            f"{frames['ignored']} of other nodes, rejected: {rejected or 'none'}",
+            file=sys.stderr,
+        )
     metrics, estimates = score(observer, recorded)
     if args.json:
         print(json.dumps(metrics.as_dict()))
@@ -78,8 +92,14 @@ def run(args: argparse.Namespace) -> int:
     return 0 if metrics.finite else 1
 
 
-def load_target(target: str) -> tuple[Run, Scenario]:
+def load_target(target: str, scenario_name: str | None = None) -> tuple[Run, Scenario]:
     """The run to evaluate on and its scenario (whose observer plant model and sensors count)."""
+    if is_log(target):
+        if scenario_name is None:
+            raise ValueError(f"{target}: a CAN log needs --scenario to say which rig recorded it")
+        scenario = load_scenario(scenario_name)
+        log = read_log(Path(target), scenario.plant.name)
+        return reference_run(log, scenario, target), scenario
     if target.endswith(".npz"):
         recorded = load_run(Path(target))
         source = str(recorded.meta.get("scenario_source", target))

@@ -2,8 +2,8 @@
 
 The plant is integrated with the L-stable ROS2 method at the scenario's
 ``step_s``; the commands are computed at the controller period and held;
-the track friction is taken at each step's midpoint. The truth is then put
-on the uniform output grid (states interpolated linearly, inputs held) and
+the track friction is taken at each step's midpoint (:mod:`railobs_sim.stepper`).
+The truth is then put on the uniform output grid (states interpolated linearly, inputs held) and
 the sensor models sample it.
 """
 
@@ -17,11 +17,10 @@ from numpy.typing import NDArray
 from tqdm import tqdm
 
 import railobs
-from railobs.integrate import ros2_step
 from railobs.runfile import Run
-from railobs_sim.command import CommandSource
 from railobs_sim.scenario import Scenario
 from railobs_sim.sensors import Truth, measure
+from railobs_sim.stepper import PlantStepper
 from railobs_sim.wiring import WIRING
 
 FloatArray = NDArray[np.float64]
@@ -30,10 +29,6 @@ PROGRESS_EVERY_STEPS = 1000
 PROGRESS_FORMAT = (
     "{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f}{unit} [{elapsed}<{remaining}]"
 )
-
-
-class SimulationError(RuntimeError):
-    """The plant left the range its model holds in (a state went non-finite)."""
 
 
 @dataclass
@@ -46,15 +41,8 @@ class _StepRecord:
 def simulate(scenario: Scenario, *, progress: bool = False) -> Run:
     """Run ``scenario``; ``progress`` shows a bar on runs that take longer than a few seconds."""
     settings = scenario.settings
-    plant = scenario.plant
-    step = settings.simulation.step_s
-    steps = max(1, round(settings.scenario.duration_s / step))
-    command = CommandSource(scenario)
-    steps_per_command = round(command.period_s / step)
-    n_contacts = len(plant.contact_names)
-
-    x = plant.initial_state(settings.initial.speed_mps)
-    u = command(0.0, x)
+    stepper = PlantStepper(scenario)
+    steps = max(1, round(settings.scenario.duration_s / stepper.step_s))
     record = _StepRecord([], [], [])
     bar = tqdm(
         total=round(settings.scenario.duration_s, 3),
@@ -68,39 +56,17 @@ def simulate(scenario: Scenario, *, progress: bool = False) -> Run:
     )
     with bar:
         for n in range(steps):
-            t = n * step
-            if n % steps_per_command == 0:
-                u = command(t, x)
-            record.time_s.append(t)
-            record.state.append(x)
-            record.input.append(plant.applied_input(x, u))
-            mu0 = np.full(n_contacts, scenario.track(t + 0.5 * step))
-
-            def derivative(
-                state: FloatArray, u: FloatArray = u, mu0: FloatArray = mu0
-            ) -> FloatArray:
-                return plant.derivative(state, u, mu0)
-
-            def linearise(
-                state: FloatArray, u: FloatArray = u, mu0: FloatArray = mu0
-            ) -> tuple[FloatArray, FloatArray]:
-                return plant.linearise(state, u, mu0)
-
-            x = ros2_step(derivative, linearise, x, step)
-            if not np.isfinite(x).all():
-                raise SimulationError(
-                    f"{scenario.source}: the plant state went non-finite at t = {t + step:.4f} s"
-                )
+            record.time_s.append(stepper.t_s)
+            record.state.append(stepper.x)
+            stepper.step()
+            record.input.append(stepper.last_step_input)
             if n % PROGRESS_EVERY_STEPS == PROGRESS_EVERY_STEPS - 1:
-                bar.update(PROGRESS_EVERY_STEPS * step)
-            if (
-                settings.simulation.stop_at_standstill
-                and float(plant.reference_speed_mps(x)) < settings.simulation.standstill_speed_mps
-            ):
+                bar.update(PROGRESS_EVERY_STEPS * stepper.step_s)
+            if stepper.standstill():
                 break
-        record.time_s.append((n + 1) * step)
-        record.state.append(x)
-        record.input.append(plant.applied_input(x, u))
+        record.time_s.append(stepper.t_s)
+        record.state.append(stepper.x)
+        record.input.append(stepper.applied_input())
     return _to_run(scenario, record)
 
 

@@ -1,0 +1,166 @@
+"""The sensor models of :mod:`railobs_sim.sensors`, sampled one instant at a time.
+
+The rig emulator cannot wait for a whole run: it samples each channel when
+its frame is due, from the plant's recent steps. The models are the offline
+ones: encoders count pulses over their window (the wheel angle integrated
+exactly over the piecewise-linear speed between steps), other channels take
+the value at that instant (states interpolated linearly, inputs held), and
+every channel gets its noise and is rounded to its resolution. The noise
+draws differ from an offline run's, not their statistics.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import numpy as np
+
+from railobs_sim.scenario import Scenario
+from railobs_sim.sensors import EncoderSettings, FloatArray
+from railobs_sim.stepper import PlantStepper
+from railobs_sim.wiring import WIRING
+
+
+@dataclass(frozen=True)
+class _StepPoint:
+    time_s: float
+    state: FloatArray
+    input: FloatArray
+    """The input held from this point to the next."""
+    angle_rad: FloatArray
+    """Each state's integral from the start (meaningful for the angular speeds)."""
+
+
+@dataclass(frozen=True)
+class _Channel:
+    kind: str  # "encoder", "state", "input" or "force"
+    index: int
+    noise: float
+    resolution: float
+    encoder: EncoderSettings | None = None
+
+
+class LiveSensors:
+    """Every sensor channel of a scenario's plant, sampled at instants that do not go back."""
+
+    def __init__(self, scenario: Scenario, stepper: PlantStepper, rng: np.random.Generator) -> None:
+        self._scenario = scenario
+        self._stepper = stepper
+        self._rng = rng
+        plant = scenario.plant
+        sensors = scenario.settings.sensors
+        layout = WIRING[plant.name].sensors
+        channels: dict[str, _Channel] = {}
+        for states, encoder in (
+            (layout.wheel_states, sensors.wheel_encoder),
+            (layout.reference_states, sensors.reference_encoder),
+        ):
+            for index in states:
+                channels[plant.state_names[index]] = _Channel(
+                    "encoder", index, encoder.noise_radps, encoder.resolution_radps, encoder
+                )
+        for index in layout.torque_inputs:
+            t = sensors.torque
+            channels[plant.input_names[index]] = _Channel(
+                "input", index, t.noise_nm, t.resolution_nm
+            )
+        for index in layout.pressure_inputs:
+            p = sensors.pressure
+            channels[plant.input_names[index]] = _Channel(
+                "input", index, p.noise_bar, p.resolution_bar
+            )
+        if layout.force_torque_sensors:
+            f = sensors.force
+            for c, contact in enumerate(plant.contact_names):
+                channels[f"creep_force_{contact}_n"] = _Channel(
+                    "force", c, f.noise_n, f.resolution_n
+                )
+                channels[f"normal_force_{contact}_n"] = _Channel(
+                    "force", len(plant.contact_names) + c, f.noise_n, f.resolution_n
+                )
+        self.channels = channels
+        self._phase = {name: rng.uniform(0.0, 2.0 * math.pi) for name in channels}
+        window = max((c.encoder.window_s for c in channels.values() if c.encoder), default=0.0)
+        self._keep_s = window + 2.0 * stepper.step_s
+        zero = np.zeros_like(stepper.x)
+        self._history: deque[_StepPoint] = deque(
+            [_StepPoint(stepper.t_s, stepper.x, stepper.applied_input(), zero)]
+        )
+
+    def record_step(self) -> None:
+        """Take in the step the plant just made; call after every :meth:`PlantStepper.step`."""
+        last = self._history[-1]
+        stepper = self._stepper
+        h = stepper.t_s - last.time_s
+        angle = last.angle_rad + 0.5 * h * (last.state + stepper.x)
+        self._history[-1] = _StepPoint(
+            last.time_s, last.state, stepper.last_step_input, last.angle_rad
+        )
+        self._history.append(_StepPoint(stepper.t_s, stepper.x, stepper.applied_input(), angle))
+        while len(self._history) > 2 and self._history[1].time_s < stepper.t_s - self._keep_s:
+            self._history.popleft()
+
+    def sample(self, t_s: float, names: Iterable[str]) -> dict[str, float]:
+        """The channels ``names`` as their sensors report them at ``t_s`` (not past the plant)."""
+        return {name: self._measure(name, t_s) for name in names}
+
+    def _measure(self, name: str, t_s: float) -> float:
+        channel = self.channels[name]
+        if channel.kind == "encoder":
+            assert channel.encoder is not None
+            value = self._encoder(name, channel.index, channel.encoder, t_s)
+        elif channel.kind == "input":
+            value = float(self._segment(t_s)[0].input[channel.index])
+        else:
+            value = self._force(channel.index, t_s)
+        if channel.noise > 0:
+            value += float(self._rng.normal(0.0, channel.noise))
+        return round(value / channel.resolution) * channel.resolution
+
+    def _segment(self, t_s: float) -> tuple[_StepPoint, _StepPoint | None]:
+        """The step point at or before ``t_s`` and the one after it (None at the newest)."""
+        points = self._history
+        for k in range(len(points) - 1, -1, -1):
+            if points[k].time_s <= t_s + 1e-12:
+                return points[k], points[k + 1] if k + 1 < len(points) else None
+        return points[0], points[1] if len(points) > 1 else None
+
+    def _state(self, t_s: float) -> FloatArray:
+        before, after = self._segment(t_s)
+        if after is None:
+            return before.state
+        share = (t_s - before.time_s) / (after.time_s - before.time_s)
+        return before.state + share * (after.state - before.state)
+
+    def _angle(self, index: int, t_s: float) -> float:
+        """The integral of state ``index`` up to ``t_s``; before the start, at the initial speed."""
+        first = self._history[0]
+        if t_s < first.time_s:
+            return float(first.angle_rad[index] + first.state[index] * (t_s - first.time_s))
+        before, after = self._segment(t_s)
+        tau = t_s - before.time_s
+        w0 = float(before.state[index])
+        if after is None:
+            return float(before.angle_rad[index]) + w0 * tau
+        h = after.time_s - before.time_s
+        slope = (float(after.state[index]) - w0) / h
+        return float(before.angle_rad[index]) + w0 * tau + 0.5 * slope * tau * tau
+
+    def _encoder(self, name: str, index: int, encoder: EncoderSettings, t_s: float) -> float:
+        pulses_per_rad = encoder.pulses_per_rev / (2.0 * math.pi)
+        phase = self._phase[name]
+        now = math.floor((self._angle(index, t_s) + phase) * pulses_per_rad)
+        then = math.floor((self._angle(index, t_s - encoder.window_s) + phase) * pulses_per_rad)
+        return (now - then) / (pulses_per_rad * encoder.window_s)
+
+    def _force(self, index: int, t_s: float) -> float:
+        plant = self._scenario.plant
+        contacts = len(plant.contact_names)
+        if index >= contacts:
+            return float(np.broadcast_to(plant.normal_force_n(), (contacts,))[index - contacts])
+        state = self._state(t_s)[None, :]
+        mu0 = np.full((1, contacts), self._scenario.track(t_s))
+        return float(plant.creep_force_n(state, mu0)[0, index])

@@ -1,0 +1,252 @@
+"""The rig emulator: a scenario's plant in real time, its sensors on CAN at their DBC cycle times.
+
+Simulated time runs at ``speed`` times the monotonic clock from the start.
+Every sensor frame is due at whole multiples of its ``GenMsgCycleTime``
+(``t_k = k T``, deadlines added to, never reset, so the mean period does not
+drift); when one is due the plant is stepped up to that instant, the frame's
+channels are sampled (:mod:`railobs_sim.live_sensors`) and the frame goes
+out. A value beyond its signal's range is sent at the range's end, as a real
+sensor saturates, and counted.
+
+On a closed-loop rig the plant's inputs are the commands the controllers
+send (``CtrlTorqueCommand12/34``, ``CtrlBrakeCommand``), checked and counted
+by the same codec as everything else, instead of the scenario's demands.
+Until the first command, and when none has come for
+:data:`COMMAND_TIMEOUT_S`, every commanded input is zero.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import threading
+import time
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import can
+import numpy as np
+from cantools.database.can import Database
+
+from railobs.canbus.channels import CHANNEL_MAPS, ChannelMap
+from railobs.canbus.codec import FrameDecoder, FrameEncoder, Reading
+from railobs.canbus.database import CHECKSUM, COUNTER, cycle_time_s, load_database
+from railobs_sim.live_sensors import LiveSensors
+from railobs_sim.scenario import Scenario
+from railobs_sim.stepper import PlantStepper
+
+COMMAND_TIMEOUT_S = 0.1
+LATE_S = 0.001
+"""A frame sent more than this after its deadline counts as late."""
+
+
+@dataclass
+class RigReport:
+    """What the emulator did, printed when it stops."""
+
+    simulated_s: float = 0.0
+    wall_s: float = 0.0
+    sent: Counter[str] = field(default_factory=Counter)
+    send_failures: int = 0
+    saturated: Counter[str] = field(default_factory=Counter)
+    late: int = 0
+    max_lateness_s: float = 0.0
+    commands_used: int = 0
+    commands_rejected: Counter[str] = field(default_factory=Counter)
+    ended_by: str = "end of scenario"
+
+    def summary(self, scenario: str) -> str:
+        lines = [
+            f"rig: {scenario}: {self.simulated_s:.2f} s simulated in {self.wall_s:.2f} s "
+            f"({self.ended_by})",
+            f"rig: sent {sum(self.sent.values())} frames "
+            + ", ".join(f"{name} {count}" for name, count in sorted(self.sent.items())),
+            f"rig: late {self.late} (max {1000 * self.max_lateness_s:.2f} ms), "
+            f"send failures {self.send_failures}, saturated {sum(self.saturated.values())}",
+        ]
+        if self.commands_used or self.commands_rejected:
+            rejected = ", ".join(f"{r} {n}" for r, n in sorted(self.commands_rejected.items()))
+            lines.append(f"rig: commands used {self.commands_used}, rejected {rejected or 0}")
+        return "\n".join(lines)
+
+
+@dataclass(frozen=True)
+class _Frame:
+    name: str
+    period_s: float
+    signals: tuple[str, ...]
+    channels: tuple[str | None, ...]
+    """The channel each signal carries; None for a slot this plant does not have (sent as 0)."""
+    ranges: tuple[tuple[float, float], ...]
+
+
+class RigEmulator:
+    def __init__(
+        self,
+        scenario: Scenario,
+        bus: can.BusABC,
+        *,
+        speed: float = 1.0,
+        closed_loop: bool = False,
+        listener: can.Listener | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        if not speed > 0:
+            raise ValueError(f"--speed must be above 0, not {speed}")
+        self._scenario = scenario
+        self._bus = bus
+        self._speed = speed
+        self._listener = listener
+        self._clock = clock
+        database = load_database()
+        self._encoder = FrameEncoder(database)
+        self._stepper = PlantStepper(scenario)
+        seed = scenario.settings.scenario.seed
+        self._sensors = LiveSensors(scenario, self._stepper, np.random.default_rng(seed))
+        channel_map = CHANNEL_MAPS[scenario.plant.name]
+        self._frames = self._input_frames(database, channel_map)
+        self._commands: FrameDecoder | None = None
+        if closed_loop:
+            command_map = ChannelMap(
+                channel_map.plant,
+                {signal: name for name, signal in channel_map.commands.items()},
+                {},
+                {},
+            )
+            self._commands = FrameDecoder(database, command_map)
+        inputs = scenario.plant.input_names
+        self._command_index = {name: inputs.index(name) for name in channel_map.commands}
+        self._command_frames = {frame for frame, _ in channel_map.commands.values()}
+        self._command = np.zeros(len(inputs))
+        self._command_wall_s = -math.inf
+        self.report = RigReport()
+
+    def _input_frames(self, database: Database, channel_map: ChannelMap) -> list[_Frame]:
+        frames = []
+        for name in channel_map.input_frames:
+            message = self._encoder.message(name)
+            signals = tuple(s.name for s in message.signals if s.name not in (COUNTER, CHECKSUM))
+            channels = tuple(
+                channel_map.inputs.get((name, s))
+                if channel_map.inputs.get((name, s)) in self._sensors.channels
+                else None
+                for s in signals
+            )
+            if not any(channels):
+                continue
+            period = cycle_time_s(database, name)
+            assert period is not None, f"{name} has no cycle time"
+            ranges = tuple(
+                (
+                    float(message.get_signal_by_name(s).minimum),
+                    float(message.get_signal_by_name(s).maximum),
+                )
+                for s in signals
+            )
+            frames.append(_Frame(name, period, signals, channels, ranges))
+        return frames
+
+    @property
+    def plant(self) -> PlantStepper:
+        """The plant as the rig has advanced it (its state, its current inputs)."""
+        return self._stepper
+
+    @property
+    def frame_periods_s(self) -> dict[str, float]:
+        return {frame.name: frame.period_s for frame in self._frames}
+
+    def run(self, stop: threading.Event) -> RigReport:
+        """Run to the scenario's end, a standstill (if the scenario says) or ``stop``."""
+        duration = self._scenario.settings.scenario.duration_s
+        due = [(0.0, order, 0) for order in range(len(self._frames))]
+        heapq.heapify(due)
+        start_wall, start_epoch = self._clock(), time.time()
+        report = self.report
+        while due:
+            t_s, order, k = heapq.heappop(due)
+            if t_s > duration + 1e-9:
+                break
+            self._wait_until(start_wall + t_s / self._speed, stop)
+            if stop.is_set():
+                report.ended_by = "stopped by a signal"
+                break
+            if not self._advance_to(t_s):
+                report.ended_by = "standstill"
+                break
+            frame = self._frames[order]
+            lateness = self._clock() - (start_wall + t_s / self._speed)
+            report.max_lateness_s = max(report.max_lateness_s, lateness)
+            report.late += lateness > LATE_S
+            self._send(frame, t_s, start_epoch + t_s)
+            heapq.heappush(due, ((k + 1) * frame.period_s, order, k + 1))
+        report.simulated_s = self._stepper.t_s
+        report.wall_s = self._clock() - start_wall
+        return report
+
+    def _advance_to(self, t_s: float) -> bool:
+        stepper = self._stepper
+        while stepper.t_s < t_s - 1e-12:
+            if self._commands is not None:
+                stale = self._clock() - self._command_wall_s > COMMAND_TIMEOUT_S
+                stepper.command(np.zeros_like(self._command) if stale else self._command)
+            stepper.step()
+            self._sensors.record_step()
+            if stepper.standstill():
+                return False
+        return True
+
+    def _send(self, frame: _Frame, t_s: float, timestamp: float) -> None:
+        sampled = self._sensors.sample(t_s, [c for c in frame.channels if c is not None])
+        payload = {}
+        for signal, channel, (low, high) in zip(
+            frame.signals, frame.channels, frame.ranges, strict=True
+        ):
+            value = 0.0 if channel is None else sampled[channel]
+            if not low <= value <= high:
+                self.report.saturated[signal] += 1
+                value = min(max(value, low), high)
+            payload[signal] = value
+        frame_id, data = self._encoder.encode(frame.name, payload)
+        message = can.Message(
+            arbitration_id=frame_id, data=data, is_extended_id=False, timestamp=timestamp
+        )
+        try:
+            self._bus.send(message)
+        except can.CanError:
+            self.report.send_failures += 1
+            return
+        self.report.sent[frame.name] += 1
+        if self._listener is not None:
+            self._listener.on_message_received(message)
+
+    def _wait_until(self, deadline: float, stop: threading.Event) -> None:
+        while not stop.is_set():
+            remaining = deadline - self._clock()
+            if remaining <= 0:
+                return
+            if self._commands is None:
+                time.sleep(min(remaining, 0.05))
+                continue
+            received = self._bus.recv(timeout=min(remaining, 0.05))
+            if received is not None:
+                self._take_command(received)
+
+    def _take_command(self, message: can.Message) -> None:
+        assert self._commands is not None
+        if message.is_error_frame or message.is_remote_frame or message.is_extended_id:
+            return
+        now = self._clock()
+        result = self._commands.decode(message.arbitration_id, bytes(message.data), now)
+        if not isinstance(result, Reading):
+            if result.message in self._command_frames:  # other nodes' frames are not the rig's
+                self.report.commands_rejected[result.reason.value] += 1
+            return
+        if not result.channels:
+            return
+        for channel, value in zip(result.channels, result.values, strict=True):
+            self._command[self._command_index[channel]] = value
+        self._command_wall_s = now
+        self.report.commands_used += 1
+        if self._listener is not None:
+            self._listener.on_message_received(message)

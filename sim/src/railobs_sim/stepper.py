@@ -1,0 +1,80 @@
+"""The plant advanced one fixed step at a time: what the offline runner and the rig emulator share.
+
+Each step integrates the plant with the L-stable ROS2 method at the
+scenario's ``step_s``, with the track friction at the step's midpoint. The
+commands are computed at the controller period and held: from the scenario's
+demands and controllers, or, on a closed-loop rig, whatever was last set with
+:meth:`PlantStepper.command`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from railobs.integrate import ros2_step
+from railobs_sim.command import CommandSource
+from railobs_sim.scenario import Scenario
+
+FloatArray = NDArray[np.float64]
+
+
+class SimulationError(RuntimeError):
+    """The plant left the range its model holds in (a state went non-finite)."""
+
+
+class PlantStepper:
+    def __init__(self, scenario: Scenario) -> None:
+        self._scenario = scenario
+        self.plant = scenario.plant
+        self.step_s = scenario.settings.simulation.step_s
+        self._source = CommandSource(scenario)
+        self._steps_per_command = max(1, round(self._source.period_s / self.step_s))
+        self._external: FloatArray | None = None
+        self._steps = 0
+        self.x: FloatArray = self.plant.initial_state(scenario.settings.initial.speed_mps)
+        self.u: FloatArray = self._source(0.0, self.x)
+        self.last_step_input: FloatArray = self.applied_input()
+        """The input the plant saw over the last step."""
+
+    @property
+    def t_s(self) -> float:
+        return self._steps * self.step_s
+
+    def command(self, u: FloatArray) -> None:
+        """Take the plant inputs from here on from ``u`` (a closed-loop rig), not the scenario."""
+        self._external = np.asarray(u, dtype=float)
+
+    def applied_input(self) -> FloatArray:
+        return self.plant.applied_input(self.x, self.u)
+
+    def standstill(self) -> bool:
+        simulation = self._scenario.settings.simulation
+        return simulation.stop_at_standstill and (
+            float(self.plant.reference_speed_mps(self.x)) < simulation.standstill_speed_mps
+        )
+
+    def step(self) -> None:
+        """Advance by one step, raising :class:`SimulationError` if the state goes non-finite."""
+        t = self.t_s
+        if self._steps % self._steps_per_command == 0:
+            self.u = self._source(t, self.x) if self._external is None else self._external
+        u = self.u
+        self.last_step_input = self.plant.applied_input(self.x, u)
+        mu0 = np.full(len(self.plant.contact_names), self._scenario.track(t + 0.5 * self.step_s))
+        plant = self.plant
+
+        def derivative(state: FloatArray) -> FloatArray:
+            return plant.derivative(state, u, mu0)
+
+        def linearise(state: FloatArray) -> tuple[FloatArray, FloatArray]:
+            return plant.linearise(state, u, mu0)
+
+        x = ros2_step(derivative, linearise, self.x, self.step_s)
+        if not np.isfinite(x).all():
+            raise SimulationError(
+                f"{self._scenario.source}: the plant state went non-finite "
+                f"at t = {t + self.step_s:.4f} s"
+            )
+        self.x = x
+        self._steps += 1
