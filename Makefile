@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.installed
 SCENARIO ?= sim/scenarios/paper1-case1.toml
 RUN_DIR  := runs
 
-.PHONY: demo test lint typecheck unit bench report figures clean
+.PHONY: demo test system-test lint typecheck unit bench report figures clean
 
 $(STAMP): pyproject.toml railobs/pyproject.toml sim/pyproject.toml service/pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -24,9 +24,14 @@ demo: $(STAMP)
 		--plot $(RUN_DIR)/demo-ekf-pe.png
 	@echo "figures: $(RUN_DIR)/demo.png (the run), $(RUN_DIR)/demo-ekf-pe.png (the estimates)"
 
-## test: lint, type-check and the whole test suite
+## test: lint, type-check, the test suite, then the system tests on real vcan
+##       (natively where the kernel has vcan, else in a cached qemu VM: tests/system/vm/)
 test: lint typecheck
 	$(BIN)/pytest
+	$(MAKE) system-test
+
+system-test: $(STAMP)
+	tests/system/vm/run.sh $(BIN)/pytest -p no:cacheprovider tests/system
 
 lint: $(STAMP)
 	$(BIN)/ruff check railobs sim service tests bench
@@ -39,6 +44,7 @@ typecheck: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python bench/sim_speed.py
 	$(BIN)/python bench/observer_step.py
+	$(BIN)/python bench/rig_timing.py
 
 ## report: every observer on every shipped scenario, beside the papers' numbers (docs/results.md)
 report: $(STAMP)

@@ -3,10 +3,10 @@
 Simulated time runs at ``speed`` times the monotonic clock from the start.
 Every sensor frame is due at whole multiples of its ``GenMsgCycleTime``
 (``t_k = k T``, deadlines added to, never reset, so the mean period does not
-drift); when one is due the plant is stepped up to that instant, the frame's
-channels are sampled (:mod:`railobs_sim.live_sensors`) and the frame goes
-out. A value beyond its signal's range is sent at the range's end, as a real
-sensor saturates, and counted.
+drift). Before a frame's deadline the plant is stepped up to its instant and
+its channels are sampled (:mod:`railobs_sim.live_sensors`) and encoded, so
+that at the deadline only the send is left. A value beyond its signal's range
+is sent at the range's end, as a real sensor saturates, and counted.
 
 On a closed-loop rig the plant's inputs are the commands the controllers
 send (``CtrlTorqueCommand12/34``, ``CtrlBrakeCommand``), checked and counted
@@ -167,18 +167,20 @@ class RigEmulator:
             t_s, order, k = heapq.heappop(due)
             if t_s > duration + 1e-9:
                 break
-            self._wait_until(start_wall + t_s / self._speed, stop)
-            if stop.is_set():
-                report.ended_by = "stopped by a signal"
-                break
             if not self._advance_to(t_s):
                 report.ended_by = "standstill"
                 break
             frame = self._frames[order]
-            lateness = self._clock() - (start_wall + t_s / self._speed)
+            message = self._prepare(frame, t_s, start_epoch + t_s)
+            deadline = start_wall + t_s / self._speed
+            self._wait_until(deadline, stop)  # the plant and the frame are ready before it
+            if stop.is_set():
+                report.ended_by = "stopped by a signal"
+                break
+            lateness = self._clock() - deadline
             report.max_lateness_s = max(report.max_lateness_s, lateness)
             report.late += lateness > LATE_S
-            self._send(frame, t_s, start_epoch + t_s)
+            self._send(frame.name, message)
             heapq.heappush(due, ((k + 1) * frame.period_s, order, k + 1))
         report.simulated_s = self._stepper.t_s
         report.wall_s = self._clock() - start_wall
@@ -196,7 +198,7 @@ class RigEmulator:
                 return False
         return True
 
-    def _send(self, frame: _Frame, t_s: float, timestamp: float) -> None:
+    def _prepare(self, frame: _Frame, t_s: float, timestamp: float) -> can.Message:
         sampled = self._sensors.sample(t_s, [c for c in frame.channels if c is not None])
         payload = {}
         for signal, channel, (low, high) in zip(
@@ -208,15 +210,21 @@ class RigEmulator:
                 value = min(max(value, low), high)
             payload[signal] = value
         frame_id, data = self._encoder.encode(frame.name, payload)
-        message = can.Message(
-            arbitration_id=frame_id, data=data, is_extended_id=False, timestamp=timestamp
+        return can.Message(
+            arbitration_id=frame_id,
+            data=data,
+            is_extended_id=False,
+            is_rx=False,
+            timestamp=timestamp,
         )
+
+    def _send(self, name: str, message: can.Message) -> None:
         try:
             self._bus.send(message)
         except can.CanError:
             self.report.send_failures += 1
             return
-        self.report.sent[frame.name] += 1
+        self.report.sent[name] += 1
         if self._listener is not None:
             self._listener.on_message_received(message)
 
