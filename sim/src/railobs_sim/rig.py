@@ -3,10 +3,13 @@
 Simulated time runs at ``speed`` times the monotonic clock from the start.
 Every sensor frame is due at whole multiples of its ``GenMsgCycleTime``
 (``t_k = k T``, deadlines added to, never reset, so the mean period does not
-drift). Before a frame's deadline the plant is stepped up to its instant and
-its channels are sampled (:mod:`railobs_sim.live_sensors`) and encoded, so
-that at the deadline only the send is left. A value beyond its signal's range
-is sent at the range's end, as a real sensor saturates, and counted.
+drift). Before a deadline the plant is stepped up to its instant and the
+channels of every frame due then are sampled (:mod:`railobs_sim.live_sensors`)
+and encoded, so that at the deadline only the sends are left, back to back.
+The wait sleeps to :data:`SPIN_S` before the deadline and spins the rest: a
+sleep alone wakes up to half a millisecond late now and then. A value beyond
+its signal's range is sent at the range's end, as a real sensor saturates,
+and counted.
 
 On a closed-loop rig the plant's inputs are the commands the controllers
 send (``CtrlTorqueCommand12/34``, ``CtrlBrakeCommand``), checked and counted
@@ -38,6 +41,8 @@ from railobs_sim.stepper import PlantStepper
 
 COMMAND_TIMEOUT_S = 0.1
 LATE_S = 0.001
+SPIN_S = 0.0003
+"""How long before a deadline the wait stops sleeping and spins on the clock."""
 """A frame sent more than this after its deadline counts as late."""
 
 
@@ -164,24 +169,30 @@ class RigEmulator:
         start_wall, start_epoch = self._clock(), time.time()
         report = self.report
         while due:
-            t_s, order, k = heapq.heappop(due)
+            t_s = due[0][0]
             if t_s > duration + 1e-9:
                 break
+            burst = []  # every frame due at this instant, sent back to back
+            while due and due[0][0] == t_s:
+                burst.append(heapq.heappop(due)[1:])
             if not self._advance_to(t_s):
                 report.ended_by = "standstill"
                 break
-            frame = self._frames[order]
-            message = self._prepare(frame, t_s, start_epoch + t_s)
+            messages = [
+                self._prepare(self._frames[order], t_s, start_epoch + t_s) for order, _ in burst
+            ]
             deadline = start_wall + t_s / self._speed
-            self._wait_until(deadline, stop)  # the plant and the frame are ready before it
+            self._wait_until(deadline, stop)  # the plant and the frames are ready before it
             if stop.is_set():
                 report.ended_by = "stopped by a signal"
                 break
             lateness = self._clock() - deadline
             report.max_lateness_s = max(report.max_lateness_s, lateness)
             report.late += lateness > LATE_S
-            self._send(frame.name, message)
-            heapq.heappush(due, ((k + 1) * frame.period_s, order, k + 1))
+            for (order, k), message in zip(burst, messages, strict=True):
+                frame = self._frames[order]
+                self._send(frame.name, message)
+                heapq.heappush(due, ((k + 1) * frame.period_s, order, k + 1))
         report.simulated_s = self._stepper.t_s
         report.wall_s = self._clock() - start_wall
         return report
@@ -233,10 +244,12 @@ class RigEmulator:
             remaining = deadline - self._clock()
             if remaining <= 0:
                 return
-            if self._commands is None:
-                time.sleep(min(remaining, 0.05))
+            if remaining <= SPIN_S:
                 continue
-            received = self._bus.recv(timeout=min(remaining, 0.05))
+            if self._commands is None:
+                time.sleep(min(remaining - SPIN_S, 0.05))
+                continue
+            received = self._bus.recv(timeout=min(remaining - SPIN_S, 0.05))
             if received is not None:
                 self._take_command(received)
 
