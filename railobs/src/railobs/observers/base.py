@@ -95,7 +95,15 @@ class Observer(abc.ABC):
         self._held_inputs = np.zeros(len(self.input_names))
         self._all_valid = np.ones(len(self.estimate_names), dtype=bool)
         self._none_valid = np.zeros(len(self.estimate_names), dtype=bool)
-        self._all_valid.flags.writeable = self._none_valid.flags.writeable = False
+        self._every_input = np.ones(len(self.input_names), dtype=bool)
+        self._every_measurement = np.ones(len(self.measurement_names), dtype=bool)
+        for shared in (
+            self._all_valid,
+            self._none_valid,
+            self._every_input,
+            self._every_measurement,
+        ):
+            shared.flags.writeable = False
 
     def step(
         self,
@@ -111,26 +119,29 @@ class Observer(abc.ABC):
         if abs(dt - self.settings.period_s) > DT_TOLERANCE * self.settings.period_s:
             health |= Health.TIME_STEP
 
-        # NaN compares False, so one comparison each rejects missing and stale values.
-        good_inputs = (input_ages_s <= self.settings.max_input_age_s) & np.isfinite(inputs)
-        if good_inputs.all():
+        # Plain floats: on arrays of one to five values NumPy's per-call cost is most of a step.
+        good_inputs = _fresh_and_finite(inputs, input_ages_s, self.settings.max_input_age_s)
+        if good_inputs is None:
             self._held_inputs = inputs
+            used_inputs = self._every_input
         else:
             health |= Health.INPUT_STALE
             self._held_inputs = np.where(good_inputs, inputs, self._held_inputs)
+            used_inputs = good_inputs
 
         snapshot = self._snapshot()
         self._predict(dt, self._held_inputs)
-        usable = (measurement_ages_s <= self.settings.max_measurement_age_s) & np.isfinite(
-            measurements
-        )
         rates = self._measured_rates()
         if rates is not None:  # bring each measured value forward to now along the model
             measurements = (
                 measurements + (measurement_ages_s + self.settings.measurement_lag_s) * rates
             )
+        usable = _fresh_and_finite(
+            measurements, measurement_ages_s, self.settings.max_measurement_age_s
+        )
         nis = math.nan
-        if usable.all():
+        if usable is None:
+            usable = self._every_measurement
             innovation, nis = self._correct(measurements, usable)
         elif usable.any():
             health |= Health.MEASUREMENT_STALE
@@ -142,7 +153,7 @@ class Observer(abc.ABC):
         if usable.any() or not usable.size:  # an observer without measurements is never stale
             self._last_measured_s = time_s
         values = self._estimates()
-        if not np.isfinite(values).all():
+        if not all(map(math.isfinite, values.tolist())):
             self._restore(snapshot)  # hold the last good estimate rather than publish NaN
             health |= Health.REJECTED
             values = self._estimates()
@@ -154,7 +165,7 @@ class Observer(abc.ABC):
             innovation=innovation,
             nis=nis,
             used_measurements=usable,
-            used_inputs=good_inputs,
+            used_inputs=used_inputs,
         )
 
     def _time_step(self, time_s: float) -> float:
@@ -200,3 +211,17 @@ class Observer(abc.ABC):
     def _validity(self, recently_measured: bool) -> np.ndarray:
         """Which estimates are valid; by default all, while measurements are recent enough."""
         return self._all_valid if recently_measured else self._none_valid
+
+
+def _fresh_and_finite(
+    values: FloatArray, ages_s: FloatArray, max_age_s: float
+) -> np.ndarray | None:
+    """None if every value is finite and at most ``max_age_s`` old, else the mask of those that are.
+
+    A NaN age compares False, so missing values fail the age test too.
+    """
+    good = [
+        age <= max_age_s and math.isfinite(value)
+        for value, age in zip(values.tolist(), ages_s.tolist(), strict=True)
+    ]
+    return None if all(good) else np.array(good, dtype=bool)
