@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
-SCENARIO ?= sim/scenarios/paper1-case1.toml
+SCENARIO ?= paper1-case1
 RUN_DIR  := runs
 
 .PHONY: demo test system-test lint typecheck unit bench report figures clean
@@ -15,14 +15,12 @@ $(STAMP): pyproject.toml railobs/pyproject.toml sim/pyproject.toml service/pypro
 		-e railobs -e sim -e service
 	touch $(STAMP)
 
-## demo: simulate paper 1's scenario, run ekf-pe over it, print its errors, draw both
-##       (the rig emulator, gateway and live monitor join with the CAN and gateway issues)
+## demo: the rig emulator, the gateway and the live monitor on paper 1's scenario
+##       (python-can virtual bus, Zenoh peer on loopback), then the estimation errors and figures;
+##       `make demo DEMO_ARGS="-i socketcan -c vcan0"` runs it on a real bus
 demo: $(STAMP)
 	mkdir -p $(RUN_DIR)
-	$(BIN)/railobs-sim run $(SCENARIO) -o $(RUN_DIR)/demo.npz --plot $(RUN_DIR)/demo.png
-	$(BIN)/railobs eval $(RUN_DIR)/demo.npz --observer ekf-pe --tuning docs/tuned/ekf-pe.toml \
-		--plot $(RUN_DIR)/demo-ekf-pe.png
-	@echo "figures: $(RUN_DIR)/demo.png (the run), $(RUN_DIR)/demo-ekf-pe.png (the estimates)"
+	$(BIN)/python scripts/demo.py $(SCENARIO) --out $(RUN_DIR) $(DEMO_ARGS)
 
 ## test: lint, type-check, the test suite, then the system tests on real vcan
 ##       (natively where the kernel has vcan, else in a cached qemu VM: tests/system/vm/)
@@ -34,8 +32,8 @@ system-test: $(STAMP)
 	tests/system/vm/run.sh $(BIN)/pytest -p no:cacheprovider tests/system
 
 lint: $(STAMP)
-	$(BIN)/ruff check railobs sim service tests bench
-	$(BIN)/ruff format --check railobs sim service tests bench
+	$(BIN)/ruff check railobs sim service tests bench scripts
+	$(BIN)/ruff format --check railobs sim service tests bench scripts
 
 typecheck: $(STAMP)
 	$(BIN)/mypy

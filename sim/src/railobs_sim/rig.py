@@ -245,6 +245,7 @@ class RigEmulator:
             if remaining <= 0:
                 return
             if remaining <= SPIN_S:
+                time.sleep(0)  # spin, but let other threads have the interpreter
                 continue
             if self._commands is None:
                 time.sleep(min(remaining - SPIN_S, 0.05))

@@ -22,9 +22,9 @@ from typing import Any
 import can
 
 from railobs.canbus.database import load_database
+from railobs.stopping import stop_on_signals
 from railobs_sim.rig import RigEmulator
 from railobs_sim.scenario import Scenario, load_scenario
-from railobs_sim.stopping import stop_on_signals
 
 DEFAULT_INTERFACE = "socketcan" if sys.platform.startswith("linux") else "virtual"
 DEFAULT_CHANNEL = "vcan0"

@@ -1,13 +1,15 @@
 """Frames to typed readings and estimates to frames, compiled once from the DBC.
 
 Decoding is all or nothing. A frame is checked, in this order, for a known id,
-its DBC length, its checksum, its rolling counter and every signal's DBC
-range; the first failure rejects the whole frame with a :class:`Reject`
+its DBC length, its checksum, every signal's DBC range and its rolling
+counter; the first failure rejects the whole frame with a :class:`Reject`
 reason, and the caller counts it. A frame that passes becomes a
 :class:`Reading` of channel values (the plant's channel names, through a
 :class:`~railobs.canbus.channels.ChannelMap`), so nothing downstream sees a
 signal name.
 
+A frame that fails a check before the counter's leaves the sequence as it
+was: a corrupt frame injected amid a sender's does not break that sender's.
 The rolling counter must advance by one modulo 16. A repeat is rejected; a
 jump is rejected too (the frames in between were lost, and this one may be a
 stray) and the receiver resynchronises on it, so the next in-sequence frame
@@ -136,9 +138,6 @@ class FrameDecoder:
         decoded = cast(
             "Mapping[str, float]", message.decode_simple(data, decode_choices=False, scaling=True)
         )
-        rejection = self._check_sequence(frame, int(decoded[COUNTER]), time_s)
-        if rejection is not None:
-            return rejection
         for name, low, high in frame.ranges:
             value = float(decoded[name])
             if not low <= value <= high:
@@ -147,6 +146,9 @@ class FrameDecoder:
                     message.name,
                     f"{name} = {value:g} outside [{low:g}, {high:g}]",
                 )
+        rejection = self._check_sequence(frame, int(decoded[COUNTER]), time_s)
+        if rejection is not None:
+            return rejection
         return Reading(
             message.name,
             time_s,

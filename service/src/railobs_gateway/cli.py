@@ -1,0 +1,181 @@
+"""``railobs-gateway``: the daemon, its live monitor and its self-check.
+
+    railobs-gateway [--config gateway.toml] [-i socketcan] [-c vcan0] [-b BITRATE] [--rate HZ]
+                    [--time-scale X] [--duration S] [--log-json]
+    railobs-gateway monitor [--key 'railobs/**'] [--connect tcp/127.0.0.1:7447] [--duration S]
+                    [--record FILE.jsonl] [--plot FILE.png]
+    railobs-gateway self-check [--config gateway.toml]
+
+Environment variables (``RAILOBS_INTERFACE``, ``RAILOBS_CHANNEL``,
+``RAILOBS_BITRATE``, ``RAILOBS_RATE_HZ``, ``RAILOBS_TIME_SCALE``, ``RAILOBS_ZENOH_MODE``,
+``RAILOBS_VEHICLE``, ``RAILOBS_UNIT``) sit between the file and the command
+line. SIGINT or SIGTERM stops the gateway cleanly and prints its counters; a
+second signal forces exit.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import socket
+import sys
+import threading
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import can
+
+from railobs.config import ConfigError
+from railobs.stopping import stop_on_signals
+from railobs_gateway.config import GatewayConfig, load_config
+from railobs_gateway.gateway import Gateway
+
+EXIT_BAD_CONFIG = 2
+log = logging.getLogger("railobs_gateway")
+
+
+class JsonFormatter(logging.Formatter):
+    def format(self, record: logging.LogRecord) -> str:
+        entry = {
+            "time": self.formatTime(record),
+            "level": record.levelname,
+            "logger": record.name,
+            "message": record.getMessage(),
+        }
+        entry.update(getattr(record, "fields", {}))
+        return json.dumps(entry, default=str)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = list(sys.argv[1:] if argv is None else argv)
+    if args and args[0] == "monitor":
+        from railobs_gateway import monitor
+
+        return monitor.main(args[1:])
+    if args and args[0] == "self-check":
+        return _self_check(args[1:])
+    return _run(args)
+
+
+def _run_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="railobs-gateway", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--config", type=Path, help="gateway.toml (defaults if absent)")
+    parser.add_argument("-i", "--interface", help="python-can interface (socketcan, virtual, ...)")
+    parser.add_argument("-c", "--channel", help="CAN channel (vcan0, ...)")
+    parser.add_argument("-b", "--bitrate", type=int, help="bit/s (real interfaces only)")
+    parser.add_argument("--rate", type=float, help="loop rate, Hz (100-2000)")
+    parser.add_argument("--time-scale", type=float, help="plant s per wall s (a slowed rig)")
+    parser.add_argument("--duration", type=float, help="stop after this many seconds")
+    parser.add_argument("--log-json", action="store_true", help="structured logs, one JSON a line")
+    return parser
+
+
+def configure(args: argparse.Namespace) -> GatewayConfig:
+    return load_config(
+        args.config,
+        overrides={
+            "bus.interface": args.interface,
+            "bus.channel": args.channel,
+            "bus.bitrate": args.bitrate,
+            "loop.rate_hz": args.rate,
+            "loop.time_scale": args.time_scale,
+        },
+    )
+
+
+def open_bus(config: GatewayConfig) -> can.BusABC:
+    options: dict[str, Any] = {"interface": config.bus.interface, "channel": config.bus.channel}
+    if config.bus.bitrate is not None:
+        options["bitrate"] = config.bus.bitrate
+    bus = can.Bus(**options)
+    raw = getattr(bus, "socket", None)
+    if isinstance(raw, socket.socket):  # SocketCAN: room for bursts (python-can #657)
+        raw.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, config.bus.receive_buffer_bytes)
+    return bus
+
+
+def _run(argv: list[str]) -> int:
+    args = _run_parser().parse_args(argv)
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(JsonFormatter() if args.log_json else logging.Formatter("%(message)s"))
+    logging.basicConfig(level=logging.INFO, handlers=[handler], force=True)
+    try:
+        config = configure(args)
+    except (ConfigError, OSError) as error:
+        print(f"railobs-gateway: {error}", file=sys.stderr)
+        return EXIT_BAD_CONFIG
+    try:
+        bus = open_bus(config)
+    except (can.CanError, OSError, ValueError) as error:
+        print(
+            f"railobs-gateway: cannot open {config.bus.interface} channel {config.bus.channel}: "
+            f"{error}",
+            file=sys.stderr,
+        )
+        return EXIT_BAD_CONFIG
+    stop = threading.Event()
+    stop_on_signals(stop, "railobs-gateway")
+    if args.duration is not None:
+        threading.Timer(args.duration, stop.set).start()
+    with bus:
+        try:
+            gateway = Gateway(config, bus)
+        except (ConfigError, ValueError) as error:
+            print(f"railobs-gateway: {error}", file=sys.stderr)
+            return EXIT_BAD_CONFIG
+        counters = run_with_zenoh(gateway, config, stop)
+    log.info(
+        "railobs-gateway: stopped; %s",
+        counters.summary(),
+        extra={"fields": {"counters": counters.as_dict()}},
+    )
+    return 0
+
+
+def run_with_zenoh(gateway: Gateway, config: GatewayConfig, stop: threading.Event) -> Any:
+    """Run ``gateway`` with its Zenoh session (when enabled) around it."""
+    observers = ", ".join(e.name for e in config.observers)
+    log.info(
+        "railobs-gateway: %s on %s %s, %s at %g Hz, Zenoh %s",
+        config.plant.name,
+        config.bus.interface,
+        config.bus.channel,
+        observers,
+        config.loop.rate_hz,
+        f"{config.zenoh.mode} {config.zenoh.base_key}" if config.zenoh.enabled else "off",
+        extra={"fields": {"event": "start"}},
+    )
+    if not config.zenoh.enabled:
+        return gateway.run(stop)
+    from railobs_gateway.zenoh_link import ZenohLink
+
+    with ZenohLink(config.zenoh, gateway.describe) as link:
+        return gateway.run(stop, link.session)
+
+
+def _self_check(argv: list[str]) -> int:
+    """Build everything a start would (config, DBC, plant, observers) and step them once."""
+    parser = argparse.ArgumentParser(prog="railobs-gateway self-check")
+    parser.add_argument("--config", type=Path)
+    args = parser.parse_args(argv)
+    try:
+        config = load_config(args.config)
+        with can.Bus(interface="virtual", channel="railobs-self-check") as bus:
+            gateway = Gateway(config, bus)
+            stop = threading.Event()
+            threading.Timer(0.2, stop.set).start()
+            counters = gateway.run(stop)
+    except (ConfigError, ValueError, OSError) as error:
+        print(f"railobs-gateway self-check: {error}", file=sys.stderr)
+        return EXIT_BAD_CONFIG
+    print(
+        f"railobs-gateway self-check: ok ({config.plant.name}, {gateway.primary}, "
+        f"{counters.ticks} ticks, {counters.can_published} frames out)"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

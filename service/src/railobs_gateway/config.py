@@ -1,0 +1,209 @@
+"""The gateway's configuration: a TOML file, environment variables and the command line.
+
+Precedence: command line > environment > file > defaults. Every key is
+checked the way scenario files are (:func:`railobs.config.build`): a typo, an
+unknown observer or an impossible value stops start-up with the key named.
+
+.. code-block:: toml
+
+    [bus]                     # python-can: -i/--interface, -c/--channel, -b/--bitrate
+    interface = "socketcan"
+    channel = "vcan0"
+
+    [plant]                   # the plant the observers model, and parameter overrides
+    name = "running-gear"
+    [plant.params]
+    normal_force_n = 85.0
+
+    [loop]
+    rate_hz = 500.0           # 100-2000
+    max_input_age_s = 0.05
+    max_measurement_age_s = 0.02
+    measurement_lag_s = 0.002
+
+    [[observers]]             # the first one's estimates go on CAN; all go on Zenoh
+    name = "ekf-pe"
+    tuning = "docs/tuned/ekf-pe.toml"
+    initial_speed_mps = 0.0
+    initial_mu0 = 0.3
+
+    [zenoh]
+    mode = "peer"
+    prefix = "railobs"
+    vehicle = "rig"
+    unit = "gear1"
+    listen = ["tcp/127.0.0.1:7447"]
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from railobs.config import ConfigError, bounds, build, load_toml
+from railobs.observers import OBSERVERS
+from railobs.parameters import merge_tables
+from railobs.plants import PLANTS
+
+ENVIRONMENT: Mapping[str, tuple[str, type]] = {
+    "RAILOBS_INTERFACE": ("bus.interface", str),
+    "RAILOBS_CHANNEL": ("bus.channel", str),
+    "RAILOBS_BITRATE": ("bus.bitrate", int),
+    "RAILOBS_RATE_HZ": ("loop.rate_hz", float),
+    "RAILOBS_TIME_SCALE": ("loop.time_scale", float),
+    "RAILOBS_ZENOH_MODE": ("zenoh.mode", str),
+    "RAILOBS_VEHICLE": ("zenoh.vehicle", str),
+    "RAILOBS_UNIT": ("zenoh.unit", str),
+}
+"""Environment variables and the keys they set."""
+
+ZENOH_MODES = ("peer", "client", "router")
+
+
+@dataclass(frozen=True)
+class BusSettings:
+    interface: str = "socketcan"
+    channel: str = "vcan0"
+    bitrate: int | None = field(default=None, metadata=bounds(gt=0))
+    receive_buffer_bytes: int = field(default=4 * 1024 * 1024, metadata=bounds(gt=0))
+    """``SO_RCVBUF`` on SocketCAN: bursts beyond the default buffer are lost (python-can #657)."""
+
+
+@dataclass(frozen=True)
+class PlantSettings:
+    name: str = "running-gear"
+    parameter_file: str | None = None
+    """A plant parameter file (``railobs params``' format); the bundled one if absent."""
+
+
+@dataclass(frozen=True)
+class LoopSettings:
+    rate_hz: float = field(default=500.0, metadata=bounds(ge=100.0, le=2000.0))
+    max_input_age_s: float = field(default=0.05, metadata=bounds(gt=0, le=1))
+    max_measurement_age_s: float = field(default=0.02, metadata=bounds(gt=0, le=1))
+    max_prediction_s: float = field(default=0.2, metadata=bounds(gt=0, le=10))
+    measurement_lag_s: float = field(default=0.002, metadata=bounds(ge=0, le=0.1))
+    """Half the encoders' counting window: how much older a speed is than its frame."""
+    time_scale: float = field(default=1.0, metadata=bounds(gt=0, le=1))
+    """Plant seconds per wall second: 1 on a real rig; an emulated rig run slower
+    (``railobs-sim rig --speed``) needs the same here. The observers then run at
+    ``rate_hz / time_scale`` in plant time."""
+
+
+@dataclass(frozen=True)
+class ObserverEntry:
+    name: str
+    tuning: str | None = None
+    """A tuned file (``railobs tune``) for this observer."""
+    initial_speed_mps: float = field(default=0.0, metadata=bounds(ge=0))
+    initial_mu0: float = field(default=0.3, metadata=bounds(gt=0, le=1))
+
+
+@dataclass(frozen=True)
+class ZenohSettings:
+    enabled: bool = True
+    mode: str = "peer"
+    prefix: str = "railobs"
+    vehicle: str = "rig"
+    unit: str = "gear1"
+    listen: tuple[str, ...] = ("tcp/127.0.0.1:7447",)
+    connect: tuple[str, ...] = ()
+    multicast_scouting: bool = False
+    publish_rate_hz: float = field(default=50.0, metadata=bounds(gt=0, le=500))
+    status_rate_hz: float = field(default=2.0, metadata=bounds(gt=0, le=50))
+
+    @property
+    def base_key(self) -> str:
+        return f"{self.prefix}/{self.vehicle}/{self.unit}"
+
+
+@dataclass(frozen=True)
+class GatewayConfig:
+    bus: BusSettings = field(default_factory=BusSettings)
+    plant: PlantSettings = field(default_factory=PlantSettings)
+    loop: LoopSettings = field(default_factory=LoopSettings)
+    observers: tuple[ObserverEntry, ...] = (ObserverEntry("ekf-pe"),)
+    zenoh: ZenohSettings = field(default_factory=ZenohSettings)
+    plant_params: Mapping[str, Any] = field(default_factory=dict)
+    """``[plant.params]``: overrides of the plant's parameter file."""
+
+
+def load_config(
+    path: Path | None,
+    *,
+    overrides: Mapping[str, Any] | None = None,
+    environment: Mapping[str, str] | None = None,
+) -> GatewayConfig:
+    """The configuration from ``path`` (or defaults), the environment and ``overrides``.
+
+    ``overrides`` are dotted keys (``{"bus.channel": "vcan1"}``) from the command line.
+    """
+    document: dict[str, Any] = {} if path is None else load_toml(path)
+    source = str(path) if path is not None else "defaults"
+    env = os.environ if environment is None else environment
+    layers: list[tuple[str, Mapping[str, Any]]] = []
+    for variable, (key, kind) in ENVIRONMENT.items():
+        if variable in env:
+            try:
+                value = kind(env[variable])
+            except ValueError:
+                raise ConfigError(
+                    variable, key, f"expected {kind.__name__}, got {env[variable]!r}"
+                ) from None
+            layers.append((variable, {key: value}))
+    for key, value in (overrides or {}).items():
+        if value is not None:
+            layers.append(("command line", {key: value}))
+    for _, layer in layers:
+        for dotted, value in layer.items():
+            document = merge_tables(document, _nest(dotted, value))
+    if "plant_params" in document:
+        raise ConfigError(source, "plant_params", "unknown key; did you mean [plant.params]?")
+    plant_table = dict(document.get("plant", {}))
+    params = plant_table.pop("params", {})
+    document = {**document, "plant": plant_table}
+    config = build(GatewayConfig, document, source=source)
+    config = GatewayConfig(
+        config.bus, config.plant, config.loop, config.observers, config.zenoh, dict(params)
+    )
+    _check(config, source)
+    return config
+
+
+def _nest(dotted: str, value: Any) -> dict[str, Any]:
+    head, _, rest = dotted.partition(".")
+    return {head: _nest(rest, value) if rest else value}
+
+
+def _check(config: GatewayConfig, source: str) -> None:
+    if config.plant.name not in PLANTS:
+        raise ConfigError(
+            source, "plant.name", f"unknown plant {config.plant.name!r}; known: {', '.join(PLANTS)}"
+        )
+    if not config.observers:
+        raise ConfigError(source, "observers", "name at least one observer")
+    for index, entry in enumerate(config.observers):
+        key = f"observers[{index}].name"
+        kind = OBSERVERS.get(entry.name)
+        if kind is None:
+            raise ConfigError(
+                source, key, f"unknown observer {entry.name!r}; known: {', '.join(OBSERVERS)}"
+            )
+        if config.plant.name not in kind.plants:
+            raise ConfigError(
+                source,
+                key,
+                f"{entry.name!r} observes {', '.join(kind.plants)}, not {config.plant.name!r}",
+            )
+    names = [entry.name for entry in config.observers]
+    if len(set(names)) != len(names):
+        raise ConfigError(source, "observers", "each observer may run once")
+    if config.zenoh.mode not in ZENOH_MODES:
+        raise ConfigError(
+            source,
+            "zenoh.mode",
+            f"expected one of {', '.join(ZENOH_MODES)}, got {config.zenoh.mode!r}",
+        )

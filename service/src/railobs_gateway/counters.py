@@ -1,0 +1,56 @@
+"""What the gateway counts. Received frames add up: ``received = used + commands + ignored +
+sum(rejected)``; estimates are counted as published once they left on CAN or Zenoh."""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, field
+
+
+@dataclass
+class Counters:
+    received: int = 0
+    used: int = 0
+    commands: int = 0
+    ignored: int = 0
+    """Good frames that carry none of this plant's channels (other nodes' frames)."""
+    rejected: Counter[str] = field(default_factory=Counter)
+    ticks: int = 0
+    overruns: int = 0
+    can_published: int = 0
+    can_send_failures: int = 0
+    can_dropped: int = 0
+    """Frames the publisher's queue had no room for (the loop never waits on it)."""
+    zenoh_published: int = 0
+    zenoh_dropped: int = 0
+
+    def received_add_up(self) -> bool:
+        return self.received == self.used + self.commands + self.ignored + sum(
+            self.rejected.values()
+        )
+
+    def as_dict(self) -> dict[str, object]:
+        return {
+            "received": self.received,
+            "used": self.used,
+            "commands": self.commands,
+            "ignored": self.ignored,
+            "rejected": dict(sorted(self.rejected.items())),
+            "ticks": self.ticks,
+            "overruns": self.overruns,
+            "can_published": self.can_published,
+            "can_send_failures": self.can_send_failures,
+            "can_dropped": self.can_dropped,
+            "zenoh_published": self.zenoh_published,
+            "zenoh_dropped": self.zenoh_dropped,
+        }
+
+    def summary(self) -> str:
+        rejected = ", ".join(f"{r} {n}" for r, n in sorted(self.rejected.items())) or "none"
+        return (
+            f"frames received {self.received} = used {self.used} + commands {self.commands} "
+            f"+ other nodes' {self.ignored} + rejected {sum(self.rejected.values())} "
+            f"({rejected}); loop ticks {self.ticks}, overruns {self.overruns}; published on CAN "
+            f"{self.can_published} (send failures {self.can_send_failures}, dropped "
+            f"{self.can_dropped}), on Zenoh {self.zenoh_published} (dropped {self.zenoh_dropped})"
+        )

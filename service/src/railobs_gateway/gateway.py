@@ -1,0 +1,344 @@
+"""The gateway: CAN in, observers at a fixed rate, estimates out on CAN and Zenoh.
+
+Threads: the receiver fills the latest-value store; the loop (the caller's
+thread) wakes on monotonic deadlines, gives every observer the store's
+latest inputs and measurements with their ages, and hands estimates to the
+CAN and Zenoh publishers, which send from their own threads. The first
+observer of the configuration is the one whose estimates go on CAN (or the
+one a ``GwCommand`` selects); every observer goes on Zenoh.
+
+Output cadence: each output frame at its DBC cycle time (whole loop ticks),
+``GwStatus`` also at once when an input goes stale or comes back; Zenoh
+estimates at ``zenoh.publish_rate_hz``, the status at ``zenoh.status_rate_hz``.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import can
+import numpy as np
+
+from railobs.canbus.channels import CHANNEL_MAPS, ChannelMap
+from railobs.canbus.codec import EstimateEncoder, FrameDecoder, FrameEncoder, Reading
+from railobs.canbus.database import load_database
+from railobs.observers import Estimate, Observer, ObserverSettings, build_observer, load_tuned_file
+from railobs.plants import load_plant
+from railobs_gateway.config import GatewayConfig
+from railobs_gateway.counters import Counters
+from railobs_gateway.publishers import CanPublisher, ZenohPublisher
+from railobs_gateway.ratekeeper import RateKeeper
+from railobs_gateway.receiver import COMMAND_FRAME, Receiver, kernel_filters
+from railobs_gateway.store import LatestValues
+
+STALE_GRACE_PERIODS = 2
+"""A frame is stale once it is this many loop periods later than its cycle time."""
+INPUT_FRAMES = (
+    "RigWheelSpeed12", "RigWheelSpeed34", "RigRoller", "RigMotorTorque12", "RigMotorTorque34",
+    "RigBrake", "RigForceWheel1", "RigForceWheel2", "RigForceWheel3", "RigForceWheel4",
+)  # fmt: skip
+"""Bit ``k`` of ``GwStatus.InputStale`` is frame ``k`` here."""
+UNITS = (("_radps", "rad/s"), ("_mps", "m/s"), ("_n", "N"), ("_nm", "N m"), ("_bar", "bar"))
+
+
+def unit_of(estimate: str) -> str:
+    for suffix, unit in UNITS:
+        if estimate.endswith(suffix):
+            return unit
+    return "1"
+
+
+@dataclass(frozen=True)
+class _Bound:
+    """An observer and where its channels sit in the store's snapshot."""
+
+    observer: Observer
+    inputs: np.ndarray
+    measurements: np.ndarray
+
+
+class Gateway:
+    def __init__(
+        self,
+        config: GatewayConfig,
+        bus: can.BusABC,
+        *,
+        clock: Callable[[], float] = time.monotonic,
+        on_estimates: Callable[[float, str, Estimate], None] | None = None,
+    ) -> None:
+        self.config = config
+        self._bus = bus
+        self._clock = clock
+        self._on_estimates = on_estimates
+        self.counters = Counters()
+        database = load_database()
+        self._database = database
+        plant = load_plant(
+            config.plant.name,
+            config.plant_params,
+            parameter_file=Path(config.plant.parameter_file)
+            if config.plant.parameter_file
+            else None,
+            overrides_source="gateway config",
+            overrides_prefix="plant.params",
+        )
+        self._plant = plant
+        channel_map = CHANNEL_MAPS[plant.name]
+        self._channel_map = channel_map
+        command_signals = {
+            (COMMAND_FRAME, "Reset"): "command.reset",
+            (COMMAND_FRAME, "SelectObserver"): "command.select",
+        }
+        receive_map = ChannelMap(plant.name, {**channel_map.inputs, **command_signals}, {}, {})
+        self._decoder = FrameDecoder(database, receive_map)
+        self._store = LatestValues(sorted(set(channel_map.inputs.values())))
+        loop = config.loop
+        self._scale = loop.time_scale
+        self._settings = ObserverSettings(
+            rate_hz=loop.rate_hz / loop.time_scale,
+            max_measurement_age_s=loop.max_measurement_age_s,
+            max_input_age_s=loop.max_input_age_s,
+            max_prediction_s=loop.max_prediction_s,
+            measurement_lag_s=loop.measurement_lag_s,
+        )
+        self._bound = [self._bind(entry.name) for entry in config.observers]
+        self._encoder = FrameEncoder(database)
+        mode_choices = database.get_message_by_name("GwStatus").get_signal_by_name("Mode").choices
+        self._modes = {str(name): int(code) for code, name in (mode_choices or {}).items()}
+        self._primary = 0
+        self._estimate_encoder = self._make_estimate_encoder()
+        self._used_frames = [name for name in INPUT_FRAMES if name in channel_map.input_frames]
+        self._frame_cycles = {  # wall seconds: an emulated rig slowed down sends slower
+            name: database.get_message_by_name(name).cycle_time / 1000.0 / loop.time_scale  # type: ignore[operator]
+            for name in self._used_frames
+        }
+        self._every = {
+            name: max(
+                1, round(database.get_message_by_name(name).cycle_time / 1000.0 * loop.rate_hz)
+            )  # type: ignore[operator]
+            for name in (*self._estimate_encoder.frame_names, "GwStatus", "GwCounters")
+        }
+        self._zenoh_every = max(1, round(loop.rate_hz / config.zenoh.publish_rate_hz))
+        self._status_every = max(1, round(loop.rate_hz / config.zenoh.status_rate_hz))
+        self._pending_reset = False
+        self._pending_select: int | None = None
+        self._stale_mask = 0
+        self._latest: dict[str, Estimate] = {}
+        self._sequence = 0
+        self.keeper: RateKeeper | None = None
+        self.started_s = clock()
+
+    def _bind(self, name: str) -> _Bound:
+        entry = next(e for e in self.config.observers if e.name == name)
+        tuning = None
+        if entry.tuning is not None:
+            tuned_for, tuning = load_tuned_file(Path(entry.tuning))
+            if tuned_for != name:
+                raise ValueError(f"{entry.tuning}: tuned for {tuned_for!r}, not {name!r}")
+        observer = build_observer(
+            name,
+            self._plant,
+            settings=self._settings,
+            tuning=tuning,
+            initial_speed_mps=entry.initial_speed_mps,
+            initial_mu0=entry.initial_mu0,
+        )
+        return _Bound(
+            observer,
+            self._store.index_of(observer.input_names),
+            self._store.index_of(observer.measurement_names),
+        )
+
+    def _make_estimate_encoder(self) -> EstimateEncoder:
+        observer = self._bound[self._primary].observer
+        return EstimateEncoder(self._encoder, self._channel_map, observer.estimate_names)
+
+    def estimate_names(self, observer: str) -> tuple[str, ...]:
+        return next(b.observer for b in self._bound if b.observer.name == observer).estimate_names
+
+    @property
+    def primary(self) -> str:
+        return self._bound[self._primary].observer.name
+
+    def frame_ids_received(self) -> list[int]:
+        names = [*self._channel_map.input_frames, COMMAND_FRAME]
+        return [self._database.get_message_by_name(n).frame_id for n in names]
+
+    def run(self, stop: threading.Event, zenoh_session: Any = None) -> Counters:
+        """Run until ``stop`` is set; the publishers send what they hold before this returns."""
+        self._bus.set_filters(kernel_filters(self.frame_ids_received()))
+        receiver = Receiver(
+            self._bus, self._decoder, self._store, self.counters, self._command, self._clock, stop
+        )
+        can_out = CanPublisher(self._bus, self.counters)
+        zenoh_out = None if zenoh_session is None else ZenohPublisher(zenoh_session, self.counters)
+        receiver.start()
+        can_out.start()
+        if zenoh_out is not None:
+            zenoh_out.start()
+        keeper = self.keeper = RateKeeper(self.config.loop.rate_hz, self._clock)
+        self.started_s = keeper.start_s
+        try:
+            while not stop.is_set():
+                now = keeper.wait()
+                self._tick(keeper, now, can_out, zenoh_out)
+        finally:
+            stop.set()
+            receiver.join(timeout=1.0)
+            can_out.close()
+            if zenoh_out is not None:
+                zenoh_out.close()
+            self.counters.overruns = keeper.overruns
+        return self.counters
+
+    def _tick(
+        self,
+        keeper: RateKeeper,
+        now: float,
+        can_out: CanPublisher,
+        zenoh_out: ZenohPublisher | None,
+    ) -> None:
+        counters = self.counters
+        counters.ticks += 1
+        tick = keeper.tick
+        self._apply_commands()
+        values, ages = self._store.snapshot(now)
+        ages = ages * self._scale
+        t_s = (now - self.started_s) * self._scale
+        for bound in self._bound:
+            estimate = bound.observer.step(
+                t_s,
+                values[bound.inputs],
+                ages[bound.inputs],
+                values[bound.measurements],
+                ages[bound.measurements],
+            )
+            self._latest[bound.observer.name] = estimate
+            if self._on_estimates is not None:
+                self._on_estimates(t_s, bound.observer.name, estimate)
+        primary = self._latest[self.primary]
+        frames = (
+            [
+                frame
+                for name, frame in zip(
+                    self._estimate_encoder.frame_names,
+                    self._estimate_encoder.encode(primary.values, primary.valid),
+                    strict=True,
+                )
+                if tick % self._every[name] == 0
+            ]
+            if any(tick % self._every[n] == 0 for n in self._estimate_encoder.frame_names)
+            else []
+        )
+        stale = self._stale_inputs(now)
+        if tick % self._every["GwStatus"] == 0 or stale != self._stale_mask:
+            frames.append(self._status_frame(primary, stale, keeper))
+        self._stale_mask = stale
+        if tick % self._every["GwCounters"] == 0:
+            frames.append(self._counters_frame())
+        if frames:
+            can_out.publish(frames)
+        if zenoh_out is not None:
+            if tick % self._zenoh_every == 0:
+                self._sequence += 1
+                for name, estimate in self._latest.items():
+                    zenoh_out.publish(f"{self.config.zenoh.base_key}/est/{name}",
+                                      self._estimate_payload(name, estimate, t_s))  # fmt: skip
+            if tick % self._status_every == 0:
+                zenoh_out.publish(f"{self.config.zenoh.base_key}/status", self.status())
+
+    def _stale_inputs(self, now: float) -> int:
+        grace = STALE_GRACE_PERIODS / self.config.loop.rate_hz
+        mask = 0
+        for name in self._used_frames:
+            if self._store.frame_age_s(name, now) > self._frame_cycles[name] + grace:
+                mask |= 1 << INPUT_FRAMES.index(name)
+        return mask
+
+    def _status_frame(self, primary: Estimate, stale: int, keeper: RateKeeper) -> tuple[int, bytes]:
+        jitter_us = keeper.take_max_lateness() * 1e6
+        return self._encoder.encode(
+            "GwStatus",
+            {
+                "Mode": self._modes.get(self.primary, 0),
+                "Health": primary.health & 0xFF,
+                "InputStale": stale,
+                "Overruns": keeper.overruns % 65536,
+                "JitterMax": min(max(jitter_us, 0.0), 2550.0),
+            },
+        )
+
+    def _counters_frame(self) -> tuple[int, bytes]:
+        c = self.counters
+        return self._encoder.encode(
+            "GwCounters",
+            {
+                "FramesReceived": c.received % 65536,
+                "FramesRejected": sum(c.rejected.values()) % 65536,
+                "FramesPublished": c.can_published % 65536,
+            },
+        )
+
+    def _estimate_payload(self, name: str, estimate: Estimate, t_s: float) -> dict[str, Any]:
+        names = self.estimate_names(name)
+        values, valid = estimate.values.tolist(), estimate.valid.tolist()
+        return {
+            "t_s": t_s,
+            "seq": self._sequence,
+            "observer": name,
+            "health": int(estimate.health),
+            "values": {
+                n: (v if ok and math.isfinite(v) else None)
+                for n, v, ok in zip(names, values, valid, strict=True)
+            },
+            "valid": dict(zip(names, map(bool, valid), strict=True)),
+            "units": {n: unit_of(n) for n in names},
+        }
+
+    def status(self) -> dict[str, Any]:
+        keeper = self.keeper
+        stale = [
+            name for name in INPUT_FRAMES if self._stale_mask & (1 << INPUT_FRAMES.index(name))
+        ]
+        return {
+            "t_s": (self._clock() - self.started_s),
+            "primary": self.primary,
+            "observers": [b.observer.name for b in self._bound],
+            "health": {n: int(e.health) for n, e in self._latest.items()},
+            "stale_inputs": stale,
+            "loop": {
+                "rate_hz": self.config.loop.rate_hz,
+                "overruns": keeper.overruns if keeper else 0,
+                "last_lateness_us": 1e6 * getattr(keeper, "last_lateness_s", 0.0),
+            },
+            "counters": self.counters.as_dict(),
+        }
+
+    def describe(self) -> dict[str, Any]:
+        """The configuration and the status, for the Zenoh queryable."""
+        return {"config": asdict(self.config), "status": self.status()}
+
+    def _command(self, reading: Reading) -> None:
+        command = dict(zip(reading.channels, reading.values, strict=True))
+        if command.get("command.reset"):
+            self._pending_reset = True
+        code = int(command.get("command.select", 0))
+        if code:
+            self._pending_select = code
+
+    def _apply_commands(self) -> None:
+        if self._pending_select is not None:
+            code, self._pending_select = self._pending_select, None
+            for index, bound in enumerate(self._bound):
+                if self._modes.get(bound.observer.name) == code:
+                    self._primary = index
+                    self._estimate_encoder = self._make_estimate_encoder()
+        if self._pending_reset:
+            self._pending_reset = False
+            self._bound = [self._bind(b.observer.name) for b in self._bound]

@@ -1,0 +1,78 @@
+"""Publishing off the loop's thread: the loop hands frames and samples over and never waits.
+
+Each publisher owns a bounded queue and a thread. A full queue drops what
+did not fit and counts it; the loop goes on.
+"""
+
+from __future__ import annotations
+
+import json
+import queue
+import threading
+from typing import Any
+
+import can
+
+from railobs_gateway.counters import Counters
+
+QUEUE_LENGTH = 512
+
+
+class CanPublisher(threading.Thread):
+    def __init__(self, bus: can.BusABC, counters: Counters) -> None:
+        super().__init__(name="can-publish", daemon=True)
+        self._bus, self._counters = bus, counters
+        self._queue: queue.Queue[list[tuple[int, bytes]] | None] = queue.Queue(QUEUE_LENGTH)
+
+    def publish(self, frames: list[tuple[int, bytes]]) -> None:
+        try:
+            self._queue.put_nowait(frames)
+        except queue.Full:
+            self._counters.can_dropped += len(frames)
+
+    def close(self) -> None:
+        """Send what is queued, then end the thread."""
+        self._queue.put(None)
+        self.join(timeout=2.0)
+
+    def run(self) -> None:
+        while (frames := self._queue.get()) is not None:
+            for frame_id, data in frames:
+                message = can.Message(arbitration_id=frame_id, data=data, is_extended_id=False)
+                try:
+                    self._bus.send(message, timeout=0.01)
+                except can.CanError:
+                    self._counters.can_send_failures += 1
+                else:
+                    self._counters.can_published += 1
+
+
+class ZenohPublisher(threading.Thread):
+    """Puts JSON payloads on Zenoh keys from its own thread."""
+
+    def __init__(self, session: Any, counters: Counters) -> None:
+        super().__init__(name="zenoh-publish", daemon=True)
+        self._session, self._counters = session, counters
+        self._publishers: dict[str, Any] = {}
+        self._queue: queue.Queue[tuple[str, dict[str, Any]] | None] = queue.Queue(QUEUE_LENGTH)
+
+    def publish(self, key: str, payload: dict[str, Any]) -> None:
+        try:
+            self._queue.put_nowait((key, payload))
+        except queue.Full:
+            self._counters.zenoh_dropped += 1
+
+    def close(self) -> None:
+        self._queue.put(None)
+        self.join(timeout=2.0)
+        for publisher in self._publishers.values():
+            publisher.undeclare()
+
+    def run(self) -> None:
+        while (item := self._queue.get()) is not None:
+            key, payload = item
+            publisher = self._publishers.get(key)
+            if publisher is None:
+                publisher = self._publishers[key] = self._session.declare_publisher(key)
+            publisher.put(json.dumps(payload, allow_nan=False))
+            self._counters.zenoh_published += 1

@@ -1,0 +1,70 @@
+"""The CAN receive thread: kernel filters, the codec's checks, the latest-value store."""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import can
+
+from railobs.canbus.codec import FrameDecoder, Reading
+from railobs_gateway.counters import Counters
+from railobs_gateway.store import LatestValues
+
+COMMAND_FRAME = "GwCommand"
+RECEIVE_TIMEOUT_S = 0.05
+
+
+def kernel_filters(frame_ids: Sequence[int]) -> list[dict[str, Any]]:
+    """python-can filters passing exactly ``frame_ids`` (SocketCAN applies them in the kernel)."""
+    return [{"can_id": i, "can_mask": 0x7FF, "extended": False} for i in frame_ids]
+
+
+class Receiver(threading.Thread):
+    def __init__(
+        self,
+        bus: can.BusABC,
+        decoder: FrameDecoder,
+        store: LatestValues,
+        counters: Counters,
+        on_command: Callable[[Reading], None],
+        clock: Callable[[], float],
+        stop: threading.Event,
+    ) -> None:
+        super().__init__(name="can-receive", daemon=True)
+        self._bus, self._decoder, self._store = bus, decoder, store
+        self._counters, self._on_command, self._clock, self._stop_event = (
+            counters,
+            on_command,
+            clock,
+            stop,
+        )
+
+    def run(self) -> None:
+        counters = self._counters
+        while not self._stop_event.is_set():
+            try:
+                message = self._bus.recv(timeout=RECEIVE_TIMEOUT_S)
+            except can.CanError:
+                counters.rejected["bus-error"] += 1
+                continue
+            if message is None:
+                continue
+            counters.received += 1
+            if message.is_error_frame or message.is_remote_frame or message.is_extended_id:
+                counters.rejected["not-a-data-frame"] += 1
+                continue
+            result = self._decoder.decode(
+                message.arbitration_id, bytes(message.data), self._clock()
+            )
+            if not isinstance(result, Reading):
+                counters.rejected[result.reason.value] += 1
+            elif result.message == COMMAND_FRAME:
+                counters.commands += 1
+                self._on_command(result)
+            elif result.channels:
+                self._store.put(result, self._clock())
+                counters.used += 1
+            else:
+                counters.ignored += 1

@@ -1,0 +1,63 @@
+"""The gateway's Zenoh session: peer on loopback by default, a liveliness token, a queryable.
+
+Keys (``<base>`` is ``<prefix>/<vehicle>/<unit>``):
+
+- ``<base>/est/<observer>``: JSON ``{t_s, seq, observer, health, values, valid, units}``
+  at ``zenoh.publish_rate_hz``; an invalid value is ``null``;
+- ``<base>/status``: JSON of the counters, the loop's timing and the stale inputs;
+- ``<base>``: a liveliness token while the gateway runs;
+- ``<base>/info``: a queryable answering the configuration and the status.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import zenoh
+
+from railobs_gateway.config import ZenohSettings
+
+
+def session_config(
+    mode: str, listen: Sequence[str], connect: Sequence[str], multicast_scouting: bool
+) -> zenoh.Config:
+    config = zenoh.Config()
+    config.insert_json5("mode", json.dumps(mode))
+    if listen:
+        config.insert_json5("listen/endpoints", json.dumps(list(listen)))
+    if connect:
+        config.insert_json5("connect/endpoints", json.dumps(list(connect)))
+    config.insert_json5("scouting/multicast/enabled", json.dumps(multicast_scouting))
+    return config
+
+
+class ZenohLink:
+    """The open session with the gateway's token and queryable; close it to leave."""
+
+    def __init__(self, settings: ZenohSettings, describe: Callable[[], dict[str, Any]]) -> None:
+        self.settings = settings
+        self.session = zenoh.open(
+            session_config(
+                settings.mode, settings.listen, settings.connect, settings.multicast_scouting
+            )
+        )
+        base = settings.base_key
+        self._token = self.session.liveliness().declare_token(base)
+
+        def answer(query: zenoh.Query) -> None:
+            query.reply(f"{base}/info", json.dumps(describe(), default=str))
+
+        self._queryable = self.session.declare_queryable(f"{base}/info", answer)
+
+    def close(self) -> None:
+        self._queryable.undeclare()
+        self._token.undeclare()
+        self.session.close()
+
+    def __enter__(self) -> ZenohLink:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

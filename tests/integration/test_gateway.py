@@ -1,0 +1,277 @@
+"""The gateway on python-can's virtual bus with the rig emulator, and Zenoh on loopback."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+import tomllib
+from pathlib import Path
+
+import can
+import numpy as np
+import pytest
+import zenoh
+
+from railobs.canbus.checksum import frame_checksum
+from railobs.canbus.codec import FrameEncoder
+from railobs.canbus.database import load_database
+from railobs.config import ConfigError
+from railobs.observers import Estimate
+from railobs_gateway.config import (
+    GatewayConfig,
+    LoopSettings,
+    ObserverEntry,
+    ZenohSettings,
+    load_config,
+)
+from railobs_gateway.gateway import Gateway
+from railobs_gateway.zenoh_link import ZenohLink, session_config
+from railobs_sim.eval_command import build_for, observer_settings, score
+from railobs_sim.rig import RigEmulator
+from railobs_sim.runner import simulate
+from railobs_sim.scenario import parse_scenario, resolve
+
+DATABASE = load_database()
+BIN = Path(sys.executable).parent
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def cut(name: str, duration_s: float):  # type: ignore[no-untyped-def]
+    path = resolve(name)
+    document = tomllib.loads(path.read_text(encoding="utf-8"))
+    document["scenario"]["duration_s"] = duration_s
+    return parse_scenario(document, source=str(path), text=path.read_text(encoding="utf-8"))
+
+
+def write(tmp_path: Path, text: str) -> Path:
+    path = tmp_path / "gateway.toml"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+@pytest.mark.parametrize(
+    ("text", "key"),
+    [
+        ("[loop]\nrate_hz = 5000.0\n", "loop.rate_hz"),
+        ("[loop]\nrat_hz = 500.0\n", "loop.rat_hz"),
+        ('[[observers]]\nname = "ekf-pee"\n', "observers[0].name"),
+        ('[[observers]]\nname = "robust-lmi"\n', "observers[0].name"),
+        ('[plant]\nname = "tram"\n', "plant.name"),
+        ('[zenoh]\nmode = "mesh"\n', "zenoh.mode"),
+        ("[bus]\nbitrate = -5\n", "bus.bitrate"),
+    ],
+)
+def test_a_bad_config_names_its_key(tmp_path: Path, text: str, key: str) -> None:
+    with pytest.raises(ConfigError) as caught:
+        load_config(write(tmp_path, text), environment={})
+    assert caught.value.key == key
+
+
+def test_command_line_beats_environment_beats_file_beats_defaults(tmp_path: Path) -> None:
+    path = write(
+        tmp_path, '[bus]\nchannel = "from-file"\ninterface = "virtual"\n[loop]\nrate_hz = 400.0\n'
+    )
+    assert load_config(None, environment={}).bus.channel == "vcan0"
+    assert load_config(path, environment={}).bus.channel == "from-file"
+    env = {"RAILOBS_CHANNEL": "from-env", "RAILOBS_RATE_HZ": "250"}
+    config = load_config(path, environment=env)
+    assert (config.bus.channel, config.loop.rate_hz, config.bus.interface) == (
+        "from-env",
+        250.0,
+        "virtual",
+    )
+    config = load_config(path, environment=env, overrides={"bus.channel": "from-cli"})
+    assert config.bus.channel == "from-cli" and config.loop.rate_hz == 250.0
+    with pytest.raises(ConfigError, match="RAILOBS_RATE_HZ"):
+        load_config(path, environment={"RAILOBS_RATE_HZ": "fast"})
+
+
+def test_a_broken_config_stops_the_process_with_the_key(tmp_path: Path) -> None:
+    path = write(tmp_path, "[loop]\nrate_hz = 50.0\n")
+    done = subprocess.run(
+        [str(BIN / "railobs-gateway"), "--config", str(path)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert done.returncode == 2
+    assert "loop.rate_hz" in done.stderr and "Traceback" not in done.stderr
+
+
+class Recorder:
+    def __init__(self) -> None:
+        self.rows: list[tuple[float, str, Estimate]] = []
+
+    def __call__(self, t_s: float, name: str, estimate: Estimate) -> None:
+        self.rows.append((t_s, name, estimate))
+
+
+def gateway_config(scenario, channel: str, zenoh_port: int | None = None) -> GatewayConfig:  # type: ignore[no-untyped-def]
+    settings = observer_settings(scenario)
+    return GatewayConfig(
+        loop=LoopSettings(rate_hz=500.0, measurement_lag_s=settings.measurement_lag_s),
+        observers=(
+            ObserverEntry(
+                "ekf-pe",
+                tuning=str(ROOT / "docs" / "tuned" / "ekf-pe.toml"),
+                initial_speed_mps=scenario.observer_initial_speed_mps(),
+                initial_mu0=scenario.observer_initial_mu0(),
+            ),
+            ObserverEntry("open-loop", initial_speed_mps=scenario.observer_initial_speed_mps()),
+        ),
+        zenoh=ZenohSettings(
+            enabled=zenoh_port is not None,
+            vehicle="test",
+            listen=(f"tcp/127.0.0.1:{zenoh_port}",) if zenoh_port else (),
+        ),
+    )
+
+
+def inject_corrupt_frames(bus: can.BusABC) -> None:
+    """A bad checksum, a wrong length and an out-of-range value, amid the rig's frames."""
+    message = DATABASE.get_message_by_name("RigWheelSpeed12")
+    good = bytearray(
+        FrameEncoder(DATABASE).encode("RigWheelSpeed12", {"Wheel1Speed": 1.0, "Wheel2Speed": 1.0})[
+            1
+        ]
+    )
+    bad_checksum = bytes(good[:-1]) + bytes([good[-1] ^ 0x01])
+    out_of_range = bytearray(good)
+    out_of_range[0:3] = (2**23 - 1).to_bytes(3, "little")
+    out_of_range[-1] = frame_checksum(message.frame_id, bytes(out_of_range))
+    for data in (bad_checksum, bytes(good[:5]), bytes(out_of_range)):
+        bus.send(can.Message(arbitration_id=message.frame_id, data=data, is_extended_id=False))
+        time.sleep(0.05)
+
+
+def test_the_gateway_estimates_as_offline_counts_everything_and_flags_stale_inputs() -> None:
+    scenario = cut("paper1-case1", 4.0)
+    channel = "gateway-test"
+    recorder = Recorder()
+    status_frames: list[tuple[float, can.Message]] = []
+    with (
+        can.Bus(interface="virtual", channel=channel) as gateway_bus,
+        can.Bus(interface="virtual", channel=channel) as rig_bus,
+        can.Bus(interface="virtual", channel=channel) as tap,
+        can.Bus(interface="virtual", channel=channel) as intruder,
+    ):
+        status_id = DATABASE.get_message_by_name("GwStatus").frame_id
+        notifier = can.Notifier(tap, [lambda m: status_frames.append((time.monotonic(), m))
+                                      if m.arbitration_id == status_id else None])  # fmt: skip
+        gateway = Gateway(gateway_config(scenario, channel), gateway_bus, on_estimates=recorder)
+        stop = threading.Event()
+        runner = threading.Thread(target=lambda: gateway.run(stop))
+        runner.start()
+        time.sleep(0.3)
+        rig_started = time.monotonic()
+        injector = threading.Timer(1.0, inject_corrupt_frames, args=(intruder,))
+        injector.start()
+        RigEmulator(scenario, rig_bus).run(threading.Event())
+        rig_ended = time.monotonic()
+        time.sleep(0.5)  # the inputs go stale
+        stop.set()
+        runner.join()
+        injector.join()
+        notifier.stop()
+    counters = gateway.counters
+    assert counters.received_add_up()
+    assert counters.rejected == {"bad-checksum": 1, "wrong-length": 1, "out-of-range": 1}
+    assert counters.can_dropped == 0 and counters.can_send_failures == 0
+    # estimates: the primary observer against the offline evaluation of the same scenario
+    offline = simulate(scenario)
+    _, reference = score(build_for("ekf-pe", scenario, offline, None), offline)
+    offset = rig_started - gateway.started_s
+    rows = [
+        (t - offset, e)
+        for t, name, e in recorder.rows
+        if name == "ekf-pe" and 0.5 < t - offset < 3.8
+    ]
+    assert all(np.isfinite(e.values).all() for _, e in rows)
+    t = np.array([r[0] for r in rows])
+    names = gateway.estimate_names("ekf-pe")
+    for name in ("omega_lr_radps", "omega_roller_radps"):
+        live = np.array([e.values[names.index(name)] for _, e in rows])
+        expected = np.interp(t, reference.time_s, reference.column(name))
+        truth = np.interp(t, offline.time_s, offline.state_of(name))
+        assert np.sqrt(np.mean((live - expected) ** 2)) < 0.02 * np.sqrt(np.mean(truth**2)), name
+    # staleness: the status frame says so within three loop periods of the inputs' deadline
+    period = 1.0 / 500.0
+    flagged = [at for at, m in status_frames if at > rig_ended and m.data[1] >> 4 | m.data[2] << 4]
+    assert (
+        flagged and flagged[0] - rig_ended < 0.002 + 3 * period + 0.01
+    )  # + the bus thread's wake-up
+    during = [
+        m.data[1] >> 4 | m.data[2] << 4
+        for at, m in status_frames
+        if rig_started + 0.5 < at < rig_ended - 0.1
+    ]
+    print(f"status frames during the run: {len(during)}, flagged stale: {sum(map(bool, during))}")
+    # The rig and the gateway share one interpreter here: a frame now and then waits for it.
+    assert sum(map(bool, during)) <= 0.1 * len(during)
+
+
+def test_zenoh_carries_estimates_status_liveliness_and_the_queryable() -> None:
+    scenario = cut("paper1-case1", 1.5)
+    channel, port = "gateway-zenoh", 17461
+    config = gateway_config(scenario, channel, zenoh_port=port)
+    seen: list[tuple[str, dict]] = []  # type: ignore[type-arg]
+    with (
+        can.Bus(interface="virtual", channel=channel) as gateway_bus,
+        can.Bus(interface="virtual", channel=channel) as rig_bus,
+    ):
+        gateway = Gateway(config, gateway_bus)
+        stop = threading.Event()
+        with ZenohLink(config.zenoh, gateway.describe) as link:
+            runner = threading.Thread(target=lambda: gateway.run(stop, link.session))
+            runner.start()
+            with zenoh.open(session_config("peer", [], [f"tcp/127.0.0.1:{port}"], False)) as peer:
+                subscriber = peer.declare_subscriber(
+                    "railobs/test/**",
+                    lambda s: seen.append((str(s.key_expr), json.loads(s.payload.to_string()))),
+                )
+                time.sleep(0.5)
+                RigEmulator(scenario, rig_bus).run(threading.Event())
+                alive = [str(r.ok.key_expr) for r in peer.liveliness().get("railobs/**") if r.ok]
+                info = [
+                    json.loads(r.ok.payload.to_string())
+                    for r in peer.get("railobs/test/*/info")
+                    if r.ok
+                ]
+                subscriber.undeclare()
+            stop.set()
+            runner.join()
+    keys = {key for key, _ in seen}
+    assert {
+        "railobs/test/gear1/est/ekf-pe",
+        "railobs/test/gear1/est/open-loop",
+        "railobs/test/gear1/status",
+    } <= keys
+    estimates = [p for k, p in seen if k.endswith("/est/ekf-pe")]
+    assert estimates[-1]["units"]["omega_lr_radps"] == "rad/s"
+    assert estimates[-1]["values"]["omega_lr_radps"] > 5.0  # the rig spun up
+    assert [p["seq"] for p in estimates] == sorted(p["seq"] for p in estimates)
+    assert alive == ["railobs/test/gear1"]
+    assert info and info[0]["config"]["plant"]["name"] == "running-gear"
+    assert info[0]["status"]["primary"] == "ekf-pe"
+
+
+def test_sigterm_stops_the_gateway_cleanly_with_its_counters() -> None:
+    env = {**os.environ, "RAILOBS_INTERFACE": "virtual", "RAILOBS_CHANNEL": "sigterm-test"}
+    gateway = subprocess.Popen(
+        [str(BIN / "railobs-gateway"), "--log-json"], stderr=subprocess.PIPE, text=True, env=env
+    )
+    time.sleep(4.0)
+    gateway.send_signal(signal.SIGTERM)
+    _, stderr = gateway.communicate(timeout=30)
+    assert gateway.returncode == 0, stderr
+    lines = [json.loads(line) for line in stderr.splitlines() if line.startswith("{")]
+    counters = lines[-1]["counters"]
+    assert counters["ticks"] > 0 and counters["received"] == 0
+    assert counters["can_published"] > 0
+    assert shutil.which("railobs-gateway", path=str(BIN))
