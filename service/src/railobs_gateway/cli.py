@@ -33,6 +33,7 @@ from railobs_gateway.config import GatewayConfig, load_config
 from railobs_gateway.gateway import Gateway
 
 EXIT_BAD_CONFIG = 2
+SO_RCVBUFFORCE = getattr(socket, "SO_RCVBUFFORCE", 33)
 log = logging.getLogger("railobs_gateway")
 
 
@@ -92,7 +93,15 @@ def open_bus(config: GatewayConfig) -> can.BusABC:
     bus = can.Bus(**options)
     raw = getattr(bus, "socket", None)
     if isinstance(raw, socket.socket):  # SocketCAN: room for bursts (python-can #657)
-        raw.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, config.bus.receive_buffer_bytes)
+        size = config.bus.receive_buffer_bytes
+        try:  # root may go past net.core.rmem_max, which caps SO_RCVBUF silently
+            raw.setsockopt(socket.SOL_SOCKET, SO_RCVBUFFORCE, size)
+        except PermissionError:
+            raw.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, size)
+        log.info(
+            "railobs-gateway: receive buffer %d bytes",
+            raw.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF),
+        )
     return bus
 
 

@@ -190,7 +190,7 @@ class Gateway:
                 self._tick(keeper, now, can_out, zenoh_out)
         finally:
             stop.set()
-            receiver.join(timeout=1.0)
+            receiver.join(timeout=5.0)
             can_out.close()
             if zenoh_out is not None:
                 zenoh_out.close()

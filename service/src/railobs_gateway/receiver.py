@@ -42,29 +42,35 @@ class Receiver(threading.Thread):
         )
 
     def run(self) -> None:
-        counters = self._counters
         while not self._stop_event.is_set():
-            try:
-                message = self._bus.recv(timeout=RECEIVE_TIMEOUT_S)
-            except can.CanError:
-                counters.rejected["bus-error"] += 1
-                continue
-            if message is None:
-                continue
-            counters.received += 1
-            if message.is_error_frame or message.is_remote_frame or message.is_extended_id:
-                counters.rejected["not-a-data-frame"] += 1
-                continue
-            result = self._decoder.decode(
-                message.arbitration_id, bytes(message.data), self._clock()
-            )
-            if not isinstance(result, Reading):
-                counters.rejected[result.reason.value] += 1
-            elif result.message == COMMAND_FRAME:
-                counters.commands += 1
-                self._on_command(result)
-            elif result.channels:
-                self._store.put(result, self._clock())
-                counters.used += 1
-            else:
-                counters.ignored += 1
+            self._receive(RECEIVE_TIMEOUT_S)
+        # What the kernel still holds arrived before the stop: count it too.
+        while self._receive(0.0):
+            pass
+
+    def _receive(self, timeout_s: float) -> bool:
+        """Take one frame, waiting up to ``timeout_s``; False if none came."""
+        counters = self._counters
+        try:
+            message = self._bus.recv(timeout=timeout_s)
+        except can.CanError:
+            counters.rejected["bus-error"] += 1
+            return True
+        if message is None:
+            return False
+        counters.received += 1
+        if message.is_error_frame or message.is_remote_frame or message.is_extended_id:
+            counters.rejected["not-a-data-frame"] += 1
+            return True
+        result = self._decoder.decode(message.arbitration_id, bytes(message.data), self._clock())
+        if not isinstance(result, Reading):
+            counters.rejected[result.reason.value] += 1
+        elif result.message == COMMAND_FRAME:
+            counters.commands += 1
+            self._on_command(result)
+        elif result.channels:
+            self._store.put(result, self._clock())
+            counters.used += 1
+        else:
+            counters.ignored += 1
+        return True

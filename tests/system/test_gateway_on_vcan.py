@@ -1,0 +1,160 @@
+"""The rig emulator and the gateway as separate processes on real SocketCAN, a Zenoh subscriber
+in a third, candump and cantools reading the gateway's frames."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from railobs.canbus.database import load_database
+from railobs_sim.runner import simulate
+from railobs_sim.scenario import parse_scenario, resolve
+
+ROOT = Path(__file__).resolve().parents[2]
+BIN = Path(sys.executable).parent
+IN_VM = os.environ.get("RAILOBS_IN_VM") == "1"
+SPEED = 0.1 if IN_VM else 1.0
+"""The rig's and the gateway's plant seconds per wall second (the VM keeps a tenth)."""
+SIMULATED_S = 2.0
+ZENOH_PORT = 17471
+DATABASE = load_database()
+
+SUBSCRIBER = textwrap.dedent(
+    """
+    import json, sys, time, zenoh
+    from railobs_gateway.zenoh_link import session_config
+    out, seconds = open(sys.argv[1], "w"), float(sys.argv[2])
+
+    def take(sample):
+        payload = json.loads(sample.payload.to_string())
+        out.write(json.dumps({"key": str(sample.key_expr), "payload": payload}) + "\\n")
+
+    with zenoh.open(session_config("peer", [], [sys.argv[3]], False)) as session:
+        subscriber = session.declare_subscriber("railobs/**", take)
+        time.sleep(seconds)
+        subscriber.undeclare()
+    out.close()
+    """
+)
+
+
+def tool(name: str) -> str:
+    found = shutil.which(name, path=str(BIN)) or shutil.which(name)
+    assert found, f"{name} is not installed"
+    return found
+
+
+def test_rig_gateway_zenoh_and_candump_as_separate_processes(tmp_path: Path) -> None:
+    text = resolve("paper1-case1").read_text(encoding="utf-8")
+    cut_text = re.sub(r"(?m)^duration_s = .*$", f"duration_s = {SIMULATED_S}", text, count=1)
+    scenario_path = tmp_path / "paper1-cut.toml"
+    scenario_path.write_text(cut_text, encoding="utf-8")
+    config = tmp_path / "gateway.toml"
+    config.write_text(
+        textwrap.dedent(
+            f"""
+            [bus]
+            interface = "socketcan"
+            channel = "vcan0"
+            [loop]
+            rate_hz = {100.0 if IN_VM else 500.0}
+            time_scale = {SPEED}
+            measurement_lag_s = 0.002
+            [[observers]]
+            name = "ekf-pe"
+            tuning = "{ROOT / "docs" / "tuned" / "ekf-pe.toml"}"
+            initial_speed_mps = 0.09
+            initial_mu0 = 0.3
+            [zenoh]
+            vehicle = "vm"
+            listen = ["tcp/127.0.0.1:{ZENOH_PORT}"]
+            publish_rate_hz = 10.0
+            """
+        ),
+        encoding="utf-8",
+    )
+    wall_s = SIMULATED_S / SPEED
+    dump = tmp_path / "gateway-frames.log"
+    received = tmp_path / "zenoh.jsonl"
+    with dump.open("w") as out:
+        candump = subprocess.Popen([tool("candump"), "-L", "vcan0,200:700"], stdout=out)
+        gateway = subprocess.Popen(
+            [tool("railobs-gateway"), "--config", str(config), "--log-json"],
+            stderr=subprocess.PIPE, text=True,
+        )  # fmt: skip
+        deadline = time.monotonic() + 120
+        while dump.stat().st_size == 0 and time.monotonic() < deadline:
+            time.sleep(0.2)  # the gateway is up once its status frames appear
+        subscriber = subprocess.Popen(
+            [sys.executable, "-c", SUBSCRIBER, str(received), str(wall_s + 25),
+             f"tcp/127.0.0.1:{ZENOH_PORT}"],
+        )  # fmt: skip
+        time.sleep(15 if IN_VM else 3)  # the subscriber imports and connects
+        rig = subprocess.run(
+            [tool("railobs-sim"), "rig", str(scenario_path), "-i", "socketcan", "-c", "vcan0",
+             "--speed", str(SPEED)],
+            capture_output=True, text=True, timeout=wall_s + 120,
+        )  # fmt: skip
+        assert rig.returncode == 0, rig.stderr
+        time.sleep(1.0)
+        gateway.send_signal(signal.SIGTERM)
+        _, stderr = gateway.communicate(timeout=60)
+        subscriber.wait(timeout=wall_s + 60)
+        candump.send_signal(signal.SIGINT)
+        candump.wait(timeout=10)
+    assert gateway.returncode == 0, stderr
+    counters = [json.loads(line) for line in stderr.splitlines() if line.startswith("{")][-1][
+        "counters"
+    ]
+    sent = int(re.search(r"rig: sent (\d+) frames", rig.stderr).group(1))  # type: ignore[union-attr]
+    assert counters["received"] == sent  # nothing the rig sent was lost
+    assert counters["received"] == counters["used"] + counters["commands"] + counters[
+        "ignored"
+    ] + sum(counters["rejected"].values())
+    assert counters["can_send_failures"] == 0
+
+    # the gateway's frames, as candump captured them, decode with cantools and our DBC
+    lines = dump.read_text().splitlines()
+    assert counters["can_published"] >= len(lines) > 0
+    done = subprocess.run(
+        [tool("cantools"), "decode", "--single-line", str(ROOT / "dbc" / "railobs.dbc")],
+        input="\n".join(lines) + "\n", capture_output=True, text=True, timeout=600, check=True,
+    )  # fmt: skip
+    decoded = [line for line in done.stdout.splitlines() if " :: " in line]
+    assert len(decoded) == len(lines)
+    assert any("GwSpeed12(" in line for line in decoded) and any(
+        "GwStatus(" in line for line in decoded
+    )
+    assert "nan" not in done.stdout.lower()
+
+    # the Zenoh subscriber in its own process got the estimates; they follow the simulated truth
+    samples = [json.loads(line) for line in received.read_text().splitlines()]
+    estimates = [s["payload"] for s in samples if s["key"] == "railobs/vm/gear1/est/ekf-pe"]
+    assert estimates and any(s["key"] == "railobs/vm/gear1/status" for s in samples)
+    offline = simulate(parse_scenario(tomllib.loads(cut_text), source=str(scenario_path)))
+    truth = offline.state_of("omega_lr_radps")
+    moving = [e for e in estimates if e["values"]["omega_lr_radps"] is not None]
+    assert all(math.isfinite(v) for e in moving for v in e["values"].values() if v is not None)
+    t = np.array([e["t_s"] for e in moving])
+    estimated = np.array([e["values"]["omega_lr_radps"] for e in moving])
+    # The gateway's clock started before the rig's: find the offset, then compare.
+    offsets = np.arange(0.0, max(float(t.max()) - 0.5, 0.0), 0.005)
+    errors = []
+    for offset in offsets:
+        inside = (t - offset > 0.2) & (t - offset < SIMULATED_S)
+        if inside.sum() >= 5:
+            gap = estimated[inside] - np.interp(t[inside] - offset, offline.time_s, truth)
+            errors.append(float(np.sqrt(np.mean(gap**2))))
+    assert errors and min(errors) < 0.05 * float(np.max(truth)), min(errors, default=None)
