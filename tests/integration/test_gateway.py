@@ -275,3 +275,63 @@ def test_sigterm_stops_the_gateway_cleanly_with_its_counters() -> None:
     assert counters["ticks"] > 0 and counters["received"] == 0
     assert counters["can_published"] > 0
     assert shutil.which("railobs-gateway", path=str(BIN))
+
+
+def test_replaying_a_log_through_the_gateway_gives_the_estimates_of_railobs_eval(
+    tmp_path: Path,
+) -> None:
+    scenario = cut("paper1-case1", 6.0)
+    log = tmp_path / "rig.log"
+    with (
+        can.Bus(interface="virtual", channel="replay-record") as rig_bus,
+        can.Logger(log) as logger,
+    ):
+        RigEmulator(scenario, rig_bus, speed=50.0, listener=logger).run(threading.Event())
+    from railobs_sim.canlog import read_log, reference_run
+
+    recorded = reference_run(read_log(log, "running-gear"), scenario, str(log))
+    _, offline = score(build_for("ekf-pe", scenario, recorded, None), recorded)
+
+    config = gateway_config(scenario, "replay")
+    config = GatewayConfig(
+        loop=config.loop,
+        observers=(
+            ObserverEntry(
+                "ekf-pe",
+                initial_speed_mps=scenario.observer_initial_speed_mps(),
+                initial_mu0=scenario.observer_initial_mu0(),
+            ),
+        ),
+        zenoh=config.zenoh,
+    )
+    recorder = Recorder()
+    with can.Bus(interface="virtual", channel="replay") as bus:
+        gateway = Gateway(config, bus, on_estimates=recorder)
+        counters = gateway.replay(can.LogReader(log))
+    assert counters.received_add_up() and not counters.rejected
+    replayed = {round(t, 6): e.values for t, _, e in recorder.rows}
+    common = [k for k, t in enumerate(offline.time_s) if round(float(t), 6) in replayed]
+    assert len(common) > 0.95 * len(offline.time_s)
+    for k in common:
+        np.testing.assert_allclose(
+            replayed[round(float(offline.time_s[k]), 6)], offline.values[k], atol=1e-9
+        )
+
+
+def test_the_replay_command_writes_the_estimates(tmp_path: Path) -> None:
+    scenario = cut("paper1-case1", 1.0)
+    log = tmp_path / "rig.asc"
+    with (
+        can.Bus(interface="virtual", channel="replay-cli") as rig_bus,
+        can.Logger(log) as logger,
+    ):
+        RigEmulator(scenario, rig_bus, speed=20.0, listener=logger).run(threading.Event())
+    csv = tmp_path / "estimates.csv"
+    done = subprocess.run(
+        [str(BIN / "railobs-gateway"), "replay", str(log), "--csv", str(csv)],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert "rejected 0" in done.stdout
+    rows = csv.read_text().splitlines()
+    assert rows[0].startswith("t_s,omega_lr_radps") and len(rows) > 400

@@ -5,6 +5,7 @@
     railobs-gateway monitor [--key 'railobs/**'] [--connect tcp/127.0.0.1:7447] [--duration S]
                     [--record FILE.jsonl] [--plot FILE.png]
     railobs-gateway self-check [--config gateway.toml]
+    railobs-gateway replay LOG [--config gateway.toml] [--csv ESTIMATES.csv]
 
 Environment variables (``RAILOBS_INTERFACE``, ``RAILOBS_CHANNEL``,
 ``RAILOBS_BITRATE``, ``RAILOBS_RATE_HZ``, ``RAILOBS_TIME_SCALE``, ``RAILOBS_ZENOH_MODE``,
@@ -57,6 +58,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return monitor.main(args[1:])
     if args and args[0] == "self-check":
         return _self_check(args[1:])
+    if args and args[0] == "replay":
+        return _replay(args[1:])
     return _run(args)
 
 
@@ -183,6 +186,37 @@ def _self_check(argv: list[str]) -> int:
         f"railobs-gateway self-check: ok ({config.plant.name}, {gateway.primary}, "
         f"{counters.ticks} ticks, {counters.can_published} frames out)"
     )
+    return 0
+
+
+def _replay(argv: list[str]) -> int:
+    """Run the configured observers over a recorded log as fast as possible (``Gateway.replay``)."""
+    parser = argparse.ArgumentParser(prog="railobs-gateway replay")
+    parser.add_argument("log", type=Path, help="candump .log, .asc or .blf")
+    parser.add_argument("--config", type=Path)
+    parser.add_argument("--csv", type=Path, help="write the primary observer's estimates")
+    args = parser.parse_args(argv)
+    rows: list[str] = []
+    try:
+        config = load_config(args.config)
+        if not args.log.is_file():
+            raise ValueError(f"{args.log}: no such log file")
+        with can.Bus(interface="virtual", channel="railobs-replay") as bus:
+            primary = config.observers[0].name
+
+            def keep(t_s: float, name: str, estimate: Any) -> None:
+                if name == primary:
+                    rows.append(",".join([f"{t_s:.6f}", *(f"{v:.9g}" for v in estimate.values)]))
+
+            gateway = Gateway(config, bus, on_estimates=keep)
+            counters = gateway.replay(can.LogReader(args.log))
+    except (ConfigError, ValueError, OSError) as error:
+        print(f"railobs-gateway replay: {error}", file=sys.stderr)
+        return EXIT_BAD_CONFIG
+    if args.csv is not None:
+        header = ",".join(["t_s", *gateway.estimate_names(primary)])
+        args.csv.write_text("\n".join([header, *rows]) + "\n", encoding="utf-8")
+    print(f"railobs-gateway replay: {args.log}: {counters.summary()}")
     return 0
 
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -52,6 +52,16 @@ def unit_of(estimate: str) -> str:
         if estimate.endswith(suffix):
             return unit
     return "1"
+
+
+class _Discard:
+    """A stand-in for the CAN publisher when replaying: counts the frames and drops them."""
+
+    def __init__(self, counters: Counters) -> None:
+        self._counters = counters
+
+    def publish(self, frames: list[tuple[int, bytes]]) -> None:
+        self._counters.can_published += len(frames)
 
 
 @dataclass(frozen=True)
@@ -187,7 +197,7 @@ class Gateway:
         try:
             while not stop.is_set():
                 now = keeper.wait()
-                self._tick(keeper, now, can_out, zenoh_out)
+                self._tick(keeper.tick, now, can_out, zenoh_out)
         finally:
             stop.set()
             receiver.join(timeout=5.0)
@@ -197,16 +207,40 @@ class Gateway:
             self.counters.overruns = keeper.overruns
         return self.counters
 
+    def replay(self, messages: Iterable[can.Message]) -> Counters:
+        """Run over recorded frames as fast as possible, on the log's own clock.
+
+        Tick ``k`` is at ``k T`` from the first frame; before it, every frame stamped at or
+        before it goes through the receiver's checks into the store, arriving at its stamp.
+        That is the latest-value view ``railobs eval`` gives an observer over the same log,
+        so both give the same estimates. The output frames are counted, not sent.
+        """
+        period = 1.0 / self.config.loop.rate_hz
+        receiver = Receiver(
+            self._bus, self._decoder, self._store, self.counters, self._command, self._clock,
+            threading.Event(),
+        )  # fmt: skip
+        sink = _Discard(self.counters)
+        self.started_s, start, tick = 0.0, None, 0
+        for message in messages:
+            start = message.timestamp if start is None else start
+            at = message.timestamp - start
+            while at > (tick + 1) * period + 1e-9:
+                tick += 1
+                self._tick(tick, tick * period, sink, None)  # type: ignore[arg-type]
+            receiver.handle(message, at)
+        self.counters.ticks = tick
+        return self.counters
+
     def _tick(
         self,
-        keeper: RateKeeper,
+        tick: int,
         now: float,
         can_out: CanPublisher,
         zenoh_out: ZenohPublisher | None,
     ) -> None:
         counters = self.counters
         counters.ticks += 1
-        tick = keeper.tick
         self._apply_commands()
         values, ages = self._store.snapshot(now)
         ages = ages * self._scale
@@ -238,7 +272,7 @@ class Gateway:
         )
         stale = self._stale_inputs(now)
         if tick % self._every["GwStatus"] == 0 or stale != self._stale_mask:
-            frames.append(self._status_frame(primary, stale, keeper))
+            frames.append(self._status_frame(primary, stale))
         self._stale_mask = stale
         if tick % self._every["GwCounters"] == 0:
             frames.append(self._counters_frame())
@@ -261,15 +295,16 @@ class Gateway:
                 mask |= 1 << INPUT_FRAMES.index(name)
         return mask
 
-    def _status_frame(self, primary: Estimate, stale: int, keeper: RateKeeper) -> tuple[int, bytes]:
-        jitter_us = keeper.take_max_lateness() * 1e6
+    def _status_frame(self, primary: Estimate, stale: int) -> tuple[int, bytes]:
+        keeper = self.keeper
+        jitter_us = keeper.take_max_lateness() * 1e6 if keeper else 0.0
         return self._encoder.encode(
             "GwStatus",
             {
                 "Mode": self._modes.get(self.primary, 0),
                 "Health": primary.health & 0xFF,
                 "InputStale": stale,
-                "Overruns": keeper.overruns % 65536,
+                "Overruns": (keeper.overruns if keeper else 0) % 65536,
                 "JitterMax": min(max(jitter_us, 0.0), 2550.0),
             },
         )

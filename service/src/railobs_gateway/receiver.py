@@ -58,19 +58,24 @@ class Receiver(threading.Thread):
             return True
         if message is None:
             return False
+        self.handle(message, self._clock())
+        return True
+
+    def handle(self, message: can.Message, arrival_s: float) -> None:
+        """Check one frame and put it where it belongs: the store, a command, the counters."""
+        counters = self._counters
         counters.received += 1
         if message.is_error_frame or message.is_remote_frame or message.is_extended_id:
             counters.rejected["not-a-data-frame"] += 1
-            return True
-        result = self._decoder.decode(message.arbitration_id, bytes(message.data), self._clock())
+            return
+        result = self._decoder.decode(message.arbitration_id, bytes(message.data), arrival_s)
         if not isinstance(result, Reading):
             counters.rejected[result.reason.value] += 1
         elif result.message == COMMAND_FRAME:
             counters.commands += 1
             self._on_command(result)
         elif result.channels:
-            self._store.put(result, self._clock())
+            self._store.put(result, arrival_s)
             counters.used += 1
         else:
             counters.ignored += 1
-        return True
