@@ -18,8 +18,9 @@ import numpy as np
 import pytest
 import zenoh
 
+from railobs.canbus.channels import ChannelMap
 from railobs.canbus.checksum import frame_checksum
-from railobs.canbus.codec import FrameEncoder
+from railobs.canbus.codec import FrameDecoder, FrameEncoder, Reading
 from railobs.canbus.database import load_database
 from railobs.config import ConfigError
 from railobs.observers import Estimate
@@ -335,3 +336,61 @@ def test_the_replay_command_writes_the_estimates(tmp_path: Path) -> None:
     assert "rejected 0" in done.stdout
     rows = csv.read_text().splitlines()
     assert rows[0].startswith("t_s,omega_lr_radps") and len(rows) > 400
+
+
+def test_a_killed_rig_goes_stale_within_three_loop_periods_and_a_restarted_one_recovers() -> None:
+    scenario = cut("paper1-case1", 30.0)
+    channel = "rig-restart"
+    status_id = DATABASE.get_message_by_name("GwStatus").frame_id
+    speeds_id = DATABASE.get_message_by_name("GwSpeed12").frame_id
+    out: list[tuple[float, can.Message]] = []
+    with (
+        can.Bus(interface="virtual", channel=channel) as gateway_bus,
+        can.Bus(interface="virtual", channel=channel) as tap,
+    ):
+        notifier = can.Notifier(tap, [lambda m: out.append((time.monotonic(), m))])
+        gateway = Gateway(gateway_config(scenario, channel), gateway_bus)
+        stop = threading.Event()
+        runner = threading.Thread(target=lambda: gateway.run(stop))
+        runner.start()
+        killed_at = []
+        for _ in range(2):  # the rig runs, is killed, and runs again
+            kill = threading.Event()
+            with can.Bus(interface="virtual", channel=channel) as rig_bus:
+                threading.Timer(1.5, kill.set).start()
+                RigEmulator(scenario, rig_bus).run(kill)
+            killed_at.append(time.monotonic())
+            time.sleep(0.5)
+        stop.set()
+        runner.join()
+        notifier.stop()
+
+    def stale(message: can.Message) -> int:
+        return message.data[1] >> 4 | message.data[2] << 4
+
+    statuses = [(at, stale(m)) for at, m in out if m.arbitration_id == status_id]
+    wheels = DATABASE.get_message_by_name("RigWheelSpeed12").frame_id
+    last_frame = max(at for at, m in out if m.arbitration_id == wheels and at < killed_at[0])
+    overdue = last_frame + 0.002  # its cycle time: from here on the input is missing
+    first_stale = next(at for at, mask in statuses if at > last_frame and mask)
+    period = 1.0 / 500.0
+    print(f"stale flagged {1000 * (first_stale - overdue):.1f} ms after the frame was due")
+    assert first_stale - overdue < 3 * period + 0.003  # + the bus threads' wake-up
+    back = [
+        at for at, mask in statuses if killed_at[0] + 0.6 < at < killed_at[1] - 0.2 and not mask
+    ]
+    assert back  # the restarted rig's frames are taken: the inputs are fresh again
+    # the speed frames go out flagged invalid while the inputs are missing, never NaN
+    decoder = FrameDecoder(
+        DATABASE, ChannelMap("out", {("GwSpeed12", "EstWheel1SpeedValid"): "v"}, {}, {})
+    )
+    flags = [
+        (at, decoder.decode(m.arbitration_id, bytes(m.data), at))
+        for at, m in out
+        if m.arbitration_id == speeds_id
+    ]
+    flags = [(at, r.values[0]) for at, r in flags if isinstance(r, Reading)]
+    late_in_gap = [v for at, v in flags if killed_at[0] + 0.3 < at < killed_at[0] + 0.5]
+    assert late_in_gap and not any(late_in_gap)  # past max_prediction_s: not valid
+    assert any(v for at, v in flags if killed_at[0] + 1.0 < at < killed_at[1] - 0.2)  # valid again
+    assert gateway.counters.received_add_up()
