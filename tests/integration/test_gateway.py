@@ -8,6 +8,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import textwrap
 import threading
 import time
 import tomllib
@@ -394,3 +395,63 @@ def test_a_killed_rig_goes_stale_within_three_loop_periods_and_a_restarted_one_r
     assert late_in_gap and not any(late_in_gap)  # past max_prediction_s: not valid
     assert any(v for at, v in flags if killed_at[0] + 1.0 < at < killed_at[1] - 0.2)  # valid again
     assert gateway.counters.received_add_up()
+
+
+def test_the_monitor_shows_records_and_plots_what_a_gateway_publishes(tmp_path: Path) -> None:
+    port = 17463
+    config = write(
+        tmp_path,
+        textwrap.dedent(
+            f"""
+            [bus]
+            interface = "virtual"
+            channel = "monitor-test"
+            [zenoh]
+            vehicle = "mon"
+            listen = ["tcp/127.0.0.1:{port}"]
+            publish_rate_hz = 20.0
+            """
+        ),
+    )
+    gateway = subprocess.Popen(
+        [str(BIN / "railobs-gateway"), "--config", str(config), "--duration", "8"],
+        stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    record, figure = tmp_path / "seen.jsonl", tmp_path / "seen.png"
+    monitor = subprocess.run(
+        [str(BIN / "railobs-gateway"), "monitor", "--key", "railobs/mon/**", "--connect",
+         f"tcp/127.0.0.1:{port}", "--duration", "5", "--record", str(record),
+         "--plot", str(figure)],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    _, stderr = gateway.communicate(timeout=60)
+    assert monitor.returncode == 0, monitor.stderr
+    assert gateway.returncode == 0, stderr
+    assert "railobs/mon/gear1  primary ekf-pe" in monitor.stdout
+    assert "stale RigWheelSpeed12" in monitor.stdout  # no rig: every input is missing, and says so
+    keys = {json.loads(line)["key"] for line in record.read_text().splitlines()}
+    assert keys == {"railobs/mon/gear1/est/ekf-pe", "railobs/mon/gear1/status"}
+    assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_under_systemd_the_gateway_says_ready_feeds_the_watchdog_and_says_stopping(
+    tmp_path: Path,
+) -> None:
+    import socket
+
+    address = str(tmp_path / "notify")
+    with socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM) as listener:
+        listener.bind(address)
+        listener.settimeout(10)
+        env = {**os.environ, "NOTIFY_SOCKET": address, "WATCHDOG_USEC": "400000",
+               "RAILOBS_INTERFACE": "virtual", "RAILOBS_CHANNEL": "systemd-test"}  # fmt: skip
+        gateway = subprocess.Popen(
+            [str(BIN / "railobs-gateway"), "--duration", "3"], env=env, stderr=subprocess.DEVNULL
+        )
+        states = []
+        while not states or states[-1] != "STOPPING=1":
+            states.append(listener.recv(64).decode())
+        gateway.wait(timeout=30)
+    assert gateway.returncode == 0
+    assert states[0] == "READY=1"
+    assert 10 <= states.count("WATCHDOG=1") <= 20  # every 0.2 s for ~3 s

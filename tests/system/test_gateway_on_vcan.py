@@ -50,6 +50,27 @@ SUBSCRIBER = textwrap.dedent(
 )
 
 
+def _corrupt_frames() -> tuple[str, ...]:
+    """cansend frames: a bad checksum, a wrong length and an out-of-range wheel speed."""
+    from railobs.canbus.checksum import frame_checksum
+    from railobs.canbus.codec import FrameEncoder
+
+    frame_id, good = FrameEncoder(DATABASE).encode(
+        "RigWheelSpeed12", {"Wheel1Speed": 1.0, "Wheel2Speed": 1.0}
+    )
+    out_of_range = bytearray(good)
+    out_of_range[0:3] = (2**23 - 1).to_bytes(3, "little")
+    out_of_range[-1] = frame_checksum(frame_id, bytes(out_of_range))
+    bad_checksum = good[:-1] + bytes([good[-1] ^ 0x33])
+    return tuple(
+        f"{frame_id:03X}#{data.hex().upper()}"
+        for data in (bad_checksum, good[:3], bytes(out_of_range))
+    )
+
+
+CORRUPT_FRAMES = _corrupt_frames()
+
+
 def tool(name: str) -> str:
     found = shutil.which(name, path=str(BIN)) or shutil.which(name)
     assert found, f"{name} is not installed"
@@ -102,12 +123,16 @@ def test_rig_gateway_zenoh_and_candump_as_separate_processes(tmp_path: Path) -> 
              f"tcp/127.0.0.1:{ZENOH_PORT}"],
         )  # fmt: skip
         time.sleep(15 if IN_VM else 3)  # the subscriber imports and connects
-        rig = subprocess.run(
+        rig_process = subprocess.Popen(
             [tool("railobs-sim"), "rig", str(scenario_path), "-i", "socketcan", "-c", "vcan0",
              "--speed", str(SPEED)],
-            capture_output=True, text=True, timeout=wall_s + 120,
+            stderr=subprocess.PIPE, text=True,
         )  # fmt: skip
-        assert rig.returncode == 0, rig.stderr
+        time.sleep(wall_s / 2)
+        for frame in CORRUPT_FRAMES:  # amid the rig's own: rejected, counted, nothing else
+            subprocess.run([tool("cansend"), "vcan0", frame], check=True, timeout=10)
+        _, rig_stderr = rig_process.communicate(timeout=wall_s + 120)
+        assert rig_process.returncode == 0, rig_stderr
         time.sleep(1.0)
         gateway.send_signal(signal.SIGTERM)
         _, stderr = gateway.communicate(timeout=60)
@@ -118,8 +143,9 @@ def test_rig_gateway_zenoh_and_candump_as_separate_processes(tmp_path: Path) -> 
     counters = [json.loads(line) for line in stderr.splitlines() if line.startswith("{")][-1][
         "counters"
     ]
-    sent = int(re.search(r"rig: sent (\d+) frames", rig.stderr).group(1))  # type: ignore[union-attr]
-    assert counters["received"] == sent  # nothing the rig sent was lost
+    sent = int(re.search(r"rig: sent (\d+) frames", rig_stderr).group(1))  # type: ignore[union-attr]
+    assert counters["received"] == sent + len(CORRUPT_FRAMES)  # nothing sent was lost
+    assert counters["rejected"] == {"bad-checksum": 1, "out-of-range": 1, "wrong-length": 1}
     assert counters["received"] == counters["used"] + counters["commands"] + counters[
         "ignored"
     ] + sum(counters["rejected"].values())

@@ -36,6 +36,7 @@ from railobs_gateway.publishers import CanPublisher, ZenohPublisher
 from railobs_gateway.ratekeeper import RateKeeper
 from railobs_gateway.receiver import COMMAND_FRAME, Receiver, kernel_filters
 from railobs_gateway.store import LatestValues
+from railobs_gateway.systemd import Notifier
 
 STALE_GRACE_PERIODS = 2
 """A frame is stale once it is this many loop periods later than its cycle time."""
@@ -143,6 +144,9 @@ class Gateway:
         self._sequence = 0
         self.keeper: RateKeeper | None = None
         self.started_s = clock()
+        self._systemd = Notifier()
+        interval = self._systemd.watchdog_interval_s
+        self._watchdog_every = None if interval is None else max(1, round(interval * loop.rate_hz))
 
     def _bind(self, name: str) -> _Bound:
         entry = next(e for e in self.config.observers if e.name == name)
@@ -194,11 +198,15 @@ class Gateway:
             zenoh_out.start()
         keeper = self.keeper = RateKeeper(self.config.loop.rate_hz, self._clock)
         self.started_s = keeper.start_s
+        self._systemd.notify("READY=1")
         try:
             while not stop.is_set():
                 now = keeper.wait()
                 self._tick(keeper.tick, now, can_out, zenoh_out)
+                if self._watchdog_every and keeper.tick % self._watchdog_every == 0:
+                    self._systemd.notify("WATCHDOG=1")
         finally:
+            self._systemd.notify("STOPPING=1")
             stop.set()
             receiver.join(timeout=5.0)
             can_out.close()
