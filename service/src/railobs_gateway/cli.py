@@ -6,6 +6,7 @@
                     [--record FILE.jsonl] [--plot FILE.png]
     railobs-gateway self-check [--config gateway.toml]
     railobs-gateway replay LOG [--config gateway.toml] [--csv ESTIMATES.csv]
+    railobs-gateway health [--config gateway.toml]
 
 Environment variables (``RAILOBS_INTERFACE``, ``RAILOBS_CHANNEL``,
 ``RAILOBS_BITRATE``, ``RAILOBS_RATE_HZ``, ``RAILOBS_TIME_SCALE``, ``RAILOBS_ZENOH_MODE``,
@@ -60,6 +61,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _self_check(args[1:])
     if args and args[0] == "replay":
         return _replay(args[1:])
+    if args and args[0] == "health":
+        return _health(args[1:])
     return _run(args)
 
 
@@ -185,6 +188,39 @@ def _self_check(argv: list[str]) -> int:
     print(
         f"railobs-gateway self-check: ok ({config.plant.name}, {gateway.primary}, "
         f"{counters.ticks} ticks, {counters.can_published} frames out)"
+    )
+    return 0
+
+
+def _health(argv: list[str]) -> int:
+    """Exit 0 if the gateway this config describes answers its Zenoh queryable (a health check)."""
+    parser = argparse.ArgumentParser(prog="railobs-gateway health")
+    parser.add_argument("--config", type=Path)
+    parser.add_argument("--timeout", type=float, default=3.0)
+    args = parser.parse_args(argv)
+    import zenoh
+
+    from railobs_gateway.zenoh_link import session_config
+
+    try:
+        config = load_config(args.config)
+    except (ConfigError, OSError) as error:
+        print(f"railobs-gateway health: {error}", file=sys.stderr)
+        return EXIT_BAD_CONFIG
+    endpoints = [*config.zenoh.listen, *config.zenoh.connect]
+    key = f"{config.zenoh.base_key}/info"
+    try:
+        with zenoh.open(session_config("client", [], endpoints, False)) as session:
+            replies = [r.ok for r in session.get(key, timeout=args.timeout) if r.ok is not None]
+    except zenoh.ZError as error:
+        print(f"railobs-gateway health: {error}", file=sys.stderr)
+        return 1
+    if not replies:
+        print(f"railobs-gateway health: no answer on {key}", file=sys.stderr)
+        return 1
+    status = json.loads(replies[0].payload.to_string())["status"]
+    print(
+        f"railobs-gateway health: ok, {status['counters']['ticks']} ticks, primary {status['primary']}"
     )
     return 0
 
