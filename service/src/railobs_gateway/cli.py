@@ -219,9 +219,8 @@ def _health(argv: list[str]) -> int:
         print(f"railobs-gateway health: no answer on {key}", file=sys.stderr)
         return 1
     status = json.loads(replies[0].payload.to_string())["status"]
-    print(
-        f"railobs-gateway health: ok, {status['counters']['ticks']} ticks, primary {status['primary']}"
-    )
+    ticks, primary = status["counters"]["ticks"], status["primary"]
+    print(f"railobs-gateway health: ok, {ticks} ticks, primary {primary}")
     return 0
 
 
