@@ -6,13 +6,13 @@ STAMP  := $(VENV)/.installed
 SCENARIO ?= paper1-case1
 RUN_DIR  := runs
 
-.PHONY: demo test system-test lint typecheck unit bench report figures clean
+.PHONY: demo test system-test docker-check lint typecheck unit bench report figures clean
 
 $(STAMP): pyproject.toml railobs/pyproject.toml sim/pyproject.toml service/pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade "pip>=25.1"
 	$(BIN)/python -m pip install --quiet -c constraints.txt --group dev \
-		-e railobs -e sim -e service
+		-e 'railobs[synth]' -e sim -e service
 	touch $(STAMP)
 
 ## demo: the rig emulator, the gateway and the live monitor on paper 1's scenario
@@ -37,6 +37,11 @@ lint: $(STAMP)
 
 typecheck: $(STAMP)
 	$(BIN)/mypy
+
+## docker-check: build the gateway image with podman on a base made from Debian packages;
+##               the build runs the gateway's self-check (needs root or podman + debootstrap)
+docker-check: $(STAMP)
+	bash scripts/docker-check.sh
 
 ## bench: speed figures as ratios against a baseline measured in the same run
 bench: $(STAMP)

@@ -17,7 +17,9 @@ done
 started=$(date +%s)
 bash docker/build-base.sh
 rm -rf dist && mkdir -p dist
-.venv/bin/python -m pip wheel --quiet --no-deps -w dist ./railobs ./sim ./service
+# Every wheel the image needs, fetched here with this machine's index settings: the build
+# itself then installs offline.
+.venv/bin/python -m pip wheel --quiet -c constraints.txt -w dist ./railobs ./sim ./service
 podman build --isolation=chroot --format docker --network=host \
     -t localhost/railobs:latest -f docker/Containerfile .
 podman image inspect localhost/railobs:latest --format '{{.Config.User}} {{.Size}}'

@@ -161,7 +161,10 @@ def uncertain_model(
 
 def synthesise(model: UncertainModel, *, variable_bound: float = 1e6) -> Estimator:
     """Solve the vertex LMIs for the smallest ``gamma``; raises :class:`SynthesisError`."""
-    import cvxpy as cp
+    try:
+        import cvxpy as cp
+    except ImportError:
+        raise ImportError("the LMI synthesis needs cvxpy: pip install 'railobs[synth]'") from None
 
     n, m = model.a0.shape[0], model.b.shape[1]
     p = model.c.shape[0]
