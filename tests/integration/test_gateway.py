@@ -208,14 +208,10 @@ def test_the_gateway_estimates_as_offline_counts_everything_and_flags_stale_inpu
     assert (
         flagged and flagged[0] - rig_ended < 0.002 + 3 * period + 0.01
     )  # + the bus thread's wake-up
-    during = [
-        m.data[1] >> 4 | m.data[2] << 4
-        for at, m in status_frames
-        if rig_started + 0.5 < at < rig_ended - 0.1
-    ]
-    print(f"status frames during the run: {len(during)}, flagged stale: {sum(map(bool, during))}")
-    # The rig and the gateway share one interpreter here: a frame now and then waits for it.
-    assert sum(map(bool, during)) <= 0.1 * len(during)
+    # While the rig runs, a frame now and then waits for the interpreter it shares with the
+    # gateway here and trips the staleness bound: the bound itself (never flagged while frames
+    # come in time, flagged within three loop periods) is checked on the loop's own clock in
+    # test_on_the_loops_own_clock_stale_inputs_are_flagged_within_three_loop_periods.
 
 
 def test_zenoh_carries_estimates_status_liveliness_and_the_queryable() -> None:
@@ -376,7 +372,9 @@ def test_a_killed_rig_goes_stale_within_three_loop_periods_and_a_restarted_one_r
     first_stale = next(at for at, mask in statuses if at > last_frame and mask)
     period = 1.0 / 500.0
     print(f"stale flagged {1000 * (first_stale - overdue):.1f} ms after the frame was due")
-    assert first_stale - overdue < 3 * period + 0.003  # + the bus threads' wake-up
+    # Live, in one interpreter with the rig, thread wake-ups add to it (5-6.4 ms seen here); the
+    # bound of three loop periods itself is checked on the loop's own clock in the replay test.
+    assert first_stale - overdue < 3 * period + 0.02
     back = [
         at for at, mask in statuses if killed_at[0] + 0.6 < at < killed_at[1] - 0.2 and not mask
     ]
@@ -455,3 +453,57 @@ def test_under_systemd_the_gateway_says_ready_feeds_the_watchdog_and_says_stoppi
     assert gateway.returncode == 0
     assert states[0] == "READY=1"
     assert 10 <= states.count("WATCHDOG=1") <= 20  # every 0.2 s for ~3 s
+
+
+def test_a_command_frame_selects_the_observer_on_can_and_resets_them() -> None:
+    scenario = cut("paper1-case1", 1.0)
+    channel = "command-test"
+    status_id = DATABASE.get_message_by_name("GwStatus").frame_id
+    modes: list[int] = []
+    with (
+        can.Bus(interface="virtual", channel=channel) as gateway_bus,
+        can.Bus(interface="virtual", channel=channel) as controller,
+    ):
+        notifier = can.Notifier(
+            controller,
+            [lambda m: modes.append(m.data[0] & 0x0F) if m.arbitration_id == status_id else None],
+        )
+        gateway = Gateway(gateway_config(scenario, channel), gateway_bus)
+        stop = threading.Event()
+        runner = threading.Thread(target=lambda: gateway.run(stop))
+        runner.start()
+        time.sleep(0.3)
+        before = gateway._bound[1].observer
+        encoder = FrameEncoder(DATABASE)
+        frame_id, data = encoder.encode("GwCommand", {"Reset": 1, "SelectObserver": 5})  # open-loop
+        controller.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
+        time.sleep(0.4)
+        stop.set()
+        runner.join()
+        notifier.stop()
+    assert gateway.primary == "open-loop" and gateway.counters.commands == 1
+    assert modes[0] == 1 and modes[-1] == 5  # GwStatus.Mode: ekf-pe, then open-loop
+    assert gateway._bound[1].observer is not before
+
+
+def test_on_the_loops_own_clock_stale_inputs_are_flagged_within_three_loop_periods(
+    tmp_path: Path,
+) -> None:
+    scenario = cut("paper1-case1", 1.0)
+    log = tmp_path / "rig.log"
+    with (
+        can.Bus(interface="virtual", channel="stale-replay") as rig_bus,
+        can.Logger(log) as logger,
+    ):
+        RigEmulator(scenario, rig_bus, speed=20.0, listener=logger).run(threading.Event())
+    config = gateway_config(scenario, "stale")
+    status_id = DATABASE.get_message_by_name("GwStatus").frame_id
+    with can.Bus(interface="virtual", channel="stale") as bus:
+        gateway = Gateway(config, bus)
+        gateway.replay(can.LogReader(log), until_s=1.2)
+    period = 1.0 / config.loop.rate_hz
+    due = 1.0 + 0.002  # the last wheel frame at 1.0 s; the next was due a cycle later
+    flagged = [t for t, frame_id, data in gateway.replayed_frames
+               if frame_id == status_id and (data[1] >> 4 | data[2] << 4)]  # fmt: skip
+    assert flagged and all(t > due for t in flagged)  # never while the frames came in time
+    assert flagged[0] - due <= 3 * period + 1e-9

@@ -56,13 +56,16 @@ def unit_of(estimate: str) -> str:
 
 
 class _Discard:
-    """A stand-in for the CAN publisher when replaying: counts the frames and drops them."""
+    """A stand-in for the CAN publisher when replaying: counts the frames and keeps them."""
 
     def __init__(self, counters: Counters) -> None:
         self._counters = counters
+        self.now_s = 0.0
+        self.frames: list[tuple[float, int, bytes]] = []
 
     def publish(self, frames: list[tuple[int, bytes]]) -> None:
         self._counters.can_published += len(frames)
+        self.frames += [(self.now_s, frame_id, data) for frame_id, data in frames]
 
 
 @dataclass(frozen=True)
@@ -143,10 +146,10 @@ class Gateway:
         self._latest: dict[str, Estimate] = {}
         self._sequence = 0
         self.keeper: RateKeeper | None = None
+        self.replayed_frames: list[tuple[float, int, bytes]] = []
         self.started_s = clock()
         self._systemd = Notifier()
-        interval = self._systemd.watchdog_interval_s
-        self._watchdog_every = None if interval is None else max(1, round(interval * loop.rate_hz))
+        self._watchdog_s = self._systemd.watchdog_interval_s
 
     def _bind(self, name: str) -> _Bound:
         entry = next(e for e in self.config.observers if e.name == name)
@@ -199,12 +202,14 @@ class Gateway:
         keeper = self.keeper = RateKeeper(self.config.loop.rate_hz, self._clock)
         self.started_s = keeper.start_s
         self._systemd.notify("READY=1")
+        fed_s = keeper.start_s
         try:
             while not stop.is_set():
                 now = keeper.wait()
                 self._tick(keeper.tick, now, can_out, zenoh_out)
-                if self._watchdog_every and keeper.tick % self._watchdog_every == 0:
-                    self._systemd.notify("WATCHDOG=1")
+                if self._watchdog_s is not None and now - fed_s >= self._watchdog_s:
+                    self._systemd.notify("WATCHDOG=1")  # from the loop: a stalled loop starves it
+                    fed_s = now
         finally:
             self._systemd.notify("STOPPING=1")
             stop.set()
@@ -215,13 +220,15 @@ class Gateway:
             self.counters.overruns = keeper.overruns
         return self.counters
 
-    def replay(self, messages: Iterable[can.Message]) -> Counters:
+    def replay(self, messages: Iterable[can.Message], *, until_s: float | None = None) -> Counters:
         """Run over recorded frames as fast as possible, on the log's own clock.
 
         Tick ``k`` is at ``k T`` from the first frame; before it, every frame stamped at or
         before it goes through the receiver's checks into the store, arriving at its stamp.
         That is the latest-value view ``railobs eval`` gives an observer over the same log,
-        so both give the same estimates. The output frames are counted, not sent.
+        so both give the same estimates. The output frames are counted, not sent (they are
+        kept in :attr:`replayed_frames` as ``(tick time, frame id, data)``). With ``until_s``
+        the ticks go on after the last frame, as a live loop's would when its inputs stop.
         """
         period = 1.0 / self.config.loop.rate_hz
         receiver = Receiver(
@@ -229,14 +236,20 @@ class Gateway:
             threading.Event(),
         )  # fmt: skip
         sink = _Discard(self.counters)
+        self.replayed_frames = sink.frames
         self.started_s, start, tick = 0.0, None, 0
         for message in messages:
             start = message.timestamp if start is None else start
             at = message.timestamp - start
             while at > (tick + 1) * period + 1e-9:
                 tick += 1
+                sink.now_s = tick * period
                 self._tick(tick, tick * period, sink, None)  # type: ignore[arg-type]
             receiver.handle(message, at)
+        while until_s is not None and (tick + 1) * period <= until_s + 1e-9:
+            tick += 1
+            sink.now_s = tick * period
+            self._tick(tick, tick * period, sink, None)  # type: ignore[arg-type]
         self.counters.ticks = tick
         return self.counters
 
