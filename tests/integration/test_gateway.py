@@ -205,9 +205,7 @@ def test_the_gateway_estimates_as_offline_counts_everything_and_flags_stale_inpu
     # staleness: the status frame says so within three loop periods of the inputs' deadline
     period = 1.0 / 500.0
     flagged = [at for at, m in status_frames if at > rig_ended and m.data[1] >> 4 | m.data[2] << 4]
-    assert (
-        flagged and flagged[0] - rig_ended < 0.002 + 3 * period + 0.01
-    )  # + the bus thread's wake-up
+    assert flagged and flagged[0] - rig_ended < 0.002 + 3 * period + 0.02  # + threads' wake-ups
     # While the rig runs, a frame now and then waits for the interpreter it shares with the
     # gateway here and trips the staleness bound: the bound itself (never flagged while frames
     # come in time, flagged within three loop periods) is checked on the loop's own clock in
