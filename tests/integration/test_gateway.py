@@ -273,16 +273,22 @@ def test_sigterm_stops_the_gateway_cleanly_with_its_counters() -> None:
     assert shutil.which("railobs-gateway", path=str(BIN))
 
 
+def record_rig_log(path: Path, duration_s: float, speed: float = 20.0):  # type: ignore[no-untyped-def]
+    """Paper 1's rig for ``duration_s``, faster than real time, logged by python-can."""
+    scenario = cut("paper1-case1", duration_s)
+    with (
+        can.Bus(interface="virtual", channel=f"record-{path.name}") as rig_bus,
+        can.Logger(path) as logger,
+    ):
+        RigEmulator(scenario, rig_bus, speed=speed, listener=logger).run(threading.Event())
+    return scenario
+
+
 def test_replaying_a_log_through_the_gateway_gives_the_estimates_of_railobs_eval(
     tmp_path: Path,
 ) -> None:
-    scenario = cut("paper1-case1", 6.0)
     log = tmp_path / "rig.log"
-    with (
-        can.Bus(interface="virtual", channel="replay-record") as rig_bus,
-        can.Logger(log) as logger,
-    ):
-        RigEmulator(scenario, rig_bus, speed=50.0, listener=logger).run(threading.Event())
+    scenario = record_rig_log(log, 6.0, speed=50.0)
     from railobs_sim.canlog import read_log, reference_run
 
     recorded = reference_run(read_log(log, "running-gear"), scenario, str(log))
@@ -315,13 +321,8 @@ def test_replaying_a_log_through_the_gateway_gives_the_estimates_of_railobs_eval
 
 
 def test_the_replay_command_writes_the_estimates(tmp_path: Path) -> None:
-    scenario = cut("paper1-case1", 1.0)
     log = tmp_path / "rig.asc"
-    with (
-        can.Bus(interface="virtual", channel="replay-cli") as rig_bus,
-        can.Logger(log) as logger,
-    ):
-        RigEmulator(scenario, rig_bus, speed=20.0, listener=logger).run(threading.Event())
+    record_rig_log(log, 1.0)
     csv = tmp_path / "estimates.csv"
     done = subprocess.run(
         [str(BIN / "railobs-gateway"), "replay", str(log), "--csv", str(csv)],
@@ -487,13 +488,8 @@ def test_a_command_frame_selects_the_observer_on_can_and_resets_them() -> None:
 def test_on_the_loops_own_clock_stale_inputs_are_flagged_within_three_loop_periods(
     tmp_path: Path,
 ) -> None:
-    scenario = cut("paper1-case1", 1.0)
     log = tmp_path / "rig.log"
-    with (
-        can.Bus(interface="virtual", channel="stale-replay") as rig_bus,
-        can.Logger(log) as logger,
-    ):
-        RigEmulator(scenario, rig_bus, speed=20.0, listener=logger).run(threading.Event())
+    scenario = record_rig_log(log, 1.0)
     config = gateway_config(scenario, "stale")
     status_id = DATABASE.get_message_by_name("GwStatus").frame_id
     with can.Bus(interface="virtual", channel="stale") as bus:
