@@ -184,3 +184,68 @@ def test_rig_gateway_zenoh_and_candump_as_separate_processes(tmp_path: Path) -> 
             gap = estimated[inside] - np.interp(t[inside] - offset, offline.time_s, truth)
             errors.append(float(np.sqrt(np.mean(gap**2))))
     assert errors and min(errors) < 0.05 * float(np.max(truth)), min(errors, default=None)
+
+
+def stale_bits(line: str) -> int:
+    """``GwStatus.InputStale`` of a candump -L line."""
+    data = bytes.fromhex(line.split("#")[1])
+    return data[1] >> 4 | data[2] << 4
+
+
+def test_a_killed_rig_is_seen_stale_and_a_restarted_one_is_taken_again(tmp_path: Path) -> None:
+    config = tmp_path / "gateway.toml"
+    config.write_text(
+        textwrap.dedent(
+            f"""
+            [bus]
+            interface = "socketcan"
+            channel = "vcan0"
+            [loop]
+            rate_hz = {100.0 if IN_VM else 500.0}
+            time_scale = {SPEED}
+            [zenoh]
+            enabled = false
+            """
+        ),
+        encoding="utf-8",
+    )
+    status = DATABASE.get_message_by_name("GwStatus").frame_id
+    dump = tmp_path / "status.log"
+    rig_command = [tool("railobs-sim"), "rig", "paper1-case1", "-i", "socketcan", "-c", "vcan0",
+                   "--speed", str(SPEED)]  # fmt: skip
+    with dump.open("w") as out:
+        candump = subprocess.Popen([tool("candump"), "-L", f"vcan0,{status:03X}:7FF"], stdout=out)
+        gateway = subprocess.Popen(
+            [tool("railobs-gateway"), "--config", str(config), "--log-json"],
+            stderr=subprocess.PIPE, text=True,
+        )  # fmt: skip
+        marks = {}
+        for run in ("first", "second"):
+            rig = subprocess.Popen(rig_command, stderr=subprocess.DEVNULL)
+            time.sleep(25 if IN_VM else 5)  # it imports, then sends for a while
+            marks[f"{run} running"] = time.time()
+            rig.kill()  # no clean stop: the frames just end
+            rig.wait(timeout=30)
+            marks[f"{run} killed"] = time.time()
+            time.sleep(3)
+        gateway.send_signal(signal.SIGTERM)
+        _, stderr = gateway.communicate(timeout=60)
+        candump.send_signal(signal.SIGINT)
+        candump.wait(timeout=10)
+    assert gateway.returncode == 0, stderr
+    frames = [
+        (float(line.split()[0].strip("()")), stale_bits(line))
+        for line in dump.read_text().splitlines()
+    ]
+
+    def mask_at(t: float) -> int:
+        return [bits for stamp, bits in frames if stamp <= t][-1]
+
+    for run in ("first", "second"):
+        assert mask_at(marks[f"{run} running"]) == 0, run  # fresh inputs while the rig sends
+        assert mask_at(marks[f"{run} killed"] + 2.5) != 0, run  # stale once it is gone
+    counters = [json.loads(line) for line in stderr.splitlines() if line.startswith("{")][-1][
+        "counters"
+    ]
+    assert counters["received"] == counters["used"] + sum(counters["rejected"].values())
+    assert set(counters["rejected"]) <= {"counter-jump"}  # at most where the new rig began

@@ -191,8 +191,9 @@ class Gateway:
         """Run until ``stop`` is set; the publishers send what they hold before this returns."""
         self._bus.set_filters(kernel_filters(self.frame_ids_received()))
         receiver = Receiver(
-            self._bus, self._decoder, self._store, self.counters, self._command, self._clock, stop
-        )
+            self._bus, self._decoder, self._store, self.counters, self._command, self._clock, stop,
+            self._scale,
+        )  # fmt: skip
         can_out = CanPublisher(self._bus, self.counters)
         zenoh_out = None if zenoh_session is None else ZenohPublisher(zenoh_session, self.counters)
         receiver.start()

@@ -31,8 +31,10 @@ class Receiver(threading.Thread):
         on_command: Callable[[Reading], None],
         clock: Callable[[], float],
         stop: threading.Event,
+        time_scale: float = 1.0,
     ) -> None:
         super().__init__(name="can-receive", daemon=True)
+        self._time_scale = time_scale
         self._bus, self._decoder, self._store = bus, decoder, store
         self._counters, self._on_command, self._clock, self._stop_event = (
             counters,
@@ -68,7 +70,9 @@ class Receiver(threading.Thread):
         if message.is_error_frame or message.is_remote_frame or message.is_extended_id:
             counters.rejected["not-a-data-frame"] += 1
             return
-        result = self._decoder.decode(message.arbitration_id, bytes(message.data), arrival_s)
+        # The counter's resynchronisation waits for a silence of cycle times, in plant time.
+        plant_s = arrival_s * self._time_scale
+        result = self._decoder.decode(message.arbitration_id, bytes(message.data), plant_s)
         if not isinstance(result, Reading):
             counters.rejected[result.reason.value] += 1
         elif result.message == COMMAND_FRAME:

@@ -58,6 +58,9 @@ def run(args: argparse.Namespace) -> int:
     except SynthesisError as error:
         print(f"railobs synth: {error}; nothing written", file=sys.stderr)
         return 1
+    except ImportError as error:  # installed without the synth extra
+        print(f"railobs synth: {error}; nothing written", file=sys.stderr)
+        return 2
     check = verify(model, estimator, points=GRID_POINTS)
     poles = np.linalg.eigvals(estimator.a_e)
     print(f"synth robust-lmi: gamma = {estimator.gamma:.6g}")
