@@ -287,3 +287,23 @@ def test_the_installed_package_carries_the_dbc() -> None:
 def test_a_closed_loop_rig_takes_a_command_for_every_plant_input() -> None:
     for plant, channel_map in CHANNEL_MAPS.items():
         assert set(channel_map.commands) == set(load_plant(plant).input_names)
+
+
+def test_an_estimate_below_a_range_that_starts_at_zero_goes_out_flagged_not_as_an_error() -> None:
+    names = observer_on("ekf-pe", "running-gear").estimate_names
+    values = np.full(len(names), 1.0)
+    values[names.index("mu_lr")] = -0.1  # GwFriction's range is [0, 2]
+    decoded = estimate_readings("running-gear", values, np.ones(len(names), dtype=bool))
+    assert decoded["EstWheel1Mu"] == 0 and decoded["EstWheel1MuValid"] == 0
+    assert decoded["EstWheel2MuValid"] == 1
+
+
+def test_only_the_frames_asked_for_are_encoded_and_advance_their_counters() -> None:
+    names = observer_on("ekf-pe", "running-gear").estimate_names
+    encoder = EstimateEncoder(FrameEncoder(DATABASE), CHANNEL_MAPS["running-gear"], names)
+    values, valid = np.ones(len(names)), np.ones(len(names), dtype=bool)
+    speeds = DATABASE.get_message_by_name("GwSpeed12").frame_id
+    assert [f for f, _ in encoder.encode(values, valid, ["GwSpeed12"])] == [speeds]
+    frames = dict(encoder.encode(values, valid))
+    assert frames[speeds][6] & 0x0F == 1  # GwSpeed12's second frame
+    assert frames[DATABASE.get_message_by_name("GwFriction").frame_id][6] & 0x0F == 0

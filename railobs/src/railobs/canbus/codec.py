@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import enum
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass
 from typing import cast
 
@@ -229,22 +229,19 @@ class EstimateEncoder:
         self._frames = []
         for frame_name, used in by_frame.items():
             message = encoder.message(frame_name)
-            signals = tuple(
-                s.name
-                for s in message.signals
-                if f"{s.name}{VALID_SUFFIX}" in {t.name for t in message.signals}
-            )
+            names = {s.name for s in message.signals}
+            flagged = [s for s in message.signals if f"{s.name}{VALID_SUFFIX}" in names]
             self._frames.append(
                 _TxFrame(
                     name=frame_name,
-                    positions=tuple(used.get(s, -1) for s in signals),
-                    signals=signals,
+                    positions=tuple(used.get(s.name, -1) for s in flagged),
+                    signals=tuple(s.name for s in flagged),
                     ranges=tuple(
                         (
-                            float(message.get_signal_by_name(s).minimum or -math.inf),
-                            float(message.get_signal_by_name(s).maximum or math.inf),
+                            -math.inf if s.minimum is None else float(s.minimum),
+                            math.inf if s.maximum is None else float(s.maximum),
                         )
-                        for s in signals
+                        for s in flagged
                     ),
                 )
             )
@@ -253,10 +250,15 @@ class EstimateEncoder:
     def frame_names(self) -> tuple[str, ...]:
         return tuple(frame.name for frame in self._frames)
 
-    def encode(self, values: np.ndarray, valid: np.ndarray) -> list[tuple[int, bytes]]:
-        """Every output frame for one step's ``values`` and ``valid`` (estimate order)."""
+    def encode(
+        self, values: np.ndarray, valid: np.ndarray, only: Collection[str] | None = None
+    ) -> list[tuple[int, bytes]]:
+        """The output frames (all, or those named in ``only``) for one step's ``values`` and
+        ``valid`` (estimate order). Only what is encoded advances its frame's counter."""
         frames = []
         for frame in self._frames:
+            if only is not None and frame.name not in only:
+                continue
             payload: dict[str, float] = {}
             for signal, position, (low, high) in zip(
                 frame.signals, frame.positions, frame.ranges, strict=True
