@@ -27,7 +27,7 @@ import numpy as np
 
 from railobs.canbus.channels import CHANNEL_MAPS, ChannelMap
 from railobs.canbus.codec import EstimateEncoder, FrameDecoder, FrameEncoder, Reading
-from railobs.canbus.database import load_database
+from railobs.canbus.database import cycle_time_s, load_database
 from railobs.observers import Estimate, Observer, ObserverSettings, build_observer, load_tuned_file
 from railobs.plants import load_plant
 from railobs_gateway.config import GatewayConfig
@@ -128,15 +128,20 @@ class Gateway:
         self._primary = 0
         self._estimate_encoder = self._make_estimate_encoder()
         self._used_frames = [name for name in INPUT_FRAMES if name in channel_map.input_frames]
-        self._frame_cycles = {  # wall seconds: an emulated rig slowed down sends slower
-            name: database.get_message_by_name(name).cycle_time / 1000.0 / loop.time_scale  # type: ignore[operator]
+        cycles_s = {
+            name: cycle_time_s(database, name)
+            for name in (*self._used_frames, *self._estimate_encoder.frame_names, "GwStatus",
+                         "GwCounters")
+        }  # fmt: skip
+        # Overdue after its cycle in wall seconds: an emulated rig slowed down sends slower.
+        self._stale_after_s = {
+            name: (cycles_s[name] or 0.0) / loop.time_scale + STALE_GRACE_PERIODS / loop.rate_hz
             for name in self._used_frames
         }
-        self._every = {
-            name: max(
-                1, round(database.get_message_by_name(name).cycle_time / 1000.0 * loop.rate_hz)
-            )  # type: ignore[operator]
-            for name in (*self._estimate_encoder.frame_names, "GwStatus", "GwCounters")
+        self._every = {  # each output frame's cycle in whole loop ticks
+            name: max(1, round((cycle or 0.0) * loop.rate_hz))
+            for name, cycle in cycles_s.items()
+            if name not in self._used_frames
         }
         self._zenoh_every = max(1, round(loop.rate_hz / config.zenoh.publish_rate_hz))
         self._status_every = max(1, round(loop.rate_hz / config.zenoh.status_rate_hz))
@@ -279,19 +284,8 @@ class Gateway:
             if self._on_estimates is not None:
                 self._on_estimates(t_s, bound.observer.name, estimate)
         primary = self._latest[self.primary]
-        frames = (
-            [
-                frame
-                for name, frame in zip(
-                    self._estimate_encoder.frame_names,
-                    self._estimate_encoder.encode(primary.values, primary.valid),
-                    strict=True,
-                )
-                if tick % self._every[name] == 0
-            ]
-            if any(tick % self._every[n] == 0 for n in self._estimate_encoder.frame_names)
-            else []
-        )
+        due = [n for n in self._estimate_encoder.frame_names if tick % self._every[n] == 0]
+        frames = self._estimate_encoder.encode(primary.values, primary.valid, due) if due else []
         stale = self._stale_inputs(now)
         if tick % self._every["GwStatus"] == 0 or stale != self._stale_mask:
             frames.append(self._status_frame(primary, stale))
@@ -310,10 +304,9 @@ class Gateway:
                 zenoh_out.publish(f"{self.config.zenoh.base_key}/status", self.status())
 
     def _stale_inputs(self, now: float) -> int:
-        grace = STALE_GRACE_PERIODS / self.config.loop.rate_hz
         mask = 0
-        for name in self._used_frames:
-            if self._store.frame_age_s(name, now) > self._frame_cycles[name] + grace:
+        for name, age_s in self._store.frame_ages_s(self._used_frames, now).items():
+            if age_s > self._stale_after_s[name]:
                 mask |= 1 << INPUT_FRAMES.index(name)
         return mask
 

@@ -44,9 +44,10 @@ class LatestValues:
             times = np.array([*self._times, -math.inf])
         return values, now_s - times
 
-    def frame_age_s(self, frame: str, now_s: float) -> float:
+    def frame_ages_s(self, frames: Sequence[str], now_s: float) -> dict[str, float]:
+        """Each frame's age (infinity for one never received), read under one lock."""
         with self._lock:
-            return now_s - self._frame_times.get(frame, -math.inf)
+            return {f: now_s - self._frame_times.get(f, -math.inf) for f in frames}
 
     def clear(self) -> None:
         with self._lock:
