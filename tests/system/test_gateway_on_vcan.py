@@ -71,6 +71,14 @@ def _corrupt_frames() -> tuple[str, ...]:
 CORRUPT_FRAMES = _corrupt_frames()
 
 
+def gateway_toml(tmp_path: Path, rest: str) -> Path:
+    """A gateway config on vcan0 at the VM's pace; ``rest`` continues its ``[loop]`` table."""
+    path = tmp_path / "gateway.toml"
+    loop = f"[loop]\nrate_hz = {100.0 if IN_VM else 500.0}\ntime_scale = {SPEED}\n"
+    path.write_text('[bus]\ninterface = "socketcan"\nchannel = "vcan0"\n' + loop + rest, "utf-8")
+    return path
+
+
 def tool(name: str) -> str:
     found = shutil.which(name, path=str(BIN)) or shutil.which(name)
     assert found, f"{name} is not installed"
@@ -82,16 +90,10 @@ def test_rig_gateway_zenoh_and_candump_as_separate_processes(tmp_path: Path) -> 
     cut_text = re.sub(r"(?m)^duration_s = .*$", f"duration_s = {SIMULATED_S}", text, count=1)
     scenario_path = tmp_path / "paper1-cut.toml"
     scenario_path.write_text(cut_text, encoding="utf-8")
-    config = tmp_path / "gateway.toml"
-    config.write_text(
+    config = gateway_toml(
+        tmp_path,
         textwrap.dedent(
             f"""
-            [bus]
-            interface = "socketcan"
-            channel = "vcan0"
-            [loop]
-            rate_hz = {100.0 if IN_VM else 500.0}
-            time_scale = {SPEED}
             measurement_lag_s = 0.002
             [[observers]]
             name = "ekf-pe"
@@ -104,7 +106,6 @@ def test_rig_gateway_zenoh_and_candump_as_separate_processes(tmp_path: Path) -> 
             publish_rate_hz = 10.0
             """
         ),
-        encoding="utf-8",
     )
     wall_s = SIMULATED_S / SPEED
     dump = tmp_path / "gateway-frames.log"
@@ -193,22 +194,7 @@ def stale_bits(line: str) -> int:
 
 
 def test_a_killed_rig_is_seen_stale_and_a_restarted_one_is_taken_again(tmp_path: Path) -> None:
-    config = tmp_path / "gateway.toml"
-    config.write_text(
-        textwrap.dedent(
-            f"""
-            [bus]
-            interface = "socketcan"
-            channel = "vcan0"
-            [loop]
-            rate_hz = {100.0 if IN_VM else 500.0}
-            time_scale = {SPEED}
-            [zenoh]
-            enabled = false
-            """
-        ),
-        encoding="utf-8",
-    )
+    config = gateway_toml(tmp_path, "[zenoh]\nenabled = false\n")
     status = DATABASE.get_message_by_name("GwStatus").frame_id
     dump = tmp_path / "status.log"
     rig_command = [tool("railobs-sim"), "rig", "paper1-case1", "-i", "socketcan", "-c", "vcan0",
