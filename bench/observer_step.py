@@ -3,7 +3,8 @@
 - ``ekf-pe`` against filterpy's ``ExtendedKalmanFilter`` running the same model (plant A's
   vectorised NumPy linearisation, the same implicit-Euler prediction, filterpy's predict and
   update; the friction estimator left out of the baseline, so the ratio is conservative).
-  Targets: ekf-pe at least 3x faster, under 50 us a step.
+  ekf-pe's own step runs compiled by Numba (``railobs.observers.ekf_pe_kernel``), loaded from
+  its cache before timing starts. Targets: ekf-pe at least 3x faster, under 50 us a step.
 - ``robust-lmi``: target under 10 us a step.
 - ``open-loop`` on each plant.
 

@@ -187,3 +187,25 @@ def test_ekf_pe_is_filterpys_ekf_when_the_estimator_is_off() -> None:
         theirs.update(y[k], HJacobian=lambda x: np.eye(5), Hx=lambda x: x)
         np.testing.assert_allclose(ours.x, theirs.x, rtol=1e-9, atol=1e-9)
         np.testing.assert_allclose(ours.p, theirs.P, rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize("used", [(0, 1, 2, 3), (4,), (1, 3, 4)])
+def test_ekf_pe_update_with_a_subset_is_filterpys(used: tuple[int, ...]) -> None:
+    """The compiled update with measurements missing: filterpy's with ``H`` selecting rows."""
+    from filterpy.kalman import KalmanFilter
+
+    observer, run = _observer("ekf-pe", "running-gear")
+    _drive(observer, run, 0.4)  # a covariance with correlations
+    y = latest_values(run.measurements, observer.measurement_names, np.array([0.402]))[0]
+    theirs = KalmanFilter(dim_x=5, dim_z=len(used))
+    theirs.x, theirs.P = observer.x.copy(), observer.p.copy()
+    theirs.H = np.eye(5)[list(used)]
+    theirs.R = np.diag(np.array(observer.tuning.measurement_noise)[list(used)])
+    measurements = y[0] + 0.05
+    usable = np.isin(np.arange(5), used)
+    innovation, nis = observer._correct(np.where(usable, measurements, 0.0), usable)
+    theirs.update(measurements[list(used)])
+    np.testing.assert_allclose(observer.x, theirs.x, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(observer.p, theirs.P, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(innovation, theirs.y, rtol=1e-12)
+    assert nis == pytest.approx(float(theirs.y @ theirs.SI @ theirs.y), rel=1e-9)

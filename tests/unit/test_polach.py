@@ -17,6 +17,7 @@ from railobs.contact.polach import (
     full_scale_coefficients,
 )
 from railobs.plants import load_plant
+from railobs.plants.running_gear_kernel import contact_point
 
 RIG = load_plant("running-gear").params.contact  # type: ignore[attr-defined]
 FULL = load_plant("braked-wheelset").params.contact  # type: ignore[attr-defined]
@@ -142,3 +143,15 @@ def test_paper1_form_carries_the_mean_reduction_factor() -> None:
     factor = (RIG.reduction_adhesion_kA + RIG.reduction_slip_kS) / 2
     assert RIG.gradient_factor_n == pytest.approx(factor * polach.gradient_factor_n)
     assert isinstance(RIG, PolachParams)
+
+
+@pytest.mark.parametrize("name", PARAMETER_SETS)
+@settings(max_examples=100, deadline=None)
+@given(w=slip, v=speed, mu=mu0)
+def test_the_compiled_point_form_is_the_vectorised_law(
+    name: str, w: float, v: float, mu: float
+) -> None:
+    params, fz = PARAMETER_SETS[name]
+    vectorised = creep_force_with_partials(w, v, fz, mu, params)
+    compiled = contact_point(w, v, fz, mu, params.point_constants)
+    assert compiled == pytest.approx([float(value) for value in vectorised], rel=1e-12, abs=1e-9)

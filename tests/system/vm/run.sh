@@ -26,11 +26,19 @@ if [[ "${RAILOBS_VM:-auto}" == 0 ]]; then
 fi
 
 CACHE="$("$HERE/build.sh")"
+# Numba caches machine code per CPU, and compiling in the emulated guest takes ~10x longer
+# (over a minute for the observers): compile here for a generic x86-64, which the guest
+# runs too, so that the guest loads that from __pycache__ (through the overlay) instead.
+export NUMBA_CPU_NAME=generic
+python="$(dirname "$(command -v "$1")")/python"
+if [[ -x "$python" ]] && "$python" -c 'import railobs' 2>/dev/null; then
+    "$python" -c 'import railobs.observers.ekf_pe'
+fi
 SHARE="$(mktemp -d "${TMPDIR:-/var/tmp}/railobs-vm.XXXXXX")"
 trap 'rm -rf "$SHARE"' EXIT
 {
     echo "export PATH=$(printf %q "$PATH") HOME=$(printf %q "$HOME") LANG=C.UTF-8"
-    echo "export RAILOBS_IN_VM=1 PYTHONDONTWRITEBYTECODE=1"
+    echo "export RAILOBS_IN_VM=1 PYTHONDONTWRITEBYTECODE=1 NUMBA_CPU_NAME=generic"
     echo "cd $(printf %q "$PWD")"
     printf '%q ' "$@"
     echo

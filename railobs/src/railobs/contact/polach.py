@@ -91,6 +91,18 @@ class PolachParams:
             return float(base * (self.reduction_adhesion_kA + self.reduction_slip_kS) / 2.0)
         return float(base)
 
+    @functools.cached_property
+    def point_constants(self) -> tuple[float, float, float, float, float, float]:
+        """``(A, B, kA, kS, K_eps Fz, v_min^2)``: what :func:`creep_force_point` needs."""
+        return (
+            self.friction_ratio_A,
+            self.friction_decay_B_s_per_m,
+            self.reduction_adhesion_kA,
+            self.reduction_slip_kS,
+            self.gradient_factor_n,
+            self.min_reference_speed_mps**2,
+        )
+
 
 class CreepForce(NamedTuple):
     """Creep force and its partial derivatives, each shaped like the inputs."""
@@ -213,29 +225,29 @@ def creep_force_point(
     reference_speed_mps: float,
     normal_force_n: float,
     mu0: float,
-    params: PolachParams,
+    constants: tuple[float, float, float, float, float, float],
 ) -> tuple[float, float, float, float]:
-    """:func:`creep_force_with_partials` for one contact, on Python floats.
+    """:func:`creep_force_with_partials` for one contact, on plain floats.
 
-    Returns ``(Fx, dFx/dw, dFx/dv, dFx/dmu0)``. The fixed-rate paths (the
-    observers' step, the simulator's step) evaluate four wheels at a time,
-    where NumPy's per-call overhead makes the vectorised form ~7 times slower
-    than this; a test pins the two to each other.
+    ``constants`` is :attr:`PolachParams.point_constants`. Returns ``(Fx, dFx/dw,
+    dFx/dv, dFx/dmu0)``. The fixed-rate paths (the observers' step, the
+    simulator's step) evaluate four wheels at a time, where NumPy's per-call
+    overhead dominates; they run this compiled by Numba (written so that it
+    compiles: floats and ``math`` only). A test pins it to the vectorised form.
     """
     w, v = slip_velocity_mps, reference_speed_mps
-    A, B = params.friction_ratio_A, params.friction_decay_B_s_per_m
-    kA, kS = params.reduction_adhesion_kA, params.reduction_slip_kS
+    A, B, kA, kS, gradient_factor_n, v_min2 = constants
     decay = math.exp(-B * abs(w))
     mu = mu0 * ((1.0 - A) * decay + A)
-    v_reg2 = v * v + params.min_reference_speed_mps**2
+    v_reg2 = v * v + v_min2
     v_reg = math.sqrt(v_reg2)
-    gain = params.gradient_factor_n / normal_force_n
+    gain = gradient_factor_n / normal_force_n
     eps = gain * w / (v_reg * mu)
     kae2 = (kA * eps) ** 2
     kse = kS * eps
     g = kA * eps / (1.0 + kae2) + math.atan(kse)
     dg = kA * (1.0 - kae2) / (1.0 + kae2) ** 2 + kS / (1.0 + kse * kse)
-    dmu_dw = -(1.0 - A) * B * mu0 * math.copysign(decay, w) if w else 0.0
+    dmu_dw = -(1.0 - A) * B * mu0 * math.copysign(decay, w) if w != 0.0 else 0.0
     scale_mu = (2.0 / math.pi) * normal_force_n * mu
     d_eps_dw = gain / (v_reg * mu) - eps * dmu_dw / mu
     return (

@@ -9,10 +9,21 @@ those from the output error ``dy = y - y_hat`` (P1-11), as a PI law:
     \\Delta_{ij} = s_{ij}\\,(p_{R}\\,dy_R - p_{W}\\,dy_{ij}), \\qquad
     s_{ij} = \\frac{1}{F_z} \\frac{\\partial \\hat F_{x,ij}}{\\partial \\mu_{ij}}
 
-    \\hat\\mu_{ij} = \\mu_{belief} + k_P \\Delta_{ij} + k_I \\int \\Delta_{ij}\\,dt
+    \\hat\\mu_{ij} = \\mu_{belief} + k_P \\Delta_{ij} + I_{ij}, \\qquad
+    \\dot I_{ij} = k_I \\Delta_{ij} - I_{ij} / T_{return}
 
-``p_W``, ``p_R`` are paper 1's gains (leading/trailing). The factor
-``s_ij``, the creep force's sensitivity to the friction coefficient, is ours:
+``p_W``, ``p_R`` are paper 1's gains (leading/trailing). ``T_return``
+(``belief_return_s``, ours, **assumed** 1 s) is paper 1's remark made exact:
+the estimator "changes the friction coefficient only by the minimally
+required value that leads to dy = 0", i.e. it departs from the belief only
+as far as the output error holds it. Without it (``inf``, a pure integral)
+an estimate pulled down by a low-friction patch stays at the lowest value
+that carries the later force (braking at 16 of 25 N after the second drop:
+~0.25 against a true 0.3), since there the force hardly depends on the
+friction; with it the estimate returns to the belief, and a wrong belief
+(Case 3) is what it returns to (``docs/results.md``).
+
+The factor ``s_ij``, the creep force's sensitivity to the friction coefficient, is ours:
 paper 1's constant signs hold for one direction of the creep force only (a
 lower friction makes a driven wheel faster than predicted but a braked wheel
 slower), and a wheel at small slip (coasting) transmits a force that does not
@@ -28,8 +39,8 @@ matching transition for the covariance (analytic Jacobian):
     \\Phi = (I - h J)^{-1}, \\quad x^- = x + h \\Phi f(x, u, \\hat\\mu), \\quad
     P^- = \\Phi P \\Phi^T + Q
 
-The update is the Joseph form with a Cholesky solve. ``Q`` and ``Z`` are the
-paper's tuned values (P1-13); ``Q`` is read as a continuous-time intensity,
+The update is the Joseph form with a Cholesky solve; both run compiled
+(:mod:`.ekf_pe_kernel`). ``Q`` and ``Z`` are the paper's tuned values (P1-13); ``Q`` is read as a continuous-time intensity,
 ``Q_d = Q h`` (read per step, the filter follows the encoders' noise into the
 slip, whose creep force then swings by tens of newtons while coasting).
 The creep forces reported after the update are the prior's, moved by the
@@ -43,14 +54,15 @@ extrapolation.
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass, field
 from typing import ClassVar
 
 import numpy as np
-from scipy.linalg import lapack
 
 from railobs.config import bounds
 from railobs.contact.polach import FloatArray
+from railobs.observers import ekf_pe_kernel as kernel
 from railobs.observers.base import Observer, ObserverSettings
 from railobs.plants.base import Plant
 from railobs.plants.running_gear import (
@@ -59,9 +71,8 @@ from railobs.plants.running_gear import (
     WHEELS,
     RunningGearParams,
     RunningGearPlant,
-    assemble,
-    wheel_contacts,
 )
+from railobs.plants.running_gear_kernel import rates_and_jacobian
 
 
 class EstimatorLaw(enum.Enum):
@@ -88,6 +99,9 @@ class EkfPeTuning:
     law: EstimatorLaw = EstimatorLaw.INTEGRAL
     mu_min: float = field(default=0.02, metadata=bounds(gt=0))
     mu_max: float = field(default=1.0, metadata=bounds(gt=0))
+    belief_return_s: float = field(default=math.inf, metadata=bounds(gt=0))
+    """Integral law: the time constant with which the friction estimate returns to the
+    initial belief where the output error does not hold it off (``inf``: never)."""
     initial_speed_variance: float = field(default=0.1, metadata=bounds(gt=0))
     """Initial ``P`` diagonal, (rad/s)^2."""
 
@@ -128,105 +142,64 @@ class EkfPe(Observer):
             raise ValueError("ekf-pe: process_noise and measurement_noise need 5 values each")
         self.plant = plant
         self.tuning = tuning
+        self._constants = plant.kernel_constants
         self._q_rate = np.diag(tuning.process_noise)
         self._q_step = self._q_rate * settings.period_s
-        self._z = np.diag(tuning.measurement_noise)
         self._z_diagonal = np.array(tuning.measurement_noise)
-        self._gain_wheel = [tuning.gain_leading_wheel] * 2 + [tuning.gain_trailing_wheel] * 2
-        self._gain_roller = [tuning.gain_leading_roller] * 2 + [tuning.gain_trailing_roller] * 2
+        self._gains = np.array(
+            [[tuning.gain_leading_wheel, tuning.gain_leading_roller]] * 2
+            + [[tuning.gain_trailing_wheel, tuning.gain_trailing_roller]] * 2
+        )
+        self._mu_bounds = (tuning.mu_min, tuning.mu_max)
+        self._integral_law = tuning.law is EstimatorLaw.INTEGRAL
         self._mu_belief = initial_mu0
         wheel = initial_speed_mps / plant.wheel_radius_m
         self.x = np.array([wheel, wheel, wheel, wheel, initial_speed_mps / plant.roller_radius_m])
         self.p = np.eye(5) * tuning.initial_speed_variance
-        self.mu = [initial_mu0] * 4
-        self._integral = [0.0] * 4
-        self._identity = np.eye(5)
+        self.mu = np.full(4, initial_mu0)
+        self._integral = np.zeros(4)
+        self._all_measurements = np.arange(5)
         self._dt_s = settings.period_s
-        self._contacts = wheel_contacts(self.x, self.mu, plant)
-        self._forces = [c[0] for c in self._contacts]
+        self._contacts = rates_and_jacobian(self.x, np.zeros(4), self.mu, self._constants)[2]
+        self._forces = self._contacts[:, 0].copy()
 
     def _predict(self, dt_s: float, inputs: FloatArray) -> None:
-        self._contacts = wheel_contacts(self.x, self.mu, self.plant)
-        rate, jac = assemble(self.x, inputs, self._contacts, self.plant)
-        w = jac * -dt_s
-        w.flat[::6] += 1.0  # I - h J
-        phi = _inverse(w)
-        self.x = self.x + dt_s * (phi @ rate)
         q = self._q_step if dt_s == self.settings.period_s else self._q_rate * dt_s
-        self.p = phi @ (self.p + q) @ phi.T
+        self.x, self.p, self._contacts = kernel.predict(
+            self.x, self.p, inputs, self.mu, self._constants, q, dt_s
+        )
         self._dt_s = dt_s
-        self._forces = [c[0] for c in self._contacts]
+        self._forces = self._contacts[:, 0].copy()
 
     def _correct(self, measurements: FloatArray, usable: np.ndarray) -> tuple[FloatArray, float]:
-        prior = self.x
-        if usable.all():
-            innovation = measurements - prior
-            gain, nis = self._gain_and_nis(self.p, self._z, self.p, innovation)
-            self.x = prior + gain @ innovation
-            i_kh = self._identity - gain
-            self.p = i_kh @ self.p @ i_kh.T + (gain * self._z_diagonal) @ gain.T
-            self._move_forces(self.x - prior)
-            self._estimate_friction(innovation.tolist())
-            return innovation, nis
-        else:
-            used = np.flatnonzero(usable)
-            innovation = measurements[used] - prior[used]
-            z_used = self._z[np.ix_(used, used)]
-            gain, nis = self._gain_and_nis(
-                self.p[np.ix_(used, used)], z_used, self.p[:, used], innovation
+        used = self._all_measurements if usable.all() else np.flatnonzero(usable)
+        result = kernel.Update(
+            *kernel.update(
+                self.x,
+                self.p,
+                measurements,
+                used,
+                self._z_diagonal,
+                self._contacts,
+                self._constants,
+                self._gains,
+                self._integral,
+                self._mu_belief,
+                self._mu_bounds,
+                self._integral_law,
+                self.tuning.belief_return_s,
+                self._dt_s,
             )
-            self.x = prior + gain @ innovation
-            i_kh = self._identity.copy()
-            i_kh[:, used] -= gain
-            self.p = i_kh @ self.p @ i_kh.T + gain @ z_used @ gain.T
-        dy = np.zeros(5)
-        dy[usable] = innovation
-        self._move_forces(self.x - prior)
-        self._estimate_friction(dy.tolist())
-        return innovation, nis
-
-    @staticmethod
-    def _gain_and_nis(
-        p_used: FloatArray, z_used: FloatArray, p_cols: FloatArray, innovation: FloatArray
-    ) -> tuple[FloatArray, float]:
-        """``K = P H^T S^-1`` and ``r^T S^-1 r`` through one Cholesky factor of ``S``."""
-        factor, info = lapack.dpotrf(p_used + z_used, lower=True)
-        if info != 0:
+        )
+        if not result.positive_definite:
             raise np.linalg.LinAlgError("ekf-pe: innovation covariance is not positive definite")
-        gain = lapack.dpotrs(factor, p_cols.T, lower=True)[0].T
-        whitened = lapack.dpotrs(factor, innovation, lower=True)[0]
-        return gain, float(innovation @ whitened)
-
-    def _move_forces(self, step: FloatArray) -> None:
-        """Posterior creep forces, to first order from the prior's partials."""
-        rW, rR = self.plant.wheel_radius_m, self.plant.roller_radius_m
-        d = step.tolist()
-        d_roller = rR * d[4]
-        self._forces = [
-            fx + d_w * (rW * d[i] - d_roller) + d_v * d_roller
-            for i, (fx, d_w, d_v, _) in enumerate(self._contacts)
-        ]
-
-    def _estimate_friction(self, dy: list[float]) -> None:
-        fz = self.plant.normal_force_n
-        integral = self.tuning.law is EstimatorLaw.INTEGRAL
-        low, high, belief = self.tuning.mu_min, self.tuning.mu_max, self._mu_belief
-        mu, integrals = [], []
-        for i, contact in enumerate(self._contacts):
-            sensitivity = contact[3] / fz  # computed at the prior: uncorrelated with dy
-            delta = sensitivity * (self._gain_roller[i] * dy[4] - self._gain_wheel[i] * dy[i])
-            if integral:
-                value = min(max(belief + self._integral[i] + delta * self._dt_s, low), high)
-                integrals.append(value - belief)  # no wind-up at the bounds
-            else:
-                value = min(max(belief + delta, low), high)
-                integrals.append(0.0)
-            mu.append(value)
-        self.mu, self._integral = mu, integrals
+        self.x, self.p, self._forces = result.x, result.p, result.forces_n
+        self.mu, self._integral = result.mu, result.integrals
+        return result.innovation, result.nis
 
     def _estimates(self) -> FloatArray:
-        return np.array(
-            [*self.x.tolist(), *self.mu, *self._forces, self.plant.roller_radius_m * self.x[4]]
+        return np.concatenate(
+            (self.x, self.mu, self._forces, (self.plant.roller_radius_m * self.x[4],))
         )
 
     def _snapshot(self) -> object:
@@ -235,15 +208,6 @@ class EkfPe(Observer):
 
     def _restore(self, snapshot: object) -> None:
         self.x, self.p, self.mu, self._integral, self._forces = snapshot  # type: ignore[misc]
-
-
-def _inverse(matrix: FloatArray) -> FloatArray:
-    """LAPACK's LU inverse directly: ``numpy.linalg.inv`` costs ~3x more on a 5x5."""
-    lu, pivots, info = lapack.dgetrf(matrix)
-    if info != 0:
-        raise np.linalg.LinAlgError("ekf-pe: singular transition (I - h J)")
-    inverse, info = lapack.dgetri(lu, pivots)
-    return inverse
 
 
 def build(

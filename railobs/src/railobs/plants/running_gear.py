@@ -21,7 +21,7 @@ longitudinal motion, so the load shift of (P1-1) is absent.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -32,9 +32,9 @@ from railobs.contact.polach import (
     FloatArray,
     PolachParams,
     creep_force,
-    creep_force_point,
     creep_force_with_partials,
 )
+from railobs.plants.running_gear_kernel import rates_and_jacobian
 
 WHEELS = ("lr", "ll", "tr", "tl")
 STATE_NAMES = (*(f"omega_{wheel}_radps" for wheel in WHEELS), "omega_roller_radps")
@@ -54,6 +54,20 @@ class RunningGearParams:
     """Load on each wheel."""
     contact: PolachParams
 
+    @functools.cached_property
+    def kernel_constants(self) -> FloatArray:
+        """What the compiled model needs (:func:`rates_and_jacobian`), in its order."""
+        return np.array(
+            [
+                self.wheel_radius_m,
+                self.roller_radius_m,
+                self.wheel_inertia_kgm2,
+                self.roller_inertia_kgm2,
+                self.normal_force_n,
+                *self.contact.point_constants,
+            ]
+        )
+
 
 def slip(x: FloatArray, params: RunningGearParams) -> tuple[FloatArray, FloatArray]:
     """Slip velocities ``w_ij`` (m/s, four wheels) and the roller surface speed ``v_R`` (m/s).
@@ -70,62 +84,23 @@ def creep_forces(x: FloatArray, mu0: FloatArray, params: RunningGearParams) -> C
     return creep_force_with_partials(w, v, params.normal_force_n, mu0, params.contact)
 
 
-Contact = tuple[float, float, float, float]
-"""One wheel's ``(Fx, dFx/dw, dFx/dv, dFx/dmu0)``."""
-
-
-def wheel_contacts(
-    x: FloatArray, mu0: FloatArray | Sequence[float], params: RunningGearParams
-) -> list[Contact]:
-    """Each wheel's creep force and partials at state ``x`` (Python floats: the hot path)."""
-    speeds = x.tolist()
-    frictions = mu0.tolist() if isinstance(mu0, np.ndarray) else mu0
-    rW, fz, contact = params.wheel_radius_m, params.normal_force_n, params.contact
-    v = params.roller_radius_m * speeds[4]
-    return [creep_force_point(rW * speeds[i] - v, v, fz, frictions[i], contact) for i in range(4)]
-
-
 def derivative(
     x: FloatArray, u: FloatArray, mu0: FloatArray, params: RunningGearParams
 ) -> FloatArray:
     """``dx/dt`` of (P1-9) for motor torques ``u`` (N m) and track friction ``mu0``."""
-    return assemble(x, u, wheel_contacts(x, mu0, params), params)[0]
+    return linearise(x, u, mu0, params)[0]
 
 
 def linearise(
     x: FloatArray, u: FloatArray, mu0: FloatArray, params: RunningGearParams
 ) -> tuple[FloatArray, FloatArray]:
     """``dx/dt`` and its Jacobian ``d(dx/dt)/dx``, analytic through Polach's partials."""
-    return assemble(x, u, wheel_contacts(x, mu0, params), params)
-
-
-def assemble(
-    x: FloatArray, u: FloatArray, contacts: list[Contact], params: RunningGearParams
-) -> tuple[FloatArray, FloatArray]:
-    """``dx/dt`` and the Jacobian from the wheels' contacts.
-
-    The Jacobian is an arrowhead: each wheel couples only to itself and the
-    roller, with ``dFx/domega_ij = r_W dFx/dw`` and
-    ``dFx/domega_R = r_R (dFx/dv - dFx/dw)``.
-    """
-    del x  # the state enters through the contacts
-    rW, rR = params.wheel_radius_m, params.roller_radius_m
-    JW, JR = params.wheel_inertia_kgm2, params.roller_inertia_kgm2
-    torques = u.tolist()
-    rate = np.empty(5)
-    jac = np.zeros((5, 5))
-    roller_force = roller_slope = 0.0
-    for i, (fx, d_w, d_v, _) in enumerate(contacts):
-        d_wheel = d_w * rW
-        d_roller = rR * (d_v - d_w)
-        rate[i] = (torques[i] - rW * fx) / JW
-        jac[i, i] = -rW * d_wheel / JW
-        jac[i, 4] = -rW * d_roller / JW
-        jac[4, i] = rR * d_wheel / JR
-        roller_force += fx
-        roller_slope += d_roller
-    rate[4] = rR * roller_force / JR
-    jac[4, 4] = rR * roller_slope / JR
+    rate, jac, _ = rates_and_jacobian(
+        np.asarray(x, dtype=float),
+        np.asarray(u, dtype=float),
+        np.asarray(mu0, dtype=float),
+        params.kernel_constants,
+    )
     return rate, jac
 
 

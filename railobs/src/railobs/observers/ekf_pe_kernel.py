@@ -1,0 +1,312 @@
+"""``ekf-pe``'s prediction and update, compiled by Numba (the equations: :mod:`.ekf_pe`).
+
+A step of the filter is a few hundred floating-point operations on 5 x 5
+matrices; as NumPy calls each costs a microsecond or more of overhead, so
+the step runs here compiled, in loops (a test holds it to filterpy's EKF
+to 1e-9). As in :mod:`railobs.plants.running_gear_kernel`, the entry
+points' signatures are explicit: compiled at import, never mid-loop (so
+they come last, after the helpers they call).
+
+The update handles any subset of the five measurements: ``H`` selects the
+``used`` rows, ``S = H P H^T + Z_used`` is factored by Cholesky, and
+
+.. math::
+
+    K = P H^T S^{-1}, \\quad x^+ = x^- + K r, \\quad
+    P^+ = (I - K H) P^- (I - K H)^T + K Z_{used} K^T, \\quad
+    \\mathrm{NIS} = r^T S^{-1} r
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numba
+import numpy as np
+from numba import types
+
+from railobs.contact.polach import FloatArray
+from railobs.plants.running_gear_kernel import VECTOR, rates_and_jacobian
+
+F8 = types.float64
+MATRIX = types.float64[:, ::1]
+"""A C-ordered matrix: the observer's own covariances, gains and contacts."""
+
+
+@numba.njit(cache=True)
+def _kalman_update(
+    x_prior: FloatArray,
+    p_prior: FloatArray,
+    measurements: FloatArray,
+    used: np.ndarray,
+    z_diagonal: FloatArray,
+) -> tuple[FloatArray, FloatArray, FloatArray, float, bool]:
+    """Posterior state and covariance, innovation, NIS, whether ``S`` was positive definite."""
+    n = used.size
+    innovation = np.empty(n)
+    s = np.empty((n, n))
+    for a in range(n):
+        innovation[a] = measurements[used[a]] - x_prior[used[a]]
+        for b in range(n):
+            s[a, b] = p_prior[used[a], used[b]]
+        s[a, a] += z_diagonal[used[a]]
+    factor = _cholesky(s)
+    if factor.size == 0:
+        return x_prior, p_prior, innovation, math.nan, False
+    p_rows = np.empty((n, 5))  # H P = (P H^T)^T
+    for a in range(n):
+        p_rows[a] = p_prior[used[a]]
+    gain = np.ascontiguousarray(_cholesky_solve(factor, p_rows).T)  # P H^T S^-1 (S symmetric)
+    whitened = _cholesky_solve(factor, innovation.reshape(n, 1))
+    nis = 0.0
+    for a in range(n):
+        nis += innovation[a] * whitened[a, 0]
+    x_post = x_prior + _times_vector(gain, innovation)
+    i_kh = np.eye(5)
+    for a in range(n):
+        i_kh[:, used[a]] -= gain[:, a]
+    p_post = _sandwich(i_kh, p_prior)
+    for a in range(n):  # + K Z_used K^T, Z diagonal
+        for i in range(5):
+            for j in range(5):
+                p_post[i, j] += gain[i, a] * z_diagonal[used[a]] * gain[j, a]
+    return x_post, p_post, innovation, nis, True
+
+
+@numba.njit(cache=True)
+def _moved_forces(
+    contacts: FloatArray, step: FloatArray, wheel_radius_m: float, roller_radius_m: float
+) -> FloatArray:
+    """Posterior creep forces, the prior's moved along their partials by the update's ``step``."""
+    rW = wheel_radius_m
+    d_roller = roller_radius_m * step[4]
+    forces = np.empty(4)
+    for i in range(4):
+        fx, d_w, d_v = contacts[i, 0], contacts[i, 1], contacts[i, 2]
+        forces[i] = fx + d_w * (rW * step[i] - d_roller) + d_v * d_roller
+    return forces
+
+
+@numba.njit(cache=True)
+def _estimate_friction(
+    contacts: FloatArray,
+    output_error: FloatArray,
+    integrals: FloatArray,
+    gains: FloatArray,
+    belief: float,
+    bounds: tuple[float, float],
+    integral_law: bool,
+    dt_s: float,
+    normal_force_n: float,
+) -> tuple[FloatArray, FloatArray]:
+    """Paper 1's parameter estimator: the friction coefficients and the new integrals.
+
+    ``gains`` is ``(p_W, p_R)`` per wheel (4 x 2); ``output_error`` is ``dy``
+    with 0 where a measurement was not used; the sensitivity
+    ``s_ij = dFx/dmu0 / Fz`` is the prior's (uncorrelated with ``dy``).
+    """
+    low, high = bounds
+    mu = np.empty(4)
+    new_integrals = np.empty(4)
+    for i in range(4):
+        sensitivity = contacts[i, 3] / normal_force_n
+        delta = sensitivity * (gains[i, 1] * output_error[4] - gains[i, 0] * output_error[i])
+        if integral_law:
+            value = min(max(belief + integrals[i] + delta * dt_s, low), high)
+            new_integrals[i] = value - belief  # no wind-up at the bounds
+        else:
+            value = min(max(belief + delta, low), high)
+            new_integrals[i] = 0.0
+        mu[i] = value
+    return mu, new_integrals
+
+
+@numba.njit(cache=True)
+def _times_vector(matrix: FloatArray, vector: FloatArray) -> FloatArray:
+    """``matrix @ vector``."""
+    rows, columns = matrix.shape
+    product = np.zeros(rows)
+    for i in range(rows):
+        for k in range(columns):
+            product[i] += matrix[i, k] * vector[k]
+    return product
+
+
+@numba.njit(cache=True)
+def _sandwich(outer: FloatArray, inner: FloatArray) -> FloatArray:
+    """``outer @ inner @ outer.T`` (square)."""
+    n = outer.shape[0]
+    left = np.zeros((n, n))
+    for i in range(n):
+        for k in range(n):
+            for j in range(n):
+                left[i, j] += outer[i, k] * inner[k, j]
+    product = np.zeros((n, n))
+    for i in range(n):
+        for j in range(n):
+            for k in range(n):
+                product[i, j] += left[i, k] * outer[j, k]
+    return product
+
+
+@numba.njit(cache=True)
+def _inverse(matrix: FloatArray) -> FloatArray:
+    """``matrix^-1`` by Gauss-Jordan elimination with partial pivoting.
+
+    ``I - h J`` is nonsingular for the plant's Jacobian (its eigenvalues have
+    non-positive real parts); a zero pivot still gives non-finite values,
+    which the observer base rejects.
+    """
+    n = matrix.shape[0]
+    work = matrix.copy()
+    inverse = np.eye(n)
+    for column in range(n):
+        pivot_row = column
+        for row in range(column + 1, n):
+            if abs(work[row, column]) > abs(work[pivot_row, column]):
+                pivot_row = row
+        if pivot_row != column:
+            for k in range(n):
+                work[column, k], work[pivot_row, k] = work[pivot_row, k], work[column, k]
+                inverse[column, k], inverse[pivot_row, k] = (
+                    inverse[pivot_row, k],
+                    inverse[column, k],
+                )
+        pivot = work[column, column]
+        for k in range(n):
+            work[column, k] /= pivot
+            inverse[column, k] /= pivot
+        for row in range(n):
+            if row != column:
+                factor = work[row, column]
+                for k in range(n):
+                    work[row, k] -= factor * work[column, k]
+                    inverse[row, k] -= factor * inverse[column, k]
+    return inverse
+
+
+@numba.njit(cache=True)
+def _cholesky(s: FloatArray) -> FloatArray:
+    """The lower Cholesky factor of ``s``; empty if ``s`` is not positive definite."""
+    n = s.shape[0]
+    factor = np.zeros((n, n))
+    for j in range(n):
+        pivot = s[j, j]
+        for k in range(j):
+            pivot -= factor[j, k] * factor[j, k]
+        if not pivot > 0.0:
+            return np.empty((0, 0))
+        factor[j, j] = math.sqrt(pivot)
+        for i in range(j + 1, n):
+            value = s[i, j]
+            for k in range(j):
+                value -= factor[i, k] * factor[j, k]
+            factor[i, j] = value / factor[j, j]
+    return factor
+
+
+@numba.njit(cache=True)
+def _cholesky_solve(factor: FloatArray, rhs: FloatArray) -> FloatArray:
+    """``S^-1 rhs`` for ``S = L L^T``: forward then back substitution, column by column."""
+    n, m = rhs.shape
+    solution = rhs.copy()
+    for c in range(m):
+        for i in range(n):
+            value = solution[i, c]
+            for k in range(i):
+                value -= factor[i, k] * solution[k, c]
+            solution[i, c] = value / factor[i, i]
+        for i in range(n - 1, -1, -1):
+            value = solution[i, c]
+            for k in range(i + 1, n):
+                value -= factor[k, i] * solution[k, c]
+            solution[i, c] = value / factor[i, i]
+    return solution
+
+
+@numba.njit((VECTOR, MATRIX, VECTOR, VECTOR, VECTOR, MATRIX, F8), cache=True)
+def predict(
+    x: FloatArray,
+    p: FloatArray,
+    torques_nm: FloatArray,
+    mu: FloatArray,
+    constants: FloatArray,
+    q_step: FloatArray,
+    h_s: float,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """``x^- = x + h Phi f``, ``P^- = Phi (P + Q_d) Phi^T`` with ``Phi = (I - h J)^-1``.
+
+    Returns the prior state, its covariance and the contacts at ``x``
+    (a row a wheel: ``Fx, dFx/dw, dFx/dv, dFx/dmu0``).
+    """
+    rate, jac, contacts = rates_and_jacobian(x, torques_nm, mu, constants)
+    phi = _inverse(np.eye(5) - h_s * jac)
+    x_prior = x + h_s * _times_vector(phi, rate)
+    p_prior = _sandwich(phi, p + q_step)
+    return x_prior, p_prior, contacts
+
+
+class Update(NamedTuple):
+    """What :func:`update` returns."""
+
+    x: FloatArray
+    p: FloatArray
+    innovation: FloatArray
+    """Of the used measurements, in their order."""
+    nis: float
+    positive_definite: bool
+    """False: ``S`` was not positive definite and nothing was updated."""
+    forces_n: FloatArray
+    mu: FloatArray
+    integrals: FloatArray
+
+
+@numba.njit(
+    (
+        *(VECTOR, MATRIX, VECTOR, types.int64[:], VECTOR, MATRIX, VECTOR, MATRIX, VECTOR),
+        *(F8, types.UniTuple(F8, 2), types.boolean, F8, F8),
+    ),
+    cache=True,
+)
+def update(
+    x_prior: FloatArray,
+    p_prior: FloatArray,
+    measurements: FloatArray,
+    used: np.ndarray,
+    z_diagonal: FloatArray,
+    contacts: FloatArray,
+    constants: FloatArray,
+    gains: FloatArray,
+    integrals: FloatArray,
+    belief: float,
+    bounds: tuple[float, float],
+    integral_law: bool,
+    belief_return_s: float,
+    dt_s: float,
+) -> tuple[FloatArray, FloatArray, FloatArray, float, bool, FloatArray, FloatArray, FloatArray]:
+    """The measurement update with the ``used`` measurements (indices), then the creep
+    forces moved by it and the parameter estimator on its output error (an :class:`Update`).
+    """
+    x, p, innovation, nis, positive = _kalman_update(
+        x_prior, p_prior, measurements, used, z_diagonal
+    )
+    if not positive:
+        return x, p, innovation, nis, False, contacts[:, 0].copy(), integrals, integrals
+    forces = _moved_forces(contacts, x - x_prior, constants[0], constants[1])
+    output_error = np.zeros(5)
+    for a in range(used.size):
+        output_error[used[a]] = innovation[a]
+    held = math.exp(-dt_s / belief_return_s)
+    mu, new_integrals = _estimate_friction(
+        contacts,
+        output_error,
+        integrals * held,
+        gains,
+        belief,
+        bounds,
+        integral_law,
+        dt_s,
+        constants[4],
+    )
+    return x, p, innovation, nis, True, forces, mu, new_integrals
