@@ -1,10 +1,10 @@
 """The observers on the papers' scenarios: what they reach, measured by running them.
 
-Bounds marked *regression* hold today's performance where it falls short of
-the issue's target (noted beside them); the others are the issue's targets.
+The bounds are the issue's targets (and paper 2's own figures where it names them).
 """
 
 import functools
+import math
 from pathlib import Path
 
 import pytest
@@ -45,10 +45,17 @@ def test_paper1_speeds_within_half_a_percent(case: int) -> None:
 
 @pytest.mark.parametrize("case", [1, 2])
 def test_paper1_friction_follows_the_drops(case: int) -> None:
-    """Regression: mu MAE 0.029 today; the issue asks 0.02 (see docs/results.md)."""
     metrics = _metrics(f"paper1-case{case}", "ekf-pe", _tuned_ekf_pe())
-    assert metrics.mu_mae is not None and metrics.mu_mae <= 0.032
+    assert metrics.mu_mae is not None and metrics.mu_mae <= 0.02
     assert metrics.creep_force_err_norm is not None and metrics.creep_force_err_norm <= 0.05
+
+
+def test_paper1_returning_to_the_belief_recovers_the_friction_after_a_drop() -> None:
+    """A pure integral stays near 0.25 in braking after the second drop (true 0.3)."""
+    returning = _metrics("paper1-case1", "ekf-pe", EkfPeTuning())
+    integral = _metrics("paper1-case1", "ekf-pe", EkfPeTuning(belief_return_s=math.inf))
+    assert returning.mu_mae is not None and integral.mu_mae is not None
+    assert returning.mu_mae < 0.7 * integral.mu_mae
 
 
 def test_paper1_integral_reading_beats_the_proportional_one() -> None:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import math
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
@@ -85,6 +86,11 @@ def _paper1(tuned: dict[str, Any], figures: Path) -> str:
     variants: list[tuple[str, str, Any]] = [
         ("ekf-pe (paper's Q, Z, P; integral PE)", "ekf-pe", EkfPeTuning()),
         (
+            "ekf-pe (paper's Q, Z, P; integral PE, no return to the belief)",
+            "ekf-pe",
+            EkfPeTuning(belief_return_s=math.inf),
+        ),
+        (
             "ekf-pe (paper's Q, Z, P; proportional PE)",
             "ekf-pe",
             EkfPeTuning(law=EstimatorLaw.PROPORTIONAL),
@@ -135,12 +141,20 @@ def _paper1(tuned: dict[str, Any], figures: Path) -> str:
         f"![ekf-pe, Case 2]({Path('figures') / figure.name})",
         "",
         "The integral reading of the estimator is kept as the default: it removes the output "
-        "error, the proportional one only scales it. Case 3 starts believing a friction of 0.2: "
-        "as paper 1 describes, the estimate moves up only while a wheel carries enough force "
-        "for its friction to show. In braking after the second drop (12.2 s on) the wheels need "
-        "about 16 N of the 25 N the rail could give, so the estimate stays near the lowest "
-        "friction that carries that force (about 0.25) in every case: this, and the lag at each "
-        "drop's edges, is most of the friction error.",
+        "error, the proportional one only scales it. With no return to the belief (a pure "
+        "integral), an estimate pulled down by the second drop stays low once the friction "
+        "recovers at 12.2 s: braking needs about 16 N of the 25 N the rail could give, where "
+        "the creep force hardly depends on the friction, so the estimate settles near the "
+        "lowest friction that carries that force (about 0.25), most of that row's friction "
+        "error. Paper 1 describes its estimator as changing the friction 'only by the "
+        "minimally required value that leads to dy = 0'; the return to the belief "
+        "(`belief_return_s`, 1 s) makes that exact: the estimate departs from the belief only "
+        "as far as the output error holds it off, and comes back to it after each drop. Case 3 "
+        "starts believing 0.2: the force pulls the estimate up to about 0.29 in traction and "
+        "only to 0.22-0.23 in braking (paper 1's Fig. 5: about 0.25), and between them it "
+        "returns to the belief, so its friction error is the largest, as paper 1 reports for "
+        "that case. With paper 1's own Q, Z, P the speed error is 0.51 % in Cases 1 and 2 "
+        "(0.47 % without the return); the tuned set (0.42-0.45 %) meets the 0.5 % target.",
         "",
     ]
     return "\n".join(lines)

@@ -40,9 +40,10 @@ matching transition for the covariance (analytic Jacobian):
     P^- = \\Phi P \\Phi^T + Q
 
 The update is the Joseph form with a Cholesky solve; both run compiled
-(:mod:`.ekf_pe_kernel`). ``Q`` and ``Z`` are the paper's tuned values (P1-13); ``Q`` is read as a continuous-time intensity,
-``Q_d = Q h`` (read per step, the filter follows the encoders' noise into the
-slip, whose creep force then swings by tens of newtons while coasting).
+(:mod:`.ekf_pe_kernel`). ``Q`` and ``Z`` are the paper's tuned values
+(P1-13); ``Q`` is read as a continuous-time intensity, ``Q_d = Q h`` (read
+per step, the filter follows the encoders' noise into the slip, whose creep
+force then swings by tens of newtons while coasting).
 The creep forces reported after the update are the prior's, moved by the
 update along their partials (first order: the update moves the slip by
 ~1e-4 m/s). Measurements are not brought forward by their lag
@@ -54,7 +55,6 @@ extrapolation.
 from __future__ import annotations
 
 import enum
-import math
 from dataclasses import dataclass, field
 from typing import ClassVar
 
@@ -99,7 +99,7 @@ class EkfPeTuning:
     law: EstimatorLaw = EstimatorLaw.INTEGRAL
     mu_min: float = field(default=0.02, metadata=bounds(gt=0))
     mu_max: float = field(default=1.0, metadata=bounds(gt=0))
-    belief_return_s: float = field(default=math.inf, metadata=bounds(gt=0))
+    belief_return_s: float = field(default=1.0, metadata=bounds(gt=0))
     """Integral law: the time constant with which the friction estimate returns to the
     initial belief where the output error does not hold it off (``inf``: never)."""
     initial_speed_variance: float = field(default=0.1, metadata=bounds(gt=0))

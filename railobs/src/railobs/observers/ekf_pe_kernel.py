@@ -22,10 +22,10 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-import numba
 import numpy as np
 from numba import types
 
+from railobs.compiled import compiled
 from railobs.contact.polach import FloatArray
 from railobs.plants.running_gear_kernel import VECTOR, rates_and_jacobian
 
@@ -34,7 +34,7 @@ MATRIX = types.float64[:, ::1]
 """A C-ordered matrix: the observer's own covariances, gains and contacts."""
 
 
-@numba.njit(cache=True)
+@compiled()
 def _kalman_update(
     x_prior: FloatArray,
     p_prior: FloatArray,
@@ -74,7 +74,7 @@ def _kalman_update(
     return x_post, p_post, innovation, nis, True
 
 
-@numba.njit(cache=True)
+@compiled()
 def _moved_forces(
     contacts: FloatArray, step: FloatArray, wheel_radius_m: float, roller_radius_m: float
 ) -> FloatArray:
@@ -88,7 +88,7 @@ def _moved_forces(
     return forces
 
 
-@numba.njit(cache=True)
+@compiled()
 def _estimate_friction(
     contacts: FloatArray,
     output_error: FloatArray,
@@ -122,7 +122,7 @@ def _estimate_friction(
     return mu, new_integrals
 
 
-@numba.njit(cache=True)
+@compiled()
 def _times_vector(matrix: FloatArray, vector: FloatArray) -> FloatArray:
     """``matrix @ vector``."""
     rows, columns = matrix.shape
@@ -133,7 +133,7 @@ def _times_vector(matrix: FloatArray, vector: FloatArray) -> FloatArray:
     return product
 
 
-@numba.njit(cache=True)
+@compiled()
 def _sandwich(outer: FloatArray, inner: FloatArray) -> FloatArray:
     """``outer @ inner @ outer.T`` (square)."""
     n = outer.shape[0]
@@ -150,7 +150,7 @@ def _sandwich(outer: FloatArray, inner: FloatArray) -> FloatArray:
     return product
 
 
-@numba.njit(cache=True)
+@compiled()
 def _inverse(matrix: FloatArray) -> FloatArray:
     """``matrix^-1`` by Gauss-Jordan elimination with partial pivoting.
 
@@ -186,7 +186,7 @@ def _inverse(matrix: FloatArray) -> FloatArray:
     return inverse
 
 
-@numba.njit(cache=True)
+@compiled()
 def _cholesky(s: FloatArray) -> FloatArray:
     """The lower Cholesky factor of ``s``; empty if ``s`` is not positive definite."""
     n = s.shape[0]
@@ -206,7 +206,7 @@ def _cholesky(s: FloatArray) -> FloatArray:
     return factor
 
 
-@numba.njit(cache=True)
+@compiled()
 def _cholesky_solve(factor: FloatArray, rhs: FloatArray) -> FloatArray:
     """``S^-1 rhs`` for ``S = L L^T``: forward then back substitution, column by column."""
     n, m = rhs.shape
@@ -225,7 +225,7 @@ def _cholesky_solve(factor: FloatArray, rhs: FloatArray) -> FloatArray:
     return solution
 
 
-@numba.njit((VECTOR, MATRIX, VECTOR, VECTOR, VECTOR, MATRIX, F8), cache=True)
+@compiled(VECTOR, MATRIX, VECTOR, VECTOR, VECTOR, MATRIX, F8)
 def predict(
     x: FloatArray,
     p: FloatArray,
@@ -262,12 +262,9 @@ class Update(NamedTuple):
     integrals: FloatArray
 
 
-@numba.njit(
-    (
-        *(VECTOR, MATRIX, VECTOR, types.int64[:], VECTOR, MATRIX, VECTOR, MATRIX, VECTOR),
-        *(F8, types.UniTuple(F8, 2), types.boolean, F8, F8),
-    ),
-    cache=True,
+@compiled(
+    *(VECTOR, MATRIX, VECTOR, types.int64[:], VECTOR, MATRIX, VECTOR, MATRIX, VECTOR),
+    *(F8, types.UniTuple(F8, 2), types.boolean, F8, F8),
 )
 def update(
     x_prior: FloatArray,

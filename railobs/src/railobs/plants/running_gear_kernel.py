@@ -15,23 +15,22 @@ roller, with ``dFx/domega_ij = r_W dFx/dw`` and
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 from numba import types
 
+from railobs.compiled import compiled
 from railobs.contact.polach import FloatArray, creep_force_point
 
 VECTOR = types.float64[:]
 """A float array of any layout (a row of a series is one)."""
 
-contact_point = numba.njit(
-    (types.float64, types.float64, types.float64, types.float64, types.UniTuple(types.float64, 6)),
-    cache=True,
+contact_point = compiled(
+    types.float64, types.float64, types.float64, types.float64, types.UniTuple(types.float64, 6)
 )(creep_force_point)
 """One wheel's ``(Fx, dFx/dw, dFx/dv, dFx/dmu0)``, compiled."""
 
 
-@numba.njit((VECTOR, VECTOR, VECTOR, VECTOR), cache=True)
+@compiled(VECTOR, VECTOR, VECTOR, VECTOR)
 def rates_and_jacobian(
     x: FloatArray, torques_nm: FloatArray, mu0: FloatArray, constants: FloatArray
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
