@@ -14,6 +14,7 @@ import sys
 import textwrap
 import time
 import tomllib
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -30,22 +31,23 @@ SPEED = 0.1 if IN_VM else 1.0
 SIMULATED_S = 2.0
 ZENOH_PORT = 17471
 DATABASE = load_database()
+STATUS_ID = DATABASE.get_message_by_name("GwStatus").frame_id
 
 SUBSCRIBER = textwrap.dedent(
     """
     import json, sys, time, zenoh
     from railobs_gateway.zenoh_link import session_config
-    out, seconds = open(sys.argv[1], "w"), float(sys.argv[2])
+    out = open(sys.argv[1], "w")
 
     def take(sample):
         payload = json.loads(sample.payload.to_string())
         out.write(json.dumps({"key": str(sample.key_expr), "payload": payload}) + "\\n")
+        out.flush()  # it is stopped with SIGTERM
 
-    with zenoh.open(session_config("peer", [], [sys.argv[3]], False)) as session:
+    with zenoh.open(session_config("peer", [], [sys.argv[2]], False)) as session:
         subscriber = session.declare_subscriber("railobs/**", take)
-        time.sleep(seconds)
-        subscriber.undeclare()
-    out.close()
+        while True:
+            time.sleep(1.0)
     """
 )
 
@@ -85,6 +87,40 @@ def tool(name: str) -> str:
     return found
 
 
+def stale_bits(line: str) -> int:
+    """``GwStatus.InputStale`` of a candump -L line."""
+    data = bytes.fromhex(line.split("#")[1])
+    return data[1] >> 4 | data[2] << 4
+
+
+def status_frames(dump: Path) -> list[tuple[float, int]]:
+    """``(stamp, InputStale)`` of each complete GwStatus line candump has written so far."""
+    return [
+        (float(line.split()[0].strip("()")), stale_bits(line))
+        for line in dump.read_text().splitlines(keepends=True)
+        if line.endswith("\n") and f" {STATUS_ID:03X}#" in line
+    ]
+
+
+def fresh_since(dump: Path, since: float) -> Callable[[], bool]:
+    """Whether a GwStatus after ``since`` (wall clock) says every input is fresh."""
+    return lambda: any(stamp > since and bits == 0 for stamp, bits in status_frames(dump))
+
+
+def wait_for(condition: Callable[[], bool], timeout_s: float) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if condition():
+            return True
+        time.sleep(0.2)
+    return False
+
+
+START_S = 300.0 if IN_VM else 30.0
+"""How long a process may take to start: in the VM importing NumPy, Numba and the compiled
+observers from their cache takes ~45 s."""
+
+
 def test_rig_gateway_zenoh_and_candump_as_separate_processes(tmp_path: Path) -> None:
     text = resolve("paper1-case1").read_text(encoding="utf-8")
     cut_text = re.sub(r"(?m)^duration_s = .*$", f"duration_s = {SIMULATED_S}", text, count=1)
@@ -116,19 +152,18 @@ def test_rig_gateway_zenoh_and_candump_as_separate_processes(tmp_path: Path) -> 
             [tool("railobs-gateway"), "--config", str(config), "--log-json"],
             stderr=subprocess.PIPE, text=True,
         )  # fmt: skip
-        deadline = time.monotonic() + 120
-        while dump.stat().st_size == 0 and time.monotonic() < deadline:
-            time.sleep(0.2)  # the gateway is up once its status frames appear
+        gateway_up = wait_for(lambda: bool(status_frames(dump)), START_S)
         subscriber = subprocess.Popen(
-            [sys.executable, "-c", SUBSCRIBER, str(received), str(wall_s + 25),
-             f"tcp/127.0.0.1:{ZENOH_PORT}"],
-        )  # fmt: skip
+            [sys.executable, "-c", SUBSCRIBER, str(received), f"tcp/127.0.0.1:{ZENOH_PORT}"]
+        )
         time.sleep(15 if IN_VM else 3)  # the subscriber imports and connects
+        rig_started = time.time()
         rig_process = subprocess.Popen(
             [tool("railobs-sim"), "rig", str(scenario_path), "-i", "socketcan", "-c", "vcan0",
              "--speed", str(SPEED)],
             stderr=subprocess.PIPE, text=True,
         )  # fmt: skip
+        rig_seen = wait_for(fresh_since(dump, rig_started), START_S)
         time.sleep(wall_s / 2)
         for frame in CORRUPT_FRAMES:  # amid the rig's own: rejected, counted, nothing else
             subprocess.run([tool("cansend"), "vcan0", frame], check=True, timeout=10)
@@ -137,10 +172,13 @@ def test_rig_gateway_zenoh_and_candump_as_separate_processes(tmp_path: Path) -> 
         time.sleep(1.0)
         gateway.send_signal(signal.SIGTERM)
         _, stderr = gateway.communicate(timeout=60)
-        subscriber.wait(timeout=wall_s + 60)
+        subscriber.terminate()
+        subscriber.wait(timeout=30)
         candump.send_signal(signal.SIGINT)
         candump.wait(timeout=10)
     assert gateway.returncode == 0, stderr
+    assert gateway_up, "the gateway sent nothing"
+    assert rig_seen, "the gateway never saw the rig's inputs fresh"
     counters = [json.loads(line) for line in stderr.splitlines() if line.startswith("{")][-1][
         "counters"
     ]
@@ -187,29 +225,26 @@ def test_rig_gateway_zenoh_and_candump_as_separate_processes(tmp_path: Path) -> 
     assert errors and min(errors) < 0.05 * float(np.max(truth)), min(errors, default=None)
 
 
-def stale_bits(line: str) -> int:
-    """``GwStatus.InputStale`` of a candump -L line."""
-    data = bytes.fromhex(line.split("#")[1])
-    return data[1] >> 4 | data[2] << 4
-
-
 def test_a_killed_rig_is_seen_stale_and_a_restarted_one_is_taken_again(tmp_path: Path) -> None:
     config = gateway_toml(tmp_path, "[zenoh]\nenabled = false\n")
-    status = DATABASE.get_message_by_name("GwStatus").frame_id
     dump = tmp_path / "status.log"
     rig_command = [tool("railobs-sim"), "rig", "paper1-case1", "-i", "socketcan", "-c", "vcan0",
                    "--speed", str(SPEED)]  # fmt: skip
     with dump.open("w") as out:
-        candump = subprocess.Popen([tool("candump"), "-L", f"vcan0,{status:03X}:7FF"], stdout=out)
+        candump = subprocess.Popen(
+            [tool("candump"), "-L", f"vcan0,{STATUS_ID:03X}:7FF"], stdout=out
+        )
         gateway = subprocess.Popen(
             [tool("railobs-gateway"), "--config", str(config), "--log-json"],
             stderr=subprocess.PIPE, text=True,
         )  # fmt: skip
-        marks = {}
+        gateway_up = wait_for(lambda: bool(status_frames(dump)), START_S)
+        marks, fresh = {}, {}
         for run in ("first", "second"):
-            marks[f"{run} started"] = time.time()
+            marks[f"{run} started"] = started = time.time()
             rig = subprocess.Popen(rig_command, stderr=subprocess.DEVNULL)
-            time.sleep(30 if IN_VM else 5)  # it imports, then sends for a while
+            fresh[run] = wait_for(fresh_since(dump, started), START_S)  # takes its inputs
+            time.sleep(1.0)  # then it sends a while longer
             rig.kill()  # no clean stop: the frames just end
             rig.wait(timeout=30)
             marks[f"{run} killed"] = time.time()
@@ -219,19 +254,14 @@ def test_a_killed_rig_is_seen_stale_and_a_restarted_one_is_taken_again(tmp_path:
         candump.send_signal(signal.SIGINT)
         candump.wait(timeout=10)
     assert gateway.returncode == 0, stderr
-    frames = [
-        (float(line.split()[0].strip("()")), stale_bits(line))
-        for line in dump.read_text().splitlines()
-    ]
+    assert gateway_up, "the gateway sent no GwStatus"
+    frames = status_frames(dump)
 
     def mask_at(t: float) -> int:
         return [bits for stamp, bits in frames if stamp <= t][-1]
 
     for run in ("first", "second"):
-        sending = [bits for stamp, bits in frames
-                   if marks[f"{run} started"] < stamp < marks[f"{run} killed"]]  # fmt: skip
-        # fresh inputs while the rig sends (the emulated guest stalls now and then: not always)
-        assert 0 in sending, run
+        assert fresh[run], f"{run} rig: the gateway never saw its inputs fresh"
         assert mask_at(marks[f"{run} killed"] + 2.5) != 0, run  # stale once it is gone
     counters = [json.loads(line) for line in stderr.splitlines() if line.startswith("{")][-1][
         "counters"

@@ -191,8 +191,6 @@ class EkfPe(Observer):
                 self._dt_s,
             )
         )
-        if not result.positive_definite:
-            raise np.linalg.LinAlgError("ekf-pe: innovation covariance is not positive definite")
         self.x, self.p, self._forces = result.x, result.p, result.forces_n
         self.mu, self._integral = result.mu, result.integrals
         return result.innovation, result.nis

@@ -255,8 +255,6 @@ class Update(NamedTuple):
     innovation: FloatArray
     """Of the used measurements, in their order."""
     nis: float
-    positive_definite: bool
-    """False: ``S`` was not positive definite and nothing was updated."""
     forces_n: FloatArray
     mu: FloatArray
     integrals: FloatArray
@@ -281,15 +279,19 @@ def update(
     integral_law: bool,
     belief_return_s: float,
     dt_s: float,
-) -> tuple[FloatArray, FloatArray, FloatArray, float, bool, FloatArray, FloatArray, FloatArray]:
+) -> tuple[FloatArray, FloatArray, FloatArray, float, FloatArray, FloatArray, FloatArray]:
     """The measurement update with the ``used`` measurements (indices), then the creep
     forces moved by it and the parameter estimator on its output error (an :class:`Update`).
+
+    If ``S`` is not positive definite the state, forces and frictions come back NaN: the
+    observer base then keeps the last good step and flags it ``REJECTED``.
     """
     x, p, innovation, nis, positive = _kalman_update(
         x_prior, p_prior, measurements, used, z_diagonal
     )
-    if not positive:
-        return x, p, innovation, nis, False, contacts[:, 0].copy(), integrals, integrals
+    if not positive:  # only from a covariance gone non-finite: a step for the base to reject
+        undefined = np.full(4, math.nan)
+        return np.full(5, math.nan), p, innovation, nis, undefined, undefined, undefined
     forces = _moved_forces(contacts, x - x_prior, constants[0], constants[1])
     output_error = np.zeros(5)
     for a in range(used.size):
@@ -306,4 +308,4 @@ def update(
         dt_s,
         constants[4],
     )
-    return x, p, innovation, nis, True, forces, mu, new_integrals
+    return x, p, innovation, nis, forces, mu, new_integrals
