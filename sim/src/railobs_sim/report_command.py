@@ -13,7 +13,7 @@ import functools
 import math
 from collections.abc import Iterable
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -117,9 +117,11 @@ def _paper1(tuned: dict[str, Any], figures: Path) -> str:
         ),
         _row(["---"] * 6),
     ]
+    speed_pct: dict[tuple[str, int], float | None] = {}
     for label, observer, tuning in variants:
         for case in (1, 2, 3):
             metrics, _ = _estimate(f"paper1-case{case}", observer, tuning)
+            speed_pct[label, case] = metrics.speed_rms_rel_err_pct
             lines.append(
                 _row(
                     [
@@ -133,6 +135,9 @@ def _paper1(tuned: dict[str, Any], figures: Path) -> str:
                 )
             )
     best = tuned.get("ekf-pe", EkfPeTuning())
+    default, integral = variants[0][0], variants[1][0]
+    stuck = _friction_phases("paper1-case1", variants[1][2])
+    case3 = _friction_phases("paper1-case3", best)
     _, estimates = _estimate("paper1-case2", "ekf-pe", best)
     figure = figures / "results-paper1-case2.png"
     _plot_friction(_scenario("paper1-case2")[1], estimates, figure)
@@ -143,21 +148,66 @@ def _paper1(tuned: dict[str, Any], figures: Path) -> str:
         "The integral reading of the estimator is kept as the default: it removes the output "
         "error, the proportional one only scales it. With no return to the belief (a pure "
         "integral), an estimate pulled down by the second drop stays low once the friction "
-        "recovers at 12.2 s: braking needs about 16 N of the 25 N the rail could give, where "
-        "the creep force hardly depends on the friction, so the estimate settles near the "
-        "lowest friction that carries that force (about 0.25), most of that row's friction "
-        "error. Paper 1 describes its estimator as changing the friction 'only by the "
-        "minimally required value that leads to dy = 0'; the return to the belief "
-        "(`belief_return_s`, 1 s) makes that exact: the estimate departs from the belief only "
-        "as far as the output error holds it off, and comes back to it after each drop. Case 3 "
-        "starts believing 0.2: the force pulls the estimate up to about 0.29 in traction and "
-        "only to 0.22-0.23 in braking (paper 1's Fig. 5: about 0.25), and between them it "
-        "returns to the belief, so its friction error is the largest, as paper 1 reports for "
-        "that case. With paper 1's own Q, Z, P the speed error is 0.51 % in Cases 1 and 2 "
-        "(0.47 % without the return); the tuned set (0.42-0.45 %) meets the 0.5 % target.",
+        f"recovers: braking after it needs about {stuck.force_n:.0f} N of the "
+        f"{stuck.available_n:.0f} N the rail could give, where the creep force hardly depends "
+        "on the friction, so the estimate settles near the lowest friction that carries that "
+        f"force (median {stuck.braking_mu:.2f} in Case 1), most of that row's friction error. "
+        "Paper 1 describes its estimator as changing the friction 'only by the minimally "
+        "required value that leads to dy = 0'; the return to the belief (`belief_return_s`, "
+        f"{EkfPeTuning().belief_return_s:g} s) makes that exact: the estimate departs from the "
+        "belief only as far as the output error holds it off, and comes back to it after each "
+        "drop. Case 3 starts believing 0.2: the force pulls the estimate up to a median of "
+        f"{case3.traction_mu:.2f} in traction before the first drop and only to "
+        f"{case3.braking_mu:.2f} in braking after the last (paper 1's Fig. 5: about 0.25), and "
+        "between them it returns to the belief, so its friction error is the largest, as "
+        "paper 1 reports for that case. With paper 1's own Q, Z, P the speed error is "
+        f"{_span(speed_pct, default, (1, 2))} % in Cases 1 and 2 "
+        f"({_span(speed_pct, integral, (1, 2))} % without the return); the tuned set "
+        f"({_span(speed_pct, 'ekf-pe (tuned)', (1, 2, 3))} % in Cases 1-3) is what the 0.5 % "
+        "target is held to.",
         "",
     ]
     return "\n".join(lines)
+
+
+class _FrictionPhases(NamedTuple):
+    """``ekf-pe``'s friction estimate in the phases the report's text talks about."""
+
+    traction_mu: float
+    """Median estimate (all wheels) while they drive, before the first friction drop."""
+    braking_mu: float
+    """Median estimate while they brake, after the last drop."""
+    force_n: float
+    """Median ``|Fx|`` while braking after the last drop."""
+    available_n: float
+    """Median ``mu0 Fz`` over the same samples: the force the rail could give."""
+
+
+def _friction_phases(name: str, tuning: Any) -> _FrictionPhases:
+    run = _scenario(name)[1]
+    _, estimates = _estimate(name, "ekf-pe", tuning)
+    t = estimates.time_s
+    force = np.interp(t, run.time_s, run.creep_force_n[:, 0])
+    mu0 = np.interp(t, run.time_s, run.mu0[:, 0])
+    dropped = t[mu0 < mu0.max()]
+    carrying = 0.2 * np.abs(force).max()  # as the mu metrics count "transmitting force"
+    traction = (force > carrying) & (t < dropped.min())
+    braking = (force < -carrying) & (t > dropped.max())
+    mu = np.column_stack([estimates.column(f"mu_{contact}") for contact in run.contact_names])
+    normal = np.interp(t, run.time_s, run.normal_force_n[:, 0])
+    return _FrictionPhases(
+        traction_mu=float(np.median(mu[traction])),
+        braking_mu=float(np.median(mu[braking])),
+        force_n=float(np.median(np.abs(force[braking]))),
+        available_n=float(np.median((mu0 * normal)[braking])),
+    )
+
+
+def _span(values: dict[tuple[str, int], float | None], label: str, cases: Iterable[int]) -> str:
+    """``low-high`` (or one value) of a row's figures over ``cases``, to the report's 3 digits."""
+    known = sorted(v for case in cases if (v := values[label, case]) is not None)
+    low, high = _cell(known[0]), _cell(known[-1])
+    return low if low == high else f"{low}-{high}"
 
 
 def _paper2(tuned: dict[str, Any], figures: Path, names: list[str]) -> str:
