@@ -4,7 +4,7 @@ import functools
 
 import numpy as np
 import pytest
-from filterpy.kalman import ExtendedKalmanFilter
+from filterpy.kalman import ExtendedKalmanFilter, KalmanFilter
 
 from railobs.evaluation import latest_values
 from railobs.observers import (
@@ -201,8 +201,6 @@ def test_ekf_pe_is_filterpys_ekf_when_the_estimator_is_off() -> None:
 @pytest.mark.parametrize("used", [(0, 1, 2, 3), (4,), (1, 3, 4)])
 def test_ekf_pe_update_with_a_subset_is_filterpys(used: tuple[int, ...]) -> None:
     """The compiled update with measurements missing: filterpy's with ``H`` selecting rows."""
-    from filterpy.kalman import KalmanFilter
-
     observer, run = _observer("ekf-pe", "running-gear")
     _drive(observer, run, 0.4)  # a covariance with correlations
     y = latest_values(run.measurements, observer.measurement_names, np.array([0.402]))[0]
