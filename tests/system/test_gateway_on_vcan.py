@@ -17,6 +17,7 @@ import tomllib
 from collections.abc import Callable
 from pathlib import Path
 
+import can
 import numpy as np
 
 from railobs.canbus.database import load_database
@@ -52,8 +53,8 @@ SUBSCRIBER = textwrap.dedent(
 )
 
 
-def _corrupt_frames() -> tuple[str, ...]:
-    """cansend frames: a bad checksum, a wrong length and an out-of-range wheel speed."""
+def _corrupt_frames() -> tuple[can.Message, ...]:
+    """A bad checksum, a wrong length and an out-of-range wheel speed."""
     from railobs.canbus.checksum import frame_checksum
     from railobs.canbus.codec import FrameEncoder
 
@@ -65,7 +66,7 @@ def _corrupt_frames() -> tuple[str, ...]:
     out_of_range[-1] = frame_checksum(frame_id, bytes(out_of_range))
     bad_checksum = good[:-1] + bytes([good[-1] ^ 0x33])
     return tuple(
-        f"{frame_id:03X}#{data.hex().upper()}"
+        can.Message(arbitration_id=frame_id, data=data, is_extended_id=False)
         for data in (bad_checksum, good[:3], bytes(out_of_range))
     )
 
@@ -165,8 +166,12 @@ def test_rig_gateway_zenoh_and_candump_as_separate_processes(tmp_path: Path) -> 
         )  # fmt: skip
         rig_seen = wait_for(fresh_since(dump, rig_started), START_S)
         time.sleep(wall_s / 2)
-        for frame in CORRUPT_FRAMES:  # amid the rig's own: rejected, counted, nothing else
-            subprocess.run([tool("cansend"), "vcan0", frame], check=True, timeout=10)
+        # Amid the rig's own: rejected, counted, nothing else. Sent from this process: with three
+        # cansend processes started mid-run the speed check below failed in 3 of ~10 VM runs,
+        # likely the guest stalling the rig (cansend's own frames: test_rig_on_vcan.py).
+        with can.Bus(interface="socketcan", channel="vcan0") as injector:
+            for frame in CORRUPT_FRAMES:
+                injector.send(frame)
         _, rig_stderr = rig_process.communicate(timeout=wall_s + 120)
         assert rig_process.returncode == 0, rig_stderr
         time.sleep(1.0)
