@@ -99,6 +99,7 @@ def build(cls: type[T], data: Mapping[str, Any], *, source: str, prefix: str = "
     if not isinstance(data, Mapping):
         raise ConfigError(source, prefix, f"expected a table, got {_describe(data)}")
     hints = typing.get_type_hints(cls)
+    # ``cls`` is a dataclass type; typeshed's fields() takes only a DataclassInstance's type.
     fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
     for key in data:
         if key not in fields:

@@ -20,7 +20,7 @@ import time
 from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import can
 import numpy as np
@@ -53,6 +53,12 @@ def unit_of(estimate: str) -> str:
         if estimate.endswith(suffix):
             return unit
     return "1"
+
+
+class FrameSink(Protocol):
+    """Where a tick's output frames go: the CAN publisher live, :class:`_Discard` in replay."""
+
+    def publish(self, frames: list[tuple[int, bytes]]) -> None: ...
 
 
 class _Discard:
@@ -250,12 +256,12 @@ class Gateway:
             while at > (tick + 1) * period + 1e-9:
                 tick += 1
                 sink.now_s = tick * period
-                self._tick(tick, tick * period, sink, None)  # type: ignore[arg-type]
+                self._tick(tick, tick * period, sink, None)
             receiver.handle(message, at)
         while until_s is not None and (tick + 1) * period <= until_s + 1e-9:
             tick += 1
             sink.now_s = tick * period
-            self._tick(tick, tick * period, sink, None)  # type: ignore[arg-type]
+            self._tick(tick, tick * period, sink, None)
         self.counters.ticks = tick
         return self.counters
 
@@ -263,7 +269,7 @@ class Gateway:
         self,
         tick: int,
         now: float,
-        can_out: CanPublisher,
+        can_out: FrameSink,
         zenoh_out: ZenohPublisher | None,
     ) -> None:
         counters = self.counters

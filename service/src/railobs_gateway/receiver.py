@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Callable, Sequence
-from typing import Any
 
 import can
+from can.typechecking import CanFilter
 
 from railobs.canbus.codec import FrameDecoder, Reading
 from railobs_gateway.counters import Counters
@@ -16,7 +16,7 @@ COMMAND_FRAME = "GwCommand"
 RECEIVE_TIMEOUT_S = 0.05
 
 
-def kernel_filters(frame_ids: Sequence[int]) -> list[dict[str, Any]]:
+def kernel_filters(frame_ids: Sequence[int]) -> list[CanFilter]:
     """python-can filters passing exactly ``frame_ids`` (SocketCAN applies them in the kernel)."""
     return [{"can_id": i, "can_mask": 0x7FF, "extended": False} for i in frame_ids]
 

@@ -88,7 +88,7 @@ def reference_run(log: CanLog, scenario: Scenario, source: str) -> Run:
     plant = scenario.plant
     end_s = max(float(m.time_s[-1]) for m in log.measurements.values())
     period = 1.0 / scenario.settings.simulation.output_rate_hz
-    time_s = np.arange(int(np.floor(end_s / period)) + 1) * period
+    time_s = period * np.arange(int(np.floor(end_s / period)) + 1, dtype=np.float64)
 
     def seen(name: str) -> np.ndarray:
         channel = log.measurements.get(name)

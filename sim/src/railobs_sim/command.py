@@ -37,7 +37,9 @@ class CommandSource:
 
     def __call__(self, t_s: float, x: FloatArray) -> FloatArray:
         plant = self._scenario.plant
-        demand = np.array([profile(t_s) for profile in self._scenario.demands])
+        demand: FloatArray = np.array(
+            [profile(t_s) for profile in self._scenario.demands], dtype=float
+        )
         u = demand[list(self._wiring.input_demand)]
         controlled = list(self._wiring.controlled_inputs)
         wheel_speed = plant.wheel_speed_mps(x)
@@ -46,6 +48,10 @@ class CommandSource:
         if self._readhesion is not None:
             slip = wheel_speed - float(plant.reference_speed_mps(x))
             # Torque channels drive when positive; a brake-pressure channel always brakes.
-            direction = np.sign(u[controlled]) if self._wiring.torque_controlled else -1.0
+            direction = (
+                np.sign(u[controlled])
+                if self._wiring.torque_controlled
+                else np.full(len(controlled), -1.0)
+            )
             u[controlled] *= self._readhesion.update(slip, direction)
         return np.asarray(u, dtype=float)

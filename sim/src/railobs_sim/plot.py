@@ -15,6 +15,7 @@ matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.axes import Axes
 
 from railobs.evaluation import EstimateSeries
 from railobs.runfile import Run
@@ -61,7 +62,7 @@ def plot_run(run: Run, path: Path) -> None:
     plt.close(fig)
 
 
-def _plot_inputs(ax: plt.Axes, run: Run) -> None:
+def _plot_inputs(ax: Axes, run: Run) -> None:
     pressure = [i for i, name in enumerate(run.input_names) if name.endswith("_bar")]
     torque = [i for i in range(len(run.input_names)) if i not in pressure]
     for i in torque:

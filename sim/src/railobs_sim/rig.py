@@ -33,7 +33,7 @@ import numpy as np
 from cantools.database.can import Database
 
 from railobs.canbus.channels import CHANNEL_MAPS, ChannelMap
-from railobs.canbus.codec import FrameDecoder, FrameEncoder, Reading
+from railobs.canbus.codec import FrameDecoder, FrameEncoder, Reading, signal_range
 from railobs.canbus.database import CHECKSUM, COUNTER, cycle_time_s, load_database
 from railobs_sim.live_sensors import LiveSensors
 from railobs_sim.scenario import Scenario
@@ -142,13 +142,7 @@ class RigEmulator:
                 continue
             period = cycle_time_s(database, name)
             assert period is not None, f"{name} has no cycle time"
-            ranges = tuple(
-                (
-                    float(message.get_signal_by_name(s).minimum),
-                    float(message.get_signal_by_name(s).maximum),
-                )
-                for s in signals
-            )
+            ranges = tuple(signal_range(message.get_signal_by_name(s)) for s in signals)
             frames.append(_Frame(name, period, signals, channels, ranges))
         return frames
 

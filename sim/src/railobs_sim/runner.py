@@ -78,7 +78,7 @@ def _to_run(scenario: Scenario, record: _StepRecord) -> Run:
     step_input = np.asarray(record.input)
 
     period = 1.0 / settings.simulation.output_rate_hz
-    time_s = np.arange(int(np.floor(step_time[-1] / period + 1e-9)) + 1) * period
+    time_s = period * np.arange(int(np.floor(step_time[-1] / period + 1e-9)) + 1, dtype=np.float64)
     state = np.column_stack(
         [np.interp(time_s, step_time, step_state[:, i]) for i in range(step_state.shape[1])]
     )

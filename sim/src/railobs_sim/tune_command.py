@@ -32,12 +32,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     kind = OBSERVERS[args.observer]
-    if kind.tuning_type() is None:
+    tuning_type = kind.tuning_type()
+    if tuning_type is None:
         print(f"railobs tune: observer {args.observer!r} has nothing to tune", file=sys.stderr)
         return 2
     targets = [load_target(case) for case in args.cases]
     scenarios = {id(run): scenario for run, scenario in targets}
-    start: Any = kind.tuning_type()()  # type: ignore[misc]
+    start: Any = tuning_type()
     if args.start is not None:
         tuned_for, start = load_tuned_file(args.start)
         if tuned_for != args.observer:

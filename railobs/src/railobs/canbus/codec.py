@@ -31,7 +31,7 @@ from dataclasses import dataclass
 from typing import cast
 
 import numpy as np
-from cantools.database.can import Database, Message
+from cantools.database.can import Database, Message, Signal
 
 from railobs.canbus.channels import ChannelMap
 from railobs.canbus.checksum import frame_checksum
@@ -41,6 +41,14 @@ COUNTER_MODULUS = 16
 RESYNC_CYCLES = 10
 EVENT_RESYNC_S = 1.0
 """Silence after which an event frame's counter starts a new sequence."""
+
+
+def signal_range(signal: Signal) -> tuple[float, float]:
+    """The signal's physical ``[minimum, maximum]`` from the DBC; an open side is infinite."""
+    return (
+        -math.inf if signal.minimum is None else float(signal.minimum),
+        math.inf if signal.maximum is None else float(signal.maximum),
+    )
 
 
 class Reject(enum.Enum):
@@ -236,13 +244,7 @@ class EstimateEncoder:
                     name=frame_name,
                     positions=tuple(used.get(s.name, -1) for s in flagged),
                     signals=tuple(s.name for s in flagged),
-                    ranges=tuple(
-                        (
-                            -math.inf if s.minimum is None else float(s.minimum),
-                            math.inf if s.maximum is None else float(s.maximum),
-                        )
-                        for s in flagged
-                    ),
+                    ranges=tuple(signal_range(s) for s in flagged),
                 )
             )
 

@@ -128,8 +128,9 @@ def build_observer(
     kind = OBSERVERS[name]
     if plant.name not in kind.plants:
         raise ValueError(f"observer {name!r} observes {', '.join(kind.plants)}, not {plant.name!r}")
-    if tuning is None and kind.tuning_type() is not None:
-        tuning = kind.tuning_type()()  # type: ignore[misc]
+    tuning_type = kind.tuning_type()
+    if tuning is None and tuning_type is not None:
+        tuning = tuning_type()
     module = importlib.import_module(kind.module)
     constructor = getattr(module, kind.builder)
     observer: Observer = constructor(settings, plant, tuning, initial_speed_mps, initial_mu0)

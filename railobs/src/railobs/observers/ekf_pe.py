@@ -56,7 +56,7 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass, field
-from typing import ClassVar
+from typing import Any, ClassVar, cast
 
 import numpy as np
 
@@ -205,7 +205,7 @@ class EkfPe(Observer):
         return self.x, self.p, self.mu, self._integral, self._forces
 
     def _restore(self, snapshot: object) -> None:
-        self.x, self.p, self.mu, self._integral, self._forces = snapshot  # type: ignore[misc]
+        self.x, self.p, self.mu, self._integral, self._forces = cast(tuple[Any, ...], snapshot)
 
 
 def build(

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -128,7 +129,7 @@ class RobustLmi(Observer):
         return self.x_e  # rebound, never mutated, by every step
 
     def _restore(self, snapshot: object) -> None:
-        self.x_e = list(snapshot)  # type: ignore[call-overload]
+        self.x_e = list(cast(list[float], snapshot))
 
 
 def build(

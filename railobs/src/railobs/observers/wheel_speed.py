@@ -7,6 +7,8 @@ while the wheel speed is missing.
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
 
 from railobs.contact.polach import FloatArray
@@ -44,7 +46,7 @@ class WheelSpeed(Observer):
         return self.omega
 
     def _restore(self, snapshot: object) -> None:
-        self.omega = float(snapshot)  # type: ignore[arg-type]
+        self.omega = cast(float, snapshot)
 
 
 def build(

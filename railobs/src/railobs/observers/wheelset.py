@@ -22,7 +22,7 @@ the stiff slip mode.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from typing import Any, ClassVar
+from typing import Any, ClassVar, cast
 
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
@@ -221,10 +221,10 @@ class PePi(Observer):
         return self.x, self.integral, self.corrections, self._started
 
     def _restore(self, snapshot: object) -> None:
-        self.x, self.integral, self.corrections, self._started = snapshot  # type: ignore[misc]
+        self.x, self.integral, self.corrections, self._started = cast(tuple[Any, ...], snapshot)
 
 
-class _AugmentedEkf(ExtendedKalmanFilter):  # type: ignore[misc]
+class _AugmentedEkf(ExtendedKalmanFilter):  # type: ignore[misc]  # filterpy is untyped: Any
     """filterpy's EKF with the augmented wheelset model's prediction."""
 
     x: Any  # filterpy's own attributes, untyped there
@@ -312,7 +312,7 @@ class DisturbanceKf(Observer):
         return self.ekf.x.copy(), self.ekf.P.copy()
 
     def _restore(self, snapshot: object) -> None:
-        self.ekf.x, self.ekf.P = snapshot  # type: ignore[misc]
+        self.ekf.x, self.ekf.P = cast(tuple[Any, ...], snapshot)
 
 
 def _params_of(plant: Plant, observer: str) -> BrakedWheelsetParams:
