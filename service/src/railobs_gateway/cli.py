@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import socket
 import sys
 import threading
@@ -97,9 +98,18 @@ def open_bus(config: GatewayConfig) -> can.BusABC:
     if config.bus.bitrate is not None:
         options["bitrate"] = config.bus.bitrate
     bus = can.Bus(**options)
-    raw = getattr(bus, "socket", None)
-    if isinstance(raw, socket.socket):  # SocketCAN: room for bursts (python-can #657)
-        size = config.bus.receive_buffer_bytes
+    _size_receive_buffer(bus, config.bus.receive_buffer_bytes)
+    return bus
+
+
+def _size_receive_buffer(bus: can.BusABC, size: int) -> None:
+    """Room for bursts (python-can #657) on a bus read through a socket (SocketCAN, UDP
+    multicast): ``SO_RCVBUF`` on a duplicate of its descriptor, which is the same socket."""
+    try:
+        raw = socket.socket(fileno=os.dup(bus.fileno()))
+    except (NotImplementedError, OSError):
+        return  # not a socket (the virtual bus): nothing the kernel could drop
+    with raw:
         try:  # root may go past net.core.rmem_max, which caps SO_RCVBUF silently
             raw.setsockopt(socket.SOL_SOCKET, SO_RCVBUFFORCE, size)
         except PermissionError:
@@ -108,7 +118,6 @@ def open_bus(config: GatewayConfig) -> can.BusABC:
             "railobs-gateway: receive buffer %d bytes",
             raw.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF),
         )
-    return bus
 
 
 def _run(argv: list[str]) -> int:

@@ -69,7 +69,8 @@ class BusSettings:
     channel: str = "vcan0"
     bitrate: int | None = field(default=None, metadata=bounds(gt=0))
     receive_buffer_bytes: int = field(default=4 * 1024 * 1024, metadata=bounds(gt=0))
-    """``SO_RCVBUF`` on SocketCAN: bursts beyond the default buffer are lost (python-can #657)."""
+    """``SO_RCVBUF`` on a socket-backed bus (SocketCAN, UDP multicast): bursts beyond the
+    default buffer are lost (python-can #657)."""
 
 
 @dataclass(frozen=True)

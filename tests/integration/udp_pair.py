@@ -1,0 +1,121 @@
+"""The rig emulator and the gateway as two processes on python-can's ``udp_multicast`` bus.
+
+    unshare --net --map-root-user python udp_pair.py SCENARIO GATEWAY.toml OUT.json
+
+Run inside a network namespace of its own, whose only interface is loopback: multicast
+then cannot leave the machine (outside one, the group's default route is the real NIC).
+It starts the gateway, waits for its first ``GwStatus``, runs the rig to the end of its
+scenario, stops the gateway with SIGTERM and writes what each process said and every
+frame it heard on the bus to ``OUT.json``; ``test_udp_multicast.py`` judges them.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import can
+
+from railobs.canbus.database import load_database
+
+GROUP = "239.74.163.2"
+"""python-can's IPv4 default group, routed to loopback below."""
+START_S = 120.0
+"""How long a process may take to import and open its bus (a guard against a hang only)."""
+BIN = Path(sys.executable).parent
+DATABASE = load_database()
+STATUS_ID = DATABASE.get_message_by_name("GwStatus").frame_id
+RECEIVE_BUFFER_BYTES = 16 * 1024 * 1024
+"""Room for the rig's frames while this process's listener thread waits for the GIL."""
+SO_RCVBUFFORCE = getattr(socket, "SO_RCVBUFFORCE", 33)
+
+
+def loopback_only() -> None:
+    for command in (
+        ["ip", "link", "set", "lo", "up"],
+        ["ip", "link", "set", "lo", "multicast", "on"],
+        ["ip", "route", "add", "224.0.0.0/4", "dev", "lo"],
+    ):
+        subprocess.run(command, check=True)
+
+
+class Heard(threading.Thread):
+    """Every frame on the bus, as ``(monotonic s, id, hex data)``."""
+
+    def __init__(self, bus: can.BusABC) -> None:
+        super().__init__(daemon=True)
+        self.bus, self.frames, self.stop = bus, [], threading.Event()
+        with socket.socket(fileno=os.dup(bus.fileno())) as raw:
+            try:
+                raw.setsockopt(socket.SOL_SOCKET, SO_RCVBUFFORCE, RECEIVE_BUFFER_BYTES)
+            except PermissionError:  # not root: net.core.rmem_max caps it
+                raw.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECEIVE_BUFFER_BYTES)
+
+    def stale_after(self, t: float) -> bool:
+        """Whether a ``GwStatus`` heard after ``t`` flags an input stale."""
+        return any(
+            stamp > t and DATABASE.decode_message(frame_id, bytes.fromhex(data))["InputStale"]
+            for stamp, frame_id, data in list(self.frames)
+            if frame_id == STATUS_ID
+        )
+
+    def run(self) -> None:
+        while not self.stop.is_set():
+            message = self.bus.recv(timeout=0.1)
+            if message is not None:
+                self.frames.append([time.monotonic(), message.arbitration_id, message.data.hex()])
+
+
+def wait_for(condition, timeout_s: float) -> bool:  # type: ignore[no-untyped-def]
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if condition():
+            return True
+        time.sleep(0.1)
+    return False
+
+
+def main(scenario: str, config: str, out: str) -> None:
+    loopback_only()
+    tool = {name: shutil.which(name, path=str(BIN)) for name in ("railobs-gateway", "railobs-sim")}
+    with can.Bus(interface="udp_multicast", channel=GROUP) as bus:
+        heard = Heard(bus)
+        heard.start()
+        gateway = subprocess.Popen(
+            [tool["railobs-gateway"], "--config", config, "--log-json"],
+            stderr=subprocess.PIPE, text=True,
+        )  # fmt: skip
+        gateway_up = wait_for(lambda: bool(heard.frames), START_S)
+        marks = {"rig started": time.monotonic()}
+        rig = subprocess.run(
+            [tool["railobs-sim"], "rig", scenario, "-i", "udp_multicast", "-c", GROUP],
+            capture_output=True, text=True, timeout=600,
+        )  # fmt: skip
+        marks["rig ended"] = time.monotonic()
+        wait_for(lambda: heard.stale_after(marks["rig ended"]), START_S)
+        gateway.send_signal(signal.SIGTERM)
+        _, gateway_stderr = gateway.communicate(timeout=60)
+        heard.stop.set()
+        heard.join()
+    report = {
+        "gateway_up": gateway_up,
+        "gateway_exit": gateway.returncode,
+        "gateway_stderr": gateway_stderr,
+        "rig_exit": rig.returncode,
+        "rig_stderr": rig.stderr,
+        "marks": marks,
+        "heard": heard.frames,
+    }
+    Path(out).write_text(json.dumps(report), encoding="utf-8")
+
+
+if __name__ == "__main__":
+    main(*sys.argv[1:4])
