@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.installed
 SCENARIO ?= paper1-case1
 RUN_DIR  := runs
 
-.PHONY: demo test system-test docker-check lint typecheck unit bench report figures clean
+.PHONY: demo test system-test test-under-load test-repeat docker-check lint typecheck bench report figures clean
 
 $(STAMP): pyproject.toml railobs/pyproject.toml sim/pyproject.toml service/pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -22,21 +22,32 @@ demo: $(STAMP)
 	mkdir -p $(RUN_DIR)
 	$(BIN)/python scripts/demo.py $(SCENARIO) --out $(RUN_DIR) $(DEMO_ARGS)
 
-## test: lint, type-check, the test suite, then the system tests on real vcan
-##       (natively where the kernel has vcan, else in a cached qemu VM: tests/system/vm/)
-test: lint typecheck
-	$(BIN)/pytest
-	$(MAKE) system-test
+## test: lint, type-check, the unit, integration and accuracy tiers, then the system tests on
+##       real vcan (natively where the kernel has vcan, else in a cached qemu VM: tests/system/vm/);
+##       each tier says how long it took
+test: $(STAMP)
+	@scripts/tier.sh lint $(MAKE) --no-print-directory lint
+	@scripts/tier.sh typecheck $(MAKE) --no-print-directory typecheck
+	@scripts/tier.sh unit $(BIN)/pytest tests/unit
+	@scripts/tier.sh integration $(BIN)/pytest tests/integration
+	@scripts/tier.sh accuracy $(BIN)/pytest tests/accuracy
+	@scripts/tier.sh system $(MAKE) --no-print-directory system-test
 
 system-test: $(STAMP)
 	tests/system/vm/run.sh $(BIN)/pytest -p no:cacheprovider tests/system
 
-lint: $(STAMP)
-	$(BIN)/ruff check railobs sim service tests bench scripts
-	$(BIN)/ruff format --check railobs sim service tests bench scripts
+## test-under-load: `make test` beside HOGS busy loops at normal priority (default 2), which the
+##                  target starts and stops itself: the suite must hold on a busy machine
+HOGS ?= 2
+test-under-load: $(STAMP)
+	scripts/under-load.sh $(HOGS) $(MAKE) --no-print-directory test
 
-typecheck: $(STAMP)
-	$(BIN)/mypy
+## test-repeat: the system tier N times (default 10) in one VM boot beside HOGS busy loops
+##              (default 2; HOGS=0 for an idle host), then each test's pass count
+N ?= 10
+test-repeat: $(STAMP)
+	RAILOBS_VM_TIMEOUT_S=$$((1800 * $(N))) scripts/under-load.sh $(HOGS) \
+		tests/system/vm/run.sh $(BIN)/python tests/system/repeat.py $(N)
 
 ## docker-check: build the gateway image with podman on a base made from Debian packages;
 ##               the build runs the gateway's self-check (needs root or podman + debootstrap)

@@ -2,57 +2,32 @@
 
 from __future__ import annotations
 
-import os
+import itertools
 import re
-import shutil
 import signal
 import subprocess
-import sys
-import time
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 import pytest
+from bus_tools import IN_VM, START_S, Candump, parse_candump, tool, wait_for
 
 from railobs.canbus.channels import CHANNEL_MAPS
 from railobs.canbus.checksum import frame_checksum
 from railobs.canbus.codec import FrameDecoder, Reading
 from railobs.canbus.database import load_database
-from railobs_sim.scenario import resolve
 
 ROOT = Path(__file__).resolve().parents[2]
 DBC = ROOT / "dbc" / "railobs.dbc"
-BIN = Path(sys.executable).parent
 DATABASE = load_database()
-IN_VM = os.environ.get("RAILOBS_IN_VM") == "1"
 SPEED = 0.1 if IN_VM else 1.0
 """Simulated seconds per wall second: the emulated guest keeps a tenth of real time."""
-P99_TOLERANCE = 1.5 if IN_VM else 0.2
-"""Software emulation stalls the guest now and then (a p99 of 2.1 periods was seen there): the VM
-checks correctness on real SocketCAN; the timing figures come from ``bench/rig_timing.py``."""
-MEASURE_S = 10.5
-
-
-def tool(name: str) -> str:
-    found = shutil.which(name, path=str(BIN)) or shutil.which(name)
-    assert found, f"{name} is not installed"
-    return found
-
-
-def cut_scenario(tmp: Path, name: str, duration_s: float) -> Path:
-    text = resolve(name).read_text(encoding="utf-8")
-    document = tomllib.loads(text)
-    cut = re.sub(r"(?m)^duration_s = .*$", f"duration_s = {duration_s}", text, count=1)
-    assert (
-        tomllib.loads(cut)["scenario"]["duration_s"]
-        == duration_s
-        != document["scenario"]["duration_s"]
-    )
-    path = tmp / f"{name}-cut.toml"
-    path.write_text(cut, encoding="utf-8")
-    return path
+RECORD_SIMULATED_S = 10.5 * SPEED
+"""How much of the scenario candump records: plant seconds, counted in the rig's own frames, so
+the same stretch whatever the host's load. What is asserted holds on any host (counts, order,
+decoding); the timing figures (period error, p99) are ``bench/rig_timing.py``'s, beside a bare
+sender's on the same host."""
+ROLLER = DATABASE.get_message_by_name("RigRoller")
 
 
 @dataclass
@@ -63,45 +38,34 @@ class Capture:
     rig_record: Path
 
 
-def wait_for_lines(path: Path, timeout_s: float) -> None:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if path.exists() and path.stat().st_size > 0:
-            return
-        time.sleep(0.1)
-    raise AssertionError(f"nothing reached {path} in {timeout_s} s")
-
-
 @pytest.fixture(scope="module")
 def capture(tmp_path_factory: pytest.TempPathFactory) -> Capture:
-    """candump records the rig for ``MEASURE_S`` wall seconds; then the rig gets SIGTERM."""
+    """candump records ``RECORD_SIMULATED_S`` of the rig; then the rig gets SIGTERM."""
     tmp = tmp_path_factory.mktemp("rig")
-    dump, record = tmp / "candump.log", tmp / "rig.log"
-    with dump.open("w") as out:
-        candump = subprocess.Popen([tool("candump"), "-L", "-r", "4194304", "vcan0"], stdout=out)
-        time.sleep(0.5)
+    record = tmp / "rig.log"
+    with Candump(tmp / "candump.log") as candump:
         rig = subprocess.Popen(
             [tool("railobs-sim"), "rig", "paper1-case1", "-i", "socketcan", "-c", "vcan0",
              "--speed", str(SPEED), "--record", str(record)],
             stderr=subprocess.PIPE, text=True,
         )  # fmt: skip
-        wait_for_lines(dump, timeout_s=120)
-        time.sleep(MEASURE_S)
+        assert wait_for(lambda: bool(candump.lines())), "the rig sent nothing"
+        assert wait_for(
+            lambda: _simulated_s(candump.lines()) >= RECORD_SIMULATED_S,
+            timeout_s=10 * RECORD_SIMULATED_S / SPEED + START_S,
+        ), f"the rig simulated {_simulated_s(candump.lines()):.2f} s"
         rig.send_signal(signal.SIGTERM)
         _, stderr = rig.communicate(timeout=60)
-        time.sleep(0.5)
-        candump.send_signal(signal.SIGINT)
-        candump.wait(timeout=10)
-    return Capture(dump.read_text().splitlines(), stderr, rig.returncode, record)
+        sent = re.search(r"rig: sent (\d+) frames", stderr)
+        candump.stop(expected_lines=0 if sent is None else int(sent.group(1)))
+        lines = candump.lines()
+    return Capture(lines, stderr, rig.returncode, record)
 
 
-def parse_candump(lines: list[str]) -> list[tuple[float, int, bytes]]:
-    frames = []
-    for line in lines:
-        stamp, _, frame = line.split()
-        frame_id, data = frame.split("#")
-        frames.append((float(stamp.strip("()")), int(frame_id, 16), bytes.fromhex(data)))
-    return frames
+def _simulated_s(lines: list[str]) -> float:
+    """Plant time the rig has sent so far: its roller frames, one a cycle time from 0."""
+    roller = sum(f" {ROLLER.frame_id:03X}#" in line for line in lines)
+    return max(roller - 1, 0) * ROLLER.cycle_time / 1000.0
 
 
 def test_sigterm_stops_the_rig_cleanly_and_nothing_sent_was_lost(capture: Capture) -> None:
@@ -112,23 +76,34 @@ def test_sigterm_stops_the_rig_cleanly_and_nothing_sent_was_lost(capture: Captur
     assert len(capture.lines) == sent  # candump saw every frame the rig says it sent
 
 
-def test_each_frame_keeps_its_cycle_time(capture: Capture) -> None:
+def test_each_frames_count_follows_its_cycle_time_and_its_counter_runs_in_order(
+    capture: Capture,
+) -> None:
+    """The schedule in plant time: the rig sends every frame due, late or not, so after ``T``
+    simulated seconds frame ``i`` went out ``floor(T / T_i) + 1`` times, whatever the host did
+    to the wall-clock spacing; and each frame's rolling counter steps by one."""
     frames = parse_candump(capture.lines)
-    report = []
+    spans = {}
     for message in DATABASE.messages:
-        times = np.array([t for t, frame_id, _ in frames if frame_id == message.frame_id])
-        if message.senders != ["RIG"] or len(times) == 0:
+        if message.senders != ["RIG"]:
             continue
-        nominal = message.cycle_time / 1000.0 / SPEED
-        periods = np.diff(times)
-        assert times[-1] - times[0] >= 10.0
-        mean_error = abs(np.mean(periods) / nominal - 1.0)
-        p99_error = abs(np.percentile(periods, 99) / nominal - 1.0)
-        report.append(f"{message.name}: mean {100 * mean_error:.3f} %, p99 {100 * p99_error:.1f} %")
-        assert mean_error < 0.01, report[-1]
-        assert p99_error < P99_TOLERANCE, report[-1]
-    print("\n".join(report))
-    assert len(report) == 9
+        counters = [
+            DATABASE.decode_message(frame_id, data)["Counter"]
+            for _, frame_id, data in frames
+            if frame_id == message.frame_id
+        ]
+        assert counters, f"{message.name}: never sent"
+        steps = [(b - a) % 16 for a, b in itertools.pairwise(counters)]
+        assert set(steps) <= {1}, f"{message.name}: counter steps {sorted(set(steps))}"
+        period_s = message.cycle_time / 1000.0
+        spans[message.name] = (period_s, (len(counters) - 1) * period_s)
+    assert len(spans) == 9
+    longest_s = max(period for period, _ in spans.values())
+    simulated_s = max(span for _, span in spans.values())
+    assert simulated_s >= 10 * longest_s  # long enough for every frame to say something
+    report = {name: f"{span:.3f} s of {simulated_s:.3f} s" for name, (_, span) in spans.items()}
+    for period_s, span_s in spans.values():
+        assert simulated_s - period_s - 1e-9 <= span_s <= simulated_s + 1e-9, report
 
 
 def test_cantools_decodes_the_candump_capture_into_the_rigs_values(capture: Capture) -> None:
@@ -163,20 +138,19 @@ def test_the_rigs_own_record_matches_what_crossed_the_bus(capture: Capture) -> N
 
 
 def cansend(frame: str) -> None:
-    subprocess.run([tool("cansend"), "vcan0", frame], check=True, timeout=10)
+    subprocess.run([tool("cansend"), "vcan0", frame], check=True, timeout=START_S)
 
 
 def test_corrupt_commands_from_cansend_are_rejected_and_counted(tmp_path: Path) -> None:
-    scenario = cut_scenario(tmp_path, "paper1-case1", 12.0 * SPEED)
     rig = subprocess.Popen(
-        [tool("railobs-sim"), "rig", str(scenario), "-i", "socketcan", "-c", "vcan0",
+        [tool("railobs-sim"), "rig", "paper1-case1", "-i", "socketcan", "-c", "vcan0",
          "--speed", str(SPEED), "--closed-loop"],
         stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     with subprocess.Popen(
         [tool("candump"), "-n", "1", "vcan0"], stdout=subprocess.DEVNULL
     ) as first:
-        first.wait(timeout=120)  # the rig is up and sending
+        first.wait(timeout=START_S)  # the rig is up and sending
     command = DATABASE.get_message_by_name("CtrlTorqueCommand12")
     good = bytearray(
         command.encode(
@@ -194,8 +168,10 @@ def test_corrupt_commands_from_cansend_are_rejected_and_counted(tmp_path: Path) 
     out_of_range[-1] = frame_checksum(command.frame_id, bytes(out_of_range))
     for payload in (bytes(good), bad_checksum, bytes(out_of_range)):
         cansend(f"{command.frame_id:03X}#{payload.hex().upper()}")
-        time.sleep(0.2)
     cansend(f"{command.frame_id:03X}#0102")  # two bytes: the wrong length
+    # Stopped once every frame is on the bus, however long that took: the rig counts the
+    # commands the kernel still holds for it when it stops.
+    rig.send_signal(signal.SIGTERM)
     _, stderr = rig.communicate(timeout=300)
     assert rig.returncode == 0, stderr
     assert re.search(

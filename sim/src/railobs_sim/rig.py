@@ -187,9 +187,17 @@ class RigEmulator:
                 frame = self._frames[order]
                 self._send(frame.name, message)
                 heapq.heappush(due, ((k + 1) * frame.period_s, order, k + 1))
+        self._drain_commands()
         report.simulated_s = self._stepper.t_s
         report.wall_s = self._clock() - start_wall
         return report
+
+    def _drain_commands(self) -> None:
+        """Count the command frames the kernel still holds at the end: they arrived in time."""
+        if self._commands is None:
+            return
+        while (received := self._bus.recv(timeout=0.0)) is not None:
+            self._take_command(received)
 
     def _advance_to(self, t_s: float) -> bool:
         stepper = self._stepper

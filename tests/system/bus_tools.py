@@ -1,0 +1,107 @@
+"""What the system tests share: the tools they run, waiting on a condition, and candump.
+
+Nothing here bounds a time the host could stretch: a wait is for a condition (a process is up,
+a line has arrived) and its timeout only guards against a hang.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from types import TracebackType
+
+import can
+
+BIN = Path(sys.executable).parent
+IN_VM = os.environ.get("RAILOBS_IN_VM") == "1"
+START_S = 300.0 if IN_VM else 60.0
+"""How long a process may take to start (a guard against a hang, not a bound): in the VM,
+importing NumPy, Numba and the compiled observers from their cache takes ~45 s, more when the
+host is busy."""
+PROBE_ID = 0x7F0
+"""A frame no node of ours sends: the test's own, to see that candump is listening."""
+
+
+def tool(name: str) -> str:
+    found = shutil.which(name, path=str(BIN)) or shutil.which(name)
+    assert found, f"{name} is not installed"
+    return found
+
+
+def wait_for(condition: Callable[[], bool], timeout_s: float = START_S) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if condition():
+            return True
+        time.sleep(0.2)
+    return False
+
+
+def parse_candump(lines: list[str]) -> list[tuple[float, int, bytes]]:
+    """``(stamp, id, data)`` of candump ``-L`` lines."""
+    frames = []
+    for line in lines:
+        stamp, _, frame = line.split()
+        frame_id, data = frame.split("#")
+        frames.append((float(stamp.strip("()")), int(frame_id, 16), bytes.fromhex(data)))
+    return frames
+
+
+class Candump:
+    """``candump -L`` on vcan0 into ``path``, seen listening before it is used.
+
+    On entry the test sends :data:`PROBE_ID` frames until one is written, so no frame sent
+    after that can be missed; :meth:`stop` waits for the lines it is told to expect before
+    SIGINT (candump drops what it has not read when it stops). ``filters`` are candump's
+    ``id:mask`` filters; the probe's is added.
+    """
+
+    def __init__(self, path: Path, filters: str | None = None) -> None:
+        self.path = path
+        self._interface = "vcan0" if filters is None else f"vcan0,{filters},{PROBE_ID:03X}:7FF"
+        self._process: subprocess.Popen[bytes] | None = None
+
+    def __enter__(self) -> Candump:
+        self.path.touch()
+        with self.path.open("w") as out:
+            self._process = subprocess.Popen(
+                [tool("candump"), "-L", "-r", "4194304", self._interface], stdout=out
+            )
+        probe = can.Message(arbitration_id=PROBE_ID, data=b"\x00", is_extended_id=False)
+        with can.Bus(interface="socketcan", channel="vcan0") as bus:
+            listening = wait_for(lambda: bus.send(probe) or self._probed(), START_S)
+        assert listening, "candump wrote nothing"
+        return self
+
+    def _probed(self) -> bool:
+        return any(f" {PROBE_ID:03X}#" in line for line in self.path.read_text().splitlines())
+
+    def lines(self) -> list[str]:
+        """Every complete line written so far, the probes left out."""
+        return [
+            line.rstrip("\n")
+            for line in self.path.read_text().splitlines(keepends=True)
+            if line.endswith("\n") and f" {PROBE_ID:03X}#" not in line
+        ]
+
+    def stop(self, expected_lines: int = 0) -> None:
+        wait_for(lambda: len(self.lines()) >= expected_lines)
+        assert self._process is not None
+        self._process.send_signal(signal.SIGINT)
+        self._process.wait(timeout=30)
+
+    def __exit__(
+        self,
+        kind: type[BaseException] | None,
+        error: BaseException | None,
+        trace: TracebackType | None,
+    ) -> None:
+        if self._process is not None and self._process.poll() is None:
+            self._process.kill()
+            self._process.wait(timeout=30)
