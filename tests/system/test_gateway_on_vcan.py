@@ -18,6 +18,8 @@ import can
 import numpy as np
 from bus_tools import IN_VM, START_S, Candump, parse_candump, tool, wait_for
 
+from railobs.canbus.channels import CHANNEL_MAPS
+from railobs.canbus.codec import FrameDecoder, Reading
 from railobs.canbus.database import load_database
 from railobs_sim.scenario import resolve
 
@@ -30,6 +32,7 @@ DATABASE = load_database()
 STATUS_ID = DATABASE.get_message_by_name("GwStatus").frame_id
 ESTIMATE = DATABASE.get_message_by_name("GwSpeed12")
 MEASURED = DATABASE.get_message_by_name("RigWheelSpeed12")
+WHEEL_1 = CHANNEL_MAPS["running-gear"].inputs[("RigWheelSpeed12", "Wheel1Speed")]
 
 SUBSCRIBER = textwrap.dedent(
     """
@@ -111,10 +114,13 @@ def estimate_against_measurement(lines: list[str]) -> tuple[np.ndarray, float]:
     the host delays both alike."""
     measured, gaps = None, []
     peak = 0.0
-    for _, frame_id, data in parse_candump(lines):
+    checked = FrameDecoder(DATABASE, CHANNEL_MAPS["running-gear"])  # the corrupt ones left out
+    for stamp, frame_id, data in parse_candump(lines):
         if frame_id == MEASURED.frame_id:
-            measured = DATABASE.decode_message(frame_id, data)["Wheel1Speed"]
-            peak = max(peak, abs(measured))
+            reading = checked.decode(frame_id, data, stamp)
+            if isinstance(reading, Reading):
+                measured = reading.values[reading.channels.index(WHEEL_1)]
+                peak = max(peak, abs(measured))
         elif frame_id == ESTIMATE.frame_id and measured is not None:
             estimate = DATABASE.decode_message(frame_id, data)
             if estimate["EstWheel1SpeedValid"]:
