@@ -25,6 +25,7 @@ from railobs.canbus.codec import FrameDecoder, FrameEncoder, Reading
 from railobs.canbus.database import load_database
 from railobs.config import ConfigError
 from railobs.observers import Estimate
+from railobs.observers.base import Health
 from railobs_gateway.config import (
     GatewayConfig,
     LoopSettings,
@@ -454,11 +455,30 @@ def test_under_systemd_the_gateway_says_ready_feeds_the_watchdog_and_says_stoppi
     assert 10 <= states.count("WATCHDOG=1") <= 20  # every 0.2 s for ~3 s
 
 
-def test_a_command_frame_selects_the_observer_on_can_and_resets_them() -> None:
+def _until(condition, timeout_s: float = 60.0) -> bool:  # type: ignore[no-untyped-def]
+    """Poll ``condition``; the timeout guards against a hang, it bounds nothing."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if condition():
+            return True
+        time.sleep(0.01)
+    return False
+
+
+def test_a_command_frame_selects_the_observer_on_can_and_restarts_them() -> None:
     scenario = cut("paper1-case1", 1.0)
     channel = "command-test"
     status_id = DATABASE.get_message_by_name("GwStatus").frame_id
     modes: list[int] = []
+    open_loop_health: list[int] = []
+
+    def seen(t_s: float, name: str, estimate: Estimate) -> None:
+        if name == "open-loop":
+            open_loop_health.append(estimate.health)
+
+    def converging() -> bool:
+        return bool(open_loop_health and open_loop_health[-1] & Health.CONVERGING)
+
     with (
         can.Bus(interface="virtual", channel=channel) as gateway_bus,
         can.Bus(interface="virtual", channel=channel) as controller,
@@ -467,22 +487,25 @@ def test_a_command_frame_selects_the_observer_on_can_and_resets_them() -> None:
             controller,
             [lambda m: modes.append(m.data[0] & 0x0F) if m.arbitration_id == status_id else None],
         )
-        gateway = Gateway(gateway_config(scenario, channel), gateway_bus)
+        gateway = Gateway(gateway_config(scenario, channel), gateway_bus, on_estimates=seen)
         stop = threading.Event()
         runner = threading.Thread(target=lambda: gateway.run(stop))
         runner.start()
-        time.sleep(0.3)
-        before = gateway._bound[1].observer
-        encoder = FrameEncoder(DATABASE)
-        frame_id, data = encoder.encode("GwCommand", {"Reset": 1, "SelectObserver": 5})  # open-loop
+        settled = _until(lambda: bool(open_loop_health) and not converging())
+        frame_id, data = FrameEncoder(DATABASE).encode(
+            "GwCommand", {"Reset": 1, "SelectObserver": 5}
+        )  # open-loop
         controller.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
-        time.sleep(0.4)
+        restarted = _until(converging)
+        selected = _until(lambda: bool(modes) and modes[-1] == 5)
         stop.set()
         runner.join()
         notifier.stop()
-    assert gateway.primary == "open-loop" and gateway.counters.commands == 1
-    assert modes[0] == 1 and modes[-1] == 5  # GwStatus.Mode: ekf-pe, then open-loop
-    assert gateway._bound[1].observer is not before
+    assert settled, "open-loop never settled"
+    assert open_loop_health[0] & Health.CONVERGING  # nothing valid straight after the start
+    assert restarted, "the Reset did not restart the observers"
+    assert selected and gateway.primary == "open-loop" and gateway.counters.commands == 1
+    assert modes[0] == 1  # GwStatus.Mode: ekf-pe, then open-loop
 
 
 def test_on_the_loops_own_clock_stale_inputs_are_flagged_within_three_loop_periods(

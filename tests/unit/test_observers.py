@@ -14,6 +14,7 @@ from railobs.observers import (
     build_observer,
     load_tuned_file,
 )
+from railobs.observers.base import Observer
 from railobs.observers.ekf_pe import EkfPe, EkfPeTuning
 from railobs.plants import load_plant
 from railobs.plants.running_gear import linearise
@@ -93,6 +94,40 @@ def test_ten_percent_initial_error_is_survived(name: str, plant: str) -> None:
     error = _speed_error(run, observer, ticks, estimates)
     if observer.measurement_names:  # a closed loop converges; the open loop only stays bounded
         assert error[ticks > 2.0].max() < 0.2 * error[0] + 0.01
+
+
+@pytest.mark.parametrize(("name", "plant"), COMBINATIONS)
+def test_nothing_is_valid_until_settled_after_a_start_and_after_a_restart(
+    name: str, plant: str
+) -> None:
+    observer, run = _observer(name, plant)
+    settle_s = observer.settings.settle_s
+    ticks, estimates = _drive(observer, run, 2.0)
+    converging = np.array([bool(e.health & Health.CONVERGING) for e in estimates])
+    valid = np.array([e.valid.any() for e in estimates])
+    assert converging[ticks < settle_s - 1e-6].all() and not valid[ticks < settle_s - 1e-6].any()
+    assert not converging[ticks >= settle_s + 0.002].any() and valid[ticks > 1.0].all()
+
+    observer.restart()  # at 2 s, mid-run: the beliefs it was built with are long out of date
+    later = 2.0 + ticks
+    u, u_age = latest_values(run.measurements, observer.input_names, later)
+    y, y_age = latest_values(run.measurements, observer.measurement_names, later)
+    again = [observer.step(float(t), u[k], u_age[k], y[k], y_age[k]) for k, t in enumerate(later)]
+    converging = np.array([bool(e.health & Health.CONVERGING) for e in again])
+    assert converging[ticks < settle_s - 1e-6].all()
+    assert not any(e.valid.any() for e in again[: int(settle_s / 0.002) - 1])
+    assert not converging[ticks >= settle_s + 0.002].any()
+    error = _speed_error(run, observer, later, again)
+    if observer.measurement_names:
+        assert error[ticks >= settle_s].max() < 0.05, error[ticks >= settle_s].max()
+    if type(observer)._start_from is not Observer._start_from:  # took over from the measurements
+        assert error[0] < 0.05, error[0]
+        for c, contact in enumerate(run.contact_names):  # so the first creep forces are sane
+            name = f"creep_force_{contact}_n"  # (from its belief, ekf-pe's first was -2570 N)
+            if name in observer.estimate_names:
+                truth = np.interp(later[0], run.time_s, run.creep_force_n[:, c])
+                first = again[0].values[observer.estimate_names.index(name)]
+                assert abs(first - truth) < run.normal_force_n[0, c], (name, first, truth)
 
 
 def test_missing_and_stale_measurements_are_masked() -> None:

@@ -40,6 +40,9 @@ from railobs_gateway.systemd import Notifier
 
 STALE_GRACE_PERIODS = 2
 """A frame is stale once it is this many loop periods later than its cycle time."""
+FRESH_AGAIN_CYCLES = 5
+"""A stale frame is fresh again once it has kept its deadline this many cycles in a row
+(**assumed**): without it the flag flapped 254 times in 26 s under ordinary jitter."""
 INPUT_FRAMES = (
     "RigWheelSpeed12", "RigWheelSpeed34", "RigRoller", "RigMotorTorque12", "RigMotorTorque34",
     "RigBrake", "RigForceWheel1", "RigForceWheel2", "RigForceWheel3", "RigForceWheel4",
@@ -144,6 +147,11 @@ class Gateway:
             name: (cycles_s[name] or 0.0) / loop.time_scale + STALE_GRACE_PERIODS / loop.rate_hz
             for name in self._used_frames
         }
+        self._fresh_again_after_s = {
+            name: FRESH_AGAIN_CYCLES * (cycles_s[name] or 0.0) / loop.time_scale
+            for name in self._used_frames
+        }
+        self._fresh_since_s: dict[str, float] = {}
         self._every = {  # each output frame's cycle in whole loop ticks
             name: max(1, round((cycle or 0.0) * loop.rate_hz))
             for name, cycle in cycles_s.items()
@@ -310,10 +318,19 @@ class Gateway:
                 zenoh_out.publish(f"{self.config.zenoh.base_key}/status", self.status())
 
     def _stale_inputs(self, now: float) -> int:
-        mask = 0
+        """The stale mask, with hysteresis: a frame is stale as soon as it is overdue, and
+        fresh again only once it has kept its deadline for ``FRESH_AGAIN_CYCLES`` cycles."""
+        mask = self._stale_mask
         for name, age_s in self._store.frame_ages_s(self._used_frames, now).items():
+            bit = 1 << INPUT_FRAMES.index(name)
             if age_s > self._stale_after_s[name]:
-                mask |= 1 << INPUT_FRAMES.index(name)
+                mask |= bit
+                self._fresh_since_s.pop(name, None)
+            elif mask & bit:
+                since = self._fresh_since_s.setdefault(name, now)
+                if now - since >= self._fresh_again_after_s[name]:
+                    mask &= ~bit
+                    del self._fresh_since_s[name]
         return mask
 
     def _status_frame(self, primary: Estimate, stale: int) -> tuple[int, bytes]:
@@ -397,4 +414,5 @@ class Gateway:
                     self._estimate_encoder = self._make_estimate_encoder()
         if self._pending_reset:
             self._pending_reset = False
-            self._bound = [self._bind(b.observer.name) for b in self._bound]
+            for bound in self._bound:  # no file, no build: the observers start anew
+                bound.observer.restart()

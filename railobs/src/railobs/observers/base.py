@@ -6,6 +6,13 @@ never lets a non-finite estimate out. Each observer implements only
 ``_predict`` (the model over one step, with the inputs it was given) and
 ``_correct`` (the measurement update with the measurements that are valid).
 
+A valid flag is earned: after the observer starts, and after every
+:meth:`Observer.restart`, its estimates are flagged ``CONVERGING`` and not
+valid until it has had measurements for ``settle_s``. A restart takes no file
+and builds nothing: it returns to the state the observer was built with, then
+starts from the first measurements it gets where the observer knows how
+(``_start_from``), not from a belief the vehicle may have left long ago.
+
 Inputs and measurements arrive as arrays in the order the observer names
 them (:attr:`Observer.input_names`, :attr:`Observer.measurement_names`),
 each with its age in seconds; NaN or ``inf`` age means missing. Mapping
@@ -16,6 +23,7 @@ evaluation, the gateway), not in the fixed-rate path.
 from __future__ import annotations
 
 import abc
+import copy
 import math
 from dataclasses import dataclass, field
 
@@ -42,6 +50,10 @@ class ObserverSettings:
     measurement_lag_s: float = field(default=0.0, metadata=bounds(ge=0, le=0.1))
     """How much older a measured value is than its sample: an encoder counting pulses
     over a window ``T_w`` reports the mean speed over it, ``T_w / 2`` late."""
+    settle_s: float = field(default=0.25, metadata=bounds(ge=0, le=10.0))
+    """After a start or restart, how long the observer must have had measurements before
+    its estimates are flagged valid (**assumed**: ekf-pe's creep forces settle within
+    0.01-0.32 s from paper 1's Table 2 starts)."""
 
     @property
     def period_s(self) -> float:
@@ -62,6 +74,8 @@ class Health:
     """The step differed from the nominal period by more than ``DT_TOLERANCE``."""
     REJECTED = 1 << 4
     """The step gave a non-finite estimate: the previous step's state was kept instead."""
+    CONVERGING = 1 << 5
+    """Started or restarted less than ``settle_s`` of measurements ago: nothing is valid yet."""
 
 
 @dataclass(slots=True)
@@ -92,6 +106,9 @@ class Observer(abc.ABC):
         self.settings = settings
         self._last_time_s: float | None = None
         self._last_measured_s = -math.inf
+        self._first_measured_s: float | None = None
+        self._initial: object = None
+        self._start_pending = False
         self._held_inputs = np.zeros(len(self.input_names))
         self._all_valid = np.ones(len(self.estimate_names), dtype=bool)
         self._none_valid = np.zeros(len(self.estimate_names), dtype=bool)
@@ -115,6 +132,8 @@ class Observer(abc.ABC):
     ) -> Estimate:
         """Advance to ``time_s`` with the latest inputs and measurements and their ages."""
         health = Health.OK
+        if self._initial is None:
+            self._initial = self._snapshot()
         dt = self._time_step(time_s)
         if abs(dt - self.settings.period_s) > DT_TOLERANCE * self.settings.period_s:
             health |= Health.TIME_STEP
@@ -129,6 +148,13 @@ class Observer(abc.ABC):
             self._held_inputs = np.where(good_inputs, inputs, self._held_inputs)
             used_inputs = good_inputs
 
+        if self._start_pending:
+            fresh = _fresh_and_finite(
+                measurements, measurement_ages_s, self.settings.max_measurement_age_s
+            )
+            if fresh is None or fresh.any():
+                self._start_from(measurements, self._every_measurement if fresh is None else fresh)
+                self._start_pending = False
         snapshot = self._snapshot()
         self._predict(dt, self._held_inputs)
         rates = self._measured_rates()
@@ -152,21 +178,46 @@ class Observer(abc.ABC):
             innovation = np.full(len(self.measurement_names), np.nan)
         if usable.any() or not usable.size:  # an observer without measurements is never stale
             self._last_measured_s = time_s
+            if self._first_measured_s is None:
+                self._first_measured_s = time_s
         values = self._estimates()
         if not all(map(math.isfinite, values.tolist())):
             self._restore(snapshot)  # hold the last good estimate rather than publish NaN
             health |= Health.REJECTED
             values = self._estimates()
+        settled = (
+            self._first_measured_s is not None
+            and time_s - self._first_measured_s >= self.settings.settle_s - 1e-9
+        )
+        if settled:
+            valid = self._validity(time_s - self._last_measured_s <= self.settings.max_prediction_s)
+        else:
+            health |= Health.CONVERGING
+            valid = self._none_valid
         return Estimate(
             time_s=time_s,
             values=values,
-            valid=self._validity(time_s - self._last_measured_s <= self.settings.max_prediction_s),
+            valid=valid,
             health=health,
             innovation=innovation,
             nis=nis,
             used_measurements=usable,
             used_inputs=used_inputs,
         )
+
+    def restart(self) -> None:
+        """Start again: the state the observer was built with, taken over by the first
+        measurements it gets (``_start_from``), flagged ``CONVERGING`` for ``settle_s``.
+
+        Cheap and free of I/O: the gateway calls it in its loop on a ``GwCommand`` Reset.
+        """
+        if self._initial is not None:
+            self._restore(copy.deepcopy(self._initial))  # the initial state stays pristine
+        self._last_time_s = None
+        self._last_measured_s = -math.inf
+        self._first_measured_s = None
+        self._held_inputs = np.zeros(len(self.input_names))
+        self._start_pending = True
 
     def _time_step(self, time_s: float) -> float:
         if self._last_time_s is None:
@@ -199,6 +250,11 @@ class Observer(abc.ABC):
     @abc.abstractmethod
     def _restore(self, snapshot: object) -> None:
         """Return to the state of ``snapshot``."""
+
+    def _start_from(self, measurements: FloatArray, usable: np.ndarray) -> None:
+        """After a restart, take the state from the usable measurements, where the observer
+        measures a state directly; by default nothing (the built state stands)."""
+        del measurements, usable
 
     def _measured_rates(self) -> FloatArray | None:
         """The model's rate of change of each measured quantity over the last prediction.

@@ -200,6 +200,13 @@ class EkfPe(Observer):
             (self.x, self.mu, self._forces, (self.plant.roller_radius_m * self.x[4],))
         )
 
+    def _start_from(self, measurements: FloatArray, usable: np.ndarray) -> None:
+        """The five speeds are measured directly (``C = I``): take them, and the creep
+        forces of that slip."""
+        self.x = np.where(usable, measurements, self.x)
+        self._contacts = rates_and_jacobian(self.x, np.zeros(4), self.mu, self._constants)[2]
+        self._forces = self._contacts[:, 0].copy()
+
     def _snapshot(self) -> object:
         # Every step rebinds these to new objects, never mutates them: references suffice.
         return self.x, self.p, self.mu, self._integral, self._forces

@@ -91,10 +91,21 @@ class RobustLmi(Observer):
         self._g_torque, self._g_resistance = g_w.T.tolist()
         self._speed_row, self._omega_row = estimator.c_e.tolist()
         self._radius = plant.wheel_radius_m
-        # Start rolling without slip: the least-norm x_e with C_e x_e = [v, v / R].
-        start = np.array([initial_speed_mps, initial_speed_mps / plant.wheel_radius_m])
-        self.x_e: list[float] = np.linalg.lstsq(estimator.c_e, start, rcond=None)[0].tolist()
-        self._omega_before = float(start[1])
+        self._c_e = estimator.c_e
+        self.x_e: list[float] = self._rolling_without_slip(initial_speed_mps)
+        self._omega_before = initial_speed_mps / plant.wheel_radius_m
+
+    def _rolling_without_slip(self, speed_mps: float) -> list[float]:
+        """The least-norm ``x_e`` with ``C_e x_e = [v, v / R]``."""
+        target = np.array([speed_mps, speed_mps / self._radius])
+        return list(np.linalg.lstsq(self._c_e, target, rcond=None)[0].tolist())
+
+    def _start_from(self, measurements: FloatArray, usable: np.ndarray) -> None:
+        """After a restart only the wheel speed is known: start rolling without slip at it
+        (the valid flag waits for ``settle_s``)."""
+        if usable[0]:
+            omega = float(measurements[0])
+            self.x_e, self._omega_before = self._rolling_without_slip(omega * self._radius), omega
 
     @staticmethod
     def _dot(row: list[float], x: list[float]) -> float:
