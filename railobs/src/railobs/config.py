@@ -71,6 +71,14 @@ def bounds(
     return {name: value for name, value in limits.items() if value is not None}
 
 
+def positive_seconds(text: str) -> float:
+    """A command line's duration: finite and above zero (argparse names the option)."""
+    value = float(text)
+    if not (math.isfinite(value) and value > 0):
+        raise ValueError(f"not a positive number of seconds: {text}")
+    return value
+
+
 def unit_of(key: str) -> str | None:
     """The unit a key's suffix names, longest suffix first (``_s_per_m`` before ``_m``)."""
     for suffix in sorted(UNIT_SUFFIXES, key=len, reverse=True):
@@ -79,15 +87,43 @@ def unit_of(key: str) -> str | None:
     return None
 
 
-def load_toml(path: Path) -> dict[str, Any]:
-    """Read a TOML file, turning a syntax error into a :class:`ConfigError`."""
+MAX_TOML_BYTES = 1024 * 1024
+"""No configuration, scenario or parameter file of ours comes near this; a larger input (a
+device such as ``/dev/zero``, a log passed by mistake) is refused before it is read whole."""
+
+
+def read_text_file(path: Path) -> str:
+    """A configuration file's text, or a :class:`ConfigError` saying why it has none.
+
+    UTF-8, with or without a byte-order mark (editors on Windows write one); at most
+    :data:`MAX_TOML_BYTES`.
+    """
     try:
         with path.open("rb") as handle:
-            return tomllib.load(handle)
-    except tomllib.TOMLDecodeError as error:
-        raise ConfigError(str(path), "", f"not valid TOML: {error}") from error
+            raw = handle.read(MAX_TOML_BYTES + 1)
     except OSError as error:
         raise ConfigError(str(path), "", f"cannot be read: {error.strerror}") from error
+    if len(raw) > MAX_TOML_BYTES:
+        raise ConfigError(str(path), "", f"larger than {MAX_TOML_BYTES} bytes: not a TOML file")
+    try:
+        return raw.decode("utf-8").removeprefix("\ufeff")
+    except UnicodeDecodeError as error:
+        raise ConfigError(
+            str(path), "", f"not UTF-8 text (byte 0x{raw[error.start]:02x} at offset {error.start})"
+        ) from None
+
+
+def parse_toml(text: str, source: str) -> dict[str, Any]:
+    """TOML text as tables, a syntax error as a :class:`ConfigError` naming ``source``."""
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as error:
+        raise ConfigError(source, "", f"not valid TOML: {error}") from error
+
+
+def load_toml(path: Path) -> dict[str, Any]:
+    """Read and parse a TOML file; every way it can be wrong is a :class:`ConfigError`."""
+    return parse_toml(read_text_file(path), str(path))
 
 
 def build(cls: type[T], data: Mapping[str, Any], *, source: str, prefix: str = "") -> T:

@@ -30,7 +30,7 @@ from typing import Any
 
 import can
 
-from railobs.config import ConfigError
+from railobs.config import ConfigError, positive_seconds
 from railobs.stopping import stop_on_signals
 from railobs_gateway.config import GatewayConfig, load_config
 from railobs_gateway.gateway import Gateway
@@ -75,7 +75,7 @@ def _run_parser() -> argparse.ArgumentParser:
     parser.add_argument("-b", "--bitrate", type=int, help="bit/s (real interfaces only)")
     parser.add_argument("--rate", type=float, help="loop rate, Hz (100-2000)")
     parser.add_argument("--time-scale", type=float, help="plant s per wall s (a slowed rig)")
-    parser.add_argument("--duration", type=float, help="stop after this many seconds")
+    parser.add_argument("--duration", type=positive_seconds, help="stop after this many seconds")
     parser.add_argument("--log-json", action="store_true", help="structured logs, one JSON a line")
     return parser
 

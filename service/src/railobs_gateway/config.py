@@ -37,6 +37,8 @@ unknown observer or an impossible value stops start-up with the key named.
 
 from __future__ import annotations
 
+import difflib
+import logging
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -47,6 +49,8 @@ from railobs.config import ConfigError, bounds, build, load_toml
 from railobs.observers import OBSERVERS
 from railobs.parameters import merge_tables
 from railobs.plants import PLANTS
+
+log = logging.getLogger(__name__)
 
 ENVIRONMENT: Mapping[str, tuple[str, type]] = {
     "RAILOBS_INTERFACE": ("bus.interface", str),
@@ -59,6 +63,9 @@ ENVIRONMENT: Mapping[str, tuple[str, type]] = {
     "RAILOBS_UNIT": ("zenoh.unit", str),
 }
 """Environment variables and the keys they set."""
+NOT_OURS = frozenset({"RAILOBS_VM", "RAILOBS_IN_VM", "RAILOBS_VM_CACHE", "RAILOBS_VM_TIMEOUT_S"})
+"""``RAILOBS_*`` variables of the test VM's scripts, not the gateway's."""
+MAX_RECEIVE_BUFFER_BYTES = 256 * 1024 * 1024
 
 ZENOH_MODES = ("peer", "client", "router")
 
@@ -68,7 +75,9 @@ class BusSettings:
     interface: str = "socketcan"
     channel: str = "vcan0"
     bitrate: int | None = field(default=None, metadata=bounds(gt=0))
-    receive_buffer_bytes: int = field(default=4 * 1024 * 1024, metadata=bounds(gt=0))
+    receive_buffer_bytes: int = field(
+        default=4 * 1024 * 1024, metadata=bounds(ge=4096, le=MAX_RECEIVE_BUFFER_BYTES)
+    )
     """``SO_RCVBUF`` on a socket-backed bus (SocketCAN, UDP multicast): bursts beyond the
     default buffer are lost (python-can #657)."""
 
@@ -145,6 +154,11 @@ def load_config(
     document: dict[str, Any] = {} if path is None else load_toml(path)
     source = str(path) if path is not None else "defaults"
     env = os.environ if environment is None else environment
+    for variable in sorted(v for v in env if v.startswith("RAILOBS_")):
+        if variable not in ENVIRONMENT and variable not in NOT_OURS:
+            close = difflib.get_close_matches(variable, ENVIRONMENT, n=1)
+            hint = f"; did you mean {close[0]}?" if close else ""
+            log.warning("railobs-gateway: %s is not a variable of ours, ignored%s", variable, hint)
     layers: list[tuple[str, Mapping[str, Any]]] = []
     for variable, (key, kind) in ENVIRONMENT.items():
         if variable in env:
@@ -158,9 +172,20 @@ def load_config(
     for key, value in (overrides or {}).items():
         if value is not None:
             layers.append(("command line", {key: value}))
-    for _, layer in layers:
+    set_by: dict[str, str] = {}
+    for name, layer in layers:
         for dotted, value in layer.items():
             document = merge_tables(document, _nest(dotted, value))
+            set_by[dotted] = name
+    try:
+        return _build_and_check(document, source)
+    except ConfigError as error:  # blame the variable or the option that set the key
+        if error.key in set_by:
+            raise ConfigError(set_by[error.key], error.key, error.message) from None
+        raise
+
+
+def _build_and_check(document: dict[str, Any], source: str) -> GatewayConfig:
     if "plant_params" in document:
         raise ConfigError(source, "plant_params", "unknown key; did you mean [plant.params]?")
     plant_table = dict(document.get("plant", {}))

@@ -4,46 +4,101 @@ It subscribes to ``<key>`` (a key expression: ``railobs/**`` for every
 gateway, ``railobs/rig/gear1/**`` for one) and shows, per gateway, its
 status (primary observer, health, stale inputs, loop overruns and lateness,
 frame counters) and each observer's latest speeds, friction coefficients and
-creep forces. ``--record`` writes every sample it saw as JSON lines;
-``--plot`` draws the estimates it saw.
+creep forces. ``--record`` writes every sample it takes as JSON lines, as it
+takes it; ``--plot`` draws the estimates of the last ``WINDOW_SAMPLES`` it took.
+
+A sample that is not what a gateway publishes (not JSON, not a table, a
+field of the wrong type) is skipped and counted as malformed, never shown and
+never recorded: any peer can publish on the key, and the view must survive it.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import threading
 import time
+from collections import deque
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import zenoh
 
+from railobs.config import positive_seconds
 from railobs.stopping import stop_on_signals
 from railobs_gateway.zenoh_link import session_config
 
 REFRESH_S = 0.5
+WINDOW_SAMPLES = 20_000
+"""Samples kept for ``--plot``: memory stays bounded however long the monitor runs."""
+EXIT_BAD_ARGUMENT = 2
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _table_of(value: Any, check: Any) -> bool:
+    return isinstance(value, dict) and all(check(v) for v in value.values())
+
+
+def well_formed(key: str, payload: Any) -> bool:
+    """Whether ``payload`` is what a gateway publishes on ``key`` (``docs/gateway.md``), in
+    every field the view and the plot read."""
+    if not isinstance(payload, dict):
+        return False
+    if key.endswith("/status"):
+        counters, loop = payload.get("counters", {}), payload.get("loop", {})
+        return (
+            isinstance(payload.get("primary", ""), str)
+            and isinstance(payload.get("stale_inputs", []), list)
+            and all(isinstance(name, str) for name in payload.get("stale_inputs", []))
+            and isinstance(counters, dict)
+            and _table_of(counters.get("rejected", {}), _is_number)
+            and isinstance(loop, dict)
+            and all(_is_number(v) for v in loop.values())
+        )
+    if "/est/" in key:
+        return (
+            _is_number(payload.get("t_s"))
+            and isinstance(payload.get("observer", ""), str)
+            and _table_of(payload.get("values"), lambda v: v is None or _is_number(v))
+        )
+    return True  # another key under the expression (the queryable's): not drawn
 
 
 class Seen:
-    """Everything received, by key; the latest payload per key for the view."""
+    """What was taken, by key: the latest payload per key for the view, a bounded window for
+    the plot, each sample written to ``record`` as it is taken; malformed ones counted."""
 
-    def __init__(self) -> None:
-        self.samples: list[tuple[float, str, dict[str, Any]]] = []
+    def __init__(self, record: IO[str] | None = None) -> None:
+        self.samples: deque[tuple[float, str, dict[str, Any]]] = deque(maxlen=WINDOW_SAMPLES)
         self.latest: dict[str, dict[str, Any]] = {}
+        self.taken = 0
+        self.malformed = 0
         self.lock = threading.Lock()
+        self._record = record
 
     def take(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)
         try:
-            payload = json.loads(sample.payload.to_string())
-        except (ValueError, UnicodeDecodeError):
-            return
+            payload = json.loads(sample.payload.to_bytes().decode("utf-8"))
+        except (ValueError, UnicodeDecodeError, RecursionError):
+            payload = None
         with self.lock:
-            self.samples.append((time.monotonic(), key, payload))
+            if not well_formed(key, payload):
+                self.malformed += 1
+                return
+            received_s = time.monotonic()
+            self.taken += 1
+            self.samples.append((received_s, key, payload))
             self.latest[key] = payload
+            if self._record is not None:
+                line = {"received_s": received_s, "key": key, "payload": payload}
+                self._record.write(json.dumps(line) + "\n")
 
 
 def _number(value: Any, digits: int = 3) -> str:
@@ -97,15 +152,27 @@ def main(argv: Sequence[str]) -> int:
     parser.add_argument("--key", default="railobs/**", help="key expression of the gateways")
     parser.add_argument("--connect", action="append", help="Zenoh endpoint (repeatable)")
     parser.add_argument("--mode", default="peer", choices=("peer", "client"))
-    parser.add_argument("--duration", type=float, help="stop after this many seconds")
-    parser.add_argument("--record", type=Path, help="write every sample seen (JSON lines)")
+    parser.add_argument("--duration", type=positive_seconds, help="stop after this many seconds")
+    parser.add_argument("--record", type=Path, help="write every sample taken (JSON lines)")
     parser.add_argument("--plot", type=Path, help="draw the estimates seen (.png)")
     parser.add_argument("--quiet", action="store_true", help="no live view")
     args = parser.parse_args(argv)
+    try:
+        record = None if args.record is None else args.record.open("w", encoding="utf-8")
+    except OSError as error:
+        print(f"railobs-gateway monitor: --record {args.record}: {error.strerror}", file=sys.stderr)
+        return EXIT_BAD_ARGUMENT
+    try:
+        return _monitor(args, Seen(record))
+    finally:
+        if record is not None:
+            record.close()
+
+
+def _monitor(args: argparse.Namespace, seen: Seen) -> int:
     connect = args.connect or ["tcp/127.0.0.1:7447"]
     stop = threading.Event()
     stop_on_signals(stop, "railobs-gateway monitor")
-    seen = Seen()
     interactive = sys.stdout.isatty()
     with zenoh.open(session_config(args.mode, [], connect, False)) as session:
         subscriber = session.declare_subscriber(args.key, seen.take)
@@ -116,20 +183,22 @@ def main(argv: Sequence[str]) -> int:
             if not args.quiet:
                 with seen.lock:
                     view = render(dict(seen.latest))
-                print(("\x1b[H\x1b[2J" if interactive else "") + view, flush=True)
+                    malformed = seen.malformed
+                print(("\x1b[H\x1b[2J" if interactive else "") + view
+                      + (f"\n(malformed samples skipped: {malformed})" if malformed else ""),
+                      flush=True)  # fmt: skip
         subscriber.undeclare()
-    print(f"monitor: {len(seen.samples)} samples from {len({k for _, k, _ in seen.samples})} keys",
-          file=sys.stderr)  # fmt: skip
-    if args.record is not None:
-        with args.record.open("w", encoding="utf-8") as out:
-            for t, key, payload in seen.samples:
-                out.write(json.dumps({"received_s": t, "key": key, "payload": payload}) + "\n")
+    with seen.lock:
+        keys = len(seen.latest)
+        print(f"monitor: {seen.taken} samples from {keys} keys, {seen.malformed} malformed skipped",
+              file=sys.stderr)  # fmt: skip
+        samples = list(seen.samples)
     if args.plot is not None:
-        plot(seen.samples, args.plot)
+        plot(samples, args.plot)
     return 0
 
 
-def plot(samples: list[tuple[float, str, dict[str, Any]]], path: Path) -> None:
+def plot(samples: Sequence[tuple[float, str, dict[str, Any]]], path: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from railobs.config import ConfigError, bounds, build, load_toml
+from railobs.config import ConfigError, bounds, build, parse_toml, read_text_file
 from railobs.parameters import merge_tables
 from railobs.plants import PLANTS, Plant, load_plant
 from railobs_sim.controllers import ReadhesionSettings, SpeedLimiter
@@ -147,9 +147,8 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     """Read, validate and build a scenario file."""
     path = resolve(str(name_or_path))
     source = str(path)
-    document = load_toml(path)
-    text = path.read_text(encoding="utf-8")
-    return parse_scenario(document, source=source, text=text)
+    text = read_text_file(path)
+    return parse_scenario(parse_toml(text, source), source=source, text=text)
 
 
 def parse_scenario(document: Mapping[str, Any], *, source: str, text: str = "") -> Scenario:

@@ -1,0 +1,175 @@
+"""Every input a user can get wrong gives a named error and exit status 2, never a traceback.
+
+The commands run in this process (their ``main``), so each case costs milliseconds; the
+message must name what to fix: the file, the key, the variable or the option.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import tempfile
+from pathlib import Path
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from railobs.config import MAX_TOML_BYTES, ConfigError, load_toml, positive_seconds
+from railobs_gateway import cli as gateway_cli
+from railobs_gateway.config import load_config
+from railobs_sim.scenario import load_scenario, resolve
+
+EXIT_BAD_INPUT = 2
+FUZZ_DIR = Path(tempfile.mkdtemp(prefix="railobs-fuzz-"))
+
+
+def _exit_status(argv: list[str]) -> int:
+    try:
+        return gateway_cli.main(argv)
+    except SystemExit as stop:  # argparse's own errors
+        return int(stop.code or 0)
+
+
+@pytest.mark.parametrize(
+    ("content", "says"),
+    [
+        (b"\xff\xfe\x00binary", "not UTF-8 text (byte 0xff at offset 0)"),
+        (b"[loop]\nrate_hz = \xe9\n", "not UTF-8 text (byte 0xe9 at offset 17)"),
+        (b"[loop\n", "not valid TOML"),
+    ],
+)
+def test_a_config_that_is_not_utf8_toml_is_named(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], content: bytes, says: str
+) -> None:
+    path = tmp_path / "gateway.toml"
+    path.write_bytes(content)
+    assert _exit_status(["self-check", "--config", str(path)]) == EXIT_BAD_INPUT
+    assert f"{path}: {says}" in capsys.readouterr().err
+
+
+def test_a_byte_order_mark_is_read_past(tmp_path: Path) -> None:
+    path = tmp_path / "gateway.toml"
+    path.write_bytes(b"\xef\xbb\xbf[loop]\nrate_hz = 400.0\n")
+    assert load_config(path, environment={}).loop.rate_hz == 400.0
+    scenario = tmp_path / "scenario.toml"
+    scenario.write_bytes(b"\xef\xbb\xbf" + resolve("paper1-case1").read_bytes())
+    assert load_scenario(scenario).settings.scenario.duration_s > 0
+
+
+def test_an_endless_file_is_refused_before_it_is_read_whole() -> None:
+    with pytest.raises(ConfigError, match=f"larger than {MAX_TOML_BYTES} bytes"):
+        load_toml(Path("/dev/zero"))
+
+
+def test_a_bad_environment_value_is_blamed_on_its_variable() -> None:
+    with pytest.raises(ConfigError) as caught:
+        load_config(None, environment={"RAILOBS_RATE_HZ": "99999"})
+    assert (caught.value.source, caught.value.key) == ("RAILOBS_RATE_HZ", "loop.rate_hz")
+    with pytest.raises(ConfigError) as caught:
+        load_config(None, overrides={"loop.rate_hz": 99999.0}, environment={})
+    assert caught.value.source == "command line"
+
+
+def test_a_misspelled_variable_is_said_with_its_likely_name(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    with caplog.at_level(logging.WARNING):
+        load_config(None, environment={"RAILOBS_RATEHZ": "100"})
+    assert "RAILOBS_RATEHZ is not a variable of ours" in caplog.text
+    assert "did you mean RAILOBS_RATE_HZ?" in caplog.text
+
+
+def test_the_receive_buffer_has_an_upper_bound(tmp_path: Path) -> None:
+    path = tmp_path / "gateway.toml"
+    path.write_text("[bus]\nreceive_buffer_bytes = 100000000000000\n", encoding="utf-8")
+    with pytest.raises(ConfigError) as caught:
+        load_config(path, environment={})
+    assert caught.value.key == "bus.receive_buffer_bytes"
+
+
+@pytest.mark.parametrize("duration", ["-1", "0", "nan", "inf", "soon"])
+def test_a_duration_must_be_positive_seconds(
+    duration: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert _exit_status(["--duration", duration, "-i", "virtual"]) == EXIT_BAD_INPUT
+    assert "argument --duration" in capsys.readouterr().err
+    assert _exit_status(["monitor", "--duration", duration]) == EXIT_BAD_INPUT
+
+
+def test_a_monitor_record_into_a_missing_folder_is_named(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    record = tmp_path / "missing" / "samples.jsonl"
+    assert _exit_status(["monitor", "--record", str(record), "--duration", "1"]) == EXIT_BAD_INPUT
+    assert f"--record {record}: No such file or directory" in capsys.readouterr().err
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.binary(max_size=300))
+def test_any_bytes_as_a_config_file_give_a_config_or_a_named_error(data: bytes) -> None:
+    path = FUZZ_DIR / "gateway.toml"
+    path.write_bytes(data)
+    try:
+        load_config(path, environment={})
+    except ConfigError as error:
+        assert error.source == str(path)
+
+
+@given(st.text(max_size=20))
+def test_positive_seconds_takes_only_finite_positive_numbers(text: str) -> None:
+    try:
+        value = positive_seconds(text)
+    except ValueError:
+        return
+    assert value > 0 and value != float("inf")
+
+
+def _toml_value(value: object) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)  # nan, inf and -inf are TOML too
+    if isinstance(value, list):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    return json.dumps(value)
+
+
+KEYS = {
+    "bus": ["interface", "channel", "bitrate", "receive_buffer_bytes", "typo_s"],
+    "loop": ["rate_hz", "time_scale", "max_input_age_s", "measurement_lag_s", "rate_khz"],
+    "zenoh": ["enabled", "mode", "vehicle", "unit", "listen", "connect", "publish_rate_hz"],
+    "plant": ["name", "parameter_file"],
+}
+SCALARS = st.one_of(
+    st.booleans(),
+    st.integers(min_value=-(2**70), max_value=2**70),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.text(max_size=8),
+    st.lists(st.one_of(st.integers(-5, 5), st.text(max_size=4)), max_size=3),
+)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    st.dictionaries(
+        st.sampled_from(sorted(KEYS)),
+        st.lists(st.tuples(st.integers(0, 4), SCALARS), max_size=4),
+        max_size=4,
+    )
+)
+def test_any_values_under_the_configs_keys_give_a_config_or_a_named_error(
+    tables: dict[str, list[tuple[int, object]]],
+) -> None:
+    lines = []
+    for table, entries in tables.items():
+        lines.append(f"[{table}]")
+        keys = KEYS[table]
+        chosen = {keys[index % len(keys)]: value for index, value in entries}
+        lines += [f"{key} = {_toml_value(value)}" for key, value in chosen.items()]
+    path = FUZZ_DIR / "structured.toml"
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    try:
+        load_config(path, environment={})
+    except ConfigError as error:
+        assert error.source == str(path)
