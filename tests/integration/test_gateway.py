@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -416,19 +417,45 @@ def test_the_monitor_shows_records_and_plots_what_a_gateway_publishes(tmp_path: 
         stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     record, figure = tmp_path / "seen.jsonl", tmp_path / "seen.png"
-    monitor = subprocess.run(
-        [str(BIN / "railobs-gateway"), "monitor", "--key", "railobs/mon/**", "--connect",
-         f"tcp/127.0.0.1:{port}", "--duration", "5", "--record", str(record),
-         "--plot", str(figure)],
-        capture_output=True, text=True, timeout=60,
-    )  # fmt: skip
+    # Another peer puts what no gateway would on the same keys: a list, a string, wrong
+    # types, missing fields, no JSON at all. The monitor must skip and count them.
+    malformed = [
+        b"[1, 2]", b'"status"', b'{"t_s": "late", "values": {}}', b'{"values": 3}',
+        b'{"stale_inputs": "RigRoller"}', b'{"loop": {"overruns": "x"}}', b"\xff{",
+    ]  # fmt: skip
+    stop = threading.Event()
+    with zenoh.open(session_config("peer", [f"tcp/127.0.0.1:{port + 1}"], [], False)) as rogue:
+
+        def forge() -> None:
+            while not stop.wait(0.05):
+                for k, payload in enumerate(malformed):
+                    kind = "status" if k % 2 else "est/ekf-pe"
+                    rogue.put(f"railobs/mon/gear1/{kind}", payload)
+
+        forger = threading.Thread(target=forge)
+        forger.start()
+        monitor = subprocess.run(
+            [str(BIN / "railobs-gateway"), "monitor", "--key", "railobs/mon/**", "--connect",
+             f"tcp/127.0.0.1:{port}", "--connect", f"tcp/127.0.0.1:{port + 1}", "--duration",
+             "5", "--record", str(record), "--plot", str(figure)],
+            capture_output=True, text=True, timeout=60,
+        )  # fmt: skip
+        stop.set()
+        forger.join()
     _, stderr = gateway.communicate(timeout=60)
     assert monitor.returncode == 0, monitor.stderr
     assert gateway.returncode == 0, stderr
     assert "railobs/mon/gear1  primary ekf-pe" in monitor.stdout
     assert "stale RigWheelSpeed12" in monitor.stdout  # no rig: every input is missing, and says so
-    keys = {json.loads(line)["key"] for line in record.read_text().splitlines()}
-    assert keys == {"railobs/mon/gear1/est/ekf-pe", "railobs/mon/gear1/status"}
+    skipped = re.search(r"(\d+) malformed skipped", monitor.stderr)
+    assert skipped and int(skipped.group(1)) > 0, monitor.stderr
+    recorded = [json.loads(line) for line in record.read_text().splitlines()]
+    assert {r["key"] for r in recorded} == {
+        "railobs/mon/gear1/est/ekf-pe",
+        "railobs/mon/gear1/status",
+    }
+    assert all(isinstance(r["payload"], dict) for r in recorded)
+    assert all(isinstance(r["payload"]["t_s"], float) for r in recorded if "/est/" in r["key"])
     assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 

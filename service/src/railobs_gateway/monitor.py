@@ -51,20 +51,23 @@ def well_formed(key: str, payload: Any) -> bool:
     if not isinstance(payload, dict):
         return False
     if key.endswith("/status"):
-        counters, loop = payload.get("counters", {}), payload.get("loop", {})
+        counters, loop, stale = (
+            payload.get("counters"),
+            payload.get("loop"),
+            payload.get("stale_inputs"),
+        )
         return (
-            isinstance(payload.get("primary", ""), str)
-            and isinstance(payload.get("stale_inputs", []), list)
-            and all(isinstance(name, str) for name in payload.get("stale_inputs", []))
+            isinstance(payload.get("primary"), str)
+            and isinstance(stale, list)
+            and all(isinstance(name, str) for name in stale)
             and isinstance(counters, dict)
             and _table_of(counters.get("rejected", {}), _is_number)
-            and isinstance(loop, dict)
-            and all(_is_number(v) for v in loop.values())
+            and _table_of(loop, _is_number)
         )
     if "/est/" in key:
         return (
             _is_number(payload.get("t_s"))
-            and isinstance(payload.get("observer", ""), str)
+            and isinstance(payload.get("observer"), str)
             and _table_of(payload.get("values"), lambda v: v is None or _is_number(v))
         )
     return True  # another key under the expression (the queryable's): not drawn
