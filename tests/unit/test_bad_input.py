@@ -15,12 +15,16 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from railobs import cli as railobs_cli
+from railobs.canbus.codec import FrameEncoder
+from railobs.canbus.database import load_database
 from railobs.config import MAX_TOML_BYTES, ConfigError, load_toml, positive_seconds
 from railobs_gateway import cli as gateway_cli
 from railobs_gateway.config import load_config
 from railobs_sim.scenario import load_scenario, resolve
 
 EXIT_BAD_INPUT = 2
+DATABASE = load_database()
 FUZZ_DIR = Path(tempfile.mkdtemp(prefix="railobs-fuzz-"))
 
 
@@ -173,3 +177,54 @@ def test_any_values_under_the_configs_keys_give_a_config_or_a_named_error(
         load_config(path, environment={})
     except ConfigError as error:
         assert error.source == str(path)
+
+
+def _candump_lines(frames: int, start_s: float = 1.0) -> list[str]:
+    """``frames`` wheel-speed frames 2 ms apart, as candump -L writes them."""
+    encoder = FrameEncoder(DATABASE)
+    lines = []
+    for k in range(frames):
+        frame_id, data = encoder.encode("RigWheelSpeed12", {"Wheel1Speed": 1.0, "Wheel2Speed": 1.0})
+        lines.append(f"({start_s + 0.002 * k:.6f}) vcan0 {frame_id:03X}#{data.hex().upper()}")
+    return lines
+
+
+def _both_readers(path: Path) -> list[int]:
+    """The exit status of the gateway's replay and of railobs eval, over the log at ``path``."""
+    eval_argv = ["eval", str(path), "--scenario", "paper1-case1", "--observer", "ekf-pe"]
+    return [_exit_status(["replay", str(path)]), railobs_cli.main(eval_argv)]
+
+
+@pytest.mark.parametrize(
+    ("name", "content", "says"),
+    [
+        ("garbage.blf", b"garbage, not a BLF", "not a readable CAN log"),
+        ("empty.blf", b"", "not a readable CAN log"),
+        ("backwards.log", "\n".join(_candump_lines(3)[::-1]) + "\n", "frame 2: its time 1.002"),
+        (
+            "jump.log",
+            "\n".join([*_candump_lines(2), *_candump_lines(2, start_s=1e8)]) + "\n",
+            "frame 3: 1e+08 s after the previous frame",
+        ),
+    ],
+)
+def test_a_log_that_cannot_be_evaluated_is_named_with_its_frame(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], name: str, content: str | bytes, says: str
+) -> None:
+    path = tmp_path / name
+    path.write_bytes(content if isinstance(content, bytes) else content.encode())
+    assert _both_readers(path) == [EXIT_BAD_INPUT, EXIT_BAD_INPUT]
+    err = capsys.readouterr().err
+    assert err.count(f"{path}: {says}") == 2, err
+
+
+def test_a_last_line_cut_mid_write_is_skipped_with_a_warning(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], caplog: pytest.LogCaptureFixture
+) -> None:
+    lines = _candump_lines(101)
+    path = tmp_path / "cut.log"
+    path.write_text("\n".join(lines[:100]) + "\n" + lines[100][:20], encoding="utf-8")
+    with caplog.at_level(logging.WARNING):
+        assert _both_readers(path) == [0, 0]
+    assert f"{path}: the last line is cut mid-write: skipped" in caplog.text
+    assert "frames received 100" in capsys.readouterr().out  # the replay's count

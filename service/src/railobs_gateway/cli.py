@@ -31,6 +31,7 @@ from typing import Any
 import can
 
 from railobs.config import ConfigError, positive_seconds
+from railobs.logcheck import checked_frames
 from railobs.stopping import stop_on_signals
 from railobs_gateway.config import GatewayConfig, load_config
 from railobs_gateway.gateway import Gateway
@@ -253,7 +254,7 @@ def _replay(argv: list[str]) -> int:
                     rows.append(",".join([f"{t_s:.6f}", *(f"{v:.9g}" for v in estimate.values)]))
 
             gateway = Gateway(config, bus, on_estimates=keep)
-            counters = gateway.replay(can.LogReader(args.log))
+            counters = gateway.replay(checked_frames(lambda: can.LogReader(args.log), args.log))
     except (ConfigError, ValueError, OSError) as error:
         print(f"railobs-gateway replay: {error}", file=sys.stderr)
         return EXIT_BAD_CONFIG

@@ -24,10 +24,13 @@ import railobs
 from railobs.canbus.channels import CHANNEL_MAPS
 from railobs.canbus.codec import FrameDecoder, Reading
 from railobs.canbus.database import load_database
+from railobs.logcheck import LogError, checked_frames
 from railobs.runfile import Measurement, Run, RunFileError
 from railobs_sim.scenario import Scenario
 
 LOG_SUFFIXES = (".log", ".asc", ".blf")
+MIN_EVALUATED_S = 0.1
+"""A log must span at least this much for its metrics to mean anything."""
 
 
 @dataclass
@@ -53,7 +56,7 @@ def read_log(path: Path, plant: str) -> CanLog:
     log = CanLog({})
     start: float | None = None
     try:
-        for message in can.LogReader(path):
+        for message in checked_frames(lambda: can.LogReader(path), path):
             if message.is_error_frame or message.is_remote_frame:
                 continue
             log.received += 1
@@ -72,8 +75,8 @@ def read_log(path: Path, plant: str) -> CanLog:
                 times, values = samples.setdefault(channel, ([], []))
                 times.append(result.time_s)
                 values.append(value)
-    except (ValueError, OSError, EOFError) as error:
-        raise RunFileError(f"{path}: not a readable CAN log ({error})") from error
+    except LogError as error:
+        raise RunFileError(str(error)) from None
     if not log.used:
         raise RunFileError(f"{path}: no frame in it carries a {plant} channel")
     log.measurements = {
@@ -87,6 +90,11 @@ def reference_run(log: CanLog, scenario: Scenario, source: str) -> Run:
     """A :class:`Run` whose truth is what the log's sensors show (NaN where none shows it)."""
     plant = scenario.plant
     end_s = max(float(m.time_s[-1]) for m in log.measurements.values())
+    if end_s < MIN_EVALUATED_S:
+        raise RunFileError(
+            f"{source}: its frames span {end_s:.3f} s: too short to evaluate "
+            f"(at least {MIN_EVALUATED_S:g} s)"
+        )
     period = 1.0 / scenario.settings.simulation.output_rate_hz
     time_s = period * np.arange(int(np.floor(end_s / period)) + 1, dtype=np.float64)
 
