@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import logging
 import tempfile
+import tomllib
 from pathlib import Path
 
 import pytest
@@ -21,7 +22,7 @@ from railobs.canbus.database import load_database
 from railobs.config import MAX_TOML_BYTES, ConfigError, load_toml, positive_seconds
 from railobs_gateway import cli as gateway_cli
 from railobs_gateway.config import load_config
-from railobs_sim.scenario import load_scenario, resolve
+from railobs_sim.scenario import load_scenario, parse_scenario, resolve
 
 EXIT_BAD_INPUT = 2
 DATABASE = load_database()
@@ -228,3 +229,45 @@ def test_a_last_line_cut_mid_write_is_skipped_with_a_warning(
         assert _both_readers(path) == [0, 0]
     assert f"{path}: the last line is cut mid-write: skipped" in caplog.text
     assert "frames received 100" in capsys.readouterr().out  # the replay's count
+
+
+def _scenario_with(name: str, table: str, key: str, value: object) -> ConfigError:
+    document = tomllib.loads(resolve(name).read_text(encoding="utf-8"))
+    target = document
+    for part in table.split("."):
+        target = target.setdefault(part, {})
+    target[key] = value
+    with pytest.raises(ConfigError) as caught:
+        parse_scenario(document, source="edited.toml")
+    return caught.value
+
+
+@pytest.mark.parametrize(
+    ("table", "key", "value", "named"),
+    [
+        ("simulation", "step_s", 1e-12, "simulation.step_s"),
+        ("simulation", "output_rate_hz", 10000.0, None),  # fine: 18 s at 10 kHz
+        ("command", "motor_torque_nm", [0.0, 0.0, 1e30], "command.motor_torque_nm"),
+        ("plant", "mass_kg", 1e300, "plant.mass_kg"),
+    ],
+)
+def test_a_scenario_beyond_what_can_run_is_named_before_it_runs(
+    table: str, key: str, value: object, named: str | None
+) -> None:
+    name = "paper3-case2" if key in ("mass_kg", "motor_torque_nm") else "paper1-case1"
+    if named is None:
+        document = tomllib.loads(resolve(name).read_text(encoding="utf-8"))
+        document[table][key] = value
+        parse_scenario(document, source="edited.toml")
+        return
+    error = _scenario_with(name, table, key, value)
+    assert error.source == "edited.toml" and error.key.startswith(named), error
+
+
+def test_a_run_of_more_steps_than_can_be_kept_is_named() -> None:
+    document = tomllib.loads(resolve("paper1-case1").read_text(encoding="utf-8"))
+    document["scenario"]["duration_s"] = 3600.0
+    document["simulation"]["step_s"] = 1e-4  # fine for 18 s; 36 million steps for an hour
+    with pytest.raises(ConfigError, match=r"3\.6e\+07 steps; at most 5e\+06") as caught:
+        parse_scenario(document, source="edited.toml")
+    assert caught.value.key == "simulation.step_s"

@@ -94,6 +94,11 @@ def _unwrap(
     return values
 
 
+MAX_OVERRIDE_FACTOR = 1000.0
+"""An override (a scenario's ``[plant]`` table) more than three decades from the bundled value
+is refused: a mass in grams, a torque in kN m, or 1e300, which would run "successfully"."""
+
+
 def _check_override_keys(
     base: Mapping[str, Any], overrides: Mapping[str, Any], *, source: str, prefix: str
 ) -> None:
@@ -108,6 +113,19 @@ def _check_override_keys(
             raise ConfigError(source, dotted, f"expected {kind}")
         if isinstance(value, Mapping):
             _check_override_keys(base[key], value, source=source, prefix=dotted)
+        elif _is_real(value) and _is_real(base[key]) and base[key] != 0 and value != 0:
+            ratio = abs(value / base[key])
+            if not 1.0 / MAX_OVERRIDE_FACTOR <= ratio <= MAX_OVERRIDE_FACTOR:
+                raise ConfigError(
+                    source,
+                    dotted,
+                    f"{value:g} is more than {MAX_OVERRIDE_FACTOR:g} times off the bundled "
+                    f"{base[key]:g} (a unit mistake?); a parameter file of your own may go further",
+                )
+
+
+def _is_real(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
 
 
 def merge_tables(base: Mapping[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:

@@ -34,6 +34,14 @@ from railobs_sim.profiles import PiecewiseLinear
 from railobs_sim.sensors import Sensors
 from railobs_sim.wiring import WIRING
 
+MAX_TORQUE_NM = 1e6
+"""Ten times a heavy locomotive's axle torque: a larger demand is a typo, not a test case."""
+MAX_PRESSURE_BAR = 1000.0
+MAX_SIMULATED_STEPS = 5_000_000
+"""Steps one run may take (an hour at 1 ms is 3.6 million): a finer step would grow the run's
+record without bound (``step_s = 1e-12`` did, after passing ``check``)."""
+MAX_OUTPUT_SAMPLES = 10_000_000
+
 
 @dataclass(frozen=True)
 class ScenarioHeader:
@@ -46,7 +54,7 @@ class ScenarioHeader:
 
 @dataclass(frozen=True)
 class SimulationSettings:
-    step_s: float = field(default=0.001, metadata=bounds(gt=0, le=0.01))
+    step_s: float = field(default=0.001, metadata=bounds(ge=1e-5, le=0.01))
     output_rate_hz: float = field(default=1000.0, metadata=bounds(gt=0, le=10000))
     stop_at_standstill: bool = False
     """End the run once the reference speed falls below ``standstill_speed_mps`` (stop brakings)."""
@@ -67,9 +75,15 @@ class TrackSettings:
 @dataclass(frozen=True)
 class CommandSettings:
     time_s: tuple[float, ...]
-    motor_torque_nm: tuple[float, ...] | None = None
-    roller_torque_nm: tuple[float, ...] | None = None
-    brake_pressure_bar: tuple[float, ...] | None = field(default=None, metadata=bounds(ge=0))
+    motor_torque_nm: tuple[float, ...] | None = field(
+        default=None, metadata=bounds(ge=-MAX_TORQUE_NM, le=MAX_TORQUE_NM)
+    )
+    roller_torque_nm: tuple[float, ...] | None = field(
+        default=None, metadata=bounds(ge=-MAX_TORQUE_NM, le=MAX_TORQUE_NM)
+    )
+    brake_pressure_bar: tuple[float, ...] | None = field(
+        default=None, metadata=bounds(ge=0, le=MAX_PRESSURE_BAR)
+    )
     readhesion: ReadhesionSettings | None = None
     speed_limiter: SpeedLimiter | None = None
 
@@ -216,6 +230,21 @@ def _check_sampling(settings: ScenarioSettings, source: str) -> None:
     """Controllers act on whole steps; sensors sample no faster than the output grid."""
     step = settings.simulation.step_s
     output_rate = settings.simulation.output_rate_hz
+    duration = settings.scenario.duration_s
+    if duration / step > MAX_SIMULATED_STEPS:
+        raise ConfigError(
+            source,
+            "simulation.step_s",
+            f"{duration:g} s in steps of {step:g} s is {duration / step:.3g} steps; "
+            f"at most {MAX_SIMULATED_STEPS:g}",
+        )
+    if duration * output_rate > MAX_OUTPUT_SAMPLES:
+        raise ConfigError(
+            source,
+            "simulation.output_rate_hz",
+            f"{duration:g} s at {output_rate:g} Hz is {duration * output_rate:.3g} samples; "
+            f"at most {MAX_OUTPUT_SAMPLES:g}",
+        )
     for key, rate in settings.sensors.sample_rates_hz().items():
         if rate > output_rate:
             raise ConfigError(
