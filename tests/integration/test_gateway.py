@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import re
@@ -27,7 +28,9 @@ from railobs.canbus.database import load_database
 from railobs.config import ConfigError
 from railobs.observers import Estimate
 from railobs.observers.base import Health
+from railobs_gateway.commands import command_signals, read_key_file, write_key_file
 from railobs_gateway.config import (
+    CommandSettings,
     GatewayConfig,
     LoopSettings,
     ObserverEntry,
@@ -492,8 +495,13 @@ def _until(condition, timeout_s: float = 60.0) -> bool:  # type: ignore[no-untyp
     return False
 
 
-def test_a_command_frame_selects_the_observer_on_can_and_restarts_them() -> None:
+def test_an_authenticated_command_selects_the_observer_on_can_and_restarts_them(
+    tmp_path: Path,
+) -> None:
     scenario = cut("paper1-case1", 1.0)
+    key_file = tmp_path / "gateway.key"
+    write_key_file(key_file)
+    key = read_key_file(key_file, "test")
     channel = "command-test"
     status_id = DATABASE.get_message_by_name("GwStatus").frame_id
     modes: list[int] = []
@@ -514,15 +522,23 @@ def test_a_command_frame_selects_the_observer_on_can_and_restarts_them() -> None
             controller,
             [lambda m: modes.append(m.data[0] & 0x0F) if m.arbitration_id == status_id else None],
         )
-        gateway = Gateway(gateway_config(scenario, channel), gateway_bus, on_estimates=seen)
+        config = dataclasses.replace(
+            gateway_config(scenario, channel),
+            commands=CommandSettings(enabled=True, key_file=str(key_file), max_per_s=100.0),
+        )
+        gateway = Gateway(config, gateway_bus, on_estimates=seen)
         stop = threading.Event()
         runner = threading.Thread(target=lambda: gateway.run(stop))
         runner.start()
         settled = _until(lambda: bool(open_loop_health) and not converging())
-        frame_id, data = FrameEncoder(DATABASE).encode(
-            "GwCommand", {"Reset": 1, "SelectObserver": 5}
-        )  # open-loop
-        controller.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
+        command_id = DATABASE.get_message_by_name("GwCommand").frame_id
+        encoder = FrameEncoder(DATABASE)
+        for signals in (
+            {"Reset": 1, "SelectObserver": 5, "Freshness": 1, "Mac": 0},  # no key: refused
+            command_signals(key, command_id, True, 5, 1),  # open-loop, restarted
+        ):
+            frame_id, data = encoder.encode("GwCommand", signals)
+            controller.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
         restarted = _until(converging)
         selected = _until(lambda: bool(modes) and modes[-1] == 5)
         stop.set()
@@ -532,7 +548,29 @@ def test_a_command_frame_selects_the_observer_on_can_and_restarts_them() -> None
     assert open_loop_health[0] & Health.CONVERGING  # nothing valid straight after the start
     assert restarted, "the Reset did not restart the observers"
     assert selected and gateway.primary == "open-loop" and gateway.counters.commands == 1
+    assert gateway.counters.rejected == {"command-bad-mac": 1}
     assert modes[0] == 1  # GwStatus.Mode: ekf-pe, then open-loop
+
+
+def test_commands_are_refused_unless_enabled() -> None:
+    scenario = cut("paper1-case1", 1.0)
+    with (
+        can.Bus(interface="virtual", channel="commands-off") as gateway_bus,
+        can.Bus(interface="virtual", channel="commands-off") as controller,
+    ):
+        gateway = Gateway(gateway_config(scenario, "commands-off"), gateway_bus)
+        stop = threading.Event()
+        runner = threading.Thread(target=lambda: gateway.run(stop))
+        runner.start()
+        frame_id, data = FrameEncoder(DATABASE).encode(
+            "GwCommand", {"Reset": 1, "SelectObserver": 5, "Freshness": 1, "Mac": 0}
+        )
+        controller.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
+        refused = _until(lambda: gateway.counters.rejected["command-off"] == 1)
+        stop.set()
+        runner.join()
+    assert refused and gateway.primary == "ekf-pe" and gateway.counters.commands == 0
+    assert gateway.counters.received_add_up()
 
 
 def test_on_the_loops_own_clock_stale_inputs_are_flagged_within_three_loop_periods(

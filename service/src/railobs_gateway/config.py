@@ -37,6 +37,7 @@ unknown observer or an impossible value stops start-up with the key named.
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import logging
 import os
@@ -131,12 +132,29 @@ class ZenohSettings:
 
 
 @dataclass(frozen=True)
+class CommandSettings:
+    """``GwCommand`` (Reset, SelectObserver): off unless enabled, then authenticated
+    (``railobs_gateway.commands``, ``docs/commands.md``)."""
+
+    enabled: bool = False
+    key_file: str | None = None
+    """The AES-128 key, 32 hex digits, in a file only its owner may read; needed when enabled."""
+    freshness_file: str | None = None
+    """Where the last accepted freshness value is kept across restarts (memory only if absent)."""
+    max_per_s: float = field(default=2.0, metadata=bounds(gt=0, le=100))
+    """Commands looked at per second at most; the rest are refused unread."""
+    freshness_window: int = field(default=1024, metadata=bounds(ge=1, le=32768))
+    """How far ahead of the last accepted freshness value a command may be."""
+
+
+@dataclass(frozen=True)
 class GatewayConfig:
     bus: BusSettings = field(default_factory=BusSettings)
     plant: PlantSettings = field(default_factory=PlantSettings)
     loop: LoopSettings = field(default_factory=LoopSettings)
     observers: tuple[ObserverEntry, ...] = (ObserverEntry("ekf-pe"),)
     zenoh: ZenohSettings = field(default_factory=ZenohSettings)
+    commands: CommandSettings = field(default_factory=CommandSettings)
     plant_params: Mapping[str, Any] = field(default_factory=dict)
     """``[plant.params]``: overrides of the plant's parameter file."""
 
@@ -192,9 +210,7 @@ def _build_and_check(document: dict[str, Any], source: str) -> GatewayConfig:
     params = plant_table.pop("params", {})
     document = {**document, "plant": plant_table}
     config = build(GatewayConfig, document, source=source)
-    config = GatewayConfig(
-        config.bus, config.plant, config.loop, config.observers, config.zenoh, dict(params)
-    )
+    config = dataclasses.replace(config, plant_params=dict(params))
     _check(config, source)
     return config
 
@@ -224,6 +240,8 @@ def _check(config: GatewayConfig, source: str) -> None:
                 key,
                 f"{entry.name!r} observes {', '.join(kind.plants)}, not {config.plant.name!r}",
             )
+    if config.commands.enabled and config.commands.key_file is None:
+        raise ConfigError(source, "commands.key_file", "needed when commands are enabled")
     names = [entry.name for entry in config.observers]
     if len(set(names)) != len(names):
         raise ConfigError(source, "observers", "each observer may run once")

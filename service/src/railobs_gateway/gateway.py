@@ -30,6 +30,7 @@ from railobs.canbus.codec import EstimateEncoder, FrameDecoder, FrameEncoder, Re
 from railobs.canbus.database import cycle_time_s, load_database
 from railobs.observers import Estimate, Observer, ObserverSettings, build_observer, load_tuned_file
 from railobs.plants import load_plant
+from railobs_gateway.commands import CommandGuard, read_key_file
 from railobs_gateway.config import GatewayConfig
 from railobs_gateway.counters import Counters
 from railobs_gateway.publishers import CanPublisher, ZenohPublisher
@@ -117,6 +118,8 @@ class Gateway:
         command_signals = {
             (COMMAND_FRAME, "Reset"): "command.reset",
             (COMMAND_FRAME, "SelectObserver"): "command.select",
+            (COMMAND_FRAME, "Freshness"): "command.freshness",
+            (COMMAND_FRAME, "Mac"): "command.mac",
         }
         receive_map = ChannelMap(plant.name, {**channel_map.inputs, **command_signals}, {}, {})
         self._decoder = FrameDecoder(database, receive_map)
@@ -161,6 +164,7 @@ class Gateway:
         self._status_every = max(1, round(loop.rate_hz / config.zenoh.status_rate_hz))
         self._pending_reset = False
         self._pending_select: int | None = None
+        self._guard = _command_guard(config, database.get_message_by_name(COMMAND_FRAME).frame_id)
         self._stale_mask = 0
         self._latest: dict[str, Estimate] = {}
         self._sequence = 0
@@ -397,13 +401,23 @@ class Gateway:
         """The configuration and the status, for the Zenoh queryable."""
         return {"config": asdict(self.config), "status": self.status()}
 
-    def _command(self, reading: Reading) -> None:
-        command = dict(zip(reading.channels, reading.values, strict=True))
-        if command.get("command.reset"):
+    def _command(self, reading: Reading) -> str | None:
+        """Obey a ``GwCommand`` the guard lets through (at the next tick); else the reason."""
+        signals = dict(zip(reading.channels, reading.values, strict=True))
+        decided = self._guard.check(
+            bool(signals["command.reset"]),
+            int(signals["command.select"]),
+            int(signals["command.freshness"]),
+            int(signals["command.mac"]),
+            self._clock(),
+        )
+        if isinstance(decided, str):
+            return decided
+        if decided.reset:
             self._pending_reset = True
-        code = int(command.get("command.select", 0))
-        if code:
-            self._pending_select = code
+        if decided.select:
+            self._pending_select = decided.select
+        return None
 
     def _apply_commands(self) -> None:
         if self._pending_select is not None:
@@ -416,3 +430,18 @@ class Gateway:
             self._pending_reset = False
             for bound in self._bound:  # no file, no build: the observers start anew
                 bound.observer.restart()
+
+
+def _command_guard(config: GatewayConfig, frame_id: int) -> CommandGuard:
+    """The guard of ``config.commands``; its key is read once, here, at start-up."""
+    settings = config.commands
+    key = None
+    if settings.enabled and settings.key_file is not None:
+        key = read_key_file(Path(settings.key_file), "gateway config")
+    return CommandGuard(
+        frame_id,
+        key,
+        settings.max_per_s,
+        settings.freshness_window,
+        None if settings.freshness_file is None else Path(settings.freshness_file),
+    )

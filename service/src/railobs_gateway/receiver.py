@@ -28,7 +28,7 @@ class Receiver(threading.Thread):
         decoder: FrameDecoder,
         store: LatestValues,
         counters: Counters,
-        on_command: Callable[[Reading], None],
+        on_command: Callable[[Reading], str | None],
         clock: Callable[[], float],
         stop: threading.Event,
         time_scale: float = 1.0,
@@ -76,8 +76,11 @@ class Receiver(threading.Thread):
         if not isinstance(result, Reading):
             counters.rejected[result.reason.value] += 1
         elif result.message == COMMAND_FRAME:
-            counters.commands += 1
-            self._on_command(result)
+            refused = self._on_command(result)  # the reason a command is not obeyed, if any
+            if refused is None:
+                counters.commands += 1
+            else:
+                counters.rejected[refused] += 1
         elif result.channels:
             self._store.put(result, arrival_s)
             counters.used += 1
