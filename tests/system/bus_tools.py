@@ -66,6 +66,10 @@ class Candump:
         self.path = path
         self._interface = "vcan0" if filters is None else f"vcan0,{filters},{PROBE_ID:03X}:7FF"
         self._process: subprocess.Popen[bytes] | None = None
+        self._read_to = 0
+        self._lines: list[str] = []
+        self._by_id: dict[int, list[str]] = {}
+        self._probed = False
 
     def __enter__(self) -> Candump:
         self.path.touch()
@@ -75,23 +79,38 @@ class Candump:
             )
         probe = can.Message(arbitration_id=PROBE_ID, data=b"\x00", is_extended_id=False)
         with can.Bus(interface="socketcan", channel="vcan0") as bus:
-            listening = wait_for(lambda: bus.send(probe) or self._probed(), START_S)
+            listening = wait_for(lambda: bus.send(probe) or self._read() or self._probed, START_S)
         assert listening, "candump wrote nothing"
         return self
 
-    def _probed(self) -> bool:
-        return any(f" {PROBE_ID:03X}#" in line for line in self.path.read_text().splitlines())
+    def _read(self) -> None:
+        """Take the complete lines written since the last call (the file is read once, not
+        once a poll: in the emulated guest re-parsing it took the CPU the processes need)."""
+        with self.path.open("rb") as handle:
+            handle.seek(self._read_to)
+            new = handle.read()
+        complete = new[: new.rfind(b"\n") + 1]
+        self._read_to += len(complete)
+        for line in complete.decode().splitlines():
+            frame_id = int(line.split()[2].split("#")[0], 16)
+            if frame_id == PROBE_ID:
+                self._probed = True
+                continue
+            self._lines.append(line)
+            self._by_id.setdefault(frame_id, []).append(line)
 
     def lines(self) -> list[str]:
         """Every complete line written so far, the probes left out."""
-        return [
-            line.rstrip("\n")
-            for line in self.path.read_text().splitlines(keepends=True)
-            if line.endswith("\n") and f" {PROBE_ID:03X}#" not in line
-        ]
+        self._read()
+        return list(self._lines)
+
+    def lines_of(self, frame_id: int) -> list[str]:
+        """The complete lines of one frame id written so far."""
+        self._read()
+        return list(self._by_id.get(frame_id, []))
 
     def stop(self, expected_lines: int = 0) -> None:
-        wait_for(lambda: len(self.lines()) >= expected_lines)
+        wait_for(lambda: self._read() or len(self._lines) >= expected_lines)
         assert self._process is not None
         self._process.send_signal(signal.SIGINT)
         self._process.wait(timeout=30)

@@ -92,8 +92,7 @@ def status_frames(candump: Candump) -> list[tuple[float, int]]:
     """``(stamp, InputStale)`` of each GwStatus candump has written so far."""
     return [
         (float(line.split()[0].strip("()")), stale_bits(line))
-        for line in candump.lines()
-        if f" {STATUS_ID:03X}#" in line
+        for line in candump.lines_of(STATUS_ID)
     ]
 
 

@@ -51,9 +51,9 @@ def capture(tmp_path_factory: pytest.TempPathFactory) -> Capture:
         )  # fmt: skip
         assert wait_for(lambda: bool(candump.lines())), "the rig sent nothing"
         assert wait_for(
-            lambda: _simulated_s(candump.lines()) >= RECORD_SIMULATED_S,
+            lambda: _simulated_s(candump) >= RECORD_SIMULATED_S,
             timeout_s=10 * RECORD_SIMULATED_S / SPEED + START_S,
-        ), f"the rig simulated {_simulated_s(candump.lines()):.2f} s"
+        ), f"the rig simulated {_simulated_s(candump):.2f} s"
         rig.send_signal(signal.SIGTERM)
         _, stderr = rig.communicate(timeout=60)
         sent = re.search(r"rig: sent (\d+) frames", stderr)
@@ -62,10 +62,9 @@ def capture(tmp_path_factory: pytest.TempPathFactory) -> Capture:
     return Capture(lines, stderr, rig.returncode, record)
 
 
-def _simulated_s(lines: list[str]) -> float:
+def _simulated_s(candump: Candump) -> float:
     """Plant time the rig has sent so far: its roller frames, one a cycle time from 0."""
-    roller = sum(f" {ROLLER.frame_id:03X}#" in line for line in lines)
-    return max(roller - 1, 0) * ROLLER.cycle_time / 1000.0
+    return max(len(candump.lines_of(ROLLER.frame_id)) - 1, 0) * ROLLER.cycle_time / 1000.0
 
 
 def test_sigterm_stops_the_rig_cleanly_and_nothing_sent_was_lost(capture: Capture) -> None:
