@@ -49,6 +49,13 @@ test-repeat: $(STAMP)
 	RAILOBS_VM_TIMEOUT_S=$$((1800 * $(N))) scripts/under-load.sh $(HOGS) \
 		tests/system/vm/run.sh $(BIN)/python tests/system/repeat.py $(N)
 
+lint: $(STAMP)
+	$(BIN)/ruff check railobs sim service tests bench scripts
+	$(BIN)/ruff format --check railobs sim service tests bench scripts
+
+typecheck: $(STAMP)
+	$(BIN)/mypy
+
 ## docker-check: build the gateway image with podman on a base made from Debian packages;
 ##               the build runs the gateway's self-check (needs root or podman + debootstrap)
 docker-check: $(STAMP)
