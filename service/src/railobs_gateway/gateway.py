@@ -35,12 +35,15 @@ from railobs_gateway.config import GatewayConfig
 from railobs_gateway.counters import Counters
 from railobs_gateway.publishers import CanPublisher, ZenohPublisher
 from railobs_gateway.ratekeeper import RateKeeper
-from railobs_gateway.receiver import COMMAND_FRAME, Receiver, kernel_filters
+from railobs_gateway.receiver import COMMAND_FRAME, Receiver, SecondSenders, kernel_filters
 from railobs_gateway.store import LatestValues
 from railobs_gateway.systemd import Notifier
 
 STALE_GRACE_PERIODS = 2
 """A frame is stale once it is this many loop periods later than its cycle time."""
+SECOND_SENDER_HOLD_S = 1.0
+"""How long ``ForeignSender`` and ``InputConflict`` stay set after the last sign of a second
+sender (wall seconds, **assumed**): long enough for a controller polling at 10 Hz to see it."""
 FRESH_AGAIN_CYCLES = 5
 """A stale frame is fresh again once it has kept its deadline this many cycles in a row
 (**assumed**): without it the flag flapped 254 times in 26 s under ordinary jitter."""
@@ -164,6 +167,11 @@ class Gateway:
         self._status_every = max(1, round(loop.rate_hz / config.zenoh.status_rate_hz))
         self._pending_reset = False
         self._pending_select: int | None = None
+        own_outputs = [*self._estimate_encoder_frames(), "GwStatus", "GwCounters"]
+        self._second = SecondSenders(
+            frozenset(database.get_message_by_name(n).frame_id for n in own_outputs)
+        )
+        self._second_mask = 0
         self._guard = _command_guard(config, database.get_message_by_name(COMMAND_FRAME).frame_id)
         self._stale_mask = 0
         self._latest: dict[str, Estimate] = {}
@@ -206,18 +214,24 @@ class Gateway:
     def primary(self) -> str:
         return self._bound[self._primary].observer.name
 
+    def _estimate_encoder_frames(self) -> list[str]:
+        """Every frame any of the observers' estimates would go out in."""
+        return sorted({frame for frame, _ in self._channel_map.outputs.values()})
+
     def frame_ids_received(self) -> list[int]:
+        """The inputs, commands, and the gateway's own outputs (to hear a second sender)."""
         names = [*self._channel_map.input_frames, COMMAND_FRAME]
-        return [self._database.get_message_by_name(n).frame_id for n in names]
+        ids = [self._database.get_message_by_name(n).frame_id for n in names]
+        return ids + sorted(self._second.own_ids)
 
     def run(self, stop: threading.Event, zenoh_session: Any = None) -> Counters:
         """Run until ``stop`` is set; the publishers send what they hold before this returns."""
         self._bus.set_filters(kernel_filters(self.frame_ids_received()))
         receiver = Receiver(
             self._bus, self._decoder, self._store, self.counters, self._command, self._clock, stop,
-            self._scale,
+            self._scale, self._second,
         )  # fmt: skip
-        can_out = CanPublisher(self._bus, self.counters)
+        can_out = CanPublisher(self._bus, self.counters, self._second.sent)
         zenoh_out = None if zenoh_session is None else ZenohPublisher(zenoh_session, self.counters)
         receiver.start()
         can_out.start()
@@ -304,10 +318,14 @@ class Gateway:
         primary = self._latest[self.primary]
         due = [n for n in self._estimate_encoder.frame_names if tick % self._every[n] == 0]
         frames = self._estimate_encoder.encode(primary.values, primary.valid, due) if due else []
-        stale = self._stale_inputs(now)
-        if tick % self._every["GwStatus"] == 0 or stale != self._stale_mask:
-            frames.append(self._status_frame(primary, stale))
-        self._stale_mask = stale
+        stale, second = self._stale_inputs(now), self._second_senders(now)
+        if (
+            tick % self._every["GwStatus"] == 0
+            or stale != self._stale_mask
+            or second != self._second_mask
+        ):
+            frames.append(self._status_frame(primary, stale, second))
+        self._stale_mask, self._second_mask = stale, second
         if tick % self._every["GwCounters"] == 0:
             frames.append(self._counters_frame())
         if frames:
@@ -337,7 +355,13 @@ class Gateway:
                     del self._fresh_since_s[name]
         return mask
 
-    def _status_frame(self, primary: Estimate, stale: int) -> tuple[int, bytes]:
+    def _second_senders(self, now: float) -> int:
+        """Bit 0: another node on the gateway's outputs; bit 1: on an input, within the hold."""
+        second = self._second
+        on_inputs = any(now - t <= SECOND_SENDER_HOLD_S for t in second.on_inputs_s.values())
+        return int(now - second.on_outputs_s <= SECOND_SENDER_HOLD_S) | int(on_inputs) << 1
+
+    def _status_frame(self, primary: Estimate, stale: int, second: int) -> tuple[int, bytes]:
         keeper = self.keeper
         jitter_us = keeper.take_max_lateness() * 1e6 if keeper else 0.0
         return self._encoder.encode(
@@ -348,6 +372,8 @@ class Gateway:
                 "InputStale": stale,
                 "Overruns": (keeper.overruns if keeper else 0) % 65536,
                 "JitterMax": min(max(jitter_us, 0.0), 2550.0),
+                "ForeignSender": second & 1,
+                "InputConflict": second >> 1 & 1,
             },
         )
 
@@ -389,6 +415,12 @@ class Gateway:
             "observers": [b.observer.name for b in self._bound],
             "health": {n: int(e.health) for n, e in self._latest.items()},
             "stale_inputs": stale,
+            "foreign_sender": bool(self._second_mask & 1),
+            "input_conflicts": sorted(
+                name
+                for name, t in dict(self._second.on_inputs_s).items()
+                if self._clock() - t <= SECOND_SENDER_HOLD_S
+            ),
             "loop": {
                 "rate_hz": self.config.loop.rate_hz,
                 "overruns": keeper.overruns if keeper else 0,

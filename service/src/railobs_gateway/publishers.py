@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import queue
 import threading
+from collections import deque
 from typing import Any
 
 import can
@@ -19,9 +20,15 @@ QUEUE_LENGTH = 512
 
 
 class CanPublisher(threading.Thread):
-    def __init__(self, bus: can.BusABC, counters: Counters) -> None:
+    def __init__(
+        self,
+        bus: can.BusABC,
+        counters: Counters,
+        sent: deque[tuple[int, bytes]] | None = None,
+    ) -> None:
         super().__init__(name="can-publish", daemon=True)
         self._bus, self._counters = bus, counters
+        self._sent = deque(maxlen=1) if sent is None else sent
         self._queue: queue.Queue[list[tuple[int, bytes]] | None] = queue.Queue(QUEUE_LENGTH)
 
     def publish(self, frames: list[tuple[int, bytes]]) -> None:
@@ -38,6 +45,7 @@ class CanPublisher(threading.Thread):
     def run(self) -> None:
         while (frames := self._queue.get()) is not None:
             for frame_id, data in frames:
+                self._sent.append((frame_id, data))  # before it can echo back
                 message = can.Message(arbitration_id=frame_id, data=data, is_extended_id=False)
                 try:
                     self._bus.send(message, timeout=0.01)

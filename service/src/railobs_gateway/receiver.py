@@ -2,18 +2,38 @@
 
 from __future__ import annotations
 
+import math
 import threading
+from collections import deque
 from collections.abc import Callable, Sequence
 
 import can
 from can.typechecking import CanFilter
 
-from railobs.canbus.codec import FrameDecoder, Reading
+from railobs.canbus.codec import FrameDecoder, Reading, Reject
 from railobs_gateway.counters import Counters
 from railobs_gateway.store import LatestValues
 
 COMMAND_FRAME = "GwCommand"
 RECEIVE_TIMEOUT_S = 0.05
+FOREIGN_SENDER = "foreign-sender"
+ECHO_MEMORY = 512
+"""Frames the gateway remembers having sent: far more than it sends while an echo is in flight."""
+
+
+class SecondSenders:
+    """When a second sender was last seen (the gateway's clock, s): on one of the gateway's
+    own output ids (it never receives its own frames back), and on each input frame, as a
+    repeated rolling counter. Written by the receiver, read by the loop."""
+
+    def __init__(self, own_ids: frozenset[int] = frozenset()) -> None:
+        self.own_ids = own_ids
+        self.on_outputs_s = -math.inf
+        self.on_inputs_s: dict[str, float] = {}
+        self.sent: deque[tuple[int, bytes]] = deque(maxlen=ECHO_MEMORY)
+        """What the gateway sent last (the publisher adds each frame before it sends it): a
+        bus that echoes a node's own frames (UDP multicast loops them back) is not a second
+        sender, and an echo is not counted as received."""
 
 
 def kernel_filters(frame_ids: Sequence[int]) -> list[CanFilter]:
@@ -32,9 +52,11 @@ class Receiver(threading.Thread):
         clock: Callable[[], float],
         stop: threading.Event,
         time_scale: float = 1.0,
+        second_senders: SecondSenders | None = None,
     ) -> None:
         super().__init__(name="can-receive", daemon=True)
         self._time_scale = time_scale
+        self._second = SecondSenders() if second_senders is None else second_senders
         self._bus, self._decoder, self._store = bus, decoder, store
         self._counters, self._on_command, self._clock, self._stop_event = (
             counters,
@@ -66,15 +88,24 @@ class Receiver(threading.Thread):
     def handle(self, message: can.Message, arrival_s: float) -> None:
         """Check one frame and put it where it belongs: the store, a command, the counters."""
         counters = self._counters
+        own = message.arbitration_id in self._second.own_ids
+        if own and (message.arbitration_id, bytes(message.data)) in self._second.sent:
+            return  # our own frame, heard back
         counters.received += 1
         if message.is_error_frame or message.is_remote_frame or message.is_extended_id:
             counters.rejected["not-a-data-frame"] += 1
+            return
+        if own:
+            counters.rejected[FOREIGN_SENDER] += 1
+            self._second.on_outputs_s = arrival_s
             return
         # The counter's resynchronisation waits for a silence of cycle times, in plant time.
         plant_s = arrival_s * self._time_scale
         result = self._decoder.decode(message.arbitration_id, bytes(message.data), plant_s)
         if not isinstance(result, Reading):
             counters.rejected[result.reason.value] += 1
+            if result.reason is Reject.COUNTER_REPEAT and result.message is not None:
+                self._second.on_inputs_s[result.message] = arrival_s
         elif result.message == COMMAND_FRAME:
             refused = self._on_command(result)  # the reason a command is not obeyed, if any
             if refused is None:
