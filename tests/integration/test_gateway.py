@@ -21,6 +21,7 @@ import can
 import numpy as np
 import pytest
 import zenoh
+from waiting import until
 
 from railobs.canbus.checksum import frame_checksum
 from railobs.canbus.codec import FrameEncoder
@@ -180,7 +181,7 @@ def test_the_gateway_estimates_as_offline_counts_everything_and_flags_stale_inpu
         injector.start()
         RigEmulator(scenario, rig_bus).run(threading.Event())
         rig_ended = time.monotonic()
-        _until(
+        until(
             lambda: any(
                 at > rig_ended and m.data[1] >> 4 | m.data[2] << 4 for at, m in status_frames
             )
@@ -211,7 +212,7 @@ def test_the_gateway_estimates_as_offline_counts_everything_and_flags_stale_inpu
 
 
 def _set_once(condition, event: threading.Event) -> None:  # type: ignore[no-untyped-def]
-    if _until(condition):
+    if until(condition):
         event.set()
 
 
@@ -389,8 +390,8 @@ def test_a_killed_rig_goes_stale_its_speeds_invalid_and_a_restarted_one_recovers
                 rig.run(kill)
             killed = time.monotonic()
             seen[f"{run} valid"] = seen_after(started, speeds_id, wheel_valid)
-            seen[f"{run} stale"] = _until(lambda: seen_after(killed, status_id, stale))  # noqa: B023
-            seen[f"{run} invalid"] = _until(
+            seen[f"{run} stale"] = until(lambda: seen_after(killed, status_id, stale))  # noqa: B023
+            seen[f"{run} invalid"] = until(
                 lambda: seen_after(killed, speeds_id, lambda m: not wheel_valid(m))  # noqa: B023
             )
         stop.set()
@@ -492,16 +493,6 @@ def test_under_systemd_the_gateway_says_ready_feeds_the_watchdog_and_says_stoppi
     assert 1 <= states.count("WATCHDOG=1") <= elapsed_s / 0.2 + 1
 
 
-def _until(condition, timeout_s: float = 60.0) -> bool:  # type: ignore[no-untyped-def]
-    """Poll ``condition``; the timeout guards against a hang, it bounds nothing."""
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if condition():
-            return True
-        time.sleep(0.01)
-    return False
-
-
 def test_an_authenticated_command_selects_the_observer_on_can_and_restarts_them(
     tmp_path: Path,
 ) -> None:
@@ -537,7 +528,7 @@ def test_an_authenticated_command_selects_the_observer_on_can_and_restarts_them(
         stop = threading.Event()
         runner = threading.Thread(target=lambda: gateway.run(stop))
         runner.start()
-        settled = _until(lambda: bool(open_loop_health) and not converging())
+        settled = until(lambda: bool(open_loop_health) and not converging())
         command_id = DATABASE.get_message_by_name("GwCommand").frame_id
         encoder = FrameEncoder(DATABASE)
         for signals in (
@@ -546,8 +537,8 @@ def test_an_authenticated_command_selects_the_observer_on_can_and_restarts_them(
         ):
             frame_id, data = encoder.encode("GwCommand", signals)
             controller.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
-        restarted = _until(converging)
-        selected = _until(lambda: bool(modes) and modes[-1] == 5)
+        restarted = until(converging)
+        selected = until(lambda: bool(modes) and modes[-1] == 5)
         stop.set()
         runner.join()
         notifier.stop()
@@ -573,7 +564,7 @@ def test_commands_are_refused_unless_enabled() -> None:
             "GwCommand", {"Reset": 1, "SelectObserver": 5, "Freshness": 1, "Mac": 0}
         )
         controller.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
-        refused = _until(lambda: gateway.counters.rejected["command-off"] == 1)
+        refused = until(lambda: gateway.counters.rejected["command-off"] == 1)
         stop.set()
         runner.join()
     assert refused and gateway.primary == "ekf-pe" and gateway.counters.commands == 0
@@ -628,19 +619,19 @@ def test_a_second_sender_on_the_outputs_or_on_an_input_is_counted_and_flagged() 
         stop = threading.Event()
         runner = threading.Thread(target=lambda: gateway.run(stop))
         runner.start()
-        quiet = _until(lambda: len(flags) >= 2)
+        quiet = until(lambda: len(flags) >= 2)
         frame_id, data = encoder.encode(
             "GwSpeed12",
             {"EstWheel1Speed": 0.0, "EstWheel2Speed": 0.0, "EstWheel1SpeedValid": 1,
              "EstWheel2SpeedValid": 1},
         )  # fmt: skip
         spoofer.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
-        foreign = _until(lambda: flags[-1][0] == 1)
+        foreign = until(lambda: flags[-1][0] == 1)
         frame_id, data = encoder.encode("RigWheelSpeed12", {"Wheel1Speed": 1.0, "Wheel2Speed": 1.0})
         for _ in range(2):  # the same frame twice: one counter, two senders
             spoofer.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
-        conflict = _until(lambda: flags[-1][1] == 1)
-        cleared = _until(lambda: flags[-1] == (0, 0))  # a second after the last sign
+        conflict = until(lambda: flags[-1][1] == 1)
+        cleared = until(lambda: flags[-1] == (0, 0))  # a second after the last sign
         stop.set()
         runner.join()
         notifier.stop()

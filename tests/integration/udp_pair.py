@@ -23,6 +23,7 @@ import time
 from pathlib import Path
 
 import can
+from waiting import until
 
 from railobs.canbus.database import load_database
 
@@ -74,15 +75,6 @@ class Heard(threading.Thread):
                 self.frames.append([time.monotonic(), message.arbitration_id, message.data.hex()])
 
 
-def wait_for(condition, timeout_s: float) -> bool:  # type: ignore[no-untyped-def]
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if condition():
-            return True
-        time.sleep(0.1)
-    return False
-
-
 def main(scenario: str, config: str, out: str) -> None:
     loopback_only()
     tool = {name: shutil.which(name, path=str(BIN)) for name in ("railobs-gateway", "railobs-sim")}
@@ -93,14 +85,14 @@ def main(scenario: str, config: str, out: str) -> None:
             [tool["railobs-gateway"], "--config", config, "--log-json"],
             stderr=subprocess.PIPE, text=True,
         )  # fmt: skip
-        gateway_up = wait_for(lambda: bool(heard.frames), START_S)
+        gateway_up = until(lambda: bool(heard.frames), START_S)
         marks = {"rig started": time.monotonic()}
         rig = subprocess.run(
             [tool["railobs-sim"], "rig", scenario, "-i", "udp_multicast", "-c", GROUP],
             capture_output=True, text=True, timeout=600,
         )  # fmt: skip
         marks["rig ended"] = time.monotonic()
-        wait_for(lambda: heard.stale_after(marks["rig ended"]), START_S)
+        until(lambda: heard.stale_after(marks["rig ended"]), START_S)
         gateway.send_signal(signal.SIGTERM)
         _, gateway_stderr = gateway.communicate(timeout=60)
         heard.stop.set()
