@@ -269,5 +269,6 @@ def test_a_killed_rig_is_seen_stale_and_a_restarted_one_is_taken_again(tmp_path:
     counters = [json.loads(line) for line in stderr.splitlines() if line.startswith("{")][-1][
         "counters"
     ]
-    assert counters["received"] == counters["used"] + sum(counters["rejected"].values())
+    outcomes = counters["used"] + counters["commands"] + counters["ignored"]
+    assert counters["received"] == outcomes + sum(counters["rejected"].values()), counters
     assert set(counters["rejected"]) <= {"counter-jump"}  # at most where the new rig began

@@ -1,10 +1,21 @@
 """What the gateway counts. Received frames add up: ``received = used + commands + ignored +
-sum(rejected)``; estimates are counted as published once they left on CAN or Zenoh."""
+sum(rejected)``; estimates are counted as published once they left on CAN or Zenoh.
+
+A received frame and its outcome are counted together, under a lock that every snapshot
+takes too: a snapshot read while the receiver is between the two (the loop's ``GwCounters``,
+the Zenoh status, the summary at a stop that had to give up waiting for the receiver)
+still adds up. Once, under two busy loops in the emulated VM, one did not: 11561 received,
+11560 used.
+"""
 
 from __future__ import annotations
 
+import threading
 from collections import Counter
 from dataclasses import dataclass, field
+
+USED, COMMAND, IGNORED = "used", "command", "ignored"
+"""The outcomes of a received frame that are not a rejection."""
 
 
 @dataclass
@@ -23,13 +34,38 @@ class Counters:
     """Frames the publisher's queue had no room for (the loop never waits on it)."""
     zenoh_published: int = 0
     zenoh_dropped: int = 0
+    _lock: threading.Lock = field(default_factory=threading.Lock, repr=False, compare=False)
+
+    def count_frame(self, outcome: str) -> None:
+        """One received frame and what became of it: :data:`USED`, :data:`COMMAND`,
+        :data:`IGNORED` or the reason it was rejected."""
+        with self._lock:
+            self.received += 1
+            if outcome == USED:
+                self.used += 1
+            elif outcome == COMMAND:
+                self.commands += 1
+            elif outcome == IGNORED:
+                self.ignored += 1
+            else:
+                self.rejected[outcome] += 1
 
     def received_add_up(self) -> bool:
-        return self.received == self.used + self.commands + self.ignored + sum(
-            self.rejected.values()
-        )
+        with self._lock:
+            return self.received == self.used + self.commands + self.ignored + sum(
+                self.rejected.values()
+            )
+
+    def frames(self) -> tuple[int, int, int]:
+        """``received, rejected, published on CAN``, read together."""
+        with self._lock:
+            return self.received, sum(self.rejected.values()), self.can_published
 
     def as_dict(self) -> dict[str, object]:
+        with self._lock:
+            return self._as_dict()
+
+    def _as_dict(self) -> dict[str, object]:
         return {
             "received": self.received,
             "used": self.used,
@@ -46,6 +82,10 @@ class Counters:
         }
 
     def summary(self) -> str:
+        with self._lock:
+            return self._summary()
+
+    def _summary(self) -> str:
         rejected = ", ".join(f"{r} {n}" for r, n in sorted(self.rejected.items())) or "none"
         return (
             f"frames received {self.received} = used {self.used} + commands {self.commands} "

@@ -378,13 +378,13 @@ class Gateway:
         )
 
     def _counters_frame(self) -> tuple[int, bytes]:
-        c = self.counters
+        received, rejected, published = self.counters.frames()
         return self._encoder.encode(
             "GwCounters",
             {
-                "FramesReceived": c.received % 65536,
-                "FramesRejected": sum(c.rejected.values()) % 65536,
-                "FramesPublished": c.can_published % 65536,
+                "FramesReceived": received % 65536,
+                "FramesRejected": rejected % 65536,
+                "FramesPublished": published % 65536,
             },
         )
 

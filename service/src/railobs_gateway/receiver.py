@@ -11,7 +11,7 @@ import can
 from can.typechecking import CanFilter
 
 from railobs.canbus.codec import FrameDecoder, Reading, Reject
-from railobs_gateway.counters import Counters
+from railobs_gateway.counters import COMMAND, IGNORED, USED, Counters
 from railobs_gateway.store import LatestValues
 
 COMMAND_FRAME = "GwCommand"
@@ -74,11 +74,10 @@ class Receiver(threading.Thread):
 
     def _receive(self, timeout_s: float) -> bool:
         """Take one frame, waiting up to ``timeout_s``; False if none came."""
-        counters = self._counters
         try:
             message = self._bus.recv(timeout=timeout_s)
         except can.CanError:
-            counters.rejected["bus-error"] += 1
+            self._counters.count_frame("bus-error")
             return True
         if message is None:
             return False
@@ -87,33 +86,31 @@ class Receiver(threading.Thread):
 
     def handle(self, message: can.Message, arrival_s: float) -> None:
         """Check one frame and put it where it belongs: the store, a command, the counters."""
-        counters = self._counters
+        outcome = self._outcome(message, arrival_s)
+        if outcome is not None:
+            self._counters.count_frame(outcome)
+
+    def _outcome(self, message: can.Message, arrival_s: float) -> str | None:
+        """What became of ``message`` (None: our own frame heard back, not received)."""
         own = message.arbitration_id in self._second.own_ids
         if own and (message.arbitration_id, bytes(message.data)) in self._second.sent:
-            return  # our own frame, heard back
-        counters.received += 1
+            return None
         if message.is_error_frame or message.is_remote_frame or message.is_extended_id:
-            counters.rejected["not-a-data-frame"] += 1
-            return
+            return "not-a-data-frame"
         if own:
-            counters.rejected[FOREIGN_SENDER] += 1
             self._second.on_outputs_s = arrival_s
-            return
+            return FOREIGN_SENDER
         # The counter's resynchronisation waits for a silence of cycle times, in plant time.
         plant_s = arrival_s * self._time_scale
         result = self._decoder.decode(message.arbitration_id, bytes(message.data), plant_s)
         if not isinstance(result, Reading):
-            counters.rejected[result.reason.value] += 1
             if result.reason is Reject.COUNTER_REPEAT and result.message is not None:
                 self._second.on_inputs_s[result.message] = arrival_s
-        elif result.message == COMMAND_FRAME:
+            return result.reason.value
+        if result.message == COMMAND_FRAME:
             refused = self._on_command(result)  # the reason a command is not obeyed, if any
-            if refused is None:
-                counters.commands += 1
-            else:
-                counters.rejected[refused] += 1
-        elif result.channels:
+            return COMMAND if refused is None else refused
+        if result.channels:
             self._store.put(result, arrival_s)
-            counters.used += 1
-        else:
-            counters.ignored += 1
+            return USED
+        return IGNORED
