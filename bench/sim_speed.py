@@ -20,21 +20,16 @@ import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # one core: no BLAS threads for tiny solves
 
-from collections.abc import Callable
-
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from railobs.runfile import Run
 from railobs_sim.command import CommandSource
+from railobs_sim.reference import radau, replay
 from railobs_sim.runner import simulate
 from railobs_sim.scenario import Scenario, load_scenario
 
 SCENARIO = "paper1-case1"
 REPEATS = 5
-
-
-Commands = Callable[[float, np.ndarray], np.ndarray]
 
 
 def best_time_s(scenario: Scenario) -> tuple[float, Run]:
@@ -46,53 +41,14 @@ def best_time_s(scenario: Scenario) -> tuple[float, Run]:
     return best, run
 
 
-def replay(run: Run) -> Commands:
-    """The inputs a run applied, as a command source (held on the output grid)."""
-
-    def command(t_s: float, _x: np.ndarray) -> np.ndarray:
-        index = min(round(t_s * run.meta["output_rate_hz"]), len(run.time_s) - 1)
-        return np.asarray(run.input[index], dtype=float)
-
-    return command
-
-
-def radau(scenario: Scenario, command: Commands, period_s: float) -> tuple[float, np.ndarray]:
-    """The plant driven by ``command`` segment by segment with ``solve_ivp(Radau)``."""
-    plant = scenario.plant
-    duration = scenario.settings.scenario.duration_s
-    rate = scenario.settings.simulation.output_rate_hz
-    output_times = np.arange(round(duration * rate) + 1) / rate
-    period = period_s
-    contacts = len(plant.contact_names)
-    x = plant.initial_state(scenario.settings.initial.speed_mps)
-    states = [x]
-    started = time.perf_counter()
-    for k in range(round(duration / period)):
-        t0, t1 = k * period, (k + 1) * period
-        u = command(t0, x)
-
-        def field(t: float, y: np.ndarray, u: np.ndarray = u) -> np.ndarray:
-            return plant.derivative(y, u, np.full(contacts, scenario.track(t)))
-
-        def jacobian(t: float, y: np.ndarray, u: np.ndarray = u) -> np.ndarray:
-            return plant.linearise(y, u, np.full(contacts, scenario.track(t)))[1]
-
-        inside = output_times[(output_times > t0 + 1e-12) & (output_times <= t1 + 1e-12)]
-        segment = solve_ivp(
-            field, (t0, t1), x, method="Radau", jac=jacobian, t_eval=inside, rtol=1e-7, atol=1e-9
-        )
-        states.extend(segment.y.T)
-        x = segment.y[:, -1]
-    return time.perf_counter() - started, np.array(states)
-
-
 def main() -> None:
     scenario = load_scenario(SCENARIO)
     duration = scenario.settings.scenario.duration_s
     ours_s, run = best_time_s(scenario)
-    command = CommandSource(scenario)
-    baseline_s, _ = radau(scenario, command, command.period_s)
-    _, reference = radau(scenario, replay(run), command.period_s)
+    started = time.perf_counter()
+    radau(scenario, CommandSource(scenario))
+    baseline_s = time.perf_counter() - started
+    reference = radau(scenario, replay(run))
     ours = run.state
     rows = min(len(ours), len(reference))
     wheel_error = np.max(np.abs(ours[:rows, :4] - reference[:rows, :4]))

@@ -39,6 +39,14 @@ def ros2_step(
     derivative: Field, linearise: Linearisation, x: FloatArray, step_s: float
 ) -> FloatArray:
     """One ROS2 step from ``x``; ``linearise(x)`` returns ``f(x)`` and ``J(x)`` together."""
+    return _ros2(derivative, linearise, x, step_s)[0]
+
+
+def _ros2(
+    derivative: Field, linearise: Linearisation, x: FloatArray, step_s: float
+) -> tuple[FloatArray, FloatArray]:
+    """The step and its error estimate: the difference from the embedded first-order
+    solution ``x_n + h k_1``, ``h (k_1 + k_2) / 2``."""
     rate, jac = linearise(x)
     w = -GAMMA * step_s * jac
     w.flat[:: x.shape[0] + 1] += 1.0  # W = I - gamma h J
@@ -46,4 +54,33 @@ def ros2_step(
     lu, pivots, _ = lapack.dgetrf(w)
     k1 = lapack.dgetrs(lu, pivots, rate)[0]
     k2 = lapack.dgetrs(lu, pivots, derivative(x + step_s * k1) - 2.0 * k1)[0]
-    return np.asarray(x + step_s * (1.5 * k1 + 0.5 * k2), dtype=float)
+    x_next = np.asarray(x + step_s * (1.5 * k1 + 0.5 * k2), dtype=float)
+    return x_next, np.abs(0.5 * step_s * (k1 + k2))
+
+
+MAX_HALVINGS = 8
+"""A step is split at most into 2^8 = 256 parts."""
+
+
+def ros2_controlled_step(
+    derivative: Field,
+    linearise: Linearisation,
+    x: FloatArray,
+    step_s: float,
+    tolerance: Callable[[FloatArray], FloatArray],
+    halvings_left: int = MAX_HALVINGS,
+) -> tuple[FloatArray, int]:
+    """ROS2 over ``step_s``, halved until each part's error estimate is within ``tolerance``
+    (per state, ``inf`` where a state is not controlled). Returns the state and the number
+    of parts it took."""
+    x_next, error = _ros2(derivative, linearise, x, step_s)
+    if halvings_left == 0 or bool(np.all(error <= tolerance(x))):
+        return x_next, 1
+    half = 0.5 * step_s
+    middle, first = ros2_controlled_step(
+        derivative, linearise, x, half, tolerance, halvings_left - 1
+    )
+    end, second = ros2_controlled_step(
+        derivative, linearise, middle, half, tolerance, halvings_left - 1
+    )
+    return end, first + second

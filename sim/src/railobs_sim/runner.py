@@ -36,6 +36,8 @@ class _StepRecord:
     time_s: list[float]
     state: list[FloatArray]
     input: list[FloatArray]
+    parts: int = 0
+    """The parts ROS2 split the steps into (more than the steps where it halved some)."""
 
 
 def simulate(scenario: Scenario, *, progress: bool = False) -> Run:
@@ -67,6 +69,7 @@ def simulate(scenario: Scenario, *, progress: bool = False) -> Run:
         record.time_s.append(stepper.t_s)
         record.state.append(stepper.x)
         record.input.append(stepper.applied_input())
+    record.parts = stepper.parts
     return _to_run(scenario, record)
 
 
@@ -106,6 +109,7 @@ def _to_run(scenario: Scenario, record: _StepRecord) -> Run:
         "plant": plant.name,
         "seed": settings.scenario.seed,
         "step_s": settings.simulation.step_s,
+        "integration_parts": record.parts,
         "output_rate_hz": settings.simulation.output_rate_hz,
         "observer_initial_speed_mps": scenario.observer_initial_speed_mps(),
         "observer_initial_mu0": scenario.observer_initial_mu0(),

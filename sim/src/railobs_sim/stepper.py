@@ -1,7 +1,11 @@
 """The plant advanced one fixed step at a time: what the offline runner and the rig emulator share.
 
-Each step integrates the plant with the L-stable ROS2 method at the
-scenario's ``step_s``, with the track friction at the step's midpoint. The
+Each step integrates the plant with the L-stable ROS2 method over the
+scenario's ``step_s``, with the track friction at the step's midpoint, halved
+where ROS2's error estimate on a speed exceeds
+``simulation.speed_tolerance + simulation.speed_tolerance_rel * |speed|``
+(a wheel re-adhering after a slide is stiff enough to make a 5 ms step chatter
+around the creep curve's peak, recording creep forces the speeds do not follow). The
 commands are computed at the controller period and held: from the scenario's
 demands and controllers, or, on a closed-loop rig, whatever was last set with
 :meth:`PlantStepper.command`.
@@ -12,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from railobs.integrate import ros2_step
+from railobs.integrate import ros2_controlled_step
 from railobs_sim.command import CommandSource
 from railobs_sim.scenario import Scenario
 
@@ -32,6 +36,17 @@ class PlantStepper:
         self._steps_per_command = max(1, round(self._source.period_s / self.step_s))
         self._external: FloatArray | None = None
         self._steps = 0
+        simulation = scenario.settings.simulation
+        speeds = np.array([name.endswith(("_radps", "_mps")) for name in self.plant.state_names])
+        absolute = np.where(speeds, simulation.speed_tolerance, np.inf)
+        relative = np.where(speeds, simulation.speed_tolerance_rel, 0.0)
+
+        def tolerance(x: FloatArray) -> FloatArray:
+            return np.asarray(absolute + relative * np.abs(x), dtype=float)
+
+        self._tolerance = tolerance
+        self.parts = 0
+        """Parts the steps so far took (as many as steps where no step was halved)."""
         self.x: FloatArray = self.plant.initial_state(scenario.settings.initial.speed_mps)
         self.u: FloatArray = self._source(0.0, self.x)
         self.last_step_input: FloatArray = self.applied_input()
@@ -70,7 +85,8 @@ class PlantStepper:
         def linearise(state: FloatArray) -> tuple[FloatArray, FloatArray]:
             return plant.linearise(state, u, mu0)
 
-        x = ros2_step(derivative, linearise, self.x, self.step_s)
+        x, parts = ros2_controlled_step(derivative, linearise, self.x, self.step_s, self._tolerance)
+        self.parts += parts
         if not np.isfinite(x).all():
             raise SimulationError(
                 f"{self._scenario.source}: the plant state went non-finite "

@@ -1,0 +1,102 @@
+"""The simulator's truth against SciPy's Radau: the integrator's error, nothing else.
+
+The fixed-step simulator (:mod:`railobs_sim.stepper`) is the truth every
+observer is scored against, so it is checked against ``solve_ivp(Radau)`` at
+tight tolerances on the same inputs: the run's applied inputs are replayed
+through Radau, restarted at every controller period (the slip control would
+otherwise switch at slightly different instants and dominate the
+difference). :func:`integration_error` gives the largest differences in the
+speeds and creep forces.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.integrate import solve_ivp
+
+from railobs.runfile import Run
+from railobs_sim.command import CommandSource
+from railobs_sim.scenario import Scenario
+
+FloatArray = NDArray[np.float64]
+Commands = Callable[[float, FloatArray], FloatArray]
+
+
+def replay(run: Run) -> Commands:
+    """The inputs a run applied, as a command source (held on the output grid)."""
+
+    def command(t_s: float, _x: FloatArray) -> FloatArray:
+        index = min(round(t_s * run.meta["output_rate_hz"]), len(run.time_s) - 1)
+        return np.asarray(run.input[index], dtype=float)
+
+    return command
+
+
+def radau(scenario: Scenario, command: Commands, end_s: float | None = None) -> FloatArray:
+    """The plant's states on the output grid, driven by ``command`` with ``solve_ivp(Radau)``
+    restarted at every controller period (rtol 1e-7, atol 1e-9)."""
+    plant = scenario.plant
+    period = CommandSource(scenario).period_s
+    duration = scenario.settings.scenario.duration_s if end_s is None else end_s
+    rate = scenario.settings.simulation.output_rate_hz
+    output_times = np.arange(round(duration * rate) + 1) / rate
+    contacts = len(plant.contact_names)
+    x = plant.initial_state(scenario.settings.initial.speed_mps)
+    states = [x]
+    for k in range(round(duration / period)):
+        t0, t1 = k * period, (k + 1) * period
+        u = command(t0, x)
+
+        def field(t: float, y: FloatArray, u: FloatArray = u) -> FloatArray:
+            return plant.derivative(y, u, np.full(contacts, scenario.track(t)))
+
+        def jacobian(t: float, y: FloatArray, u: FloatArray = u) -> FloatArray:
+            return plant.linearise(y, u, np.full(contacts, scenario.track(t)))[1]
+
+        inside = output_times[(output_times > t0 + 1e-12) & (output_times <= t1 + 1e-12)]
+        segment = solve_ivp(
+            field, (t0, t1), x, method="Radau", jac=jacobian, t_eval=inside, rtol=1e-7, atol=1e-9
+        )
+        states.extend(segment.y.T)
+        x = segment.y[:, -1]
+    return np.array(states)
+
+
+@dataclass(frozen=True)
+class IntegrationError:
+    """The fixed-step run against Radau on the same inputs."""
+
+    speed_max: float
+    """Largest speed difference, in the states' units (rad/s, m/s)."""
+    speed_rms: float
+    force_max_share: float
+    """Largest creep-force difference, as a share of the contact's normal force ..."""
+    force_rms_share: float
+    """... and its RMS."""
+
+
+def integration_error(scenario: Scenario, run: Run) -> IntegrationError:
+    """How far ``run`` (simulated from ``scenario``) is from Radau on its own inputs."""
+    reference = radau(scenario, replay(run), float(run.time_s[-1]))
+    rows = min(len(run.state), len(reference))
+    plant = scenario.plant
+    speeds = [i for i, n in enumerate(plant.state_names) if n.endswith(("_radps", "_mps"))]
+    difference = run.state[:rows, speeds] - reference[:rows, speeds]
+    contacts = len(plant.contact_names)
+    forces = np.array(
+        [
+            plant.creep_force_n(reference[k], np.full(contacts, scenario.track(float(t))))
+            for k, t in enumerate(run.time_s[:rows])
+        ]
+    )
+    force_share = np.abs(run.creep_force_n[:rows] - forces) / run.normal_force_n[:rows]
+    return IntegrationError(
+        speed_max=float(np.abs(difference).max()),
+        speed_rms=float(np.sqrt(np.mean(difference**2))),
+        force_max_share=float(force_share.max()),
+        force_rms_share=float(np.sqrt(np.mean(force_share**2))),
+    )
