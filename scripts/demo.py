@@ -58,6 +58,7 @@ class Recorder:
             names,
             t[keep],
             np.array([e.values for e in estimates]),
+            np.array([e.std for e in estimates]),
             np.array([e.valid for e in estimates]),
             np.array([e.health for e in estimates]),
             np.array([e.nis for e in estimates]),

@@ -79,6 +79,12 @@ METRIC_KEYS = {
     "brake_distance_err_m",
     "vehicle_speed_max_err_kmh",
     "vehicle_speed_max_err_pct",
+    "mu_mae_whole_run",
+    "coverage",
+    "not_valid_share",
+    "valid_max_err",
+    "valid_max_err_pct",
+    "valid_beyond_3sigma",
     "finite",
 }
 

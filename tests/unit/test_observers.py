@@ -16,6 +16,7 @@ from railobs.observers import (
 )
 from railobs.observers.base import Observer
 from railobs.observers.ekf_pe import EkfPe, EkfPeTuning
+from railobs.observers.uncertainty import std_limits
 from railobs.plants import load_plant
 from railobs.plants.running_gear import linearise
 from railobs.runfile import Run
@@ -68,6 +69,14 @@ def _speed_error(run: Run, observer, ticks: np.ndarray, estimates) -> np.ndarray
     return np.max(np.abs(values - truth) / (np.abs(truth) + 1.0), axis=1)
 
 
+def _within_limits(observer: Observer, estimate) -> np.ndarray:  # type: ignore[no-untyped-def]
+    """Which of the estimate's values have a standard deviation within their kind's limit."""
+    floor, share = std_limits(
+        observer.estimate_names, observer.settings.uncertainty, observer.wheel_load_n
+    )
+    return estimate.std <= np.maximum(floor, share * np.abs(estimate.values))
+
+
 @pytest.mark.parametrize(("name", "plant"), COMBINATIONS)
 def test_a_50_ms_gap_is_flagged_and_recovered(name: str, plant: str) -> None:
     observer, run = _observer(name, plant)
@@ -78,7 +87,10 @@ def test_a_50_ms_gap_is_flagged_and_recovered(name: str, plant: str) -> None:
         assert all(e.health & Health.INPUT_STALE for e in in_gap)
     if observer.measurement_names:
         assert all(e.health & Health.NO_MEASUREMENT for e in in_gap)
-    assert all(e.valid.all() for e in in_gap)  # 50 ms of prediction is still an estimate
+    if observer.measurement_names:  # 50 ms of prediction is still an estimate ...
+        assert all(e.valid.any() for e in in_gap)
+    for e in in_gap:  # ... valid where it can say it is close enough
+        assert not (e.valid & ~_within_limits(observer, e)).any()
     with_gap = _speed_error(run, observer, ticks, estimates)
     undisturbed, _ = _observer(name, plant)
     without_gap = _speed_error(run, undisturbed, ticks, _drive(undisturbed, run, 4.0)[1])
@@ -106,7 +118,11 @@ def test_nothing_is_valid_until_settled_after_a_start_and_after_a_restart(
     converging = np.array([bool(e.health & Health.CONVERGING) for e in estimates])
     valid = np.array([e.valid.any() for e in estimates])
     assert converging[ticks < settle_s - 1e-6].all() and not valid[ticks < settle_s - 1e-6].any()
-    assert not converging[ticks >= settle_s + 0.002].any() and valid[ticks > 1.0].all()
+    assert not converging[ticks >= settle_s + 0.002].any()
+    if observer.measurement_names:
+        assert valid[ticks > 1.0].all()
+    else:  # a model without feedback cannot say how far it has drifted: never valid
+        assert not valid.any()
 
     observer.restart()  # at 2 s, mid-run: the beliefs it was built with are long out of date
     later = 2.0 + ticks

@@ -24,12 +24,16 @@ class EstimateSeries:
     names: tuple[str, ...]
     time_s: FloatArray
     values: FloatArray
+    std: FloatArray
     valid: np.ndarray
     health: np.ndarray
     nis: FloatArray
 
     def column(self, name: str) -> FloatArray:
         return np.asarray(self.values[:, self.names.index(name)], dtype=float)
+
+    def std_of(self, name: str) -> FloatArray:
+        return np.asarray(self.std[:, self.names.index(name)], dtype=float)
 
 
 def latest_values(
@@ -62,13 +66,15 @@ def run_observer(
     inputs, input_ages = latest_values(channels, observer.input_names, ticks)
     measured, measured_ages = latest_values(channels, observer.measurement_names, ticks)
     values = np.empty((ticks.size, len(observer.estimate_names)))
+    std = np.empty_like(values)
     valid = np.empty((ticks.size, len(observer.estimate_names)), dtype=bool)
     health = np.empty(ticks.size, dtype=np.int64)
     nis = np.empty(ticks.size)
     for k, t in enumerate(ticks):
         estimate = observer.step(float(t), inputs[k], input_ages[k], measured[k], measured_ages[k])
         values[k] = estimate.values
+        std[k] = estimate.std
         valid[k] = estimate.valid
         health[k] = estimate.health
         nis[k] = estimate.nis
-    return EstimateSeries(observer.estimate_names, ticks, values, valid, health, nis)
+    return EstimateSeries(observer.estimate_names, ticks, values, std, valid, health, nis)

@@ -16,6 +16,16 @@ sensors) leaves unknown series NaN, and the metrics that need them are None.
   of the reference speed to the end, when the run brakes to a stop.
 - ``vehicle_speed_max_err_kmh``, ``vehicle_speed_max_err_pct``: the largest
   reference (vehicle or roller) speed error while the truth is above 10 km/h.
+- ``mu_mae_whole_run``: the friction coefficient's mean error over every tick,
+  coasting included (``mu_mae`` sees only the loaded ones).
+- ``coverage``: per estimate with a truth, the share of ticks whose truth lies
+  within ``+-2 sigma`` of the estimate (``sigma`` its published standard deviation).
+- ``not_valid_share``: per estimate, the share of ticks it was flagged not valid.
+- ``valid_max_err``: per estimate with a truth, its largest error while flagged
+  valid, in its unit (None: never valid); ``valid_max_err_pct`` the same for
+  the speeds in m/s, relative to the truth while it is above 10 km/h;
+  ``valid_beyond_3sigma`` the share of the valid ticks whose error is more than
+  three of their published standard deviations.
 - ``finite``: no NaN or infinity in any estimate.
 """
 
@@ -50,6 +60,12 @@ class Metrics:
     brake_distance_err_m: float | None
     vehicle_speed_max_err_kmh: float | None
     vehicle_speed_max_err_pct: float | None
+    mu_mae_whole_run: float | None
+    coverage: dict[str, float]
+    not_valid_share: dict[str, float]
+    valid_max_err: dict[str, float | None]
+    valid_max_err_pct: dict[str, float | None]
+    valid_beyond_3sigma: dict[str, float | None]
     finite: bool
 
     def as_dict(self) -> dict[str, object]:
@@ -69,6 +85,14 @@ def evaluate(run: Run, estimates: EstimateSeries, observer: str) -> Metrics:
     force = _force_error(run, estimates, truth)
     distance = _brake_distance_error(run, estimates, truth)
     vehicle_kmh, vehicle_pct = _vehicle_speed_error(run, estimates, truth)
+    truths = {
+        name: truth(series)
+        for name in estimates.names
+        if (series := truth_of(run, name)) is not None and _known(series)
+    }
+    errors = {name: estimates.column(name) - actual for name, actual in truths.items()}
+    valid = {name: estimates.valid[:, estimates.names.index(name)] for name in errors}
+    mu_errors = [np.abs(e) for name, e in errors.items() if name.startswith("mu_")]
     return Metrics(
         observer=observer,
         scenario=str(run.meta.get("scenario", "")),
@@ -79,8 +103,57 @@ def evaluate(run: Run, estimates: EstimateSeries, observer: str) -> Metrics:
         brake_distance_err_m=distance,
         vehicle_speed_max_err_kmh=vehicle_kmh,
         vehicle_speed_max_err_pct=vehicle_pct,
+        mu_mae_whole_run=float(np.mean(mu_errors)) if mu_errors else None,
+        coverage={
+            name: float(np.mean(np.abs(e) <= 2.0 * estimates.std_of(name)))
+            for name, e in errors.items()
+        },
+        not_valid_share={
+            name: float(np.mean(~estimates.valid[:, i])) for i, name in enumerate(estimates.names)
+        },
+        valid_max_err={
+            name: float(np.abs(e[valid[name]]).max()) if valid[name].any() else None
+            for name, e in errors.items()
+        },
+        valid_max_err_pct={
+            name: _valid_relative_error(e, truths[name], valid[name])
+            for name, e in errors.items()
+            if name.endswith("_mps") and name != "slip_velocity_mps"
+        },
+        valid_beyond_3sigma={
+            name: (
+                float(np.mean(np.abs(e[valid[name]]) > 3.0 * estimates.std_of(name)[valid[name]]))
+                if valid[name].any()
+                else None
+            )
+            for name, e in errors.items()
+        },
         finite=finite,
     )
+
+
+def truth_of(run: Run, name: str) -> FloatArray | None:
+    """The run's true value of estimate ``name`` at its samples (None: the run has none)."""
+    if name in run.state_names:
+        return run.state_of(name)
+    if name == "reference_speed_mps":
+        return run.reference_speed_mps
+    if name == "slip_velocity_mps":
+        return np.asarray(run.wheel_speed_mps[:, 0] - run.reference_speed_mps, dtype=float)
+    for c, contact in enumerate(run.contact_names):
+        if name == f"mu_{contact}":
+            return np.asarray(run.mu0[:, c], dtype=float)
+        if name == f"creep_force_{contact}_n":
+            return np.asarray(run.creep_force_n[:, c], dtype=float)
+    return None
+
+
+def _valid_relative_error(error: FloatArray, actual: FloatArray, valid: np.ndarray) -> float | None:
+    floor = VEHICLE_SPEED_FLOOR_KMH / KMH_PER_MPS
+    counted = valid & (np.abs(actual) > floor)
+    if not counted.any():
+        return None
+    return float(100.0 * np.max(np.abs(error[counted]) / np.abs(actual[counted])))
 
 
 def _speed_error(run: Run, estimates: EstimateSeries, truth: AtTicks) -> float | None:

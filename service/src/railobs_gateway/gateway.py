@@ -401,6 +401,10 @@ class Gateway:
                 for n, v, ok in zip(names, values, valid, strict=True)
             },
             "valid": dict(zip(names, map(bool, valid), strict=True)),
+            "std": {
+                n: (sigma if math.isfinite(sigma) else None)
+                for n, sigma in zip(names, estimate.std.tolist(), strict=True)
+            },
             "units": {n: unit_of(n) for n in names},
         }
 

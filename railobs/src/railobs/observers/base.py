@@ -31,6 +31,7 @@ import numpy as np
 
 from railobs.config import bounds
 from railobs.contact.polach import FloatArray
+from railobs.observers.uncertainty import UncertaintySettings, std_limits
 
 DT_TOLERANCE = 0.25
 """A step may differ from the nominal period by this fraction before it is flagged."""
@@ -54,6 +55,8 @@ class ObserverSettings:
     """After a start or restart, how long the observer must have had measurements before
     its estimates are flagged valid (**assumed**: ekf-pe's creep forces settle within
     0.01-0.32 s from paper 1's Table 2 starts)."""
+    uncertainty: UncertaintySettings = field(default_factory=UncertaintySettings)
+    """What a valid flag promises of each estimate's standard deviation."""
 
     @property
     def period_s(self) -> float:
@@ -76,6 +79,9 @@ class Health:
     """The step gave a non-finite estimate: the previous step's state was kept instead."""
     CONVERGING = 1 << 5
     """Started or restarted less than ``settle_s`` of measurements ago: nothing is valid yet."""
+    UNCERTAIN = 1 << 6
+    """An estimate's standard deviation is beyond its limit (:mod:`.uncertainty`): it is
+    flagged not valid (for a friction coefficient: not observable now)."""
 
 
 @dataclass(slots=True)
@@ -84,6 +90,8 @@ class Estimate:
 
     time_s: float
     values: FloatArray
+    std: FloatArray
+    """Each value's standard deviation, in its unit (``inf``: the observer cannot say)."""
     valid: np.ndarray
     health: int
     innovation: FloatArray
@@ -102,8 +110,12 @@ class Observer(abc.ABC):
     measurement_names: tuple[str, ...] = ()
     estimate_names: tuple[str, ...] = ()
 
+    wheel_load_n: float = 1.0
+    """The wheel load the observer's model assumes, for the creep forces' validity floor."""
+
     def __init__(self, settings: ObserverSettings) -> None:
         self.settings = settings
+        self._std_limits: tuple[FloatArray, FloatArray] | None = None
         self._last_time_s: float | None = None
         self._last_measured_s = -math.inf
         self._first_measured_s: float | None = None
@@ -185,18 +197,29 @@ class Observer(abc.ABC):
             self._restore(snapshot)  # hold the last good estimate rather than publish NaN
             health |= Health.REJECTED
             values = self._estimates()
+        std = self._std()
         settled = (
             self._first_measured_s is not None
             and time_s - self._first_measured_s >= self.settings.settle_s - 1e-9
         )
         if settled:
             valid = self._validity(time_s - self._last_measured_s <= self.settings.max_prediction_s)
+            if self._std_limits is None:  # the subclass has set its wheel load by now
+                self._std_limits = std_limits(
+                    self.estimate_names, self.settings.uncertainty, self.wheel_load_n
+                )
+            floor, share = self._std_limits
+            certain = std <= np.maximum(floor, share * np.abs(values))
+            if not certain.all():
+                valid = valid & certain
+                health |= Health.UNCERTAIN
         else:
             health |= Health.CONVERGING
             valid = self._none_valid
         return Estimate(
             time_s=time_s,
             values=values,
+            std=std,
             valid=valid,
             health=health,
             innovation=innovation,
@@ -242,6 +265,11 @@ class Observer(abc.ABC):
     @abc.abstractmethod
     def _estimates(self) -> FloatArray:
         """The current estimates, in :attr:`estimate_names` order."""
+
+    @abc.abstractmethod
+    def _std(self) -> FloatArray:
+        """Each estimate's standard deviation now, in :attr:`estimate_names` order
+        (``inf`` where the observer cannot tell)."""
 
     @abc.abstractmethod
     def _snapshot(self) -> object:

@@ -64,6 +64,7 @@ from railobs.config import bounds
 from railobs.contact.polach import FloatArray
 from railobs.observers import ekf_pe_kernel as kernel
 from railobs.observers.base import Observer, ObserverSettings
+from railobs.observers.uncertainty import Consistency, FrictionConfidence
 from railobs.plants.base import Plant
 from railobs.plants.running_gear import (
     INPUT_NAMES,
@@ -162,17 +163,25 @@ class EkfPe(Observer):
         self._dt_s = settings.period_s
         self._contacts = rates_and_jacobian(self.x, np.zeros(4), self.mu, self._constants)[2]
         self._forces = self._contacts[:, 0].copy()
+        self.wheel_load_n = plant.normal_force_n
+        self._friction_confidence = FrictionConfidence(self.mu, settings.uncertainty)
+        self._consistency = Consistency(5, settings.uncertainty)
+        self._rates = np.zeros(5)
 
     def _predict(self, dt_s: float, inputs: FloatArray) -> None:
         q = self._q_step if dt_s == self.settings.period_s else self._q_rate * dt_s
+        before = self.x
         self.x, self.p, self._contacts = kernel.predict(
             self.x, self.p, inputs, self.mu, self._constants, q, dt_s
         )
         self._dt_s = dt_s
+        self._rates = (self.x - before) / dt_s
         self._forces = self._contacts[:, 0].copy()
 
     def _correct(self, measurements: FloatArray, usable: np.ndarray) -> tuple[FloatArray, float]:
         used = self._all_measurements if usable.all() else np.flatnonzero(usable)
+        lag = self.settings.measurement_lag_s * self._rates
+        prior_variance = np.diag(self.p) + self._z_diagonal + lag**2  # what the lag hides too
         result = kernel.Update(
             *kernel.update(
                 self.x,
@@ -193,12 +202,54 @@ class EkfPe(Observer):
         )
         self.x, self.p, self._forces = result.x, result.p, result.forces_n
         self.mu, self._integral = result.mu, result.integrals
+        innovation = np.zeros(5)
+        innovation[used] = result.innovation
+        self._consistency.update(innovation, prior_variance, usable, self._dt_s)
+        self._friction_confidence.update(
+            self._contacts[:, 3] / self.wheel_load_n, self.mu, self._dt_s
+        )
         return result.innovation, result.nis
 
     def _estimates(self) -> FloatArray:
         return np.concatenate(
             (self.x, self.mu, self._forces, (self.plant.roller_radius_m * self.x[4],))
         )
+
+    def _std(self) -> FloatArray:
+        """The speeds' variance is ``P``'s scaled by the filter's consistency ``c`` (its least
+        consistent channel's),
+        plus what the measurement lag hides, ``(T_lag domega/dt)^2``, plus for a wheel what
+        the friction's uncertainty does to its slip at the force it transmits,
+        ``(dFx/dmu0 sigma_mu / (r_W dFx/dw))^2``, at most the wheel encoder's own ``Z``.
+        The friction's is :class:`~railobs.observers.uncertainty.FrictionConfidence`'s;
+        each creep force's follows from both along its partials:
+        ``sigma_F^2 = g P g^T + (dFx/dmu0 sigma_mu)^2`` with
+        ``g = dFx/d(omega_ij, omega_R) = (r_W dFx/dw, r_R (dFx/dv - dFx/dw))``.
+        """
+        p = self.p * self._consistency.factor**2
+        excess = self._consistency.excess
+        r_wheel, r_roller = self.plant.wheel_radius_m, self.plant.roller_radius_m
+        d_w, d_v, d_mu = self._contacts[:, 1], self._contacts[:, 2], self._contacts[:, 3]
+        g_wheel, g_roller = r_wheel * d_w, r_roller * (d_v - d_w)
+        shown_force_error = np.hypot(g_wheel * excess[:4], g_roller * excess[4])
+        mu = self._friction_confidence.std(self.mu, shown_force_error, d_mu)
+        slip_variance = np.square(d_mu * mu / (r_wheel * np.maximum(np.abs(d_w), 1e-9)))
+        lag = self.settings.measurement_lag_s * self._rates
+        speeds = np.sqrt(
+            np.diag(p)
+            + excess**2
+            + lag**2
+            + np.concatenate((np.minimum(slip_variance, self._z_diagonal[:4]), (0.0,)))
+        )
+        wheels = np.arange(4)
+        force_variance = (
+            g_wheel**2 * p[wheels, wheels]
+            + 2.0 * g_wheel * g_roller * p[wheels, 4]
+            + g_roller**2 * p[4, 4]
+            + shown_force_error**2
+            + (d_mu * mu) ** 2
+        )
+        return np.concatenate((speeds, mu, np.sqrt(force_variance), (r_roller * speeds[4],)))
 
     def _start_from(self, measurements: FloatArray, usable: np.ndarray) -> None:
         """The five speeds are measured directly (``C = I``): take them, and the creep
@@ -209,10 +260,32 @@ class EkfPe(Observer):
 
     def _snapshot(self) -> object:
         # Every step rebinds these to new objects, never mutates them: references suffice.
-        return self.x, self.p, self.mu, self._integral, self._forces
+        return (
+            self.x,
+            self.p,
+            self.mu,
+            self._integral,
+            self._forces,
+            self._contacts,
+            self._rates,
+            self._friction_confidence.observed_share,
+            self._friction_confidence.mean_mu,
+            self._consistency.state,
+        )
 
     def _restore(self, snapshot: object) -> None:
-        self.x, self.p, self.mu, self._integral, self._forces = cast(tuple[Any, ...], snapshot)
+        (
+            self.x,
+            self.p,
+            self.mu,
+            self._integral,
+            self._forces,
+            self._contacts,
+            self._rates,
+            self._friction_confidence.observed_share,
+            self._friction_confidence.mean_mu,
+            self._consistency.state,
+        ) = cast(tuple[Any, ...], snapshot)
 
 
 def build(

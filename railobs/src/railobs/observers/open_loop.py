@@ -3,7 +3,8 @@
 Paper 2's "optimised model" row: the baseline every observer must beat. It
 integrates the plant's equations with the measured inputs from the believed
 initial speed and friction, by the same L-stable ROS2 step as the simulator,
-and never looks at a measurement.
+and never looks at a measurement, so it cannot say how far it has drifted:
+its standard deviations are ``inf`` and nothing it estimates is ever valid.
 """
 
 from __future__ import annotations
@@ -56,6 +57,9 @@ class OpenLoop(Observer):
                 [float(self.plant.reference_speed_mps(self.x))],
             )
         )
+
+    def _std(self) -> FloatArray:
+        return np.full(len(self.estimate_names), np.inf)
 
     def _snapshot(self) -> object:
         return self.x.copy()

@@ -11,19 +11,30 @@ makes it, offline), discretised exactly for its rate:
 
 Without a wheel-speed measurement it feeds back its own ``omega_hat``
 (prediction on the model alone) and says so in its health.
+
+Its vehicle speed follows the model: the slowest error mode of ``A_e``
+decays at ``lambda`` = 0.02 /s for the bundled estimator, so the measured
+wheel speed hardly corrects it and a mass or resistance the model does not
+know makes it drift. Its standard deviation says so
+(:class:`~railobs.observers.uncertainty.DriftBound` with that ``lambda``, on the
+estimated acceleration), beside the wheel speed's own (the running RMS of the
+innovation): the valid flag clears once the drift the model may have made is
+beyond the limit, rather than publishing a confident wrong speed.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import cast
+from typing import Any, cast
 
 import numpy as np
 
 from railobs.config import ConfigError, load_toml
 from railobs.contact.polach import FloatArray
 from railobs.observers.base import Observer, ObserverSettings
+from railobs.observers.uncertainty import DriftBound, Spread
 from railobs.plants.base import Plant
 from railobs.plants.locomotive import GRAVITY_MPS2, LocomotiveParams, LocomotivePlant
 from railobs.synthesis import Estimator, discretise
@@ -94,6 +105,15 @@ class RobustLmi(Observer):
         self._c_e = estimator.c_e
         self.x_e: list[float] = self._rolling_without_slip(initial_speed_mps)
         self._omega_before = initial_speed_mps / plant.wheel_radius_m
+        uncertainty = settings.uncertainty
+        slowest_decay_per_s = -float(np.max(np.linalg.eigvals(estimator.a_e).real))
+        self._drift = DriftBound(slowest_decay_per_s, uncertainty)
+        self._spread = Spread(
+            np.array([uncertainty.speed_std_floor_mps / plant.wheel_radius_m]),
+            uncertainty.running_rms_time_s,
+        )
+        self._speed_before = initial_speed_mps
+        self._dt_s = settings.period_s
 
     def _rolling_without_slip(self, speed_mps: float) -> list[float]:
         """The least-norm ``x_e`` with ``C_e x_e = [v, v / R]``."""
@@ -106,6 +126,7 @@ class RobustLmi(Observer):
         if usable[0]:
             omega = float(measurements[0])
             self.x_e, self._omega_before = self._rolling_without_slip(omega * self._radius), omega
+            self._speed_before = omega * self._radius
 
     @staticmethod
     def _dot(row: list[float], x: list[float]) -> float:
@@ -118,6 +139,8 @@ class RobustLmi(Observer):
         speed = self._dot(self._speed_row, x)
         resistance = self._resistance.force_n(speed) - self._linear_resistance_per_mps * speed
         torque = float(inputs[0])
+        self._drift.update((speed - self._speed_before) / dt_s, dt_s)
+        self._speed_before, self._dt_s = speed, dt_s
         self.x_e = [
             self._dot(row, x) + gy * omega + gt * torque + gr * resistance
             for row, gy, gt, gr in zip(
@@ -129,7 +152,17 @@ class RobustLmi(Observer):
         """The estimator is linear: the measured speed enters as its difference from the own."""
         innovation = float(measurements[0]) - self._omega_before
         self.x_e = [v + gy * innovation for v, gy in zip(self.x_e, self._g_y, strict=True)]
-        return np.array([innovation]), float("nan")
+        innovations = np.array([innovation])
+        self._spread.update(innovations, usable, self._dt_s)
+        return innovations, float("nan")
+
+    def _std(self) -> FloatArray:
+        """``sigma_omega`` from the innovation; ``sigma_v^2 = (b/2)^2 + (R sigma_omega)^2``;
+        the slip's adds the wheel's circumferential speed's again."""
+        omega = float(self._spread.std[0])
+        circumferential = self._radius * omega
+        vehicle = math.hypot(self._drift.std, circumferential)
+        return np.array([omega, math.hypot(vehicle, circumferential), vehicle, vehicle])
 
     def _estimates(self) -> FloatArray:
         vehicle = self._dot(self._speed_row, self.x_e)
@@ -137,10 +170,14 @@ class RobustLmi(Observer):
         return np.array([omega, self._radius * omega - vehicle, vehicle, vehicle])
 
     def _snapshot(self) -> object:
-        return self.x_e  # rebound, never mutated, by every step
+        # Each is rebound, never mutated, by every step: references suffice.
+        return self.x_e, self._drift.bound, self._spread.mean_square, self._speed_before
 
     def _restore(self, snapshot: object) -> None:
-        self.x_e = list(cast(list[float], snapshot))
+        x_e, self._drift.bound, self._spread.mean_square, self._speed_before = cast(
+            tuple[Any, ...], snapshot
+        )
+        self.x_e = list(x_e)
 
 
 def build(

@@ -2,7 +2,9 @@
 
 Paper 3's point of comparison: right while the wheels roll, wrong by the
 whole slip velocity while they slip or slide. It holds its last value
-while the wheel speed is missing.
+while the wheel speed is missing. It cannot tell rolling from sliding, so
+its vehicle speed's standard deviation is ``inf`` (never valid); the wheel
+speed's is the running RMS of its change from one sample to the next.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ import numpy as np
 
 from railobs.contact.polach import FloatArray
 from railobs.observers.base import Observer, ObserverSettings
+from railobs.observers.uncertainty import Spread
 from railobs.plants.base import Plant
 from railobs.plants.locomotive import LocomotivePlant
 
@@ -29,24 +32,36 @@ class WheelSpeed(Observer):
         super().__init__(settings)
         self._radius = wheel_radius_m
         self.omega = initial_speed_mps / wheel_radius_m
+        uncertainty = settings.uncertainty
+        self._spread = Spread(
+            np.array([uncertainty.speed_std_floor_mps / wheel_radius_m]),
+            uncertainty.running_rms_time_s,
+        )
+        self._dt_s = settings.period_s
 
     def _predict(self, dt_s: float, inputs: FloatArray) -> None:
         """Nothing to predict: the last wheel speed stands."""
+        self._dt_s = dt_s
 
     def _correct(self, measurements: FloatArray, usable: np.ndarray) -> tuple[FloatArray, float]:
-        innovation = float(measurements[0]) - self.omega
+        innovation = np.array([float(measurements[0]) - self.omega])
         self.omega = float(measurements[0])
-        return np.array([innovation]), float("nan")
+        self._spread.update(innovation, usable, self._dt_s)
+        return innovation, float("nan")
+
+    def _std(self) -> FloatArray:
+        omega = float(self._spread.std[0])
+        return np.array([omega, np.inf, np.inf])
 
     def _estimates(self) -> FloatArray:
         speed = self._radius * self.omega
         return np.array([self.omega, speed, speed])
 
     def _snapshot(self) -> object:
-        return self.omega
+        return self.omega, self._spread.mean_square
 
     def _restore(self, snapshot: object) -> None:
-        self.omega = cast(float, snapshot)
+        self.omega, self._spread.mean_square = cast(tuple[float, FloatArray], snapshot)
 
 
 def build(

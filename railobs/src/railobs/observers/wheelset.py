@@ -17,10 +17,18 @@ on the state augmented with the disturbances, whose dynamics are an
 exponential regression ``d(x_S)/dt = -x_S / T_S``, with diagonal ``Q`` (4) and
 ``R`` (2). Both predict with the linearly implicit Euler step, L-stable on
 the stiff slip mode.
+
+Their standard deviations (:mod:`.uncertainty`): ``disturbance-kf`` reads the
+speeds' and both corrections' from its covariance, scaled by its consistency;
+``pe-pi`` has no covariance, so its speeds' are the running RMS of its output
+error, its friction's comes from the share of friction the wheelset has used
+lately, and its pad correction's it cannot tell (``inf``: never valid). The
+creep force's follows from both along its partials, as in ``ekf-pe``.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 from typing import Any, ClassVar, cast
 
@@ -30,6 +38,7 @@ from filterpy.kalman import ExtendedKalmanFilter
 from railobs.config import bounds
 from railobs.contact.polach import FloatArray
 from railobs.observers.base import Observer, ObserverSettings
+from railobs.observers.uncertainty import Consistency, FrictionConfidence, Spread
 from railobs.plants.base import Plant
 from railobs.plants.braked_wheelset import (
     INPUT_NAMES,
@@ -145,6 +154,40 @@ class _WheelsetModel:
             ]
         )
 
+    def force_partials(
+        self, x: FloatArray, wheel_rail_correction: float
+    ) -> tuple[FloatArray, float]:
+        """``g = dFx/d(omega_W, omega_R)`` and ``dFx/dmu0`` of the creep force at ``x``."""
+        p = self.params
+        force = creep_force(x, self.mu(wheel_rail_correction), p)
+        d_w, d_v = float(force.d_slip_velocity[0]), float(force.d_reference_speed[0])
+        g = np.array([p.wheel_radius_m * d_w, p.roller_radius_m * (d_v - d_w)])
+        return g, float(force.d_mu0[0])
+
+    def std(
+        self,
+        x: FloatArray,
+        corrections: tuple[float, float],
+        speed_covariance: FloatArray,
+        correction_std: tuple[float, float],
+    ) -> FloatArray:
+        """Each estimate's standard deviation, in :data:`ESTIMATE_NAMES` order:
+        ``sigma_F^2 = g P g^T + (dFx/dmu0 sigma_mu)^2``."""
+        g, d_mu = self.force_partials(x, corrections[0])
+        mu_std, pad_std = correction_std
+        force_std = math.sqrt(float(g @ speed_covariance @ g) + (d_mu * mu_std) ** 2)
+        speeds = np.sqrt(np.diag(speed_covariance))
+        return np.array(
+            [
+                speeds[0],
+                speeds[1],
+                force_std,
+                mu_std,
+                pad_std,
+                self.params.roller_radius_m * speeds[1],
+            ]
+        )
+
     def disturbance_jacobian(
         self, x: FloatArray, u: FloatArray, corrections: tuple[float, float]
     ) -> FloatArray:
@@ -193,6 +236,12 @@ class PePi(Observer):
         self._dt_s = settings.period_s
         self._started = False
         self._rates = np.zeros(2)
+        self.wheel_load_n = params.wheel_load_n
+        uncertainty = settings.uncertainty
+        self._spread = Spread(
+            np.full(2, uncertainty.speed_std_floor_mps), uncertainty.running_rms_time_s
+        )
+        self._friction_confidence = FrictionConfidence(np.array([initial_mu0]), uncertainty)
 
     def _predict(self, dt_s: float, inputs: FloatArray) -> None:
         before = self.x
@@ -212,16 +261,51 @@ class PePi(Observer):
         self.integral = self.integral + dy * self._dt_s
         u_s = self.gains @ np.concatenate((dy, self.integral))
         self.corrections = (float(u_s[0]), float(u_s[1]))
+        self._spread.update(dy, usable, self._dt_s)
+        _, d_mu = self.model.force_partials(self.x, self.corrections[0])
+        mu = np.array([self.model.mu(self.corrections[0])])
+        self._friction_confidence.update(
+            np.array([d_mu / (2.0 * self.wheel_load_n)]), mu, self._dt_s
+        )
         return dy[usable], float("nan")
+
+    def _std(self) -> FloatArray:
+        """The force error the output error shows is ``|g| sigma``, noise included."""
+        speeds = self._spread.std
+        g, d_mu = self.model.force_partials(self.x, self.corrections[0])
+        mu = self._friction_confidence.std(
+            np.array([self.model.mu(self.corrections[0])]),
+            np.array([float(np.hypot(*(g * speeds)))]),
+            np.array([d_mu]),
+        )
+        return self.model.std(
+            self.x, self.corrections, np.diag(speeds**2), (float(mu[0]), math.inf)
+        )
 
     def _estimates(self) -> FloatArray:
         return self.model.estimates(self.x, self.corrections)
 
     def _snapshot(self) -> object:
-        return self.x, self.integral, self.corrections, self._started
+        return (
+            self.x,
+            self.integral,
+            self.corrections,
+            self._started,
+            self._spread.mean_square,
+            self._friction_confidence.observed_share,
+            self._friction_confidence.mean_mu,
+        )
 
     def _restore(self, snapshot: object) -> None:
-        self.x, self.integral, self.corrections, self._started = cast(tuple[Any, ...], snapshot)
+        (
+            self.x,
+            self.integral,
+            self.corrections,
+            self._started,
+            self._spread.mean_square,
+            self._friction_confidence.observed_share,
+            self._friction_confidence.mean_mu,
+        ) = cast(tuple[Any, ...], snapshot)
 
 
 class _AugmentedEkf(ExtendedKalmanFilter):  # type: ignore[misc]  # filterpy is untyped: Any
@@ -286,10 +370,17 @@ class DisturbanceKf(Observer):
         )
         self.ekf.R = np.diag(tuning.measurement_noise)
         self._rates = np.zeros(2)
+        self.wheel_load_n = params.wheel_load_n
+        self._consistency = Consistency(2, settings.uncertainty)
+        self._friction_confidence = FrictionConfidence(
+            np.array([initial_mu0]), settings.uncertainty
+        )
+        self._dt_s = settings.period_s
 
     def _predict(self, dt_s: float, inputs: FloatArray) -> None:
         before = self.ekf.x[:2].copy()
         self.ekf.dt_s, self.ekf.inputs = dt_s, inputs
+        self._dt_s = dt_s
         self.ekf.predict()
         self._rates = (self.ekf.x[:2] - before) / dt_s
 
@@ -302,17 +393,60 @@ class DisturbanceKf(Observer):
         self.ekf.update(measurements[usable], HJacobian=lambda _x: h, Hx=lambda x: h @ x, R=r)
         innovation = np.asarray(self.ekf.y, dtype=float)
         nis = float(innovation @ np.linalg.solve(self.ekf.S, innovation))
+        innovations, variances = np.zeros(2), np.ones(2)
+        innovations[usable], variances[usable] = innovation, np.diag(self.ekf.S)
+        self._consistency.update(innovations, variances, usable, self._dt_s)
+        x, correction = self.ekf.x, float(self.ekf.x[2])
+        _, d_mu = self.model.force_partials(x[:2], correction)
+        self._friction_confidence.update(
+            np.array([d_mu / (2.0 * self.wheel_load_n)]),
+            np.array([self.model.mu(correction)]),
+            self._dt_s,
+        )
         return innovation, nis
 
     def _estimates(self) -> FloatArray:
         x: FloatArray = self.ekf.x
         return self.model.estimates(x[:2], (float(x[2]), float(x[3])))
 
+    def _std(self) -> FloatArray:
+        """From ``P`` scaled by the consistency, the speeds' with the output error that is not
+        noise; the friction's at least what the share of friction used lately allows (the
+        filter's ``Q`` lets its friction variance grow by 1e-3 per second where the friction
+        is not observable, slower than a track's friction changes)."""
+        x: FloatArray = self.ekf.x
+        p = self.ekf.P * self._consistency.factor**2
+        corrections = (float(x[2]), float(x[3]))
+        excess = self._consistency.excess
+        g, d_mu = self.model.force_partials(x[:2], corrections[0])
+        seen = self._friction_confidence.std(
+            np.array([self.model.mu(corrections[0])]),
+            np.array([float(np.hypot(*(g * excess)))]),
+            np.array([d_mu]),
+        )
+        mu_std = max(math.sqrt(float(p[2, 2])), float(seen[0]))
+        speeds = p[:2, :2] + np.diag(excess**2)
+        return self.model.std(x[:2], corrections, speeds, (mu_std, math.sqrt(float(p[3, 3]))))
+
     def _snapshot(self) -> object:
-        return self.ekf.x.copy(), self.ekf.P.copy()
+        confidence = self._friction_confidence
+        return (
+            self.ekf.x.copy(),
+            self.ekf.P.copy(),
+            self._consistency.state,
+            confidence.observed_share,
+            confidence.mean_mu,
+        )
 
     def _restore(self, snapshot: object) -> None:
-        self.ekf.x, self.ekf.P = cast(tuple[Any, ...], snapshot)
+        confidence = self._friction_confidence
+        (
+            self.ekf.x,
+            self.ekf.P,
+            self._consistency.state,
+            confidence.observed_share,
+            confidence.mean_mu,
+        ) = cast(tuple[Any, ...], snapshot)
 
 
 def _params_of(plant: Plant, observer: str) -> BrakedWheelsetParams:

@@ -1,0 +1,249 @@
+"""How far each estimate can be trusted: its standard deviation, and the limit of a valid one.
+
+Every observer reports a standard deviation ``sigma`` beside each estimate
+(:attr:`railobs.observers.base.Estimate.std`); an estimate is valid only while
+its ``sigma`` is within the limit of its kind (:func:`std_limits`), so a
+controller reading the Valid bit and a monitor reading ``sigma`` see one signal.
+The pieces the observers build their ``sigma`` from:
+
+- :class:`Spread`: the running RMS of a quantity over ``T_c``. For an
+  observer without a covariance, a measured quantity's ``sigma`` is the running
+  RMS of its output error.
+- :class:`Consistency`: a filter's standard deviations come from its
+  covariance, scaled by a factor ``c >= 1`` that its innovations earn, plus
+  the part of each output error that is not noise. A forged or faulty
+  channel, a slip taking off, or a model the vehicle has left (a wheel load, a
+  mass) raises them and with them ``sigma``.
+- :class:`FrictionConfidence`: a friction coefficient is seen only through the
+  force it limits. With ``s = (dFx/dmu0) / F_z`` the contact's sensitivity
+  (0 while coasting or at small slip, 1 in full slide), the observed share
+  ``W`` is its square's running mean over ``T_mu``, and
+
+  .. math::
+
+      \\sigma_\\mu^2 = \\Big(\\frac{1}{\\sigma_{prior}^2}
+          + \\frac{W}{\\sigma_{seen}^2}\\Big)^{-1}
+          + \\min\\Big(\\frac{|\\delta F|}{|\\partial F_x / \\partial\\mu_0|},
+                  \\sigma_{prior}\\Big)^2
+          + (\\hat\\mu - \\bar\\mu)^2 + (\\hat\\mu\\,\\epsilon_{F_z})^2
+
+  with ``sigma_prior`` the belief's uncertainty, ``sigma_seen`` the
+  estimate's at full use, ``delta F`` the force error the speeds' output
+  error shows (a friction the estimate has not caught up with makes the wheel
+  slip otherwise than modelled), ``mu_bar`` the estimate's
+  own running mean over ``T_mu`` (an estimate on its way to a new friction
+  lags it by about as much as it has moved lately) and ``epsilon_Fz`` the
+  wheel load's relative uncertainty (a load the model does not know reads as
+  friction). The mean ``W`` is the share of friction used over ``T_mu``: a
+  stretch of coasting makes the friction not observable now.
+- :class:`DriftBound`: an estimate that follows its model, not its
+  measurements, drifts as far as the model is wrong. With the model's
+  acceleration off by at most ``epsilon_a |a| + epsilon_0`` (a mass not told:
+  ``epsilon_a = 2 sigma_M / M``) and the estimator's slowest error mode
+  decaying at ``lambda``, the error's ``2 sigma`` bound follows
+  ``db/dt = -lambda b + epsilon_a |a| + epsilon_0``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from railobs.config import bounds
+from railobs.contact.polach import FloatArray
+
+
+@dataclass(frozen=True)
+class UncertaintySettings:
+    """What a valid estimate promises, and the assumptions behind every ``sigma``."""
+
+    max_speed_std_rel: float = field(default=0.015, metadata=bounds(gt=0, le=1.0))
+    """A speed is valid while ``sigma`` is at most this share of it (**assumed**: ``2 sigma``
+    within paper 3's 3 % target) ..."""
+    speed_std_floor_mps: float = field(default=0.05, metadata=bounds(gt=0))
+    """... or at most this, m/s (rad/s for angular speeds), near standstill (**assumed**)."""
+    max_mu_std: float = field(default=0.03, metadata=bounds(gt=0, le=1.0))
+    """A friction coefficient is observable now while ``sigma`` is at most this (**assumed**)."""
+    max_force_std_rel: float = field(default=0.25, metadata=bounds(gt=0))
+    """A creep force is valid while ``sigma`` is at most this share of it ..."""
+    force_std_floor_share: float = field(default=0.02, metadata=bounds(gt=0))
+    """... or at most this share of the wheel load, near zero force (**assumed**)."""
+    max_correction_std: float = field(default=0.05, metadata=bounds(gt=0))
+    """A dimensionless correction (pad friction) is valid while ``sigma`` is at most this."""
+    running_rms_time_s: float = field(default=0.5, metadata=bounds(gt=0))
+    """``T_c``: the time constant of every running RMS (**assumed**) ..."""
+    sudden_change_time_s: float = field(default=0.05, metadata=bounds(gt=0))
+    """... but ``T_fast``, the recent output error's (**assumed**) ..."""
+    usual_innovation_time_s: float = field(default=5.0, metadata=bounds(gt=0))
+    """... against ``T_long``, what a channel's innovations usually are (**assumed**)."""
+    mu_prior_std: float = field(default=0.1, metadata=bounds(gt=0))
+    """``sigma_prior``: how far the friction belief may be off (**assumed**: issue 11's +-0.1)."""
+    mu_seen_std: float = field(default=0.01, metadata=bounds(gt=0))
+    """``sigma_seen``: the friction estimate's deviation while the contact uses all of it."""
+    mu_memory_s: float = field(default=1.0, metadata=bounds(gt=0))
+    """``T_mu``: how long a stretch of force keeps the friction observed (**assumed**)."""
+    wheel_load_std_rel: float = field(default=0.075, metadata=bounds(ge=0, le=0.5))
+    """``epsilon_Fz``: the wheel load's relative uncertainty (**assumed**: +-15 % with the
+    vehicle's load, as ``2 sigma``; a load the model does not know reads as friction, so
+    above ``mu`` ~0.4 the friction is never known to 0.03)."""
+    mass_std_rel: float = field(default=0.1, metadata=bounds(ge=0, le=0.5))
+    """``sigma_M / M``: the vehicle mass's relative uncertainty (**assumed**: +-20 % with its
+    load, as ``2 sigma``)."""
+    resistance_std_mps2: float = field(default=0.005, metadata=bounds(ge=0))
+    """``epsilon_0``: the running resistance's uncertainty as a deceleration (**assumed**)."""
+
+
+def running_mean_weight(dt_s: float, time_constant_s: float) -> float:
+    """The new sample's weight in a first-order running mean: ``1 - exp(-dt / T)``."""
+    return 1.0 - math.exp(-dt_s / time_constant_s)
+
+
+class Spread:
+    """The running RMS of output errors, per measured quantity, from ``initial_std``."""
+
+    def __init__(self, initial_std: FloatArray, time_constant_s: float) -> None:
+        self._time_constant_s = time_constant_s
+        self.mean_square = np.square(np.asarray(initial_std, dtype=float))
+        """Rebound, never mutated, by every update: a reference is a snapshot."""
+
+    def update(self, errors: FloatArray, used: np.ndarray, dt_s: float) -> None:
+        weight = running_mean_weight(dt_s, self._time_constant_s)
+        self.mean_square = np.where(
+            used,
+            self.mean_square + weight * (np.square(errors) - self.mean_square),
+            self.mean_square,
+        )
+
+    @property
+    def std(self) -> FloatArray:
+        return np.sqrt(self.mean_square)
+
+
+EXCESS_MARGIN = 2.0
+"""How many times its usual mean square a channel's recent one must exceed to count."""
+
+
+class Consistency:
+    """How far a filter's estimates of its measured quantities may be trusted, from the
+    innovations ``r_i`` and their predicted variances ``S_ii``.
+
+    - :attr:`factor`, ``c >= 1``, scales the covariance's standard deviations: the RMS of
+      ``r_i / sqrt(S_ii)`` over ``T_c``, the largest over the channels (the states are
+      coupled: one channel's error spreads to the others); 1 for a consistent filter.
+    - :attr:`excess` is, per channel, how far the recent innovations stand out from the
+      channel's usual ones, ``sqrt(max(0, <r^2>_fast - k <r^2>_long))`` over ``T_fast``
+      and ``T_long``: the part of the output error that is not noise. ``k`` =
+      :data:`EXCESS_MARGIN` keeps the recent mean's own scatter out (over 25 samples of
+      noise it is +-30 %). A filter whose noise
+      model is looser than its sensors (paper 1's ``Z`` is ~20x the wheel encoders'
+      variance) keeps its ``S`` large and trusts its model while a wheel's slip takes
+      off, but the wheel's innovations jump against their own history within
+      milliseconds; the observer adds ``excess`` to the measured quantity's ``sigma``.
+    """
+
+    def __init__(self, channels: int, settings: UncertaintySettings) -> None:
+        ones = np.ones(channels)
+        self.normalised = Spread(ones, settings.running_rms_time_s)
+        self.recent = Spread(np.zeros(channels), settings.sudden_change_time_s)
+        self.usual = Spread(np.zeros(channels), settings.usual_innovation_time_s)
+
+    def update(
+        self, innovation: FloatArray, variance: FloatArray, used: np.ndarray, dt_s: float
+    ) -> None:
+        """``innovation`` and ``variance`` (``S_ii``) per channel; ``used`` the channels
+        that have them this step."""
+        self.normalised.update(innovation / np.sqrt(variance), used, dt_s)
+        self.recent.update(innovation, used, dt_s)
+        self.usual.update(innovation, used, dt_s)
+
+    @property
+    def factor(self) -> float:
+        return max(float(self.normalised.std.max()), 1.0)
+
+    @property
+    def excess(self) -> FloatArray:
+        beyond = self.recent.mean_square - EXCESS_MARGIN * self.usual.mean_square
+        return np.sqrt(np.maximum(beyond, 0.0))
+
+    @property
+    def state(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """For a snapshot: the three mean squares (rebound, never mutated, by updates)."""
+        return self.normalised.mean_square, self.recent.mean_square, self.usual.mean_square
+
+    @state.setter
+    def state(self, value: tuple[FloatArray, FloatArray, FloatArray]) -> None:
+        self.normalised.mean_square, self.recent.mean_square, self.usual.mean_square = value
+
+
+class FrictionConfidence:
+    """``sigma_mu`` per contact from the share of friction each has used lately."""
+
+    def __init__(self, mu: FloatArray, settings: UncertaintySettings) -> None:
+        self._settings = settings
+        self.observed_share = np.zeros(len(mu))
+        self.mean_mu = np.array(mu, dtype=float)
+        """Each is rebound, never mutated, by every update: references are a snapshot."""
+
+    def update(self, sensitivity: FloatArray, mu: FloatArray, dt_s: float) -> None:
+        """``sensitivity``: ``(dFx/dmu0) / F_z`` per contact at this step; ``mu`` the
+        estimate after it."""
+        weight = running_mean_weight(dt_s, self._settings.mu_memory_s)
+        seen = np.minimum(np.square(sensitivity), 1.0)
+        self.observed_share = self.observed_share + weight * (seen - self.observed_share)
+        self.mean_mu = self.mean_mu + weight * (mu - self.mean_mu)
+
+    def std(self, mu: FloatArray, force_error_n: FloatArray, d_mu_n: FloatArray) -> FloatArray:
+        """``force_error_n``: the creep force's error the speeds' innovations show, and
+        ``d_mu_n`` its sensitivity to the friction, ``dFx/dmu0``, per contact."""
+        s = self._settings
+        information = 1.0 / s.mu_prior_std**2 + self.observed_share / s.mu_seen_std**2
+        shown = np.minimum(np.abs(force_error_n) / np.maximum(np.abs(d_mu_n), 1e-9), s.mu_prior_std)
+        return np.sqrt(
+            1.0 / information
+            + np.square(shown)
+            + np.square(mu - self.mean_mu)
+            + np.square(mu * s.wheel_load_std_rel)
+        )
+
+
+class DriftBound:
+    """The ``2 sigma`` bound ``b`` of a model-following estimate's drift."""
+
+    def __init__(self, decay_per_s: float, settings: UncertaintySettings) -> None:
+        self._decay_per_s = decay_per_s
+        self._per_acceleration = 2.0 * settings.mass_std_rel
+        self._floor_mps2 = settings.resistance_std_mps2
+        self.bound = 0.0
+
+    def update(self, acceleration: float, dt_s: float) -> None:
+        growth = self._per_acceleration * abs(acceleration) + self._floor_mps2
+        self.bound = self.bound * math.exp(-self._decay_per_s * dt_s) + growth * dt_s
+
+    @property
+    def std(self) -> float:
+        return self.bound / 2.0
+
+
+def std_limits(
+    names: tuple[str, ...], settings: UncertaintySettings, wheel_load_n: float
+) -> tuple[FloatArray, FloatArray]:
+    """``(floor, share)`` per estimate: valid while ``sigma <= max(floor, share * |value|)``.
+
+    The kind is read from the name: ``mu_*`` friction, ``*_n`` force, ``*_radps`` and
+    ``*_mps`` speed, anything else a dimensionless correction.
+    """
+    floor, share = np.empty(len(names)), np.zeros(len(names))
+    for i, name in enumerate(names):
+        if name.startswith("mu_"):
+            floor[i] = settings.max_mu_std
+        elif name.endswith("_n"):
+            floor[i] = settings.force_std_floor_share * wheel_load_n
+            share[i] = settings.max_force_std_rel
+        elif name.endswith(("_radps", "_mps")):
+            floor[i] = settings.speed_std_floor_mps
+            share[i] = settings.max_speed_std_rel
+        else:
+            floor[i] = settings.max_correction_std
+    return floor, share

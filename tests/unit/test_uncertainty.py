@@ -1,0 +1,107 @@
+"""The pieces every published standard deviation is built from, on signals whose answer is known."""
+
+import numpy as np
+
+from railobs.integrate import ros2_controlled_step, ros2_step
+from railobs.observers.uncertainty import (
+    Consistency,
+    DriftBound,
+    FrictionConfidence,
+    UncertaintySettings,
+    std_limits,
+)
+
+SETTINGS = UncertaintySettings()
+DT_S = 0.002
+
+
+def test_a_consistent_filter_keeps_its_covariance_and_shows_no_excess() -> None:
+    rng = np.random.default_rng(1)
+    consistency = Consistency(2, SETTINGS)
+    variance = np.array([0.04, 1e-4])
+    for _ in range(5000):  # 10 s of innovations exactly as the filter predicts them
+        consistency.update(rng.normal(0.0, np.sqrt(variance)), variance, np.ones(2, bool), DT_S)
+    assert 1.0 <= consistency.factor < 1.3
+    assert (consistency.excess < 0.5 * np.sqrt(variance)).all()
+
+
+def test_a_bias_appearing_in_one_channel_shows_as_excess_within_50_ms() -> None:
+    rng = np.random.default_rng(2)
+    consistency = Consistency(1, SETTINGS)
+    used = np.ones(1, bool)
+    for _ in range(5000):
+        consistency.update(rng.normal(0.0, 0.2, 1), np.array([0.9]), used, DT_S)
+    for _ in range(25):  # a wheel slipping away: its innovation jumps to 1.5 rad/s
+        consistency.update(1.5 + rng.normal(0.0, 0.2, 1), np.array([0.9]), used, DT_S)
+    assert consistency.excess[0] > 0.5 * 1.5
+
+
+def test_too_small_a_covariance_is_scaled_up() -> None:
+    rng = np.random.default_rng(3)
+    consistency = Consistency(1, SETTINGS)
+    for _ in range(2000):  # the real noise is three times what S says
+        consistency.update(rng.normal(0.0, 0.03, 1), np.array([1e-4]), np.ones(1, bool), DT_S)
+    assert 2.5 < consistency.factor < 3.5
+
+
+def test_friction_is_observed_only_while_the_contact_uses_it() -> None:
+    confidence = FrictionConfidence(np.array([0.3]), SETTINGS)
+    mu, none, partial = np.array([0.3]), np.zeros(1), np.array([85.0])
+    at_start = confidence.std(mu, none, partial)[0]
+    for _ in range(2500):  # 5 s in full slide: the force is the friction's
+        confidence.update(np.ones(1), mu, DT_S)
+    sliding = confidence.std(mu, none, partial)[0]
+    for _ in range(2500):  # 5 s coasting: the force says nothing of it
+        confidence.update(np.zeros(1), mu, DT_S)
+    coasting = confidence.std(mu, none, partial)[0]
+    load_share = 0.3 * SETTINGS.wheel_load_std_rel
+    assert at_start > SETTINGS.mu_prior_std
+    assert sliding < np.hypot(SETTINGS.mu_seen_std, load_share) * 1.05
+    assert coasting > 2 * SETTINGS.max_mu_std  # not observable now
+
+
+def test_a_friction_estimate_on_its_way_is_uncertain_by_how_far_it_moves() -> None:
+    confidence = FrictionConfidence(np.array([0.3]), SETTINGS)
+    for k in range(500):  # falling from 0.3 to 0.2 over one second, fully used
+        confidence.update(np.ones(1), np.array([0.3 - 0.1 * k / 500]), DT_S)
+    moving = confidence.std(np.array([0.2]), np.zeros(1), np.array([85.0]))[0]
+    assert moving > SETTINGS.max_mu_std  # not valid while it is still moving
+
+
+def test_a_model_following_speed_drifts_as_far_as_its_mass_may_be_off() -> None:
+    bound = DriftBound(0.02, SETTINGS)
+    for _ in range(10_000):  # 20 s braking at 1 m/s^2
+        bound.update(-1.0, DT_S)
+    drift_2sigma = 2 * SETTINGS.mass_std_rel * 1.0 + SETTINGS.resistance_std_mps2
+    expected = drift_2sigma * (1 - np.exp(-0.02 * 20.0)) / 0.02
+    assert abs(bound.bound - expected) < 0.01 * expected
+    assert bound.std == bound.bound / 2
+
+
+def test_the_limit_of_each_kind() -> None:
+    names = ("omega_lr_radps", "reference_speed_mps", "mu_lr", "creep_force_lr_n", "pad_x")
+    floor, share = std_limits(names, SETTINGS, wheel_load_n=85.0)
+    assert floor.tolist() == [0.05, 0.05, 0.03, 0.02 * 85.0, 0.05]
+    assert share.tolist() == [0.015, 0.015, 0.0, 0.25, 0.0]
+
+
+def test_a_controlled_step_halves_only_where_the_error_estimate_asks() -> None:
+    rate = -2000.0  # a stiff decay, like a wheel's slip mode
+
+    def derivative(x: np.ndarray) -> np.ndarray:
+        return rate * x
+
+    def linearise(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return rate * x, np.array([[rate]])
+
+    x0 = np.array([1.0])
+    loose, parts = ros2_controlled_step(
+        derivative, linearise, x0, 0.005, lambda x: np.array([np.inf])
+    )
+    assert parts == 1 and loose == ros2_step(derivative, linearise, x0, 0.005)
+    tight, parts = ros2_controlled_step(
+        derivative, linearise, x0, 0.005, lambda x: np.array([1e-4])
+    )
+    exact = np.exp(rate * 0.005)
+    assert parts > 1
+    assert abs(tight[0] - exact) < abs(loose[0] - exact)
