@@ -4,6 +4,7 @@
 name                      plants            what
 ========================  ================  =========================================
 ``ekf-pe``                running-gear      paper 1: EKF + friction parameter estimator
+``ekf-mu``                running-gear      ours: one EKF on the speeds and the frictions
 ``robust-lmi``            locomotive        paper 3: robust H-infinity vehicle-speed estimator
 ``wheel-speed``           locomotive        paper 3's naive baseline, ``v = R omega``
 ``pe-pi``                 braked-wheelset   paper 2: parameter estimator, PI feedback
@@ -56,6 +57,12 @@ OBSERVERS: Mapping[str, ObserverKind] = {
         "railobs.observers.ekf_pe",
         "EkfPeTuning",
         "paper 1: EKF on the running gear with the friction parameter estimator",
+    ),
+    "ekf-mu": ObserverKind(
+        ("running-gear",),
+        "railobs.observers.ekf_mu",
+        "EkfMuTuning",
+        "ours: one EKF on the running gear's speeds and friction coefficients (no pinned prior)",
     ),
     "robust-lmi": ObserverKind(
         ("locomotive",),

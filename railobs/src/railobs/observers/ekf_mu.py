@@ -1,0 +1,210 @@
+"""``ekf-mu``: one EKF on the running gear's five speeds and the four friction coefficients.
+
+Paper 1's ``ekf-pe`` holds the friction out of its filter: a parameter
+estimator moves it on the output error, with a return to the belief. Off the
+paper's cases that is what it estimates whenever the wheels do not hold it off
+(issue 11). Here the friction coefficients are states of the filter, each a
+random walk:
+
+.. math::
+
+    x = [\\omega_{ij}, \\omega_R, \\mu_{ij}], \\qquad
+    \\dot\\omega_{ij} = (T_{ij} - r_W F_x(w_{ij}, v, \\mu_{ij})) / J_W, \\quad
+    \\dot\\omega_R = r_R \\textstyle\\sum F_{x,ij} / J_R, \\quad
+    \\dot\\mu_{ij} = \\nu_{ij}, \\; E[\\nu^2] = q_\\mu
+
+so the measurement update moves each friction coefficient exactly as far as
+its wheel's and the roller's innovations say, weighted by how much the force
+depends on it (``dFx/dmu0`` in the Jacobian): while a wheel coasts that
+partial vanishes, the friction holds its last observed value and its variance
+grows by ``q_mu`` per second, and the published ``sigma_mu`` says it is not
+observable now. No belief is returned to; the initial belief is only the
+start, with variance ``sigma_prior^2``.
+
+Prediction is the linearly implicit Euler step with the analytic Jacobian
+(as in ``ekf-pe``), ``Phi = (I - hJ)^-1``, ``x^- = x + h Phi f``,
+``P^- = Phi (P + Q h) Phi^T``; the update is the Joseph form over the
+measurements at hand. The noise defaults are the rig's sensors', not a fit:
+the wheel encoders' 0.2 rad/s and the roller's 0.01 rad/s with their 0.01 rad/s
+resolution (``measurement_noise``), and the half-window lag of each
+measurement (its variance, ``(T_lag domega/dt)^2``, is added to ``S``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, cast
+
+import numpy as np
+
+from railobs.config import bounds
+from railobs.contact.polach import FloatArray
+from railobs.observers.base import Observer, ObserverSettings
+from railobs.observers.uncertainty import Consistency
+from railobs.plants.base import Plant
+from railobs.plants.running_gear import (
+    INPUT_NAMES,
+    STATE_NAMES,
+    WHEELS,
+    RunningGearParams,
+    RunningGearPlant,
+)
+from railobs.plants.running_gear_kernel import rates_and_jacobian
+
+SPEEDS = 5
+STATES = 9
+
+
+@dataclass(frozen=True)
+class EkfMuTuning:
+    """The joint filter's noise intensities (defaults: the rig's sensors, **assumed**)."""
+
+    process_noise: tuple[float, ...] = (0.1, 0.1, 0.1, 0.1, 0.001)
+    """The speeds' ``Q`` diagonal, (rad/s)^2 per second: the model's torque and inertia errors."""
+    measurement_noise: tuple[float, ...] = (0.04, 0.04, 0.04, 0.04, 2e-4)
+    """``Z`` diagonal, (rad/s)^2: the encoders' noise and resolution."""
+    friction_noise_per_s: float = field(default=0.01, metadata=bounds(gt=0))
+    """``q_mu``, 1/s: how fast the track's friction may move unseen (0.1 in one second)."""
+    initial_speed_variance: float = field(default=0.1, metadata=bounds(gt=0))
+    initial_friction_std: float = field(default=0.1, metadata=bounds(gt=0))
+    """``sigma_prior``: how far the belief may be off (issue 11's +-0.1)."""
+    mu_min: float = field(default=0.02, metadata=bounds(gt=0))
+    mu_max: float = field(default=1.0, metadata=bounds(gt=0))
+
+
+class EkfMu(Observer):
+    """The joint EKF on plant A: speeds and friction coefficients."""
+
+    name = "ekf-mu"
+    input_names = INPUT_NAMES
+    measurement_names = STATE_NAMES
+    estimate_names = (
+        *STATE_NAMES,
+        *(f"mu_{wheel}" for wheel in WHEELS),
+        *(f"creep_force_{wheel}_n" for wheel in WHEELS),
+        "reference_speed_mps",
+    )
+
+    def __init__(
+        self,
+        settings: ObserverSettings,
+        plant: RunningGearParams,
+        tuning: EkfMuTuning,
+        initial_speed_mps: float,
+        initial_mu0: float,
+    ) -> None:
+        super().__init__(settings)
+        if len(tuning.process_noise) != SPEEDS or len(tuning.measurement_noise) != SPEEDS:
+            raise ValueError("ekf-mu: process_noise and measurement_noise need 5 values each")
+        self.plant = plant
+        self.tuning = tuning
+        self.wheel_load_n = plant.normal_force_n
+        self._constants = plant.kernel_constants
+        self._q_rate = np.diag([*tuning.process_noise, *[tuning.friction_noise_per_s] * 4])
+        self._z = np.array(tuning.measurement_noise)
+        wheel = initial_speed_mps / plant.wheel_radius_m
+        self.x = np.array(
+            [wheel] * 4 + [initial_speed_mps / plant.roller_radius_m] + [initial_mu0] * 4
+        )
+        self.p = np.diag(
+            [tuning.initial_speed_variance] * SPEEDS + [tuning.initial_friction_std**2] * 4
+        )
+        self._contacts = self._contacts_at(self.x)
+        self._rates = np.zeros(SPEEDS)
+        self._consistency = Consistency(SPEEDS, settings.uncertainty)
+        self._dt_s = settings.period_s
+
+    def _contacts_at(self, x: FloatArray) -> FloatArray:
+        return rates_and_jacobian(x[:SPEEDS], np.zeros(4), x[SPEEDS:], self._constants)[2]
+
+    def _predict(self, dt_s: float, inputs: FloatArray) -> None:
+        speeds, mu = self.x[:SPEEDS], self.x[SPEEDS:]
+        rate, speed_jacobian, contacts = rates_and_jacobian(speeds, inputs, mu, self._constants)
+        r_wheel, r_roller, j_wheel, j_roller = self._constants[:4]
+        jac = np.zeros((STATES, STATES))
+        jac[:SPEEDS, :SPEEDS] = speed_jacobian
+        d_mu = contacts[:, 3]
+        jac[np.arange(4), SPEEDS + np.arange(4)] = -r_wheel * d_mu / j_wheel
+        jac[4, SPEEDS:] = r_roller * d_mu / j_roller
+        phi = np.linalg.inv(np.eye(STATES) - dt_s * jac)
+        step = dt_s * (phi[:, :SPEEDS] @ rate)  # the frictions' own rate is zero
+        self.x = self.x + step
+        self.x[SPEEDS:] = np.clip(self.x[SPEEDS:], self.tuning.mu_min, self.tuning.mu_max)
+        self.p = phi @ (self.p + self._q_rate * dt_s) @ phi.T
+        self._rates = step[:SPEEDS] / dt_s
+        self._dt_s = dt_s
+        self._contacts = contacts
+
+    def _correct(self, measurements: FloatArray, usable: np.ndarray) -> tuple[FloatArray, float]:
+        used = np.flatnonzero(usable)
+        lag = self.settings.measurement_lag_s * self._rates
+        innovation = measurements[used] - self.x[used]
+        s = self.p[np.ix_(used, used)] + np.diag(self._z[used] + lag[used] ** 2)
+        factor = np.linalg.cholesky(s)
+        p_h = self.p[:, used]  # P H^T
+        gain = np.linalg.solve(factor.T, np.linalg.solve(factor, p_h.T)).T
+        whitened = np.linalg.solve(factor, innovation)
+        self.x = self.x + gain @ innovation
+        self.x[SPEEDS:] = np.clip(self.x[SPEEDS:], self.tuning.mu_min, self.tuning.mu_max)
+        i_kh = np.eye(STATES)
+        i_kh[:, used] -= gain
+        self.p = i_kh @ self.p @ i_kh.T + gain @ np.diag(self._z[used]) @ gain.T
+        self._contacts = self._contacts_at(self.x)
+        full_innovation, variance = np.zeros(SPEEDS), np.ones(SPEEDS)
+        full_innovation[used], variance[used] = innovation, np.diag(s)
+        self._consistency.update(full_innovation, variance, usable, self._dt_s)
+        return innovation, float(whitened @ whitened)
+
+    def _estimates(self) -> FloatArray:
+        return np.concatenate(
+            (self.x, self._contacts[:, 0], (self.plant.roller_radius_m * self.x[4],))
+        )
+
+    def _std(self) -> FloatArray:
+        """From ``P`` scaled by the consistency, the speeds' with the output error that is
+        not noise (:class:`~railobs.observers.uncertainty.Consistency`); each creep force's
+        along its partials ``g = dFx/d(omega_ij, omega_R, mu_ij)``: ``sigma_F^2 = g P g^T``."""
+        p = self.p * self._consistency.factor**2
+        excess = self._consistency.excess
+        r_wheel, r_roller = self.plant.wheel_radius_m, self.plant.roller_radius_m
+        d_w, d_v, d_mu = self._contacts[:, 1], self._contacts[:, 2], self._contacts[:, 3]
+        forces = np.empty(4)
+        for i in range(4):
+            g = np.zeros(STATES)
+            g[i], g[4], g[SPEEDS + i] = r_wheel * d_w[i], r_roller * (d_v[i] - d_w[i]), d_mu[i]
+            shown = np.hypot(g[i] * excess[i], g[4] * excess[4])
+            forces[i] = np.sqrt(g @ p @ g + shown**2)
+        variance = np.diag(p)
+        speeds = np.sqrt(variance[:SPEEDS] + excess**2)
+        load = self.settings.uncertainty.wheel_load_std_rel * self.x[SPEEDS:]
+        mu = np.sqrt(variance[SPEEDS:] + load**2)
+        return np.concatenate((speeds, mu, forces, (r_roller * speeds[4],)))
+
+    def _start_from(self, measurements: FloatArray, usable: np.ndarray) -> None:
+        """The five speeds are measured directly: take them (the frictions start again
+        from the belief, with its variance)."""
+        self.x[:SPEEDS] = np.where(usable, measurements, self.x[:SPEEDS])
+        self._contacts = self._contacts_at(self.x)
+
+    def _snapshot(self) -> object:
+        # x and P are rebound by every step (x is also clipped in place after a rebind).
+        return self.x.copy(), self.p, self._contacts, self._rates, self._consistency.state
+
+    def _restore(self, snapshot: object) -> None:
+        x, self.p, self._contacts, self._rates, self._consistency.state = cast(
+            tuple[Any, ...], snapshot
+        )
+        self.x = x.copy()
+
+
+def build(
+    settings: ObserverSettings,
+    plant: Plant,
+    tuning: EkfMuTuning,
+    initial_speed_mps: float,
+    initial_mu0: float,
+) -> EkfMu:
+    """The registry's constructor (see :mod:`railobs.observers`)."""
+    if not isinstance(plant, RunningGearPlant):
+        raise TypeError("ekf-mu observes the running gear (plant A) only")
+    return EkfMu(settings, plant.params, tuning, initial_speed_mps, initial_mu0)
