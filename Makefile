@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.installed
 SCENARIO ?= paper1-case1
 RUN_DIR  := runs
 
-.PHONY: demo test system-test test-under-load test-repeat docker-check lint typecheck bench report figures clean
+.PHONY: demo test system-test test-under-load test-repeat docker-check lint typecheck bench report sweep figures clean
 
 $(STAMP): pyproject.toml railobs/pyproject.toml sim/pyproject.toml service/pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -71,6 +71,10 @@ bench: $(STAMP)
 ## report: every observer on every shipped scenario, beside the papers' numbers (docs/results.md)
 report: $(STAMP)
 	$(BIN)/railobs report -o docs/results.md
+
+## sweep: every observer on 24 seeded variations per plant, both cores (docs/sweep.md)
+sweep: $(STAMP)
+	$(BIN)/railobs sweep --cases 24 --markdown docs/sweep.md --figures docs/figures
 
 ## figures: regenerate the committed figures and the parameter table under docs/
 FIGURES := paper1-case1 paper2-wet-120 paper3-case1 paper3-case2

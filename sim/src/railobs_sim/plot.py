@@ -8,6 +8,7 @@ adhesion each contact uses, ``Fx / Fz``), and the commands.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib
 
@@ -19,6 +20,9 @@ from matplotlib.axes import Axes
 
 from railobs.evaluation import EstimateSeries
 from railobs.runfile import Run
+
+if TYPE_CHECKING:
+    from railobs_sim.sweep import CaseResult
 
 KMH_PER_MPS = 3.6
 
@@ -120,3 +124,43 @@ def plot_estimates(run: Run, estimates: EstimateSeries, path: Path) -> None:
 def _contact_truth(run: Run, series: np.ndarray, name: str) -> np.ndarray:
     contact = next(c for c in run.contact_names if f"_{c}" in name)
     return series[:, run.contact_names.index(contact)]
+
+
+def plot_sweep(cases: list[CaseResult], metric: str, path: Path) -> None:
+    """Each observer's ``metric`` against every numeric parameter the sweep varied."""
+    from railobs_sim.sweep import metric_values, observers_of
+
+    plant = cases[0].variation.plant
+    parameters = sorted(
+        {k for c in cases for k, v in c.variation.parameters.items() if isinstance(v, float)}
+    )
+    fig, axes = plt.subplots(
+        1,
+        len(parameters),
+        sharey=True,
+        figsize=(2.6 * len(parameters), 3.2),
+        squeeze=False,
+        constrained_layout=True,
+    )
+    fig.suptitle(f"{plant}: {metric} over {len(cases)} sweep cases", fontsize=10)
+    for observer in observers_of(plant):
+        errors = metric_values(cases, observer, metric)
+        if all(e is None for e in errors):
+            continue
+        for ax, parameter in zip(axes[0], parameters, strict=True):
+            points = [
+                (c.variation.parameters[parameter], e)
+                for c, e in zip(cases, errors, strict=True)
+                if e is not None and parameter in c.variation.parameters
+            ]
+            if points:
+                x, y = zip(*points, strict=True)
+                ax.scatter(x, y, s=12, label=observer)
+    for ax, parameter in zip(axes[0], parameters, strict=True):
+        ax.set_xlabel(parameter)
+        ax.set_yscale("log")
+        ax.grid(True, alpha=0.3)
+    axes[0][0].set_ylabel(metric)
+    axes[0][-1].legend(fontsize=7)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

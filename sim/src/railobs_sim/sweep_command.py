@@ -1,0 +1,170 @@
+"""Run every observer over seeded variations of the shipped cases and summarise the errors.
+
+    railobs sweep [--plant P ...] [--cases N] [--seed S] [--jobs J] [--markdown FILE]
+                  [--json FILE] [--figures DIR]
+
+The variations are :mod:`railobs_sim.sweep`'s. For each observer and metric
+the summary gives the worst case, the 95th percentile and the median (for a
+coverage, the smallest, the 5th percentile and the median); ``--markdown``
+writes it as the page ``docs/sweep.md`` is, ``--json`` every case's metrics,
+``--figures`` one figure per plant: each observer's main error against the
+varied parameters.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+from railobs_sim.sweep import (
+    VARY,
+    CaseResult,
+    metric_values,
+    observers_of,
+    run_sweep,
+    spread,
+    variations,
+)
+
+SUMMARY_METRICS = (
+    "speed_rms_rel_err_pct",
+    "mu_mae",
+    "mu_mae_whole_run",
+    "creep_force_err_norm",
+    "brake_distance_err_m",
+    "vehicle_speed_max_err_pct",
+)
+MAIN_ERROR = {
+    "running-gear": "speed_rms_rel_err_pct",
+    "braked-wheelset": "brake_distance_err_m",
+    "locomotive": "vehicle_speed_max_err_pct",
+}
+"""The metric each plant's figure plots."""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--plant", action="append", choices=sorted(VARY), help="default: all")
+    parser.add_argument("--cases", type=int, default=24, help="variations per plant (24)")
+    parser.add_argument("--seed", type=int, default=2026, help="the variations' seed")
+    parser.add_argument(
+        "--jobs", type=int, default=os.cpu_count() or 1, help="processes (default: every core)"
+    )
+    parser.add_argument("--markdown", type=Path, help="write the summary as Markdown here")
+    parser.add_argument("--json", type=Path, help="write every case's metrics here")
+    parser.add_argument("--figures", type=Path, help="write a figure per plant into this folder")
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.cases < 1 or args.jobs < 1:
+        print("railobs sweep: --cases and --jobs must be at least 1", file=sys.stderr)
+        return 2
+    plants = args.plant or sorted(VARY)
+    started = time.perf_counter()
+    results = {
+        plant: run_sweep(variations(plant, args.cases, args.seed), args.jobs) for plant in plants
+    }
+    elapsed = time.perf_counter() - started
+    text = markdown(results, args)
+    print(text)
+    print(
+        f"railobs sweep: {sum(map(len, results.values()))} cases in {elapsed:.0f} s",
+        file=sys.stderr,
+    )
+    if args.markdown is not None:
+        args.markdown.write_text(text + "\n", encoding="utf-8")
+    if args.json is not None:
+        args.json.write_text(json.dumps(_as_json(results), indent=1) + "\n", encoding="utf-8")
+    if args.figures is not None:
+        from railobs_sim.plot import plot_sweep
+
+        args.figures.mkdir(parents=True, exist_ok=True)
+        for plant, cases in results.items():
+            plot_sweep(cases, MAIN_ERROR[plant], args.figures / f"sweep-{plant}.png")
+    return 0
+
+
+def _as_json(results: dict[str, list[CaseResult]]) -> list[dict[str, object]]:
+    return [
+        {
+            "plant": plant,
+            "case": r.variation.case,
+            "base": r.variation.base,
+            "parameters": r.variation.parameters,
+            "metrics": r.metrics,
+        }
+        for plant, cases in results.items()
+        for r in cases
+    ]
+
+
+def _cell(value: float | None) -> str:
+    return "-" if value is None else f"{value:.3g}"
+
+
+def _spread_cells(values: list[float | None], *, smaller_is_worse: bool = False) -> list[str]:
+    summary = spread(values, smaller_is_worse=smaller_is_worse)
+    if summary is None:
+        return ["-", "-", "-"]
+    return [_cell(summary.worst), _cell(summary.p95), _cell(summary.median)]
+
+
+def _per_estimate(cases: list[CaseResult], observer: str, key: str) -> list[str]:
+    """The names of the estimates that ``key`` (a per-estimate metric) has for ``observer``."""
+    names: dict[str, None] = {}
+    for case in cases:
+        names.update(dict.fromkeys(case.metrics.get(observer, {}).get(key, {})))
+    return list(names)
+
+
+def markdown(results: dict[str, list[CaseResult]], args: argparse.Namespace) -> str:
+    lines = [
+        "# Robustness sweep",
+        "",
+        f"`railobs sweep --cases {args.cases} --seed {args.seed}`: each plant's observers, "
+        "default settings, on seeded variations of the shipped cases "
+        "(`railobs_sim.sweep` lists what varies). Worst / 95th percentile / median "
+        "over the cases; for a coverage (the share of ticks whose truth lies within the "
+        "estimate's published +-2 sigma) the smallest / 5th percentile / median.",
+    ]
+    for plant, cases in results.items():
+        lines += ["", f"## {plant} ({len(cases)} cases)", ""]
+        lines += ["| observer | metric | worst | p95 | median |", "|---|---|---|---|---|"]
+        for observer in observers_of(plant):
+            for metric in SUMMARY_METRICS:
+                values = metric_values(cases, observer, metric)
+                if all(v is None for v in values):
+                    continue
+                lines.append(
+                    f"| {observer} | {metric} | " + " | ".join(_spread_cells(values)) + " |"
+                )
+        lines += [
+            "",
+            "Per estimate: coverage of +-2 sigma, the share of ticks flagged not valid, and "
+            "the largest error while flagged valid (its unit; speeds in m/s also in % above "
+            "10 km/h), and the share of valid ticks more than 3 sigma off.",
+            "",
+            "| observer | estimate | coverage (min / p5 / median) | not valid (median) "
+            "| worst valid error | worst valid error % | valid beyond 3 sigma (worst) |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for observer in observers_of(plant):
+            for name in _per_estimate(cases, observer, "not_valid_share"):
+                coverage = _spread_cells(
+                    metric_values(cases, observer, f"coverage:{name}"), smaller_is_worse=True
+                )
+                not_valid = spread(metric_values(cases, observer, f"not_valid_share:{name}"))
+                worst = spread(metric_values(cases, observer, f"valid_max_err:{name}"))
+                worst_pct = spread(metric_values(cases, observer, f"valid_max_err_pct:{name}"))
+                beyond = spread(metric_values(cases, observer, f"valid_beyond_3sigma:{name}"))
+                lines.append(
+                    f"| {observer} | {name} | {' / '.join(coverage)} | "
+                    f"{_cell(not_valid.median if not_valid else None)} | "
+                    f"{_cell(worst.worst if worst else None)} | "
+                    f"{_cell(worst_pct.worst if worst_pct else None)} | "
+                    f"{_cell(beyond.worst if beyond else None)} |"
+                )
+    return "\n".join(lines)
