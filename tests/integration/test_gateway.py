@@ -259,7 +259,9 @@ def test_zenoh_carries_estimates_status_liveliness_and_the_queryable() -> None:
     } <= keys
     estimates = [p for k, p in seen if k.endswith("/est/ekf-pe")]
     assert estimates[-1]["units"]["omega_lr_radps"] == "rad/s"
-    assert estimates[-1]["values"]["omega_lr_radps"] > 5.0  # the rig spun up
+    valid = [p["values"]["omega_lr_radps"] for p in estimates if p["valid"]["omega_lr_radps"]]
+    assert valid and max(valid) > 5.0  # the rig spun up
+    assert all(p["std"]["omega_lr_radps"] > 0.0 for p in estimates)  # each with its sigma
     assert [p["seq"] for p in estimates] == sorted(p["seq"] for p in estimates)
     assert alive == ["railobs/test/gear1"]
     assert info and info[0]["config"]["plant"]["name"] == "running-gear"

@@ -77,7 +77,9 @@ class UncertaintySettings:
     sudden_change_time_s: float = field(default=0.05, metadata=bounds(gt=0))
     """... but ``T_fast``, the recent output error's (**assumed**) ..."""
     usual_innovation_time_s: float = field(default=5.0, metadata=bounds(gt=0))
-    """... against ``T_long``, what a channel's innovations usually are (**assumed**)."""
+    """... against ``T_long``, what a channel's innovations usually are (**assumed**) ..."""
+    lasting_excess_time_s: float = field(default=60.0, metadata=bounds(gt=0))
+    """... which learns from innovations in excess only over ``T_stuck`` (**assumed**)."""
     mu_prior_std: float = field(default=0.1, metadata=bounds(gt=0))
     """``sigma_prior``: how far the friction belief may be off (**assumed**: issue 11's +-0.1)."""
     mu_seen_std: float = field(default=0.01, metadata=bounds(gt=0))
@@ -108,8 +110,18 @@ class Spread:
         self.mean_square = np.square(np.asarray(initial_std, dtype=float))
         """Rebound, never mutated, by every update: a reference is a snapshot."""
 
-    def update(self, errors: FloatArray, used: np.ndarray, dt_s: float) -> None:
-        weight = running_mean_weight(dt_s, self._time_constant_s)
+    def update(
+        self,
+        errors: FloatArray,
+        used: np.ndarray,
+        dt_s: float,
+        time_constant_s: FloatArray | None = None,
+    ) -> None:
+        """``time_constant_s`` (per quantity) for this update instead of the usual one."""
+        if time_constant_s is None:
+            weight: FloatArray | float = running_mean_weight(dt_s, self._time_constant_s)
+        else:
+            weight = 1.0 - np.exp(-dt_s / time_constant_s)
         self.mean_square = np.where(
             used,
             self.mean_square + weight * (np.square(errors) - self.mean_square),
@@ -148,6 +160,9 @@ class Consistency:
         self.normalised = Spread(ones, settings.running_rms_time_s)
         self.recent = Spread(np.zeros(channels), settings.sudden_change_time_s)
         self.usual = Spread(np.zeros(channels), settings.usual_innovation_time_s)
+        self._usual_s = settings.usual_innovation_time_s
+        self._stuck_s = settings.lasting_excess_time_s
+        self._seen_s = np.zeros(channels)
 
     def update(
         self, innovation: FloatArray, variance: FloatArray, used: np.ndarray, dt_s: float
@@ -156,7 +171,15 @@ class Consistency:
         that have them this step."""
         self.normalised.update(innovation / np.sqrt(variance), used, dt_s)
         self.recent.update(innovation, used, dt_s)
-        self.usual.update(innovation, used, dt_s)
+        # What is usual learns at T_long over its first T_long, and after that only from
+        # ordinary innovations (at T_stuck from the others): a bias that lasts (a wheel
+        # sliding for seconds, a forged channel) stays excess instead of becoming usual.
+        self._seen_s = self._seen_s + np.where(used, dt_s, 0.0)
+        ordinary = (self._seen_s < self._usual_s) | (
+            self.recent.mean_square <= EXCESS_MARGIN * self.usual.mean_square
+        )
+        time_constant = np.where(ordinary, self._usual_s, self._stuck_s)
+        self.usual.update(innovation, used, dt_s, time_constant)
 
     @property
     def factor(self) -> float:
@@ -168,13 +191,24 @@ class Consistency:
         return np.sqrt(np.maximum(beyond, 0.0))
 
     @property
-    def state(self) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """For a snapshot: the three mean squares (rebound, never mutated, by updates)."""
-        return self.normalised.mean_square, self.recent.mean_square, self.usual.mean_square
+    def state(self) -> tuple[FloatArray, ...]:
+        """For a snapshot: the mean squares and how long each channel has been seen
+        (rebound, never mutated, by updates)."""
+        return (
+            self.normalised.mean_square,
+            self.recent.mean_square,
+            self.usual.mean_square,
+            self._seen_s,
+        )
 
     @state.setter
-    def state(self, value: tuple[FloatArray, FloatArray, FloatArray]) -> None:
-        self.normalised.mean_square, self.recent.mean_square, self.usual.mean_square = value
+    def state(self, value: tuple[FloatArray, ...]) -> None:
+        (
+            self.normalised.mean_square,
+            self.recent.mean_square,
+            self.usual.mean_square,
+            self._seen_s,
+        ) = value
 
 
 class FrictionConfidence:
