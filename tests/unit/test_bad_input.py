@@ -271,3 +271,39 @@ def test_a_run_of_more_steps_than_can_be_kept_is_named() -> None:
     with pytest.raises(ConfigError, match=r"3\.6e\+07 steps; at most 5e\+06") as caught:
         parse_scenario(document, source="edited.toml")
     assert caught.value.key == "simulation.step_s"
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "said"),
+    [
+        ("vehicle", "*", "one non-empty Zenoh key chunk"),
+        ("unit", "gear/1", "one non-empty Zenoh key chunk"),
+        ("prefix", "", "one non-empty Zenoh key chunk"),
+        ("vehicle", "rig?", "one non-empty Zenoh key chunk"),
+        ("listen", ["tls/127.0.0.1:7447"], "tls and quic need certificates"),
+        ("connect", ["127.0.0.1:7447"], "expected tcp or udp/HOST:PORT"),
+        ("listen", ["tcp/127.0.0.1"], "expected tcp or udp/HOST:PORT"),
+    ],
+)
+def test_zenoh_names_and_endpoints_are_checked_before_a_start(
+    tmp_path: Path, key: str, value: object, said: str
+) -> None:
+    """A gateway with vehicle '*' answered every other gateway's health check; a tls
+    endpoint ended the start in a traceback."""
+    path = tmp_path / "gateway.toml"
+    path.write_text(f"[zenoh]\n{key} = {json.dumps(value)}\n", encoding="utf-8")
+    with pytest.raises(ConfigError) as caught:
+        load_config(path, environment={})
+    assert f"zenoh.{key}" in str(caught.value) and said in str(caught.value)
+
+
+def test_a_zenoh_endpoint_that_cannot_be_opened_fails_the_self_check_by_name(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """It passed the config check and the self-check, and the start ended in a traceback."""
+    path = tmp_path / "gateway.toml"
+    path.write_text('[zenoh]\nlisten = ["tcp/203.0.113.7:7447"]\n', encoding="utf-8")  # not ours
+    assert _exit_status(["self-check", "--config", str(path)]) == EXIT_BAD_INPUT
+    said = capsys.readouterr().err
+    assert "zenoh: could not open a peer session listening on tcp/203.0.113.7:7447" in said
+    assert "Traceback" not in said

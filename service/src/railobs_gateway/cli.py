@@ -33,7 +33,7 @@ import can
 from railobs.config import ConfigError, positive_seconds
 from railobs.logcheck import checked_frames
 from railobs.stopping import stop_on_signals
-from railobs_gateway.config import GatewayConfig, load_config
+from railobs_gateway.config import GatewayConfig, StartError, load_config
 from railobs_gateway.gateway import Gateway
 
 EXIT_BAD_CONFIG = 2
@@ -150,7 +150,11 @@ def _run(argv: list[str]) -> int:
         except (ConfigError, ValueError) as error:
             print(f"railobs-gateway: {error}", file=sys.stderr)
             return EXIT_BAD_CONFIG
-        counters = run_with_zenoh(gateway, config, stop)
+        try:
+            counters = run_with_zenoh(gateway, config, stop)
+        except StartError as error:
+            print(f"railobs-gateway: {error}", file=sys.stderr)
+            return EXIT_BAD_CONFIG
     log.info(
         "railobs-gateway: stopped; %s",
         counters.summary(),
@@ -181,7 +185,8 @@ def run_with_zenoh(gateway: Gateway, config: GatewayConfig, stop: threading.Even
 
 
 def _self_check(argv: list[str]) -> int:
-    """Build everything a start would (config, DBC, plant, observers) and step them once."""
+    """Build everything a start would (config, DBC, plant, observers, the Zenoh session) and
+    run the loop for 0.2 s."""
     parser = argparse.ArgumentParser(prog="railobs-gateway self-check")
     parser.add_argument("--config", type=Path)
     args = parser.parse_args(argv)
@@ -191,8 +196,8 @@ def _self_check(argv: list[str]) -> int:
             gateway = Gateway(config, bus)
             stop = threading.Event()
             threading.Timer(0.2, stop.set).start()
-            counters = gateway.run(stop)
-    except (ConfigError, ValueError, OSError) as error:
+            counters = run_with_zenoh(gateway, config, stop)
+    except (ConfigError, ValueError, OSError, StartError) as error:
         print(f"railobs-gateway self-check: {error}", file=sys.stderr)
         return EXIT_BAD_CONFIG
     print(

@@ -113,6 +113,11 @@ class ObserverEntry:
     initial_mu0: float = field(default=0.3, metadata=bounds(gt=0, le=1))
 
 
+class StartError(RuntimeError):
+    """A setting that passed its checks failed at start-up (a Zenoh endpoint in use, say):
+    a named error with exit status 2, like a bad setting."""
+
+
 @dataclass(frozen=True)
 class ZenohSettings:
     enabled: bool = True
@@ -220,6 +225,43 @@ def _nest(dotted: str, value: Any) -> dict[str, Any]:
     return {head: _nest(rest, value) if rest else value}
 
 
+KEY_CHUNK_FORBIDDEN = frozenset("/*$#?")
+"""Characters a Zenoh key chunk may not hold (``/`` separates chunks, the rest are wildcards
+and reserved)."""
+PLAIN_ENDPOINTS = ("tcp", "udp")
+"""Endpoint protocols that need nothing but an address; ``tls`` and ``quic`` need
+certificates, which a Zenoh configuration file would carry (not taken yet)."""
+
+
+def _check_zenoh_names(zenoh: ZenohSettings, source: str) -> None:
+    """Prefix, vehicle and unit are one key chunk each; endpoints are ``tcp|udp/host:port``."""
+    for name in ("prefix", "vehicle", "unit"):
+        chunk = getattr(zenoh, name)
+        bad = sorted(set(chunk) & KEY_CHUNK_FORBIDDEN) + (["a space"] if " " in chunk else [])
+        if not chunk or bad:
+            raise ConfigError(
+                source,
+                f"zenoh.{name}",
+                f"must be one non-empty Zenoh key chunk, without {' '.join('/*$#?')} or spaces; "
+                f"got {chunk!r}",
+            )
+    for key in ("listen", "connect"):
+        for endpoint in getattr(zenoh, key):
+            protocol, _, address = endpoint.partition("/")
+            host, _, port = address.rpartition(":")
+            if protocol not in PLAIN_ENDPOINTS or not host or not port.isdigit():
+                raise ConfigError(
+                    source,
+                    f"zenoh.{key}",
+                    f"expected {' or '.join(PLAIN_ENDPOINTS)}/HOST:PORT, got {endpoint!r}"
+                    + (
+                        " (tls and quic need certificates: not supported yet)"
+                        if protocol in ("tls", "quic")
+                        else ""
+                    ),
+                )
+
+
 def _check(config: GatewayConfig, source: str) -> None:
     if config.plant.name not in PLANTS:
         raise ConfigError(
@@ -245,6 +287,7 @@ def _check(config: GatewayConfig, source: str) -> None:
     names = [entry.name for entry in config.observers]
     if len(set(names)) != len(names):
         raise ConfigError(source, "observers", "each observer may run once")
+    _check_zenoh_names(config.zenoh, source)
     if config.zenoh.mode not in ZENOH_MODES:
         raise ConfigError(
             source,

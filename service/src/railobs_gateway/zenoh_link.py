@@ -2,11 +2,14 @@
 
 Keys (``<base>`` is ``<prefix>/<vehicle>/<unit>``):
 
-- ``<base>/est/<observer>``: JSON ``{t_s, seq, observer, health, values, valid, units}``
-  at ``zenoh.publish_rate_hz``; an invalid value is ``null``;
+- ``<base>/est/<observer>``: JSON ``{t_s, seq, observer, health, values, valid, std, units}``
+  at ``zenoh.publish_rate_hz``; an invalid value is ``null``, its ``std`` still given;
 - ``<base>/status``: JSON of the counters, the loop's timing and the stale inputs;
 - ``<base>``: a liveliness token while the gateway runs;
 - ``<base>/info``: a queryable answering the configuration and the status.
+
+A session that cannot be opened (an endpoint in use or not this host's) is a
+:class:`~railobs_gateway.config.StartError`, exit status 2, as in the self-check.
 """
 
 from __future__ import annotations
@@ -17,7 +20,7 @@ from typing import Any
 
 import zenoh
 
-from railobs_gateway.config import ZenohSettings
+from railobs_gateway.config import StartError, ZenohSettings
 
 
 def session_config(
@@ -38,11 +41,18 @@ class ZenohLink:
 
     def __init__(self, settings: ZenohSettings, describe: Callable[[], dict[str, Any]]) -> None:
         self.settings = settings
-        self.session = zenoh.open(
-            session_config(
-                settings.mode, settings.listen, settings.connect, settings.multicast_scouting
+        try:
+            self.session = zenoh.open(
+                session_config(
+                    settings.mode, settings.listen, settings.connect, settings.multicast_scouting
+                )
             )
-        )
+        except zenoh.ZError as error:
+            raise StartError(
+                f"zenoh: could not open a {settings.mode} session listening on "
+                f"{', '.join(settings.listen) or 'nothing'}, connecting to "
+                f"{', '.join(settings.connect) or 'nothing'}: {error}"
+            ) from None
         base = settings.base_key
         self._token = self.session.liveliness().declare_token(base)
 
