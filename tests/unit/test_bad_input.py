@@ -307,3 +307,18 @@ def test_a_zenoh_endpoint_that_cannot_be_opened_fails_the_self_check_by_name(
     said = capsys.readouterr().err
     assert "zenoh: could not open a peer session listening on tcp/203.0.113.7:7447" in said
     assert "Traceback" not in said
+
+
+def test_a_time_constant_documented_as_never_may_be_inf_and_nothing_else_may(
+    tmp_path: Path,
+) -> None:
+    """``belief_return_s = inf`` (a pure integral) was documented and then refused."""
+    from railobs.observers import load_tuned_file
+
+    path = tmp_path / "tuned.toml"
+    path.write_text('observer = "ekf-pe"\n[tuning]\nbelief_return_s = inf\n', encoding="utf-8")
+    assert load_tuned_file(path)[1].belief_return_s == float("inf")
+    for value, key in (("-inf", "belief_return_s"), ("inf", "mu_max")):
+        path.write_text(f'observer = "ekf-pe"\n[tuning]\n{key} = {value}\n', encoding="utf-8")
+        with pytest.raises(ConfigError, match="expected a finite number"):
+            load_tuned_file(path)

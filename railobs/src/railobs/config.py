@@ -65,10 +65,17 @@ def bounds(
     ge: float | None = None,
     lt: float | None = None,
     le: float | None = None,
+    infinite: bool = False,
 ) -> dict[str, float]:
-    """Field metadata for a numeric range: ``field(metadata=bounds(gt=0))``."""
+    """Field metadata for a numeric range: ``field(metadata=bounds(gt=0))``;
+    ``infinite=True`` also takes ``inf`` (where it means "never", as a time constant)."""
     limits = {"gt": gt, "ge": ge, "lt": lt, "le": le}
-    return {name: value for name, value in limits.items() if value is not None}
+    metadata = {name: value for name, value in limits.items() if value is not None}
+    return {**metadata, INFINITE: 1.0} if infinite else metadata
+
+
+INFINITE = "infinite"
+"""The metadata key of a number that may be ``inf``."""
 
 
 def positive_seconds(text: str) -> float:
@@ -149,7 +156,11 @@ def build(cls: type[T], data: Mapping[str, Any], *, source: str, prefix: str = "
                     source, key, f"missing; expected {_expectation(hints[name], name)}"
                 )
             continue
-        values[name] = _convert(hints[name], data[name], source=source, key=key, name=name)
+        value = data[name]
+        if spec.metadata.get(INFINITE) and value == math.inf:
+            values[name] = math.inf
+        else:
+            values[name] = _convert(hints[name], value, source=source, key=key, name=name)
         _check_bounds(spec.metadata, values[name], source=source, key=key)
     return cls(**values)
 

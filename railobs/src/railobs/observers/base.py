@@ -25,7 +25,9 @@ from __future__ import annotations
 import abc
 import copy
 import math
+import operator
 from dataclasses import dataclass, field
+from typing import cast
 
 import numpy as np
 
@@ -271,13 +273,21 @@ class Observer(abc.ABC):
         """Each estimate's standard deviation now, in :attr:`estimate_names` order
         (``inf`` where the observer cannot tell)."""
 
-    @abc.abstractmethod
-    def _snapshot(self) -> object:
-        """Whatever :meth:`_restore` needs to undo a rejected step."""
+    snapshot_attributes: tuple[str, ...] = ()
+    """What a step may change, as attribute paths (``"_consistency.state"``); each is rebound,
+    never mutated, by a step, so references to them are a snapshot."""
 
-    @abc.abstractmethod
+    def _snapshot(self) -> object:
+        """Whatever :meth:`_restore` needs to undo a rejected step (by default the
+        :attr:`snapshot_attributes`)."""
+        return tuple(operator.attrgetter(path)(self) for path in self.snapshot_attributes)
+
     def _restore(self, snapshot: object) -> None:
         """Return to the state of ``snapshot``."""
+        values = cast(tuple[object, ...], snapshot)
+        for path, value in zip(self.snapshot_attributes, values, strict=True):
+            owner, _, name = path.rpartition(".")
+            setattr(operator.attrgetter(owner)(self) if owner else self, name, value)
 
     def _start_from(self, measurements: FloatArray, usable: np.ndarray) -> None:
         """After a restart, take the state from the usable measurements, where the observer

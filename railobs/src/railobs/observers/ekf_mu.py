@@ -33,19 +33,18 @@ measurement (its variance, ``(T_lag domega/dt)^2``, is added to ``S``).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, cast
 
 import numpy as np
 
 from railobs.config import bounds
 from railobs.contact.polach import FloatArray
 from railobs.observers.base import Observer, ObserverSettings
+from railobs.observers.ekf_pe import EkfPe
 from railobs.observers.uncertainty import Consistency
 from railobs.plants.base import Plant
 from railobs.plants.running_gear import (
     INPUT_NAMES,
     STATE_NAMES,
-    WHEELS,
     RunningGearParams,
     RunningGearPlant,
 )
@@ -78,12 +77,8 @@ class EkfMu(Observer):
     name = "ekf-mu"
     input_names = INPUT_NAMES
     measurement_names = STATE_NAMES
-    estimate_names = (
-        *STATE_NAMES,
-        *(f"mu_{wheel}" for wheel in WHEELS),
-        *(f"creep_force_{wheel}_n" for wheel in WHEELS),
-        "reference_speed_mps",
-    )
+    estimate_names = EkfPe.estimate_names
+    snapshot_attributes = ("x", "p", "_contacts", "_rates", "_consistency.state")
 
     def __init__(
         self,
@@ -114,6 +109,11 @@ class EkfMu(Observer):
         self._consistency = Consistency(SPEEDS, settings.uncertainty)
         self._dt_s = settings.period_s
 
+    def _clipped(self, x: FloatArray) -> FloatArray:
+        """``x`` (a new array) with its frictions within their bounds."""
+        x[SPEEDS:] = np.clip(x[SPEEDS:], self.tuning.mu_min, self.tuning.mu_max)
+        return x
+
     def _contacts_at(self, x: FloatArray) -> FloatArray:
         return rates_and_jacobian(x[:SPEEDS], np.zeros(4), x[SPEEDS:], self._constants)[2]
 
@@ -128,8 +128,7 @@ class EkfMu(Observer):
         jac[4, SPEEDS:] = r_roller * d_mu / j_roller
         phi = np.linalg.inv(np.eye(STATES) - dt_s * jac)
         step = dt_s * (phi[:, :SPEEDS] @ rate)  # the frictions' own rate is zero
-        self.x = self.x + step
-        self.x[SPEEDS:] = np.clip(self.x[SPEEDS:], self.tuning.mu_min, self.tuning.mu_max)
+        self.x = self._clipped(self.x + step)
         self.p = phi @ (self.p + self._q_rate * dt_s) @ phi.T
         self._rates = step[:SPEEDS] / dt_s
         self._dt_s = dt_s
@@ -144,8 +143,7 @@ class EkfMu(Observer):
         p_h = self.p[:, used]  # P H^T
         gain = np.linalg.solve(factor.T, np.linalg.solve(factor, p_h.T)).T
         whitened = np.linalg.solve(factor, innovation)
-        self.x = self.x + gain @ innovation
-        self.x[SPEEDS:] = np.clip(self.x[SPEEDS:], self.tuning.mu_min, self.tuning.mu_max)
+        self.x = self._clipped(self.x + gain @ innovation)
         i_kh = np.eye(STATES)
         i_kh[:, used] -= gain
         self.p = i_kh @ self.p @ i_kh.T + gain @ np.diag(self._z[used]) @ gain.T
@@ -183,18 +181,8 @@ class EkfMu(Observer):
     def _start_from(self, measurements: FloatArray, usable: np.ndarray) -> None:
         """The five speeds are measured directly: take them (the frictions start again
         from the belief, with its variance)."""
-        self.x[:SPEEDS] = np.where(usable, measurements, self.x[:SPEEDS])
+        self.x = np.concatenate((np.where(usable, measurements, self.x[:SPEEDS]), self.x[SPEEDS:]))
         self._contacts = self._contacts_at(self.x)
-
-    def _snapshot(self) -> object:
-        # x and P are rebound by every step (x is also clipped in place after a rebind).
-        return self.x.copy(), self.p, self._contacts, self._rates, self._consistency.state
-
-    def _restore(self, snapshot: object) -> None:
-        x, self.p, self._contacts, self._rates, self._consistency.state = cast(
-            tuple[Any, ...], snapshot
-        )
-        self.x = x.copy()
 
 
 def build(

@@ -56,7 +56,7 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, cast
+from typing import ClassVar
 
 import numpy as np
 
@@ -100,7 +100,7 @@ class EkfPeTuning:
     law: EstimatorLaw = EstimatorLaw.INTEGRAL
     mu_min: float = field(default=0.02, metadata=bounds(gt=0))
     mu_max: float = field(default=1.0, metadata=bounds(gt=0))
-    belief_return_s: float = field(default=1.0, metadata=bounds(gt=0))
+    belief_return_s: float = field(default=1.0, metadata=bounds(gt=0, infinite=True))
     """Integral law: the time constant with which the friction estimate returns to the
     initial belief where the output error does not hold it off (``inf``: never)."""
     initial_speed_variance: float = field(default=0.1, metadata=bounds(gt=0))
@@ -128,6 +128,10 @@ class EkfPe(Observer):
         *(f"mu_{wheel}" for wheel in WHEELS),
         *(f"creep_force_{wheel}_n" for wheel in WHEELS),
         "reference_speed_mps",
+    )
+    snapshot_attributes = (
+        *("x", "p", "mu", "_integral", "_forces", "_contacts", "_rates"),
+        *("_friction_confidence.state", "_consistency.state"),
     )
 
     def __init__(
@@ -257,35 +261,6 @@ class EkfPe(Observer):
         self.x = np.where(usable, measurements, self.x)
         self._contacts = rates_and_jacobian(self.x, np.zeros(4), self.mu, self._constants)[2]
         self._forces = self._contacts[:, 0].copy()
-
-    def _snapshot(self) -> object:
-        # Every step rebinds these to new objects, never mutates them: references suffice.
-        return (
-            self.x,
-            self.p,
-            self.mu,
-            self._integral,
-            self._forces,
-            self._contacts,
-            self._rates,
-            self._friction_confidence.observed_share,
-            self._friction_confidence.mean_mu,
-            self._consistency.state,
-        )
-
-    def _restore(self, snapshot: object) -> None:
-        (
-            self.x,
-            self.p,
-            self.mu,
-            self._integral,
-            self._forces,
-            self._contacts,
-            self._rates,
-            self._friction_confidence.observed_share,
-            self._friction_confidence.mean_mu,
-            self._consistency.state,
-        ) = cast(tuple[Any, ...], snapshot)
 
 
 def build(

@@ -22,6 +22,7 @@ class OpenLoop(Observer):
 
     name = "open-loop"
     measurement_names = ()
+    snapshot_attributes = ("x",)
 
     def __init__(
         self, settings: ObserverSettings, plant: Plant, initial_speed_mps: float, initial_mu0: float
@@ -60,12 +61,6 @@ class OpenLoop(Observer):
 
     def _std(self) -> FloatArray:
         return np.full(len(self.estimate_names), np.inf)
-
-    def _snapshot(self) -> object:
-        return self.x.copy()
-
-    def _restore(self, snapshot: object) -> None:
-        self.x = np.array(snapshot)
 
 
 def build(

@@ -27,7 +27,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, cast
 
 import numpy as np
 
@@ -81,6 +80,7 @@ class RobustLmi(Observer):
         "vehicle_speed_mps",
         "reference_speed_mps",
     )
+    snapshot_attributes = ("x_e", "_drift.bound", "_spread.mean_square", "_speed_before")
 
     def __init__(
         self,
@@ -168,16 +168,6 @@ class RobustLmi(Observer):
         vehicle = self._dot(self._speed_row, self.x_e)
         omega = self._dot(self._omega_row, self.x_e)
         return np.array([omega, self._radius * omega - vehicle, vehicle, vehicle])
-
-    def _snapshot(self) -> object:
-        # Each is rebound, never mutated, by every step: references suffice.
-        return self.x_e, self._drift.bound, self._spread.mean_square, self._speed_before
-
-    def _restore(self, snapshot: object) -> None:
-        x_e, self._drift.bound, self._spread.mean_square, self._speed_before = cast(
-            tuple[Any, ...], snapshot
-        )
-        self.x_e = list(x_e)
 
 
 def build(

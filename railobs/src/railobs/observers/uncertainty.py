@@ -218,7 +218,15 @@ class FrictionConfidence:
         self._settings = settings
         self.observed_share = np.zeros(len(mu))
         self.mean_mu = np.array(mu, dtype=float)
-        """Each is rebound, never mutated, by every update: references are a snapshot."""
+
+    @property
+    def state(self) -> tuple[FloatArray, FloatArray]:
+        """For a snapshot: each part is rebound, never mutated, by updates."""
+        return self.observed_share, self.mean_mu
+
+    @state.setter
+    def state(self, value: tuple[FloatArray, FloatArray]) -> None:
+        self.observed_share, self.mean_mu = value
 
     def update(self, sensitivity: FloatArray, mu: FloatArray, dt_s: float) -> None:
         """``sensitivity``: ``(dFx/dmu0) / F_z`` per contact at this step; ``mu`` the

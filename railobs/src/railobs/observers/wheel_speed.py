@@ -9,8 +9,6 @@ speed's is the running RMS of its change from one sample to the next.
 
 from __future__ import annotations
 
-from typing import cast
-
 import numpy as np
 
 from railobs.contact.polach import FloatArray
@@ -25,6 +23,7 @@ class WheelSpeed(Observer):
     input_names = ()
     measurement_names = ("omega_wheel_radps",)
     estimate_names = ("omega_wheel_radps", "vehicle_speed_mps", "reference_speed_mps")
+    snapshot_attributes = ("omega", "_spread.mean_square")
 
     def __init__(
         self, settings: ObserverSettings, wheel_radius_m: float, initial_speed_mps: float
@@ -56,12 +55,6 @@ class WheelSpeed(Observer):
     def _estimates(self) -> FloatArray:
         speed = self._radius * self.omega
         return np.array([self.omega, speed, speed])
-
-    def _snapshot(self) -> object:
-        return self.omega, self._spread.mean_square
-
-    def _restore(self, snapshot: object) -> None:
-        self.omega, self._spread.mean_square = cast(tuple[float, FloatArray], snapshot)
 
 
 def build(

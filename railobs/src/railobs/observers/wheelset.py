@@ -216,6 +216,10 @@ class PePi(Observer):
     input_names = INPUT_NAMES
     measurement_names = STATE_NAMES
     estimate_names = ESTIMATE_NAMES
+    snapshot_attributes = (
+        *("x", "integral", "corrections", "_started"),
+        *("_spread.mean_square", "_friction_confidence.state"),
+    )
 
     def __init__(
         self,
@@ -284,28 +288,6 @@ class PePi(Observer):
 
     def _estimates(self) -> FloatArray:
         return self.model.estimates(self.x, self.corrections)
-
-    def _snapshot(self) -> object:
-        return (
-            self.x,
-            self.integral,
-            self.corrections,
-            self._started,
-            self._spread.mean_square,
-            self._friction_confidence.observed_share,
-            self._friction_confidence.mean_mu,
-        )
-
-    def _restore(self, snapshot: object) -> None:
-        (
-            self.x,
-            self.integral,
-            self.corrections,
-            self._started,
-            self._spread.mean_square,
-            self._friction_confidence.observed_share,
-            self._friction_confidence.mean_mu,
-        ) = cast(tuple[Any, ...], snapshot)
 
 
 class _AugmentedEkf(ExtendedKalmanFilter):  # type: ignore[misc]  # filterpy is untyped: Any
@@ -429,24 +411,12 @@ class DisturbanceKf(Observer):
         return self.model.std(x[:2], corrections, speeds, (mu_std, math.sqrt(float(p[3, 3]))))
 
     def _snapshot(self) -> object:
-        confidence = self._friction_confidence
-        return (
-            self.ekf.x.copy(),
-            self.ekf.P.copy(),
-            self._consistency.state,
-            confidence.observed_share,
-            confidence.mean_mu,
-        )
+        extra = (self._consistency.state, self._friction_confidence.state)
+        return self.ekf.x.copy(), self.ekf.P.copy(), extra  # filterpy updates in place
 
     def _restore(self, snapshot: object) -> None:
-        confidence = self._friction_confidence
-        (
-            self.ekf.x,
-            self.ekf.P,
-            self._consistency.state,
-            confidence.observed_share,
-            confidence.mean_mu,
-        ) = cast(tuple[Any, ...], snapshot)
+        self.ekf.x, self.ekf.P, extra = cast(tuple[Any, ...], snapshot)
+        self._consistency.state, self._friction_confidence.state = extra
 
 
 def _params_of(plant: Plant, observer: str) -> BrakedWheelsetParams:
