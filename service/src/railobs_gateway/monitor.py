@@ -69,6 +69,7 @@ def well_formed(key: str, payload: Any) -> bool:
             _is_number(payload.get("t_s"))
             and isinstance(payload.get("observer"), str)
             and _table_of(payload.get("values"), lambda v: v is None or _is_number(v))
+            and _table_of(payload.get("std", {}), lambda v: v is None or _is_number(v))
         )
     return True  # another key under the expression (the queryable's): not drawn
 
@@ -108,6 +109,11 @@ def _number(value: Any, digits: int = 3) -> str:
     return "-" if value is None else f"{value:.{digits}f}"
 
 
+def _with_std(value: Any, std: Any, digits: int = 3) -> str:
+    """``value+-sigma``; a value flagged not valid shows as ``-`` beside its sigma."""
+    return f"{_number(value, digits)}±{_number(std, digits)}"
+
+
 def render(latest: dict[str, dict[str, Any]]) -> str:
     lines = []
     bases = sorted({key.rsplit("/status", 1)[0] for key in latest if key.endswith("/status")} |
@@ -130,19 +136,20 @@ def render(latest: dict[str, dict[str, Any]]) -> str:
         )
         for key in sorted(k for k in latest if k.startswith(f"{base}/est/")):
             payload = latest[key]
-            values = payload.get("values", {})
+            values, std = payload.get("values", {}), payload.get("std", {})
             speeds = [f"{n.removeprefix('omega_').removesuffix('_radps')} {_number(v, 2)}"
                       for n, v in values.items() if n.endswith("_radps")]  # fmt: skip
-            mu = [_number(v) for n, v in values.items() if n.startswith("mu_")]
+            mu = [_with_std(v, std.get(n)) for n, v in values.items() if n.startswith("mu_")]
             forces = [_number(v, 1) for n, v in values.items() if n.startswith("creep_force_")]
-            speed = _number(values.get("reference_speed_mps"))
+            speed = _with_std(values.get("reference_speed_mps"), std.get("reference_speed_mps"))
             lines.append(
                 f"  {payload.get('observer', key)} t {_number(payload.get('t_s'), 2)} s  "
                 f"health {payload.get('health')}  v {speed} m/s"
             )
             lines.append(f"    speeds rad/s: {'  '.join(speeds)}")
             if mu:
-                lines.append(f"    mu: {'  '.join(mu)}    creep force N: {'  '.join(forces)}")
+                lines.append(f"    mu (- not observable): {'  '.join(mu)}")
+                lines.append(f"    creep force N: {'  '.join(forces)}")
             elif forces:
                 lines.append(f"    creep force N: {'  '.join(forces)}")
     return "\n".join(lines)
