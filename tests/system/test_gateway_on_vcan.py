@@ -165,7 +165,8 @@ def test_rig_gateway_zenoh_and_candump_as_separate_processes(tmp_path: Path) -> 
              "--speed", str(SPEED)],
             stderr=subprocess.PIPE, text=True,
         )  # fmt: skip
-        rig_seen = wait_for(fresh_since(candump, rig_started))
+        rig_fresh = fresh_since(candump, rig_started)
+        wait_for(lambda: rig_fresh() or rig_process.poll() is not None)  # pacing, not a bound
         # Amid the rig's own: rejected, counted, nothing else. Sent from this process (a
         # process start in the emulated guest costs seconds; cansend's frames:
         # test_rig_on_vcan.py).
@@ -175,6 +176,7 @@ def test_rig_gateway_zenoh_and_candump_as_separate_processes(tmp_path: Path) -> 
         _, rig_stderr = rig_process.communicate(timeout=10 * SIMULATED_S / SPEED + START_S)
         assert rig_process.returncode == 0, rig_stderr
         rig_ended = time.time()
+        rig_seen = rig_fresh()  # judged on candump's record: however slowly the guest ran
         seen_stale = wait_for(stale_since(candump, rig_ended))  # its inputs stop: stale
         gateway.send_signal(signal.SIGTERM)
         _, stderr = gateway.communicate(timeout=START_S)
