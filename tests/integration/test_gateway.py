@@ -222,7 +222,9 @@ def _stale_after(t: float, status_frames: list[tuple[float, can.Message]]) -> bo
 
 
 def test_zenoh_carries_estimates_status_liveliness_and_the_queryable() -> None:
-    scenario = cut("paper1-case1", 1.5)
+    # 3 s: in the first 1.5 s of traction the wheels' speeds are not yet valid (their sigma,
+    # ~0.25 rad/s from the slip the friction's uncertainty allows, is over 1.5 % of them).
+    scenario = cut("paper1-case1", 3.0)
     channel, port = "gateway-zenoh", 17461
     config = gateway_config(scenario, channel, zenoh_port=port)
     seen: list[tuple[str, dict]] = []  # type: ignore[type-arg]

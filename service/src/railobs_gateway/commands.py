@@ -37,6 +37,7 @@ from cryptography.hazmat.primitives import cmac
 from cryptography.hazmat.primitives.ciphers import algorithms
 
 from railobs.config import ConfigError
+from railobs_gateway.ratelimit import RateLimit
 
 FRESHNESS_BITS = 16
 MAC_BITS = 24
@@ -128,10 +129,9 @@ class CommandGuard:
     ) -> None:
         self._frame_id = frame_id
         self._key = key
-        self._rate_per_s = max_per_s
-        self._burst = max(1.0, max_per_s)
-        self._tokens = self._burst
-        self._last_s: float | None = None
+        self._rate = RateLimit(max_per_s)
+        """At most ``max_per_s`` commands a second are looked at, refused ones included (so a
+        flood of forgeries delays genuine ones)."""
         self._window = freshness_window
         self._freshness_file = freshness_file
         self._last_freshness = -1
@@ -148,7 +148,7 @@ class CommandGuard:
     ) -> Command | str:
         if self._key is None:
             return Refusal.OFF
-        if not self._take_token(now_s):
+        if not self._rate.take(now_s):
             return Refusal.RATE
         full = self._full_freshness(freshness)
         if not self._verifies(reset, select, full, mac):
@@ -178,15 +178,3 @@ class CommandGuard:
         base = self._last_freshness + 1 if self._last_freshness >= 0 else 0
         candidate = (base & ~(span - 1)) | low_bits
         return candidate if candidate >= base else candidate + span
-
-    def _take_token(self, now_s: float) -> bool:
-        """A token bucket holding a second's worth: at most ``max_per_s`` commands a second
-        are looked at, refused ones included (so a flood of forgeries delays genuine ones)."""
-        if self._last_s is not None:
-            refill = (now_s - self._last_s) * self._rate_per_s
-            self._tokens = min(self._burst, self._tokens + refill)
-        self._last_s = now_s
-        if self._tokens < 1.0:
-            return False
-        self._tokens -= 1.0
-        return True

@@ -130,6 +130,9 @@ class ZenohSettings:
     multicast_scouting: bool = False
     publish_rate_hz: float = field(default=50.0, metadata=bounds(gt=0, le=500))
     status_rate_hz: float = field(default=2.0, metadata=bounds(gt=0, le=50))
+    query_rate_hz: float = field(default=20.0, metadata=bounds(gt=0, le=1000))
+    """The ``<base>/info`` queryable answers at most this many queries a second; the rest
+    get an error reply, unanswered (5,000 queries a second cost 10 % of the loop's ticks)."""
 
     @property
     def base_key(self) -> str:

@@ -358,8 +358,14 @@ class Gateway:
     def _second_senders(self, now: float) -> int:
         """Bit 0: another node on the gateway's outputs; bit 1: on an input, within the hold."""
         second = self._second
-        on_inputs = any(now - t <= SECOND_SENDER_HOLD_S for t in second.on_inputs_s.values())
+        on_inputs = bool(self._conflicting_inputs(now))
         return int(now - second.on_outputs_s <= SECOND_SENDER_HOLD_S) | int(on_inputs) << 1
+
+    def _conflicting_inputs(self, now: float) -> list[str]:
+        """The input frames a second sender followed within the hold (a copy: the receiver
+        writes the table)."""
+        seen = dict(self._second.on_inputs_s)
+        return sorted(name for name, t in seen.items() if now - t <= SECOND_SENDER_HOLD_S)
 
     def _status_frame(self, primary: Estimate, stale: int, second: int) -> tuple[int, bytes]:
         keeper = self.keeper
@@ -413,18 +419,15 @@ class Gateway:
         stale = [
             name for name in INPUT_FRAMES if self._stale_mask & (1 << INPUT_FRAMES.index(name))
         ]
+        now = self._clock()
         return {
-            "t_s": (self._clock() - self.started_s),
+            "t_s": (now - self.started_s),
             "primary": self.primary,
             "observers": [b.observer.name for b in self._bound],
             "health": {n: int(e.health) for n, e in self._latest.items()},
             "stale_inputs": stale,
             "foreign_sender": bool(self._second_mask & 1),
-            "input_conflicts": sorted(
-                name
-                for name, t in dict(self._second.on_inputs_s).items()
-                if self._clock() - t <= SECOND_SENDER_HOLD_S
-            ),
+            "input_conflicts": self._conflicting_inputs(now),
             "loop": {
                 "rate_hz": self.config.loop.rate_hz,
                 "overruns": keeper.overruns if keeper else 0,

@@ -6,7 +6,8 @@ Keys (``<base>`` is ``<prefix>/<vehicle>/<unit>``):
   at ``zenoh.publish_rate_hz``; an invalid value is ``null``, its ``std`` still given;
 - ``<base>/status``: JSON of the counters, the loop's timing and the stale inputs;
 - ``<base>``: a liveliness token while the gateway runs;
-- ``<base>/info``: a queryable answering the configuration and the status.
+- ``<base>/info``: a queryable answering the configuration and the status, at most
+  ``zenoh.query_rate_hz`` queries a second (the rest: an error reply, counted).
 
 A session that cannot be opened (an endpoint in use or not this host's) is a
 :class:`~railobs_gateway.config.StartError`, exit status 2, as in the self-check.
@@ -15,12 +16,14 @@ A session that cannot be opened (an endpoint in use or not this host's) is a
 from __future__ import annotations
 
 import json
+import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
 import zenoh
 
 from railobs_gateway.config import StartError, ZenohSettings
+from railobs_gateway.ratelimit import RateLimit
 
 
 def session_config(
@@ -55,9 +58,15 @@ class ZenohLink:
             ) from None
         base = settings.base_key
         self._token = self.session.liveliness().declare_token(base)
+        limit = RateLimit(settings.query_rate_hz)
+        self.queries_refused = 0
 
         def answer(query: zenoh.Query) -> None:
-            query.reply(f"{base}/info", json.dumps(describe(), default=str))
+            if limit.take(time.monotonic()):
+                query.reply(f"{base}/info", json.dumps(describe(), default=str))
+            else:
+                self.queries_refused += 1
+                query.reply_err("rate limited")
 
         self._queryable = self.session.declare_queryable(f"{base}/info", answer)
 
