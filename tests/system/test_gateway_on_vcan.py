@@ -25,7 +25,10 @@ from railobs_sim.scenario import resolve
 ROOT = Path(__file__).resolve().parents[2]
 SPEED = 0.1 if IN_VM else 1.0
 """The rig's and the gateway's plant seconds per wall second (the VM keeps a tenth)."""
-SIMULATED_S = 2.0
+SIMULATED_S = 4.0
+"""Paper 1's rig for 4 s: in its first ~1.5 s of traction the wheels' speeds are honestly not
+valid (their sigma, from the slip the friction's uncertainty allows, is over 1.5 % of them), and
+with 2 s a run beside two hogs got no valid estimate at all."""
 ZENOH_PORT = 17471
 DATABASE = load_database()
 STATUS_ID = DATABASE.get_message_by_name("GwStatus").frame_id
