@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import datetime
 import functools
 import json
 import os
@@ -228,6 +229,13 @@ def test_zenoh_carries_estimates_status_liveliness_and_the_queryable() -> None:
     channel, port = "gateway-zenoh", 17461
     config = gateway_config(scenario, channel, zenoh_port=port)
     seen: list[tuple[str, dict]] = []  # type: ignore[type-arg]
+    stamps: list[tuple[str, datetime.datetime | None]] = []  # encoding and HLC time per sample
+
+    def take(sample: zenoh.Sample) -> None:
+        seen.append((str(sample.key_expr), json.loads(sample.payload.to_string())))
+        stamp = sample.timestamp
+        stamps.append((str(sample.encoding), None if stamp is None else stamp.get_time()))
+
     with (
         can.Bus(interface="virtual", channel=channel) as gateway_bus,
         can.Bus(interface="virtual", channel=channel) as rig_bus,
@@ -238,10 +246,8 @@ def test_zenoh_carries_estimates_status_liveliness_and_the_queryable() -> None:
             runner = threading.Thread(target=lambda: gateway.run(stop, link.session))
             runner.start()
             with zenoh.open(session_config("peer", [], [f"tcp/127.0.0.1:{port}"], False)) as peer:
-                subscriber = peer.declare_subscriber(
-                    "railobs/test/**",
-                    lambda s: seen.append((str(s.key_expr), json.loads(s.payload.to_string()))),
-                )
+                subscriber = peer.declare_subscriber("railobs/test/**", take)
+                started = datetime.datetime.now(datetime.UTC)
                 time.sleep(0.5)
                 RigEmulator(scenario, rig_bus).run(threading.Event())
                 alive = [str(r.ok.key_expr) for r in peer.liveliness().get("railobs/**") if r.ok]
@@ -266,6 +272,9 @@ def test_zenoh_carries_estimates_status_liveliness_and_the_queryable() -> None:
     assert all(p["std"]["omega_lr_radps"] > 0.0 for p in estimates)  # each with its sigma
     assert [p["seq"] for p in estimates] == sorted(p["seq"] for p in estimates)
     assert alive == ["railobs/test/gear1"]
+    assert {encoding for encoding, _ in stamps} == {"application/json"}
+    times = [t for _, t in stamps if t is not None]
+    assert len(times) == len(stamps) and min(times) >= started - datetime.timedelta(seconds=5)
     assert info and info[0]["config"]["plant"]["name"] == "running-gear"
     assert info[0]["status"]["primary"] == "ekf-pe"
 
@@ -279,9 +288,12 @@ def test_sigterm_stops_the_gateway_cleanly_with_its_counters(tmp_path: Path) -> 
         listener.settimeout(120)  # a guard against a hang: a loaded host imports slowly
         env = {**os.environ, "RAILOBS_INTERFACE": "virtual", "RAILOBS_CHANNEL": "sigterm-test",
                "NOTIFY_SOCKET": address, "WATCHDOG_USEC": "400000"}  # fmt: skip
+        # A --duration far beyond the test's guard: the signal, not the deadline, ends it (a
+        # pending deadline once kept the process alive until it expired).
         gateway = subprocess.Popen(
-            [str(BIN / "railobs-gateway"), "--log-json"], stderr=subprocess.PIPE, text=True, env=env
-        )
+            [str(BIN / "railobs-gateway"), "--log-json", "--duration", "3600"],
+            stderr=subprocess.PIPE, text=True, env=env,
+        )  # fmt: skip
         while listener.recv(64) != b"WATCHDOG=1":  # the loop has ticked: signals are handled
             pass
     gateway.send_signal(signal.SIGTERM)
@@ -434,6 +446,8 @@ def test_the_monitor_shows_records_and_plots_what_a_gateway_publishes(tmp_path: 
         b"[1, 2]", b'"status"', b'{"t_s": "late", "values": {}}', b'{"values": 3}',
         b'{"stale_inputs": "RigRoller"}', b'{"loop": {"overruns": "x"}}', b"\xff{",
     ]  # fmt: skip
+    # And a well-formed status of a gateway that does not exist (no liveliness token).
+    ghost = json.dumps({"primary": "ekf-pe", "stale_inputs": [], "counters": {}, "loop": {}})
     stop = threading.Event()
     with zenoh.open(session_config("peer", [f"tcp/127.0.0.1:{port + 1}"], [], False)) as rogue:
 
@@ -442,6 +456,7 @@ def test_the_monitor_shows_records_and_plots_what_a_gateway_publishes(tmp_path: 
                 for k, payload in enumerate(malformed):
                     kind = "status" if k % 2 else "est/ekf-pe"
                     rogue.put(f"railobs/mon/gear1/{kind}", payload)
+                rogue.put("railobs/mon/ghost/status", ghost)
 
         forger = threading.Thread(target=forge)
         forger.start()
@@ -460,11 +475,17 @@ def test_the_monitor_shows_records_and_plots_what_a_gateway_publishes(tmp_path: 
     assert "stale RigWheelSpeed12" in monitor.stdout  # no rig: every input is missing, and says so
     skipped = re.search(r"(\d+) malformed skipped", monitor.stderr)
     assert skipped and int(skipped.group(1)) > 0, monitor.stderr
+    assert "[NO LIVELINESS TOKEN: not a gateway]  railobs/mon/ghost" in monitor.stdout
+    foreign = re.search(r"(\d+) foreign \(no liveliness token\)", monitor.stderr)
+    assert foreign and int(foreign.group(1)) > 0, monitor.stderr
     recorded = [json.loads(line) for line in record.read_text().splitlines()]
     assert {r["key"] for r in recorded} == {
         "railobs/mon/gear1/est/ekf-pe",
         "railobs/mon/gear1/status",
+        "railobs/mon/ghost/status",
     }
+    assert not any(r["live"] for r in recorded if "/ghost/" in r["key"])
+    assert any(r["live"] for r in recorded if "/gear1/" in r["key"])
     assert all(isinstance(r["payload"], dict) for r in recorded)
     assert all(isinstance(r["payload"]["t_s"], float) for r in recorded if "/est/" in r["key"])
     assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

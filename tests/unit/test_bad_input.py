@@ -140,10 +140,11 @@ def _toml_value(value: object) -> str:
     return json.dumps(value)
 
 
+ZENOH_KEYS = ["enabled", "mode", "vehicle", "unit", "listen", "connect", "publish_rate_hz"]
 KEYS = {
     "bus": ["interface", "channel", "bitrate", "receive_buffer_bytes", "typo_s"],
     "loop": ["rate_hz", "time_scale", "max_input_age_s", "measurement_lag_s", "rate_khz"],
-    "zenoh": ["enabled", "mode", "vehicle", "unit", "listen", "connect", "publish_rate_hz"],
+    "zenoh": [*ZENOH_KEYS, "config_file"],
     "plant": ["name", "parameter_file"],
 }
 SCALARS = st.one_of(
@@ -280,7 +281,7 @@ def test_a_run_of_more_steps_than_can_be_kept_is_named() -> None:
         ("unit", "gear/1", "one non-empty Zenoh key chunk"),
         ("prefix", "", "one non-empty Zenoh key chunk"),
         ("vehicle", "rig?", "one non-empty Zenoh key chunk"),
-        ("listen", ["tls/127.0.0.1:7447"], "tls and quic need certificates"),
+        ("listen", ["tls/127.0.0.1:7447"], "tls and quic need certificates: give them in"),
         ("connect", ["127.0.0.1:7447"], "expected tcp or udp/HOST:PORT"),
         ("listen", ["tcp/127.0.0.1"], "expected tcp or udp/HOST:PORT"),
     ],
@@ -295,6 +296,40 @@ def test_zenoh_names_and_endpoints_are_checked_before_a_start(
     with pytest.raises(ConfigError) as caught:
         load_config(path, environment={})
     assert f"zenoh.{key}" in str(caught.value) and said in str(caught.value)
+
+
+@pytest.mark.parametrize(
+    ("content", "said"),
+    [
+        (None, "cannot be read: No such file or directory"),
+        (b"\xff\xfe{ mode: 1 }", "not UTF-8 text"),
+        (b"{ transport: { lnk: {} } }", "unknown field `lnk`"),
+        (b"{ mode: ", "zenoh.config_file"),
+    ],
+)
+def test_a_zenoh_configuration_file_zenoh_cannot_take_is_named_before_a_start(
+    tmp_path: Path, content: bytes | None, said: str
+) -> None:
+    zenoh_file = tmp_path / "zenoh.json5"
+    if content is not None:
+        zenoh_file.write_bytes(content)
+    path = tmp_path / "gateway.toml"
+    path.write_text(f'[zenoh]\nconfig_file = "{zenoh_file}"\n', encoding="utf-8")
+    with pytest.raises(ConfigError) as caught:
+        load_config(path, environment={})
+    assert caught.value.key == "zenoh.config_file" and said in str(caught.value)
+    assert ".rs:" not in str(caught.value)  # Zenoh's source location is not the user's
+
+
+def test_a_tls_endpoint_is_taken_with_a_zenoh_configuration_file(tmp_path: Path) -> None:
+    zenoh_file = tmp_path / "zenoh.json5"
+    zenoh_file.write_text("{ transport: { link: { tls: { enable_mtls: true } } } }\n")
+    path = tmp_path / "gateway.toml"
+    path.write_text(
+        f'[zenoh]\nlisten = ["tls/127.0.0.1:7447"]\nconfig_file = "{zenoh_file}"\n',
+        encoding="utf-8",
+    )
+    assert load_config(path, environment={}).zenoh.listen == ("tls/127.0.0.1:7447",)
 
 
 def test_a_zenoh_endpoint_that_cannot_be_opened_fails_the_self_check_by_name(

@@ -110,6 +110,8 @@ def read_text_file(path: Path) -> str:
             raw = handle.read(MAX_TOML_BYTES + 1)
     except OSError as error:
         raise ConfigError(str(path), "", f"cannot be read: {error.strerror}") from error
+    except ValueError:  # a NUL in the name
+        raise ConfigError(repr(str(path)), "", "not a file name") from None
     if len(raw) > MAX_TOML_BYTES:
         raise ConfigError(str(path), "", f"larger than {MAX_TOML_BYTES} bytes: not a TOML file")
     try:

@@ -3,6 +3,7 @@
     railobs-gateway [--config gateway.toml] [-i socketcan] [-c vcan0] [-b BITRATE] [--rate HZ]
                     [--time-scale X] [--duration S] [--log-json]
     railobs-gateway monitor [--key 'railobs/**'] [--connect tcp/127.0.0.1:7447] [--duration S]
+                    [--mode peer|client] [--zenoh-config ZENOH.json5]
                     [--record FILE.jsonl] [--plot FILE.png]
     railobs-gateway self-check [--config gateway.toml]
     railobs-gateway replay LOG [--config gateway.toml] [--csv ESTIMATES.csv]
@@ -143,7 +144,9 @@ def _run(argv: list[str]) -> int:
     stop = threading.Event()
     stop_on_signals(stop, "railobs-gateway")
     if args.duration is not None:
-        threading.Timer(args.duration, stop.set).start()
+        deadline = threading.Timer(args.duration, stop.set)
+        deadline.daemon = True  # a signal before the deadline ends the process at once
+        deadline.start()
     with bus:
         try:
             gateway = Gateway(config, bus)
@@ -215,7 +218,7 @@ def _health(argv: list[str]) -> int:
     args = parser.parse_args(argv)
     import zenoh
 
-    from railobs_gateway.zenoh_link import session_config
+    from railobs_gateway.zenoh_link import session_config, zenoh_reason
 
     try:
         config = load_config(args.config)
@@ -225,10 +228,14 @@ def _health(argv: list[str]) -> int:
     endpoints = [*config.zenoh.listen, *config.zenoh.connect]
     key = f"{config.zenoh.base_key}/info"
     try:
-        with zenoh.open(session_config("client", [], endpoints, False)) as session:
+        zenoh_config = session_config("client", [], endpoints, False, config.zenoh.config_file)
+        # The gateway's access control is for the links it accepts; on this outbound client
+        # it would refuse the check's own query.
+        zenoh_config.insert_json5("access_control/enabled", "false")
+        with zenoh.open(zenoh_config) as session:
             replies = [r.ok for r in session.get(key, timeout=args.timeout) if r.ok is not None]
     except zenoh.ZError as error:
-        print(f"railobs-gateway health: {error}", file=sys.stderr)
+        print(f"railobs-gateway health: {zenoh_reason(error)}", file=sys.stderr)
         return 1
     if not replies:
         print(f"railobs-gateway health: no answer on {key}", file=sys.stderr)

@@ -133,6 +133,9 @@ class ZenohSettings:
     query_rate_hz: float = field(default=20.0, metadata=bounds(gt=0, le=1000))
     """The ``<base>/info`` queryable answers at most this many queries a second; the rest
     get an error reply, unanswered (5,000 queries a second cost 10 % of the loop's ticks)."""
+    config_file: str | None = None
+    """A Zenoh configuration file (JSON5): TLS and mutual TLS, user and password, access
+    control. Mode, endpoints and scouting above are set over it (``docs/zenoh-security.md``)."""
 
     @property
     def base_key(self) -> str:
@@ -232,8 +235,9 @@ KEY_CHUNK_FORBIDDEN = frozenset("/*$#?")
 """Characters a Zenoh key chunk may not hold (``/`` separates chunks, the rest are wildcards
 and reserved)."""
 PLAIN_ENDPOINTS = ("tcp", "udp")
-"""Endpoint protocols that need nothing but an address; ``tls`` and ``quic`` need
-certificates, which a Zenoh configuration file would carry (not taken yet)."""
+"""Endpoint protocols that need nothing but an address."""
+SECURE_ENDPOINTS = ("tls", "quic")
+"""Endpoint protocols that need certificates, which ``zenoh.config_file`` carries."""
 
 
 def _check_zenoh_names(zenoh: ZenohSettings, source: str) -> None:
@@ -248,21 +252,41 @@ def _check_zenoh_names(zenoh: ZenohSettings, source: str) -> None:
                 f"must be one non-empty Zenoh key chunk, without {' '.join('/*$#?')} or spaces; "
                 f"got {chunk!r}",
             )
+    protocols = PLAIN_ENDPOINTS + (SECURE_ENDPOINTS if zenoh.config_file else ())
     for key in ("listen", "connect"):
         for endpoint in getattr(zenoh, key):
             protocol, _, address = endpoint.partition("/")
             host, _, port = address.rpartition(":")
-            if protocol not in PLAIN_ENDPOINTS or not host or not port.isdigit():
+            if protocol not in protocols or not host or not port.isdigit():
                 raise ConfigError(
                     source,
                     f"zenoh.{key}",
-                    f"expected {' or '.join(PLAIN_ENDPOINTS)}/HOST:PORT, got {endpoint!r}"
+                    f"expected {' or '.join(protocols)}/HOST:PORT, got {endpoint!r}"
                     + (
-                        " (tls and quic need certificates: not supported yet)"
-                        if protocol in ("tls", "quic")
+                        " (tls and quic need certificates: give them in zenoh.config_file)"
+                        if protocol in SECURE_ENDPOINTS and not zenoh.config_file
                         else ""
                     ),
                 )
+
+
+def _check_zenoh_file(zenoh: ZenohSettings, source: str) -> None:
+    """A Zenoh configuration file Zenoh itself can read, and our keys set over it."""
+    if zenoh.config_file is None:
+        return
+    import zenoh as zenoh_api
+
+    from railobs_gateway.zenoh_link import session_config, zenoh_reason
+
+    try:
+        session_config(
+            zenoh.mode, zenoh.listen, zenoh.connect, zenoh.multicast_scouting, zenoh.config_file
+        )
+    except ConfigError as error:
+        raise ConfigError(source, "zenoh.config_file", f"{error.source}: {error.message}") from None
+    except zenoh_api.ZError as error:
+        reason = zenoh_reason(error)
+        raise ConfigError(source, "zenoh.config_file", f"{zenoh.config_file}: {reason}") from None
 
 
 def _check(config: GatewayConfig, source: str) -> None:
@@ -297,3 +321,4 @@ def _check(config: GatewayConfig, source: str) -> None:
             "zenoh.mode",
             f"expected one of {', '.join(ZENOH_MODES)}, got {config.zenoh.mode!r}",
         )
+    _check_zenoh_file(config.zenoh, source)

@@ -10,6 +10,10 @@ takes it; ``--plot`` draws the estimates of the last ``WINDOW_SAMPLES`` it took.
 A sample that is not what a gateway publishes (not JSON, not a table, a
 field of the wrong type) is skipped and counted as malformed, never shown and
 never recorded: any peer can publish on the key, and the view must survive it.
+A sample under a ``<prefix>/<vehicle>/<unit>`` that holds no liveliness token
+(no gateway runs there, or it has gone) is shown and recorded marked as such,
+and counted as foreign. Which peers may publish at all is the Zenoh access
+control's to say (``--zenoh-config``, ``docs/zenoh-security.md``).
 """
 
 from __future__ import annotations
@@ -27,9 +31,9 @@ from typing import IO, Any
 
 import zenoh
 
-from railobs.config import positive_seconds
+from railobs.config import ConfigError, positive_seconds
 from railobs.stopping import stop_on_signals
-from railobs_gateway.zenoh_link import session_config
+from railobs_gateway.zenoh_link import session_config, zenoh_reason
 
 REFRESH_S = 0.5
 WINDOW_SAMPLES = 20_000
@@ -74,17 +78,35 @@ def well_formed(key: str, payload: Any) -> bool:
     return True  # another key under the expression (the queryable's): not drawn
 
 
+def base_of(key: str) -> str:
+    """The ``<prefix>/<vehicle>/<unit>`` a gateway's key is under (its liveliness token)."""
+    if "/est/" in key:
+        return key.split("/est/")[0]
+    return key.rsplit("/", 1)[0]
+
+
 class Seen:
     """What was taken, by key: the latest payload per key for the view, a bounded window for
-    the plot, each sample written to ``record`` as it is taken; malformed ones counted."""
+    the plot, each sample written to ``record`` as it is taken; malformed ones counted, and
+    those under no live gateway's token counted as foreign."""
 
     def __init__(self, record: IO[str] | None = None) -> None:
         self.samples: deque[tuple[float, str, dict[str, Any]]] = deque(maxlen=WINDOW_SAMPLES)
         self.latest: dict[str, dict[str, Any]] = {}
+        self.alive: set[str] = set()
         self.taken = 0
         self.malformed = 0
+        self.foreign = 0
         self.lock = threading.Lock()
         self._record = record
+
+    def token(self, sample: zenoh.Sample) -> None:
+        """A gateway's liveliness token appeared (PUT) or went (DELETE)."""
+        with self.lock:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self.alive.add(str(sample.key_expr))
+            else:
+                self.alive.discard(str(sample.key_expr))
 
     def take(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)
@@ -97,11 +119,13 @@ class Seen:
                 self.malformed += 1
                 return
             received_s = time.monotonic()
+            live = base_of(key) in self.alive
             self.taken += 1
+            self.foreign += not live
             self.samples.append((received_s, key, payload))
             self.latest[key] = payload
             if self._record is not None:
-                line = {"received_s": received_s, "key": key, "payload": payload}
+                line = {"received_s": received_s, "key": key, "live": live, "payload": payload}
                 self._record.write(json.dumps(line) + "\n")
 
 
@@ -114,7 +138,8 @@ def _with_std(value: Any, std: Any, digits: int = 3) -> str:
     return f"{_number(value, digits)}±{_number(std, digits)}"
 
 
-def render(latest: dict[str, dict[str, Any]]) -> str:
+def render(latest: dict[str, dict[str, Any]], alive: set[str] | None = None) -> str:
+    """The view of the latest payloads; a base not in ``alive`` (when given) is marked."""
     lines = []
     bases = sorted({key.rsplit("/status", 1)[0] for key in latest if key.endswith("/status")} |
                    {key.split("/est/")[0] for key in latest if "/est/" in key})  # fmt: skip
@@ -127,8 +152,9 @@ def render(latest: dict[str, dict[str, Any]]) -> str:
         stale = ",".join(status.get("stale_inputs", [])) or "none"
         rejected = sum(counters.get("rejected", {}).values())
         lateness = _number(loop.get("last_lateness_us"), 0)
+        mark = "" if alive is None or base in alive else "[NO LIVELINESS TOKEN: not a gateway]  "
         lines.append(
-            f"{base}  primary {status.get('primary', '?')}  stale {stale}  "
+            f"{mark}{base}  primary {status.get('primary', '?')}  stale {stale}  "
             f"overruns {loop.get('overruns', '-')}  lateness {lateness} us  "
             f"rx {counters.get('received', '-')} rejected {rejected} "
             f"tx CAN {counters.get('can_published', '-')} "
@@ -162,6 +188,9 @@ def main(argv: Sequence[str]) -> int:
     parser.add_argument("--key", default="railobs/**", help="key expression of the gateways")
     parser.add_argument("--connect", action="append", help="Zenoh endpoint (repeatable)")
     parser.add_argument("--mode", default="peer", choices=("peer", "client"))
+    parser.add_argument(
+        "--zenoh-config", type=Path, help="Zenoh configuration file (TLS, authentication)"
+    )
     parser.add_argument("--duration", type=positive_seconds, help="stop after this many seconds")
     parser.add_argument("--record", type=Path, help="write every sample taken (JSON lines)")
     parser.add_argument("--plot", type=Path, help="draw the estimates seen (.png)")
@@ -184,7 +213,18 @@ def _monitor(args: argparse.Namespace, seen: Seen) -> int:
     stop = threading.Event()
     stop_on_signals(stop, "railobs-gateway monitor")
     interactive = sys.stdout.isatty()
-    with zenoh.open(session_config(args.mode, [], connect, False)) as session:
+    zenoh_file = None if args.zenoh_config is None else str(args.zenoh_config)
+    try:
+        session = zenoh.open(session_config(args.mode, [], connect, False, zenoh_file))
+    except ConfigError as error:
+        print(f"railobs-gateway monitor: --zenoh-config {error}", file=sys.stderr)
+        return EXIT_BAD_ARGUMENT
+    except zenoh.ZError as error:
+        print(f"railobs-gateway monitor: cannot open a {args.mode} Zenoh session connecting to "
+              f"{', '.join(connect)}: {zenoh_reason(error)}", file=sys.stderr)  # fmt: skip
+        return EXIT_BAD_ARGUMENT
+    with session:
+        tokens = session.liveliness().declare_subscriber(args.key, seen.token, history=True)
         subscriber = session.declare_subscriber(args.key, seen.take)
         started = time.monotonic()
         while not stop.wait(REFRESH_S if interactive else 1.0):
@@ -192,15 +232,17 @@ def _monitor(args: argparse.Namespace, seen: Seen) -> int:
                 break
             if not args.quiet:
                 with seen.lock:
-                    view = render(dict(seen.latest))
+                    view = render(dict(seen.latest), set(seen.alive))
                     malformed = seen.malformed
                 print(("\x1b[H\x1b[2J" if interactive else "") + view
                       + (f"\n(malformed samples skipped: {malformed})" if malformed else ""),
                       flush=True)  # fmt: skip
         subscriber.undeclare()
+        tokens.undeclare()
     with seen.lock:
         keys = len(seen.latest)
-        print(f"monitor: {seen.taken} samples from {keys} keys, {seen.malformed} malformed skipped",
+        print(f"monitor: {seen.taken} samples from {keys} keys, {seen.malformed} malformed "
+              f"skipped, {seen.foreign} foreign (no liveliness token)",
               file=sys.stderr)  # fmt: skip
         samples = list(seen.samples)
     if args.plot is not None:

@@ -13,6 +13,7 @@ from collections import deque
 from typing import Any
 
 import can
+import zenoh
 
 from railobs_gateway.counters import Counters
 
@@ -56,7 +57,9 @@ class CanPublisher(threading.Thread):
 
 
 class ZenohPublisher(threading.Thread):
-    """Puts JSON payloads on Zenoh keys from its own thread."""
+    """Puts JSON payloads on Zenoh keys from its own thread, encoded ``application/json``
+    and stamped with the session's hybrid logical clock (a wall-clock time and the
+    session's id: ``sample.timestamp`` on the subscriber's side)."""
 
     def __init__(self, session: Any, counters: Counters) -> None:
         super().__init__(name="zenoh-publish", daemon=True)
@@ -81,6 +84,10 @@ class ZenohPublisher(threading.Thread):
             key, payload = item
             publisher = self._publishers.get(key)
             if publisher is None:
-                publisher = self._publishers[key] = self._session.declare_publisher(key)
-            publisher.put(json.dumps(payload, allow_nan=False))
+                publisher = self._publishers[key] = self._session.declare_publisher(
+                    key, encoding=zenoh.Encoding.APPLICATION_JSON
+                )
+            publisher.put(
+                json.dumps(payload, allow_nan=False), timestamp=self._session.new_timestamp()
+            )
             self._counters.zenoh_published += 1

@@ -1,6 +1,7 @@
 """The gateway's Zenoh session: peer on loopback by default, a liveliness token, a queryable.
 
-Keys (``<base>`` is ``<prefix>/<vehicle>/<unit>``):
+Keys (``<base>`` is ``<prefix>/<vehicle>/<unit>``), every payload encoded
+``application/json`` and stamped with the session's hybrid logical clock:
 
 - ``<base>/est/<observer>``: JSON ``{t_s, seq, observer, health, values, valid, std, units}``
   at ``zenoh.publish_rate_hz``; an invalid value is ``null``, its ``std`` still given;
@@ -9,27 +10,49 @@ Keys (``<base>`` is ``<prefix>/<vehicle>/<unit>``):
 - ``<base>/info``: a queryable answering the configuration and the status, at most
   ``zenoh.query_rate_hz`` queries a second (the rest: an error reply, counted).
 
-A session that cannot be opened (an endpoint in use or not this host's) is a
-:class:`~railobs_gateway.config.StartError`, exit status 2, as in the self-check.
+A Zenoh configuration file (``zenoh.config_file``: TLS, mutual TLS, user and
+password, access control) is the session's base; mode, endpoints and scouting
+from ``[zenoh]`` are set over it (``docs/zenoh-security.md``). A session that
+cannot be opened (an endpoint in use or not this host's, a certificate that
+does not load) is a :class:`~railobs_gateway.config.StartError`, exit status 2,
+as in the self-check.
 """
 
 from __future__ import annotations
 
 import json
+import re
 import time
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 import zenoh
 
+from railobs.config import read_text_file
 from railobs_gateway.config import StartError, ZenohSettings
 from railobs_gateway.ratelimit import RateLimit
 
 
 def session_config(
-    mode: str, listen: Sequence[str], connect: Sequence[str], multicast_scouting: bool
+    mode: str,
+    listen: Sequence[str],
+    connect: Sequence[str],
+    multicast_scouting: bool,
+    config_file: str | None = None,
 ) -> zenoh.Config:
-    config = zenoh.Config()
+    """Zenoh's configuration: ``config_file``'s (JSON5, or Zenoh's defaults) with these keys
+    set over it.
+
+    Raises :class:`~railobs.config.ConfigError` for a file that cannot be read as text and
+    ``zenoh.ZError`` for one Zenoh does not take; the gateway's config check calls this
+    first, so a broken file is a named error before start-up.
+    """
+    config = (
+        zenoh.Config()
+        if config_file is None
+        else zenoh.Config.from_json5(read_text_file(Path(config_file)))
+    )
     config.insert_json5("mode", json.dumps(mode))
     if listen:
         config.insert_json5("listen/endpoints", json.dumps(list(listen)))
@@ -37,6 +60,11 @@ def session_config(
         config.insert_json5("connect/endpoints", json.dumps(list(connect)))
     config.insert_json5("scouting/multicast/enabled", json.dumps(multicast_scouting))
     return config
+
+
+def zenoh_reason(error: zenoh.ZError) -> str:
+    """Zenoh's message without the Rust source location it ends with."""
+    return re.sub(r" at \S+\.rs:\d+\.?$", "", str(error))
 
 
 class ZenohLink:
@@ -47,14 +75,19 @@ class ZenohLink:
         try:
             self.session = zenoh.open(
                 session_config(
-                    settings.mode, settings.listen, settings.connect, settings.multicast_scouting
+                    settings.mode,
+                    settings.listen,
+                    settings.connect,
+                    settings.multicast_scouting,
+                    settings.config_file,
                 )
             )
         except zenoh.ZError as error:
+            with_file = f" with {settings.config_file}" if settings.config_file else ""
             raise StartError(
-                f"zenoh: could not open a {settings.mode} session listening on "
+                f"zenoh: could not open a {settings.mode} session{with_file} listening on "
                 f"{', '.join(settings.listen) or 'nothing'}, connecting to "
-                f"{', '.join(settings.connect) or 'nothing'}: {error}"
+                f"{', '.join(settings.connect) or 'nothing'}: {zenoh_reason(error)}"
             ) from None
         base = settings.base_key
         self._token = self.session.liveliness().declare_token(base)
@@ -63,7 +96,12 @@ class ZenohLink:
 
         def answer(query: zenoh.Query) -> None:
             if limit.take(time.monotonic()):
-                query.reply(f"{base}/info", json.dumps(describe(), default=str))
+                query.reply(
+                    f"{base}/info",
+                    json.dumps(describe(), default=str),
+                    encoding=zenoh.Encoding.APPLICATION_JSON,
+                    timestamp=self.session.new_timestamp(),
+                )
             else:
                 self.queries_refused += 1
                 query.reply_err("rate limited")

@@ -1,0 +1,114 @@
+"""The worked example of docs/zenoh-security.md, run as a user would: mutual TLS and access
+control on loopback, with certificates made for the test.
+
+A gateway takes only links whose certificate its CA signed, and lets the holders of a
+"monitor" certificate subscribe and ask, never publish. Its monitor sees the estimates;
+a monitor with another name's certificate sees nothing; one without a certificate cannot
+link at all; a peer with the monitor's own certificate cannot put a forged status.
+"""
+
+import json
+import shutil
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+import zenoh
+
+from railobs_gateway.zenoh_link import session_config
+
+ROOT = Path(__file__).resolve().parents[2]
+EXAMPLE = ROOT / "docs" / "zenoh-security"
+BIN = Path(sys.executable).parent
+PORT = 17495
+HEALTH_ATTEMPTS = 60
+MONITOR_S = "4"
+
+
+def _example(folder: Path) -> str:
+    """The example copied into ``folder`` on the test's port, with trial certificates; and
+    the derived monitor configurations (another name's certificate, none)."""
+    shutil.copytree(EXAMPLE, folder, dirs_exist_ok=True)
+    config = folder / "gateway.toml"
+    config.write_text(config.read_text().replace("7448", str(PORT)))
+    certificates = [sys.executable, str(ROOT / "scripts" / "zenoh-trial-certs.py"), "certs"]
+    subprocess.run([*certificates, "gateway", "monitor", "intruder"], cwd=folder, check=True)
+    monitor = (folder / "monitor-zenoh.json5").read_text()
+    (folder / "intruder-zenoh.json5").write_text(monitor.replace("monitor.", "intruder."))
+    no_certificate = "\n".join(line for line in monitor.splitlines() if "connect_" not in line)
+    (folder / "nocert-zenoh.json5").write_text(no_certificate)
+    return f"tls/127.0.0.1:{PORT}"
+
+
+def _monitor(folder: Path, who: str, endpoint: str) -> subprocess.Popen[str]:
+    return subprocess.Popen(
+        [str(BIN / "railobs-gateway"), "monitor", "--mode", "client", "--connect", endpoint,
+         "--zenoh-config", f"{who}-zenoh.json5", "--duration", MONITOR_S, "--quiet",
+         "--record", f"{who}.jsonl"],
+        cwd=folder, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+
+
+def _forge(folder: Path, endpoint: str, stop: threading.Event, puts: list[str]) -> None:
+    """Put forged statuses with the monitor's certificate until ``stop``, listing each."""
+    monitor = (folder / "monitor-zenoh.json5").read_text()
+    forger_file = folder / "forger-zenoh.json5"  # this process's working folder is not theirs
+    forger_file.write_text(monitor.replace('"certs/', f'"{folder}/certs/'))
+    config = session_config("client", [], [endpoint], False, str(forger_file))
+    forged = json.dumps({"primary": "forged", "stale_inputs": [], "counters": {}, "loop": {}})
+    with zenoh.open(config) as session:
+        while not stop.wait(0.05):
+            for key in ("railobs/rig/gear1/status", "railobs/ghost/gear1/status"):
+                session.put(key, forged)
+                puts.append(key)
+
+
+def test_only_the_certified_watcher_in_the_acl_receives_and_nobody_may_publish(
+    tmp_path: Path,
+) -> None:
+    endpoint = _example(tmp_path)
+    gateway = subprocess.Popen(
+        [str(BIN / "railobs-gateway"), "--config", "gateway.toml", "--duration", "60"],
+        cwd=tmp_path, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        health = [str(BIN / "railobs-gateway"), "health", "--config", "gateway.toml"]
+        for _ in range(HEALTH_ATTEMPTS):  # the gateway's session is up once it answers
+            checked = subprocess.run(health, cwd=tmp_path, capture_output=True, text=True)
+            if checked.returncode == 0:
+                break
+        assert checked.returncode == 0, checked.stderr  # the health check over mutual TLS
+        stop = threading.Event()
+        forged: list[str] = []
+        forger = threading.Thread(target=_forge, args=(tmp_path, endpoint, stop, forged))
+        forger.start()
+        monitors = {who: _monitor(tmp_path, who, endpoint) for who in ("monitor", "intruder",
+                                                                        "nocert")}  # fmt: skip
+        outcomes = {who: (process.wait(timeout=120), process.communicate()[1])
+                    for who, process in monitors.items()}  # fmt: skip
+        stop.set()
+        forger.join()
+    finally:
+        gateway.terminate()
+        _, gateway_said = gateway.communicate(timeout=60)
+    assert gateway.returncode == 0, gateway_said
+
+    status, said = outcomes["monitor"]
+    assert status == 0, said
+    seen = [json.loads(line) for line in (tmp_path / "monitor.jsonl").read_text().splitlines()]
+    keys = {sample["key"] for sample in seen}
+    assert keys == {"railobs/rig/gear1/est/ekf-pe", "railobs/rig/gear1/status"}, keys
+    assert all(sample["live"] for sample in seen)  # under the gateway's liveliness token
+    statuses = [s["payload"] for s in seen if s["key"].endswith("/status")]
+    assert statuses and all(payload["primary"] == "ekf-pe" for payload in statuses)
+
+    status, said = outcomes["intruder"]  # a certificate the CA signed, a name the ACL lacks
+    assert status == 0, said
+    assert (tmp_path / "intruder.jsonl").read_text() == ""
+
+    status, said = outcomes["nocert"]  # mutual TLS: no certificate, no link
+    assert status == 2 and "cannot open a client Zenoh session" in said, said
+    assert "Traceback" not in said
+    assert (tmp_path / "nocert.jsonl").read_text() == ""
+    assert len(forged) > 10  # the forger linked and put, and the gateway dropped every put
