@@ -171,8 +171,17 @@ def test_the_gateway_estimates_as_offline_counts_everything_and_flags_stale_inpu
         can.Bus(interface="virtual", channel=channel) as intruder,
     ):
         status_id = DATABASE.get_message_by_name("GwStatus").frame_id
-        notifier = can.Notifier(tap, [lambda m: status_frames.append((time.monotonic(), m))
-                                      if m.arbitration_id == status_id else None])  # fmt: skip
+        speeds_id, sigmas_id = (DATABASE.get_message_by_name(n).frame_id
+                                for n in ("GwSpeed12", "GwSpeedStd"))  # fmt: skip
+        speed_frames: list[can.Message] = []
+
+        def tapped(m: can.Message) -> None:
+            if m.arbitration_id == status_id:
+                status_frames.append((time.monotonic(), m))
+            elif m.arbitration_id in (speeds_id, sigmas_id):
+                speed_frames.append(m)
+
+        notifier = can.Notifier(tap, [tapped])
         gateway = Gateway(gateway_config(scenario, channel), gateway_bus, on_estimates=recorder)
         stop = threading.Event()
         runner = threading.Thread(target=lambda: gateway.run(stop))
@@ -207,6 +216,14 @@ def test_the_gateway_estimates_as_offline_counts_everything_and_flags_stale_inpu
     valid = [e.values[wheel] for e in rows if e.valid[wheel]]
     peak = float(np.max(simulate(scenario).state_of("omega_lr_radps")))
     assert valid and max(valid) > 0.5 * peak and all(-0.1 * peak < v < 1.2 * peak for v in valid)
+    # Each speed's sigma on CAN (GwSpeedStd, beside GwSpeed12): the observer's sigma to the
+    # signal's 0.01 rad/s, 2.54 for "this or more".
+    sigmas = [DATABASE.decode_message(sigmas_id, m.data)["EstWheel1SpeedStd"]
+              for m in speed_frames if m.arbitration_id == sigmas_id]  # fmt: skip
+    assert sigmas and any(m.arbitration_id == speeds_id for m in speed_frames)
+    stds = np.minimum([e.std[wheel] for e in rows], 2.54)
+    assert all(min(stds) - 0.005 <= sigma <= max(stds) + 0.005 for sigma in sigmas)
+    assert len(set(sigmas)) > 10  # it follows the observer, not a constant
     # staleness: flagged once the rig's frames end (within three loop periods on the loop's
     # own clock: test_on_the_loops_own_clock_stale_inputs_are_flagged_within_three_loop_periods)
     assert _stale_after(rig_ended, status_frames)

@@ -212,9 +212,8 @@ def test_rig_gateway_zenoh_and_candump_as_separate_processes(tmp_path: Path) -> 
     )  # fmt: skip
     decoded = [line for line in done.stdout.splitlines() if " :: " in line]
     assert len(decoded) == len(ours)
-    assert any("GwSpeed12(" in line for line in decoded) and any(
-        "GwStatus(" in line for line in decoded
-    )
+    for frame in ("GwSpeed12(", "GwSpeedStd(", "GwFrictionStd(", "GwStatus("):
+        assert any(frame in line for line in decoded), frame
     assert "nan" not in done.stdout.lower()
 
     # The estimates went up with the rig's wheel and stayed within its reach. How closely they

@@ -194,10 +194,13 @@ def observer_on(name: str, plant: str) -> Observer:
     )
 
 
-def estimate_readings(plant: str, values: np.ndarray, valid: np.ndarray) -> dict[str, float]:
+def estimate_readings(
+    plant: str, values: np.ndarray, valid: np.ndarray, std: np.ndarray | None = None
+) -> dict[str, float]:
     names = observer_on("ekf-pe", plant).estimate_names
+    sigma = np.full(len(names), 0.01) if std is None else std
     frames = EstimateEncoder(FrameEncoder(DATABASE), CHANNEL_MAPS[plant], names).encode(
-        values, valid
+        values, valid, sigma
     )
     decoder = FrameDecoder(DATABASE, every_signal_map())
     decoded: dict[str, float] = {}
@@ -225,6 +228,35 @@ def test_estimates_reach_their_signals_and_unusable_ones_go_out_flagged() -> Non
     assert decoded["EstWheel4Mu"] == 0 and decoded["EstWheel4MuValid"] == 0  # flagged invalid
     assert decoded["EstWheel1Mu"] == pytest.approx(0.3) and decoded["EstWheel1MuValid"] == 1
     assert decoded["EstVehicleSpeed"] == pytest.approx(4.0)
+
+
+def test_each_standard_deviation_goes_out_as_it_is_saturated_or_not_observable() -> None:
+    names = observer_on("ekf-pe", "running-gear").estimate_names
+    values = np.array([30.0, 30.0, 30.0, 30.0, 20.0, 0.3, 0.3, 0.3, 0.3, 5.0, 5.0, 5.0, 5.0, 4.0])
+    std = np.full(len(names), 0.02)
+    std[names.index("omega_ll_radps")] = 7.0  # beyond GwSpeedStd's range
+    std[names.index("mu_tl")] = math.inf  # the observer cannot say
+    std[names.index("mu_tr")] = math.nan
+    std[names.index("creep_force_lr_n")] = 3.3
+    decoded = estimate_readings("running-gear", values, np.ones(len(names), dtype=bool), std)
+    assert decoded["EstWheel1SpeedStd"] == pytest.approx(0.02)
+    assert decoded["EstWheel2SpeedStd"] == pytest.approx(2.54)  # "this or more"
+    assert decoded["EstWheel1MuStd"] == pytest.approx(0.02)
+    assert decoded["EstWheel4MuStd"] == pytest.approx(0.255)  # NotObservable
+    assert decoded["EstWheel3MuStd"] == pytest.approx(0.255)
+    assert decoded["EstWheel1CreepForceStd"] == pytest.approx(3.5)  # 0.5 N steps
+    assert decoded["EstVehicleSpeedStd"] == pytest.approx(0.02)
+
+
+def test_a_plant_without_a_slot_sends_it_as_not_observable_for_cantools_too() -> None:
+    names = observer_on("pe-pi", "braked-wheelset").estimate_names
+    encoder = EstimateEncoder(FrameEncoder(DATABASE), CHANNEL_MAPS["braked-wheelset"], names)
+    count = len(names)
+    frames = dict(encoder.encode(np.ones(count), np.ones(count, dtype=bool), np.full(count, 0.01)))
+    friction = DATABASE.get_message_by_name("GwFrictionStd")
+    decoded = DATABASE.decode_message(friction.frame_id, frames[friction.frame_id])
+    assert decoded["EstWheel1MuStd"] == pytest.approx(0.01)
+    assert [decoded[f"EstWheel{k}MuStd"] for k in (2, 3, 4)] == ["NotObservable"] * 3
 
 
 @pytest.mark.parametrize("observer", sorted(OBSERVERS))
@@ -302,8 +334,9 @@ def test_only_the_frames_asked_for_are_encoded_and_advance_their_counters() -> N
     names = observer_on("ekf-pe", "running-gear").estimate_names
     encoder = EstimateEncoder(FrameEncoder(DATABASE), CHANNEL_MAPS["running-gear"], names)
     values, valid = np.ones(len(names)), np.ones(len(names), dtype=bool)
+    std = np.full(len(names), 0.01)
     speeds = DATABASE.get_message_by_name("GwSpeed12").frame_id
-    assert [f for f, _ in encoder.encode(values, valid, ["GwSpeed12"])] == [speeds]
-    frames = dict(encoder.encode(values, valid))
+    assert [f for f, _ in encoder.encode(values, valid, std, ["GwSpeed12"])] == [speeds]
+    frames = dict(encoder.encode(values, valid, std))
     assert frames[speeds][6] & 0x0F == 1  # GwSpeed12's second frame
     assert frames[DATABASE.get_message_by_name("GwFriction").frame_id][6] & 0x0F == 0

@@ -215,8 +215,9 @@ class Gateway:
         return self._bound[self._primary].observer.name
 
     def _estimate_encoder_frames(self) -> list[str]:
-        """Every frame any of the observers' estimates would go out in."""
-        return sorted({frame for frame, _ in self._channel_map.outputs.values()})
+        """Every frame any of the observers' estimates or their sigmas would go out in."""
+        outputs = [*self._channel_map.outputs.values(), *self._channel_map.std_outputs.values()]
+        return sorted({frame for frame, _ in outputs})
 
     def frame_ids_received(self) -> list[int]:
         """The inputs, commands, and the gateway's own outputs (to hear a second sender)."""
@@ -317,7 +318,11 @@ class Gateway:
                 self._on_estimates(t_s, bound.observer.name, estimate)
         primary = self._latest[self.primary]
         due = [n for n in self._estimate_encoder.frame_names if tick % self._every[n] == 0]
-        frames = self._estimate_encoder.encode(primary.values, primary.valid, due) if due else []
+        frames = (
+            self._estimate_encoder.encode(primary.values, primary.valid, primary.std, due)
+            if due
+            else []
+        )
         stale, second = self._stale_inputs(now), self._second_senders(now)
         if (
             tick % self._every["GwStatus"] == 0

@@ -44,6 +44,18 @@ _EST_FORCE_FRAME = {
 }
 
 
+STD_FRAME: Mapping[str, str] = {
+    "GwSpeed12": "GwSpeedStd",
+    "GwSpeed34": "GwSpeedStd",
+    "GwVehicleSpeed": "GwSpeedStd",
+    "GwFriction": "GwFrictionStd",
+    "GwCreepForce12": "GwCreepForceStd",
+    "GwCreepForce34": "GwCreepForceStd",
+}
+"""The frame that carries the standard deviations of each estimate frame's values."""
+STD_SUFFIX = "Std"
+
+
 @dataclass(frozen=True)
 class ChannelMap:
     plant: str
@@ -58,6 +70,15 @@ class ChannelMap:
     def input_frames(self) -> tuple[str, ...]:
         """The frames that carry at least one of the plant's channels, in DBC id order."""
         return tuple(dict.fromkeys(frame for frame, _ in sorted(self.inputs, key=_frame_order)))
+
+    @property
+    def std_outputs(self) -> dict[str, Signal]:
+        """Estimate name to the signal that publishes its standard deviation (the value's
+        signal name with ``Std``, in the :data:`STD_FRAME` of the value's frame)."""
+        return {
+            name: (STD_FRAME[frame], f"{signal}{STD_SUFFIX}")
+            for name, (frame, signal) in self.outputs.items()
+        }
 
     def signal_of(self, channel: str) -> Signal | None:
         """The signal that carries measurement ``channel``, if the plant has it on the bus."""

@@ -19,7 +19,10 @@ restarted) the next frame starts a new sequence.
 Encoding is strict too: a value that is missing, non-finite or outside its
 signal's range raises :class:`EncodeError`. Estimates go through
 :class:`EstimateEncoder`, which sends an unusable value as 0 with its
-``...Valid`` flag cleared, so that no NaN and no clipped number reaches the bus.
+``...Valid`` flag cleared, so that no NaN and no clipped number reaches the bus,
+and each value's standard deviation in its ``...Std`` signal: the top code
+(``NotObservable`` in the DBC) where the observer cannot say (infinite, or no
+such estimate), the code below it for "this or more".
 """
 
 from __future__ import annotations
@@ -49,6 +52,15 @@ def signal_range(signal: Signal) -> tuple[float, float]:
         -math.inf if signal.minimum is None else float(signal.minimum),
         math.inf if signal.maximum is None else float(signal.maximum),
     )
+
+
+def _decoded_range(signal: Signal) -> tuple[float, float]:
+    """The range a decoded value (``raw * scale + offset`` in floating point) must lie in: the
+    DBC's, widened by half a scale step, so that a raw value at the DBC's limit passes
+    (``255 * 0.01`` is 2.5500000000000003) and one a step beyond it does not."""
+    low, high = signal_range(signal)
+    half_step = abs(float(signal.scale)) / 2.0
+    return low - half_step, high + half_step
 
 
 class Reject(enum.Enum):
@@ -115,7 +127,7 @@ class FrameDecoder:
                 message=message,
                 resync_s=RESYNC_CYCLES * cycle_s if cycle_s else EVENT_RESYNC_S,
                 ranges=tuple(
-                    (s.name, float(s.minimum), float(s.maximum))
+                    (s.name, *_decoded_range(s))
                     for s in message.signals
                     if s.minimum is not None and s.maximum is not None
                 ),
@@ -218,24 +230,46 @@ class _TxFrame:
     ranges: tuple[tuple[float, float], ...]
 
 
+@dataclass(frozen=True)
+class _StdFrame:
+    name: str
+    positions: tuple[int, ...]
+    """For each signal below, the estimate's index; -1 where the plant has no such estimate."""
+    signals: tuple[str, ...]
+    not_observable: tuple[float, ...]
+    """The top code's physical value: the signal's maximum."""
+    at_least: tuple[float, ...]
+    """The code below it: this standard deviation or more."""
+
+
+def _estimate_positions(
+    outputs: Mapping[str, tuple[str, str]], estimate_names: Sequence[str]
+) -> dict[str, dict[str, int]]:
+    """Frame to signal to the index of the estimate it carries."""
+    by_frame: dict[str, dict[str, int]] = {}
+    for index, name in enumerate(estimate_names):
+        target = outputs.get(name)
+        if target is not None:
+            by_frame.setdefault(target[0], {})[target[1]] = index
+    return by_frame
+
+
 class EstimateEncoder:
-    """An observer's estimates to the gateway's output frames.
+    """An observer's estimates and their standard deviations to the gateway's output frames.
 
     A value the observer flags invalid, a non-finite value or one outside its
-    signal's range goes out as 0 with its valid flag cleared.
+    signal's range goes out as 0 with its valid flag cleared. A standard
+    deviation goes out as it is up to its signal's last code but one, as that
+    code ("this or more") beyond it, and as the top code (``NotObservable``)
+    when it is infinite or the plant has no such estimate.
     """
 
     def __init__(
         self, encoder: FrameEncoder, channel_map: ChannelMap, estimate_names: Sequence[str]
     ) -> None:
         self._encoder = encoder
-        by_frame: dict[str, dict[str, int]] = {}
-        for index, name in enumerate(estimate_names):
-            target = channel_map.outputs.get(name)
-            if target is not None:
-                by_frame.setdefault(target[0], {})[target[1]] = index
         self._frames = []
-        for frame_name, used in by_frame.items():
+        for frame_name, used in _estimate_positions(channel_map.outputs, estimate_names).items():
             message = encoder.message(frame_name)
             names = {s.name for s in message.signals}
             flagged = [s for s in message.signals if f"{s.name}{VALID_SUFFIX}" in names]
@@ -247,16 +281,51 @@ class EstimateEncoder:
                     ranges=tuple(signal_range(s) for s in flagged),
                 )
             )
+        self._std_frames = []
+        std_outputs = channel_map.std_outputs
+        for frame_name, used in _estimate_positions(std_outputs, estimate_names).items():
+            message = encoder.message(frame_name)
+            carried = [s for s in message.signals if s.name not in (COUNTER, CHECKSUM)]
+            self._std_frames.append(
+                _StdFrame(
+                    name=frame_name,
+                    positions=tuple(used.get(s.name, -1) for s in carried),
+                    signals=tuple(s.name for s in carried),
+                    not_observable=tuple(signal_range(s)[1] for s in carried),
+                    at_least=tuple(signal_range(s)[1] - float(s.scale) for s in carried),
+                )
+            )
 
     @property
     def frame_names(self) -> tuple[str, ...]:
-        return tuple(frame.name for frame in self._frames)
+        return tuple(f.name for f in self._frames) + tuple(f.name for f in self._std_frames)
 
     def encode(
-        self, values: np.ndarray, valid: np.ndarray, only: Collection[str] | None = None
+        self,
+        values: np.ndarray,
+        valid: np.ndarray,
+        std: np.ndarray,
+        only: Collection[str] | None = None,
     ) -> list[tuple[int, bytes]]:
-        """The output frames (all, or those named in ``only``) for one step's ``values`` and
-        ``valid`` (estimate order). Only what is encoded advances its frame's counter."""
+        """The output frames (all, or those named in ``only``) for one step's ``values``,
+        ``valid`` and ``std`` (estimate order). Only what is encoded advances its frame's
+        counter."""
+        frames = self._value_frames(values, valid, only)
+        for frame in self._std_frames:
+            if only is not None and frame.name not in only:
+                continue
+            payload = {}
+            for signal, position, top, below_top in zip(
+                frame.signals, frame.positions, frame.not_observable, frame.at_least, strict=True
+            ):
+                sigma = float(std[position]) if position >= 0 else math.inf
+                payload[signal] = min(max(sigma, 0.0), below_top) if math.isfinite(sigma) else top
+            frames.append(self._encoder.encode(frame.name, payload))
+        return frames
+
+    def _value_frames(
+        self, values: np.ndarray, valid: np.ndarray, only: Collection[str] | None
+    ) -> list[tuple[int, bytes]]:
         frames = []
         for frame in self._frames:
             if only is not None and frame.name not in only:
