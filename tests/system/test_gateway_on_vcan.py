@@ -77,11 +77,13 @@ def _corrupt_frames() -> tuple[can.Message, ...]:
 CORRUPT_FRAMES = _corrupt_frames()
 
 
-def gateway_toml(tmp_path: Path, rest: str) -> Path:
-    """A gateway config on vcan0 at the VM's pace; ``rest`` continues its ``[loop]`` table."""
+def gateway_toml(tmp_path: Path, rest: str, bus: str = "") -> Path:
+    """A gateway config on vcan0 at the VM's pace; ``rest`` continues its ``[loop]`` table,
+    ``bus`` its ``[bus]`` table."""
     path = tmp_path / "gateway.toml"
+    bus_table = f'[bus]\ninterface = "socketcan"\nchannel = "vcan0"\n{bus}'
     loop = f"[loop]\nrate_hz = {100.0 if IN_VM else 500.0}\ntime_scale = {SPEED}\n"
-    path.write_text('[bus]\ninterface = "socketcan"\nchannel = "vcan0"\n' + loop + rest, "utf-8")
+    path.write_text(bus_table + loop + rest, "utf-8")
     return path
 
 
@@ -276,3 +278,60 @@ def test_a_killed_rig_is_seen_stale_and_a_restarted_one_is_taken_again(tmp_path:
     outcomes = counters["used"] + counters["commands"] + counters["ignored"]
     assert counters["received"] == outcomes + sum(counters["rejected"].values()), counters
     assert set(counters["rejected"]) <= {"counter-jump"}  # at most where the new rig began
+
+
+FLOOD_FRAMES = 20_000
+
+
+def test_frames_the_kernel_drops_under_a_flood_are_counted_and_flagged(tmp_path: Path) -> None:
+    """cangen floods an input id as fast as vcan takes it into the smallest receive buffer the
+    config allows: what the gateway could not read, the kernel dropped, and says so
+    (SO_RXQ_OVFL, with the next frame it delivers: single frames follow the flood until the
+    status shows it). Every frame sent is received or dropped: nothing is lost uncounted."""
+    config = gateway_toml(
+        tmp_path, "[zenoh]\nenabled = false\n", bus="receive_buffer_bytes = 4096\n"
+    )
+    single = [tool("cansend"), "vcan0", f"{MEASURED.frame_id:03X}#0000000000000000"]
+    with Candump(tmp_path / "status.log", filters=f"{STATUS_ID:03X}:7FF") as candump:
+        gateway = subprocess.Popen(
+            [tool("railobs-gateway"), "--config", str(config), "--log-json"],
+            stderr=subprocess.PIPE, text=True,
+        )  # fmt: skip
+        gateway_up = wait_for(lambda: bool(status_frames(candump)))
+        subprocess.run(
+            [tool("cangen"), "vcan0", "-g", "0", "-I", f"{MEASURED.frame_id:X}", "-L", "8",
+             "-D", "i", "-n", str(FLOOD_FRAMES)],
+            check=True, timeout=START_S,
+        )  # fmt: skip
+        singles = 0
+
+        def flagged() -> bool:
+            nonlocal singles
+            subprocess.run(single, check=True, timeout=START_S)
+            singles += 1
+            return any(_kernel_drops(line) for line in candump.lines_of(STATUS_ID))
+
+        seen = wait_for(flagged)
+        subprocess.run(single, check=True, timeout=START_S)  # after the drain: carries them all
+        gateway.send_signal(signal.SIGTERM)
+        _, stderr = gateway.communicate(timeout=START_S)
+        candump.stop()
+    assert gateway.returncode == 0, stderr
+    assert gateway_up, "the gateway sent no GwStatus"
+    assert seen, "no GwStatus said KernelDrops"
+    counters = [json.loads(line) for line in stderr.splitlines() if line.startswith("{")][-1][
+        "counters"
+    ]
+    sent = FLOOD_FRAMES + singles + 1
+    print(f"sent {sent}: received {counters['received']}, dropped by the kernel "
+          f"{counters['kernel_dropped']}")  # fmt: skip
+    assert counters["kernel_dropped"] > 0
+    assert counters["received"] + counters["kernel_dropped"] == sent
+    outcomes = counters["used"] + counters["commands"] + counters["ignored"]
+    assert counters["received"] == outcomes + sum(counters["rejected"].values()), counters
+
+
+def _kernel_drops(line: str) -> bool:
+    """``GwStatus.KernelDrops`` of a candump -L line."""
+    [(_, frame_id, data)] = parse_candump([line])
+    return bool(DATABASE.decode_message(frame_id, data)["KernelDrops"])

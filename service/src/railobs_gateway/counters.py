@@ -1,5 +1,7 @@
 """What the gateway counts. Received frames add up: ``received = used + commands + ignored +
-sum(rejected)``; estimates are counted as published once they left on CAN or Zenoh.
+sum(rejected)``; estimates are counted as published once they left on CAN or Zenoh. Frames
+the kernel dropped before the gateway could read them (SocketCAN's ``SO_RXQ_OVFL``) were
+never received: they are ``kernel_dropped``, beside the sum.
 
 A received frame and its outcome are counted together, under a lock that every snapshot
 takes too: a snapshot read while the receiver is between the two (the loop's ``GwCounters``,
@@ -34,6 +36,8 @@ class Counters:
     """Frames the publisher's queue had no room for (the loop never waits on it)."""
     zenoh_published: int = 0
     zenoh_dropped: int = 0
+    kernel_dropped: int = 0
+    """Frames the kernel dropped for want of receive buffer (SocketCAN only; 0 elsewhere)."""
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False, compare=False)
 
     def count_frame(self, outcome: str) -> None:
@@ -79,6 +83,7 @@ class Counters:
             "can_dropped": self.can_dropped,
             "zenoh_published": self.zenoh_published,
             "zenoh_dropped": self.zenoh_dropped,
+            "kernel_dropped": self.kernel_dropped,
         }
 
     def summary(self) -> str:
@@ -88,6 +93,7 @@ class Counters:
     def _summary(self) -> str:
         rejected = ", ".join(f"{r} {n}" for r, n in sorted(self.rejected.items())) or "none"
         return (
+            f"frames dropped by the kernel {self.kernel_dropped}; "
             f"frames received {self.received} = used {self.used} + commands {self.commands} "
             f"+ other nodes' {self.ignored} + rejected {sum(self.rejected.values())} "
             f"({rejected}); loop ticks {self.ticks}, overruns {self.overruns}; published on CAN "

@@ -41,9 +41,10 @@ from railobs_gateway.systemd import Notifier
 
 STALE_GRACE_PERIODS = 2
 """A frame is stale once it is this many loop periods later than its cycle time."""
-SECOND_SENDER_HOLD_S = 1.0
-"""How long ``ForeignSender`` and ``InputConflict`` stay set after the last sign of a second
-sender (wall seconds, **assumed**): long enough for a controller polling at 10 Hz to see it."""
+ALARM_HOLD_S = 1.0
+"""How long ``ForeignSender``, ``InputConflict`` and ``KernelDrops`` stay set after the last
+sign of a second sender or of a kernel drop (wall seconds, **assumed**): long enough for a
+controller polling at 10 Hz to see it."""
 FRESH_AGAIN_CYCLES = 5
 """A stale frame is fresh again once it has kept its deadline this many cycles in a row
 (**assumed**): without it the flag flapped 254 times in 26 s under ordinary jitter."""
@@ -171,7 +172,9 @@ class Gateway:
         self._second = SecondSenders(
             frozenset(database.get_message_by_name(n).frame_id for n in own_outputs)
         )
-        self._second_mask = 0
+        self._alarm_mask = 0
+        self._kernel_dropped_seen = 0
+        self._kernel_drop_s = -math.inf
         self._guard = _command_guard(config, database.get_message_by_name(COMMAND_FRAME).frame_id)
         self._stale_mask = 0
         self._latest: dict[str, Estimate] = {}
@@ -323,14 +326,14 @@ class Gateway:
             if due
             else []
         )
-        stale, second = self._stale_inputs(now), self._second_senders(now)
+        stale, alarms = self._stale_inputs(now), self._alarms(now)
         if (
             tick % self._every["GwStatus"] == 0
             or stale != self._stale_mask
-            or second != self._second_mask
+            or alarms != self._alarm_mask
         ):
-            frames.append(self._status_frame(primary, stale, second))
-        self._stale_mask, self._second_mask = stale, second
+            frames.append(self._status_frame(primary, stale, alarms))
+        self._stale_mask, self._alarm_mask = stale, alarms
         if tick % self._every["GwCounters"] == 0:
             frames.append(self._counters_frame())
         if frames:
@@ -360,19 +363,24 @@ class Gateway:
                     del self._fresh_since_s[name]
         return mask
 
-    def _second_senders(self, now: float) -> int:
-        """Bit 0: another node on the gateway's outputs; bit 1: on an input, within the hold."""
-        second = self._second
+    def _alarms(self, now: float) -> int:
+        """Within the hold: bit 0 another node on the gateway's outputs, bit 1 a second sender
+        on an input, bit 2 frames the kernel dropped before the gateway could read them."""
+        dropped = self.counters.kernel_dropped
+        if dropped > self._kernel_dropped_seen:
+            self._kernel_dropped_seen, self._kernel_drop_s = dropped, now
+        on_outputs = now - self._second.on_outputs_s <= ALARM_HOLD_S
         on_inputs = bool(self._conflicting_inputs(now))
-        return int(now - second.on_outputs_s <= SECOND_SENDER_HOLD_S) | int(on_inputs) << 1
+        kernel = now - self._kernel_drop_s <= ALARM_HOLD_S
+        return int(on_outputs) | int(on_inputs) << 1 | int(kernel) << 2
 
     def _conflicting_inputs(self, now: float) -> list[str]:
         """The input frames a second sender followed within the hold (a copy: the receiver
         writes the table)."""
         seen = dict(self._second.on_inputs_s)
-        return sorted(name for name, t in seen.items() if now - t <= SECOND_SENDER_HOLD_S)
+        return sorted(name for name, t in seen.items() if now - t <= ALARM_HOLD_S)
 
-    def _status_frame(self, primary: Estimate, stale: int, second: int) -> tuple[int, bytes]:
+    def _status_frame(self, primary: Estimate, stale: int, alarms: int) -> tuple[int, bytes]:
         keeper = self.keeper
         jitter_us = keeper.take_max_lateness() * 1e6 if keeper else 0.0
         return self._encoder.encode(
@@ -383,8 +391,9 @@ class Gateway:
                 "InputStale": stale,
                 "Overruns": (keeper.overruns if keeper else 0) % 65536,
                 "JitterMax": min(max(jitter_us, 0.0), 2550.0),
-                "ForeignSender": second & 1,
-                "InputConflict": second >> 1 & 1,
+                "ForeignSender": alarms & 1,
+                "InputConflict": alarms >> 1 & 1,
+                "KernelDrops": alarms >> 2 & 1,
             },
         )
 
@@ -431,7 +440,8 @@ class Gateway:
             "observers": [b.observer.name for b in self._bound],
             "health": {n: int(e.health) for n, e in self._latest.items()},
             "stale_inputs": stale,
-            "foreign_sender": bool(self._second_mask & 1),
+            "foreign_sender": bool(self._alarm_mask & 1),
+            "kernel_drops": bool(self._alarm_mask & 4),
             "input_conflicts": self._conflicting_inputs(now),
             "loop": {
                 "rate_hz": self.config.loop.rate_hz,

@@ -1,4 +1,5 @@
-"""The CAN receive thread: kernel filters, the codec's checks, the latest-value store."""
+"""The CAN receive thread: kernel filters, the codec's checks, the latest-value store; on
+SocketCAN, the kernel's count of the frames it dropped (:mod:`.kernel_drops`)."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ from can.typechecking import CanFilter
 
 from railobs.canbus.codec import FrameDecoder, Reading, Reject
 from railobs_gateway.counters import COMMAND, IGNORED, USED, Counters
+from railobs_gateway.kernel_drops import DropCountingReader
 from railobs_gateway.store import LatestValues
 
 COMMAND_FRAME = "GwCommand"
@@ -58,6 +60,7 @@ class Receiver(threading.Thread):
         self._time_scale = time_scale
         self._second = SecondSenders() if second_senders is None else second_senders
         self._bus, self._decoder, self._store = bus, decoder, store
+        self._reader = DropCountingReader(bus) if DropCountingReader.suits(bus) else None
         self._counters, self._on_command, self._clock, self._stop_event = (
             counters,
             on_command,
@@ -75,7 +78,11 @@ class Receiver(threading.Thread):
     def _receive(self, timeout_s: float) -> bool:
         """Take one frame, waiting up to ``timeout_s``; False if none came."""
         try:
-            message = self._bus.recv(timeout=timeout_s)
+            if self._reader is None:
+                message = self._bus.recv(timeout=timeout_s)
+            else:
+                message = self._reader.recv(timeout_s)
+                self._counters.kernel_dropped = self._reader.dropped
         except can.CanError:
             self._counters.count_frame("bus-error")
             return True
