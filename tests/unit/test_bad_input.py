@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from toml_text import toml_value
 
 from railobs import cli as railobs_cli
 from railobs.canbus.codec import FrameEncoder
@@ -130,16 +131,6 @@ def test_positive_seconds_takes_only_finite_positive_numbers(text: str) -> None:
     assert value > 0 and value != float("inf")
 
 
-def _toml_value(value: object) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, float):
-        return repr(value)  # nan, inf and -inf are TOML too
-    if isinstance(value, list):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    return json.dumps(value)
-
-
 ZENOH_KEYS = ["enabled", "mode", "vehicle", "unit", "listen", "connect", "publish_rate_hz"]
 KEYS = {
     "bus": ["interface", "channel", "bitrate", "receive_buffer_bytes", "typo_s"],
@@ -172,7 +163,7 @@ def test_any_values_under_the_configs_keys_give_a_config_or_a_named_error(
         lines.append(f"[{table}]")
         keys = KEYS[table]
         chosen = {keys[index % len(keys)]: value for index, value in entries}
-        lines += [f"{key} = {_toml_value(value)}" for key, value in chosen.items()]
+        lines += [f"{key} = {toml_value(value)}" for key, value in chosen.items()]
     path = FUZZ_DIR / "structured.toml"
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
     try:

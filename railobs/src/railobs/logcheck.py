@@ -3,7 +3,7 @@
 python-can's readers parse the files (candump ``.log``, ``.asc``, ``.blf``); what
 they leave to the caller is here, once for ``railobs eval`` and the gateway's
 replay: a file that is not a log, or ends in a line cut mid-write (a recorder
-killed while writing), timestamps that run backwards or jump. A cut last line is
+killed while writing), timestamps that are not numbers, run backwards or jump. A cut last line is
 skipped with a warning naming it; every other fault is a :class:`LogError` naming
 the file and the frame, before anything sized by the log's time span is allocated.
 This module takes the reader from its caller, so ``railobs`` itself never imports
@@ -13,6 +13,7 @@ This module takes the reader from its caller, so ``railobs`` itself never import
 from __future__ import annotations
 
 import logging
+import math
 import struct
 import zlib
 from collections.abc import Callable, Iterable, Iterator
@@ -60,6 +61,8 @@ def checked_frames(open_reader: Callable[[], Iterable[F]], path: Path) -> Iterat
             raise LogError(f"{path}: frame {index + 1} is not readable ({error})") from None
         index += 1
         stamp = frame.timestamp
+        if not math.isfinite(stamp):
+            raise LogError(f"{path}: frame {index}: its time {stamp} is not a number of seconds")
         if previous is not None and stamp < previous:
             raise LogError(
                 f"{path}: frame {index}: its time {stamp:.6f} s is before the previous "
