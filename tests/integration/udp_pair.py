@@ -1,12 +1,14 @@
 """The rig emulator and the gateway as two processes on python-can's ``udp_multicast`` bus.
 
-    unshare --net --map-root-user python udp_pair.py SCENARIO GATEWAY.toml OUT.json
+    unshare --net --map-root-user python udp_pair.py SCENARIO GATEWAY.toml OUT.json [KEY]
 
 Run inside a network namespace of its own, whose only interface is loopback: multicast
 then cannot leave the machine (outside one, the group's default route is the real NIC).
 It starts the gateway, waits for its first ``GwStatus``, runs the rig to the end of its
 scenario, stops the gateway with SIGTERM and writes what each process said and every
-frame it heard on the bus to ``OUT.json``; ``test_udp_multicast.py`` judges them.
+frame it heard on the bus to ``OUT.json``; ``test_udp_multicast.py`` judges them. With
+``KEY`` (the gateway's command key file) an adversarial node (``adversary.py``) attacks in
+a third process while the rig runs, and ``test_fault_injection.py`` judges.
 """
 
 from __future__ import annotations
@@ -75,7 +77,7 @@ class Heard(threading.Thread):
                 self.frames.append([time.monotonic(), message.arbitration_id, message.data.hex()])
 
 
-def main(scenario: str, config: str, out: str) -> None:
+def main(scenario: str, config: str, out: str, key_file: str | None = None) -> None:
     loopback_only()
     tool = {name: shutil.which(name, path=str(BIN)) for name in ("railobs-gateway", "railobs-sim")}
     with can.Bus(interface="udp_multicast", channel=GROUP) as bus:
@@ -86,12 +88,19 @@ def main(scenario: str, config: str, out: str) -> None:
             stderr=subprocess.PIPE, text=True,
         )  # fmt: skip
         gateway_up = until(lambda: bool(heard.frames), START_S)
+        attacks = Path(out).with_suffix(".attacks.json")
+        adversary = None if key_file is None else subprocess.Popen(
+            [sys.executable, str(Path(__file__).with_name("adversary.py")), key_file,
+             str(attacks)],
+            stderr=subprocess.PIPE, text=True,
+        )  # fmt: skip
         marks = {"rig started": time.monotonic()}
         rig = subprocess.run(
             [tool["railobs-sim"], "rig", scenario, "-i", "udp_multicast", "-c", GROUP],
             capture_output=True, text=True, timeout=600,
         )  # fmt: skip
         marks["rig ended"] = time.monotonic()
+        adversary_stderr = "" if adversary is None else adversary.communicate(timeout=600)[1]
         until(lambda: heard.stale_after(marks["rig ended"]), START_S)
         gateway.send_signal(signal.SIGTERM)
         _, gateway_stderr = gateway.communicate(timeout=60)
@@ -105,9 +114,12 @@ def main(scenario: str, config: str, out: str) -> None:
         "rig_stderr": rig.stderr,
         "marks": marks,
         "heard": heard.frames,
+        "adversary_exit": None if adversary is None else adversary.returncode,
+        "adversary_stderr": adversary_stderr,
+        "attacks": json.loads(attacks.read_text()) if attacks.exists() else {},
     }
     Path(out).write_text(json.dumps(report), encoding="utf-8")
 
 
 if __name__ == "__main__":
-    main(*sys.argv[1:4])
+    main(*sys.argv[1:5])

@@ -1,0 +1,153 @@
+"""Fault injection: an adversarial node in its own process attacks the gateway while the rig
+runs, all three on python-can's ``udp_multicast`` in a loopback-only network namespace
+(``udp_pair.py`` with ``adversary.py``).
+
+The attacks (``adversary.py``): commands without and with a wrong key, a flood of Resets
+with the right key, forged wheel-speed frames that follow the rig's counter, spoofed frames
+on the gateway's own output id, a flood on an input id. What must hold whatever the host's
+load: every frame either side sent is received and counted, each attack under its reason,
+the status flags the second senders, no valid wheel-speed estimate leaves the reach of
+what the rig measured, and every process ends cleanly.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import sys
+from collections import Counter
+
+import pytest
+from test_udp_multicast import HERE, _counters, _namespace_prefix
+
+from railobs.canbus.database import load_database
+from railobs_gateway.commands import write_key_file
+from railobs_sim.scenario import resolve
+
+DATABASE = load_database()
+STATUS = DATABASE.get_message_by_name("GwStatus")
+SPEED = DATABASE.get_message_by_name("GwSpeed12")
+WHEELS = DATABASE.get_message_by_name("RigWheelSpeed12")
+SIMULATED_S = 6.0
+REACH = 1.2
+"""A valid estimate stays within this share of the highest wheel speed the rig measured (the
+forged frames claim half again as much)."""
+
+
+@pytest.fixture(scope="module")
+def attacked(tmp_path_factory: pytest.TempPathFactory) -> dict:  # type: ignore[type-arg]
+    prefix = _namespace_prefix()
+    tmp = tmp_path_factory.mktemp("attack")
+    text = resolve("paper1-case1").read_text(encoding="utf-8")
+    scenario = tmp / "paper1-cut.toml"
+    scenario.write_text(
+        re.sub(r"(?m)^duration_s = .*$", f"duration_s = {SIMULATED_S}", text, count=1), "utf-8"
+    )
+    key_file = tmp / "gateway.key"
+    write_key_file(key_file)
+    config = tmp / "gateway.toml"
+    config.write_text(
+        '[bus]\ninterface = "udp_multicast"\nchannel = "239.74.163.2"\n'
+        "receive_buffer_bytes = 33554432\n"  # the flood is counted, not lost in the kernel
+        "[loop]\nrate_hz = 500.0\n[zenoh]\nenabled = false\n"
+        f'[commands]\nenabled = true\nkey_file = "{key_file}"\n',
+        encoding="utf-8",
+    )
+    out = tmp / "attacked.json"
+    subprocess.run(
+        [*prefix, sys.executable, str(HERE / "udp_pair.py"), str(scenario), str(config),
+         str(out), str(key_file)],
+        check=True, timeout=900,
+    )  # fmt: skip
+    report = json.loads(out.read_text(encoding="utf-8"))
+    print(_outcome_table(report))
+    return report  # type: ignore[no-any-return]
+
+
+def _statuses(report: dict) -> list[dict]:  # type: ignore[type-arg]
+    return [DATABASE.decode_message(STATUS.frame_id, bytes.fromhex(data))
+            for _, frame_id, data in report["heard"] if frame_id == STATUS.frame_id]  # fmt: skip
+
+
+def _decoded(report: dict, frame_id: int) -> list[dict]:  # type: ignore[type-arg]
+    return [DATABASE.decode_message(frame_id, bytes.fromhex(data), decode_choices=False)
+            for _, heard_id, data in report["heard"] if heard_id == frame_id]  # fmt: skip
+
+
+def _reach(report: dict) -> tuple[float, float]:  # type: ignore[type-arg]
+    """The highest wheel-1 speed the rig measured (its own frames, the forged ones left out)
+    and the highest valid wheel-1 estimate on the bus."""
+    forged = set(report["attacks"]["forged_data"])
+    measured = [DATABASE.decode_message(WHEELS.frame_id, bytes.fromhex(data))["Wheel1Speed"]
+                for _, frame_id, data in report["heard"]
+                if frame_id == WHEELS.frame_id and data not in forged]  # fmt: skip
+    estimates = [float(s["EstWheel1Speed"]) for s in _decoded(report, SPEED.frame_id)
+                 if s["EstWheel1SpeedValid"] == 1]  # fmt: skip
+    return max(measured, default=0.0), max(estimates, default=0.0)
+
+
+def _outcome_table(report: dict) -> str:  # type: ignore[type-arg]
+    counters, attacks = _counters(report), report["attacks"]["sent"]
+    flags = Counter()  # type: ignore[var-annotated]
+    for status in _statuses(report):
+        flags["ForeignSender"] += status["ForeignSender"]
+        flags["InputConflict"] += status["InputConflict"]
+    peak, top = _reach(report)
+    rows = [
+        ("commands without or with a wrong key", attacks["unkeyed"] + attacks["wrong_key"],
+         f"command-bad-mac {counters['rejected'].get('command-bad-mac', 0)}"),
+        ("Reset flood with the key", attacks["reset_flood"],
+         f"obeyed {counters['commands']}, command-rate "
+         f"{counters['rejected'].get('command-rate', 0)}"),
+        ("forged counter-following wheel speeds", attacks["forged"],
+         f"counter-repeat {counters['rejected'].get('counter-repeat', 0)}, GwStatus "
+         f"InputConflict in {flags['InputConflict']} frames"),
+        ("spoofed GwSpeed12", attacks["spoofed"],
+         f"foreign-sender {counters['rejected'].get('foreign-sender', 0)}, GwStatus "
+         f"ForeignSender in {flags['ForeignSender']} frames"),
+        ("flood on an input id", attacks["flood"],
+         f"bad-checksum {counters['rejected'].get('bad-checksum', 0)}"),
+    ]  # fmt: skip
+    lines = ["| attack | frames | flagged |", "|---|---|---|"]
+    lines += [f"| {a} | {n} | {f} |" for a, n, f in rows]
+    lines.append(f"highest valid wheel-1 estimate {top:.2f} rad/s, rig's peak {peak:.2f} rad/s")
+    return "\n".join(lines)
+
+
+def test_every_process_ends_cleanly(attacked: dict) -> None:  # type: ignore[type-arg]
+    assert attacked["gateway_exit"] == 0, attacked["gateway_stderr"]
+    assert attacked["rig_exit"] == 0, attacked["rig_stderr"]
+    assert attacked["adversary_exit"] == 0, attacked["adversary_stderr"]
+
+
+def test_every_frame_sent_is_received_and_counted(attacked: dict) -> None:  # type: ignore[type-arg]
+    counters = _counters(attacked)
+    rig_sent = int(re.search(r"rig: sent (\d+) frames", attacked["rig_stderr"]).group(1))  # type: ignore[union-attr]
+    assert counters["received"] == rig_sent + sum(attacked["attacks"]["sent"].values())
+    outcomes = counters["used"] + counters["commands"] + counters["ignored"]
+    assert counters["received"] == outcomes + sum(counters["rejected"].values())
+
+
+def test_each_attack_is_refused_or_flagged_under_its_reason(attacked: dict) -> None:  # type: ignore[type-arg]
+    counters, attacks = _counters(attacked), attacked["attacks"]["sent"]
+    rejected = counters["rejected"]
+    # Each command is judged on its MAC or refused unread by the rate, never obeyed without
+    # the key. How many the rate lets through depends on when the gateway reads them.
+    unkeyed = attacks["unkeyed"] + attacks["wrong_key"]
+    assert 1 <= rejected["command-bad-mac"] <= unkeyed
+    assert counters["commands"] <= attacks["reset_flood"]
+    judged = counters["commands"] + rejected["command-bad-mac"] + rejected.get("command-rate", 0)
+    assert judged == unkeyed + attacks["reset_flood"]
+    assert rejected["foreign-sender"] == attacks["spoofed"]
+    assert rejected["bad-checksum"] == attacks["flood"]
+    assert attacks["forged"] > 0 and rejected["counter-repeat"] > 0
+    statuses = _statuses(attacked)
+    assert any(s["ForeignSender"] for s in statuses)
+    assert any(s["InputConflict"] for s in statuses)
+
+
+def test_no_valid_estimate_leaves_the_reach_of_what_the_rig_measured(attacked: dict) -> None:  # type: ignore[type-arg]
+    peak, top = _reach(attacked)
+    assert peak > 1.0  # the rig spun up
+    assert top <= REACH * peak, (top, peak)
