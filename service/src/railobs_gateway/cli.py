@@ -233,14 +233,16 @@ def _health(argv: list[str]) -> int:
         # it would refuse the check's own query.
         zenoh_config.insert_json5("access_control/enabled", "false")
         with zenoh.open(zenoh_config) as session:
-            replies = [r.ok for r in session.get(key, timeout=args.timeout) if r.ok is not None]
+            # The first answer will do: the query's end can take until the timeout.
+            answers = (r.ok for r in session.get(key, timeout=args.timeout) if r.ok is not None)
+            answer = next(answers, None)
     except zenoh.ZError as error:
         print(f"railobs-gateway health: {zenoh_reason(error)}", file=sys.stderr)
         return 1
-    if not replies:
+    if answer is None:
         print(f"railobs-gateway health: no answer on {key}", file=sys.stderr)
         return 1
-    status = json.loads(replies[0].payload.to_string())["status"]
+    status = json.loads(answer.payload.to_string())["status"]
     ticks, primary = status["counters"]["ticks"], status["primary"]
     print(f"railobs-gateway health: ok, {ticks} ticks, primary {primary}")
     return 0
