@@ -12,8 +12,8 @@ It waits for the rig's first wheel-speed frame, then, one attack after the other
 4. spoofed ``GwSpeed12`` frames on the gateway's own output id: wheel 1 at 0 rad/s, valid;
 5. a flood of frames on an input id (the roller's), back to back, with a bad checksum.
 
-It writes how many frames of each attack it sent, and the forged frames' data, to
-``OUT.json``. Pacing is by the wall
+It writes how many frames of each attack it sent, and the forged and spoofed frames' data,
+to ``OUT.json``. Pacing is by the wall
 clock, for the gateway's rate limits; nothing is judged on time.
 """
 
@@ -100,7 +100,7 @@ def main(key_file: str, out: str) -> None:
                 ours.add(bytes(forged.data))
                 bus.send(forged)
                 sent["forged"] += 1
-        spoofer = FrameEncoder(DATABASE)
+        spoofer, spoofed = FrameEncoder(DATABASE), set()
         for _ in range(SPOOFED):
             frame_id, data = spoofer.encode(
                 SPEEDS.name,
@@ -108,13 +108,18 @@ def main(key_file: str, out: str) -> None:
                  "EstWheel2SpeedValid": 1},
             )  # fmt: skip
             bus.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
+            spoofed.add(data)
             sent["spoofed"] += 1
             time.sleep(0.005)
         junk = bytes(8)
         for _ in range(FLOOD):
             bus.send(can.Message(arbitration_id=ROLLER.frame_id, data=junk, is_extended_id=False))
             sent["flood"] += 1
-    report = {"sent": sent, "forged_data": sorted(data.hex() for data in ours)}
+    report = {
+        "sent": sent,
+        "forged_data": sorted(data.hex() for data in ours),
+        "spoofed_data": sorted(data.hex() for data in spoofed),
+    }
     Path(out).write_text(json.dumps(report), encoding="utf-8")
 
 

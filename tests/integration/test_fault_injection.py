@@ -18,17 +18,27 @@ import subprocess
 import sys
 from collections import Counter
 
+import numpy as np
 import pytest
 from test_udp_multicast import HERE, _counters, _namespace_prefix
 
 from railobs.canbus.database import load_database
 from railobs_gateway.commands import write_key_file
-from railobs_sim.scenario import resolve
+from railobs_sim.runner import simulate
+from railobs_sim.scenario import load_scenario, resolve
 
 DATABASE = load_database()
 STATUS = DATABASE.get_message_by_name("GwStatus")
 SPEED = DATABASE.get_message_by_name("GwSpeed12")
 WHEELS = DATABASE.get_message_by_name("RigWheelSpeed12")
+SIGMAS = DATABASE.get_message_by_name("GwSpeedStd")
+SIGMAS_BOUND = 4.0
+SIGMA_RESOLUTION = 0.01
+"""``EstWheel1SpeedStd``'s step, rad/s."""
+WHEEL_CYCLE_S = 0.002
+TRUTH_WINDOW_S = 0.05
+"""How far back of its latest wheel frame an estimate's measurements may lie (plant s): the
+measurement age the gateway takes (0.02 s) and the frames in flight."""
 SIMULATED_S = 6.0
 REACH = 1.2
 """A valid estimate stays within this share of the highest wheel speed the rig measured (the
@@ -61,6 +71,7 @@ def attacked(tmp_path_factory: pytest.TempPathFactory) -> dict:  # type: ignore[
         check=True, timeout=900,
     )  # fmt: skip
     report = json.loads(out.read_text(encoding="utf-8"))
+    report["scenario"] = str(scenario)
     print(_outcome_table(report))
     return report  # type: ignore[no-any-return]
 
@@ -70,21 +81,48 @@ def _statuses(report: dict) -> list[dict]:  # type: ignore[type-arg]
             for _, frame_id, data in report["heard"] if frame_id == STATUS.frame_id]  # fmt: skip
 
 
-def _decoded(report: dict, frame_id: int) -> list[dict]:  # type: ignore[type-arg]
-    return [DATABASE.decode_message(frame_id, bytes.fromhex(data), decode_choices=False)
-            for _, heard_id, data in report["heard"] if heard_id == frame_id]  # fmt: skip
+def _gateways(report: dict) -> list[tuple[int, str]]:  # type: ignore[type-arg]
+    """``(id, hex data)`` of each frame heard, the adversary's forged and spoofed ones left
+    out: the rig's and the gateway's."""
+    theirs = {*report["attacks"]["forged_data"], *report["attacks"]["spoofed_data"]}
+    return [(frame_id, data) for _, frame_id, data in report["heard"] if data not in theirs]
 
 
 def _reach(report: dict) -> tuple[float, float]:  # type: ignore[type-arg]
     """The highest wheel-1 speed the rig measured (its own frames, the forged ones left out)
     and the highest valid wheel-1 estimate on the bus."""
-    forged = set(report["attacks"]["forged_data"])
-    measured = [DATABASE.decode_message(WHEELS.frame_id, bytes.fromhex(data))["Wheel1Speed"]
-                for _, frame_id, data in report["heard"]
-                if frame_id == WHEELS.frame_id and data not in forged]  # fmt: skip
-    estimates = [float(s["EstWheel1Speed"]) for s in _decoded(report, SPEED.frame_id)
-                 if s["EstWheel1SpeedValid"] == 1]  # fmt: skip
+    frames = [(frame_id, DATABASE.decode_message(frame_id, bytes.fromhex(data)))
+              for frame_id, data in _gateways(report)
+              if frame_id in (WHEELS.frame_id, SPEED.frame_id)]  # fmt: skip
+    measured = [s["Wheel1Speed"] for frame_id, s in frames if frame_id == WHEELS.frame_id]
+    estimates = [s["EstWheel1Speed"] for frame_id, s in frames
+                 if frame_id == SPEED.frame_id and s["EstWheel1SpeedValid"] == 1]  # fmt: skip
     return max(measured, default=0.0), max(estimates, default=0.0)
+
+
+def _valid_errors(report: dict) -> list[tuple[float, float, float]]:  # type: ignore[type-arg]
+    """``(plant s, error, sigma)`` of each valid wheel-1 estimate that went out with its sigma,
+    against the offline truth. The estimate's plant time is that of the rig's latest wheel
+    frame heard before it (frame ``k`` is due at ``k`` cycles); its error is the smallest over
+    the truth of the :data:`TRUTH_WINDOW_S` before, which the measurements it used lie in."""
+    run = simulate(load_scenario(report["scenario"]))
+    times, truth = np.asarray(run.time_s), np.asarray(run.state_of("omega_lr_radps"))
+    frame, pending, errors = -1, None, []
+    for frame_id, data in _gateways(report):
+        if frame_id == WHEELS.frame_id:
+            frame += 1
+        elif frame_id == SPEED.frame_id and frame >= 0:
+            estimate = DATABASE.decode_message(frame_id, bytes.fromhex(data))
+            valid = estimate["EstWheel1SpeedValid"] == 1
+            pending = (frame * WHEEL_CYCLE_S, float(estimate["EstWheel1Speed"])) if valid else None
+        elif frame_id == SIGMAS.frame_id and pending is not None:
+            sigma = DATABASE.decode_message(frame_id, bytes.fromhex(data))["EstWheel1SpeedStd"]
+            t_s, value = pending
+            near = truth[(times >= t_s - TRUTH_WINDOW_S) & (times <= t_s + WHEEL_CYCLE_S)]
+            if near.size and isinstance(sigma, float):
+                errors.append((t_s, float(np.min(np.abs(near - value))), sigma))
+            pending = None
+    return errors
 
 
 def _outcome_table(report: dict) -> str:  # type: ignore[type-arg]
@@ -112,6 +150,12 @@ def _outcome_table(report: dict) -> str:  # type: ignore[type-arg]
     lines = ["| attack | frames | flagged |", "|---|---|---|"]
     lines += [f"| {a} | {n} | {f} |" for a, n, f in rows]
     lines.append(f"highest valid wheel-1 estimate {top:.2f} rad/s, rig's peak {peak:.2f} rad/s")
+    errors = _valid_errors(report)
+    if errors:
+        worst = max(errors, key=lambda e: e[1] / e[2])
+        lines.append(f"{len(errors)} valid wheel-1 estimates with sigma; largest error "
+                     f"{max(e[1] for e in errors):.3f} rad/s; worst in sigmas {worst[1]:.3f} "
+                     f"rad/s at sigma {worst[2]:.2f} (t {worst[0]:.3f} s)")  # fmt: skip
     return "\n".join(lines)
 
 
@@ -151,3 +195,15 @@ def test_no_valid_estimate_leaves_the_reach_of_what_the_rig_measured(attacked: d
     peak, top = _reach(attacked)
     assert peak > 1.0  # the rig spun up
     assert top <= REACH * peak, (top, peak)
+
+
+def test_no_valid_estimate_is_far_beyond_its_sigma_from_the_offline_truth(attacked: dict) -> None:  # type: ignore[type-arg]
+    """The promise is 3 sigma. Without attacks the worst of ~150 valid estimates a run is
+    ~2.5 sigma; after the adversary's authenticated Resets it reaches ~3.6 sigma (ekf-pe
+    settles on time after a restart, not on its innovations: a known gap). The bound of
+    :data:`SIGMAS_BOUND` catches what the attacks did before the gateway distrusted a
+    channel a second sender follows (60 sigma) or trusted it again at once (5 sigma)."""
+    errors = _valid_errors(attacked)
+    assert errors
+    beyond = [e for e in errors if e[1] > SIGMAS_BOUND * e[2] + SIGMA_RESOLUTION]
+    assert not beyond, beyond

@@ -45,6 +45,10 @@ ALARM_HOLD_S = 1.0
 """How long ``ForeignSender``, ``InputConflict`` and ``KernelDrops`` stay set after the last
 sign of a second sender or of a kernel drop (wall seconds, **assumed**): long enough for a
 controller polling at 10 Hz to see it."""
+RECONVERGE_S = 1.0
+"""How long after a second sender on an input has gone nothing is valid yet (wall seconds,
+**assumed**): the observers take the channel in again. After a second without it, ekf-pe
+was 5 sigma off when valid at once, ~4 sigma after its 0.25 s settling time."""
 FRESH_AGAIN_CYCLES = 5
 """A stale frame is fresh again once it has kept its deadline this many cycles in a row
 (**assumed**): without it the flag flapped 254 times in 26 s under ordinary jitter."""
@@ -128,6 +132,12 @@ class Gateway:
         receive_map = ChannelMap(plant.name, {**channel_map.inputs, **command_signals}, {}, {})
         self._decoder = FrameDecoder(database, receive_map)
         self._store = LatestValues(sorted(set(channel_map.inputs.values())))
+        self._channels_of_frame = {
+            frame: self._store.index_of(
+                [channel for (of, _), channel in channel_map.inputs.items() if of == frame]
+            )
+            for frame in channel_map.input_frames
+        }
         loop = config.loop
         self._scale = loop.time_scale
         self._settings = ObserverSettings(
@@ -173,6 +183,7 @@ class Gateway:
             frozenset(database.get_message_by_name(n).frame_id for n in own_outputs)
         )
         self._alarm_mask = 0
+        self._distrusted_until_s = -math.inf
         self._kernel_dropped_seen = 0
         self._kernel_drop_s = -math.inf
         self._guard = _command_guard(config, database.get_message_by_name(COMMAND_FRAME).frame_id)
@@ -306,6 +317,15 @@ class Gateway:
         counters.ticks += 1
         self._apply_commands()
         values, ages = self._store.snapshot(now)
+        # A second sender follows an input's counter: its values are not used, and nothing is
+        # valid while it does (which estimates a forged channel would bend is the observer's
+        # model, not the bus's; a forged wheel speed taken once bent ekf-pe's by 60 sigma),
+        # nor for RECONVERGE_S once it has gone, while the observers take the channel in again.
+        conflicts = self._conflicting_inputs(now)
+        for frame in conflicts:
+            ages[self._channels_of_frame[frame]] = math.inf
+        if conflicts:
+            self._distrusted_until_s = now + RECONVERGE_S
         ages = ages * self._scale
         t_s = (now - self.started_s) * self._scale
         for bound in self._bound:
@@ -316,6 +336,8 @@ class Gateway:
                 values[bound.measurements],
                 ages[bound.measurements],
             )
+            if now < self._distrusted_until_s:
+                estimate.valid = np.zeros_like(estimate.valid)
             self._latest[bound.observer.name] = estimate
             if self._on_estimates is not None:
                 self._on_estimates(t_s, bound.observer.name, estimate)
@@ -326,7 +348,7 @@ class Gateway:
             if due
             else []
         )
-        stale, alarms = self._stale_inputs(now), self._alarms(now)
+        stale, alarms = self._stale_inputs(now), self._alarms(now, bool(conflicts))
         if (
             tick % self._every["GwStatus"] == 0
             or stale != self._stale_mask
@@ -363,14 +385,14 @@ class Gateway:
                     del self._fresh_since_s[name]
         return mask
 
-    def _alarms(self, now: float) -> int:
+    def _alarms(self, now: float, on_inputs: bool) -> int:
         """Within the hold: bit 0 another node on the gateway's outputs, bit 1 a second sender
-        on an input, bit 2 frames the kernel dropped before the gateway could read them."""
+        on an input (``on_inputs``), bit 2 frames the kernel dropped before the gateway could
+        read them."""
         dropped = self.counters.kernel_dropped
         if dropped > self._kernel_dropped_seen:
             self._kernel_dropped_seen, self._kernel_drop_s = dropped, now
         on_outputs = now - self._second.on_outputs_s <= ALARM_HOLD_S
-        on_inputs = bool(self._conflicting_inputs(now))
         kernel = now - self._kernel_drop_s <= ALARM_HOLD_S
         return int(on_outputs) | int(on_inputs) << 1 | int(kernel) << 2
 
