@@ -13,6 +13,7 @@ import textwrap
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import can
 from bus_tools import IN_VM, START_S, Candump, parse_candump, tool, wait_for
@@ -87,6 +88,21 @@ def gateway_toml(tmp_path: Path, rest: str, bus: str = "") -> Path:
     return path
 
 
+def start_gateway(config: Path) -> subprocess.Popen[str]:
+    """``railobs-gateway --config config --log-json``, its structured log on a pipe."""
+    return subprocess.Popen(
+        [tool("railobs-gateway"), "--config", str(config), "--log-json"],
+        stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+
+
+def exit_counters(stderr: str) -> dict[str, Any]:
+    """The counters of the gateway's last structured log line (its exit summary)."""
+    reports = [json.loads(line) for line in stderr.splitlines() if line.startswith("{")]
+    assert reports, stderr
+    return reports[-1]["counters"]  # type: ignore[no-any-return]
+
+
 def stale_bits(line: str) -> int:
     """``GwStatus.InputStale`` of a candump -L line."""
     data = bytes.fromhex(line.split("#")[1])
@@ -155,10 +171,7 @@ def test_rig_gateway_zenoh_and_candump_as_separate_processes(tmp_path: Path) -> 
     )
     received = tmp_path / "zenoh.jsonl"
     with Candump(tmp_path / "bus.log") as candump:
-        gateway = subprocess.Popen(
-            [tool("railobs-gateway"), "--config", str(config), "--log-json"],
-            stderr=subprocess.PIPE, text=True,
-        )  # fmt: skip
+        gateway = start_gateway(config)
         gateway_up = wait_for(lambda: bool(status_frames(candump)))
         subscriber = subprocess.Popen(
             [sys.executable, "-c", SUBSCRIBER, str(received), f"tcp/127.0.0.1:{ZENOH_PORT}"]
@@ -187,9 +200,7 @@ def test_rig_gateway_zenoh_and_candump_as_separate_processes(tmp_path: Path) -> 
         _, stderr = gateway.communicate(timeout=START_S)
         subscriber.terminate()
         subscriber.wait(timeout=START_S)
-        reports = [json.loads(line) for line in stderr.splitlines() if line.startswith("{")]
-        assert reports, stderr
-        counters = reports[-1]["counters"]
+        counters = exit_counters(stderr)
         sent = int(re.search(r"rig: sent (\d+) frames", rig_stderr).group(1))  # type: ignore[union-attr]
         candump.stop(expected_lines=sent + len(CORRUPT_FRAMES) + counters["can_published"])
         lines = candump.lines()
@@ -251,10 +262,7 @@ def test_a_killed_rig_is_seen_stale_and_a_restarted_one_is_taken_again(tmp_path:
     rig_command = [tool("railobs-sim"), "rig", "paper1-case1", "-i", "socketcan", "-c", "vcan0",
                    "--speed", str(SPEED)]  # fmt: skip
     with Candump(tmp_path / "status.log", filters=f"{STATUS_ID:03X}:7FF") as candump:
-        gateway = subprocess.Popen(
-            [tool("railobs-gateway"), "--config", str(config), "--log-json"],
-            stderr=subprocess.PIPE, text=True,
-        )  # fmt: skip
+        gateway = start_gateway(config)
         gateway_up = wait_for(lambda: bool(status_frames(candump)))
         fresh, stale = {}, {}
         for run in ("first", "second"):
@@ -272,9 +280,7 @@ def test_a_killed_rig_is_seen_stale_and_a_restarted_one_is_taken_again(tmp_path:
     for run in ("first", "second"):
         assert fresh[run], f"{run} rig: the gateway never saw its inputs fresh"
         assert stale[run], f"{run} rig: the gateway never flagged its inputs stale once killed"
-    counters = [json.loads(line) for line in stderr.splitlines() if line.startswith("{")][-1][
-        "counters"
-    ]
+    counters = exit_counters(stderr)
     outcomes = counters["used"] + counters["commands"] + counters["ignored"]
     assert counters["received"] == outcomes + sum(counters["rejected"].values()), counters
     assert set(counters["rejected"]) <= {"counter-jump"}  # at most where the new rig began
@@ -293,10 +299,7 @@ def test_frames_the_kernel_drops_under_a_flood_are_counted_and_flagged(tmp_path:
     )
     single = [tool("cansend"), "vcan0", f"{MEASURED.frame_id:03X}#0000000000000000"]
     with Candump(tmp_path / "status.log", filters=f"{STATUS_ID:03X}:7FF") as candump:
-        gateway = subprocess.Popen(
-            [tool("railobs-gateway"), "--config", str(config), "--log-json"],
-            stderr=subprocess.PIPE, text=True,
-        )  # fmt: skip
+        gateway = start_gateway(config)
         gateway_up = wait_for(lambda: bool(status_frames(candump)))
         subprocess.run(
             [tool("cangen"), "vcan0", "-g", "0", "-I", f"{MEASURED.frame_id:X}", "-L", "8",
@@ -319,9 +322,7 @@ def test_frames_the_kernel_drops_under_a_flood_are_counted_and_flagged(tmp_path:
     assert gateway.returncode == 0, stderr
     assert gateway_up, "the gateway sent no GwStatus"
     assert seen, "no GwStatus said KernelDrops"
-    counters = [json.loads(line) for line in stderr.splitlines() if line.startswith("{")][-1][
-        "counters"
-    ]
+    counters = exit_counters(stderr)
     sent = FLOOD_FRAMES + singles + 1
     print(f"sent {sent}: received {counters['received']}, dropped by the kernel "
           f"{counters['kernel_dropped']}")  # fmt: skip
