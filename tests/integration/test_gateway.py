@@ -320,6 +320,7 @@ def test_sigterm_stops_the_gateway_cleanly_with_its_counters(tmp_path: Path) -> 
     counters = lines[-1]["counters"]
     assert counters["ticks"] > 0 and counters["received"] == 0
     assert counters["can_published"] > 0
+    assert counters["kernel_dropped"] is None  # a virtual bus has no kernel to say
     assert shutil.which("railobs-gateway", path=str(BIN))
 
 

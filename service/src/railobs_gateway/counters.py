@@ -37,7 +37,9 @@ class Counters:
     zenoh_published: int = 0
     zenoh_dropped: int = 0
     kernel_dropped: int = 0
-    """Frames the kernel dropped for want of receive buffer (SocketCAN only; 0 elsewhere)."""
+    """Frames the kernel dropped for want of receive buffer, where it says (SocketCAN)."""
+    kernel_counted: bool = False
+    """Whether the bus tells the kernel's drops: if not, ``kernel_dropped`` is unknown."""
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False, compare=False)
 
     def count_frame(self, outcome: str) -> None:
@@ -83,7 +85,7 @@ class Counters:
             "can_dropped": self.can_dropped,
             "zenoh_published": self.zenoh_published,
             "zenoh_dropped": self.zenoh_dropped,
-            "kernel_dropped": self.kernel_dropped,
+            "kernel_dropped": self.kernel_dropped if self.kernel_counted else None,
         }
 
     def summary(self) -> str:
@@ -92,8 +94,9 @@ class Counters:
 
     def _summary(self) -> str:
         rejected = ", ".join(f"{r} {n}" for r, n in sorted(self.rejected.items())) or "none"
+        kernel = f"frames dropped by the kernel {self.kernel_dropped}; "
         return (
-            f"frames dropped by the kernel {self.kernel_dropped}; "
+            f"{kernel if self.kernel_counted else ''}"
             f"frames received {self.received} = used {self.used} + commands {self.commands} "
             f"+ other nodes' {self.ignored} + rejected {sum(self.rejected.values())} "
             f"({rejected}); loop ticks {self.ticks}, overruns {self.overruns}; published on CAN "

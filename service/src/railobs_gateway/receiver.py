@@ -61,6 +61,7 @@ class Receiver(threading.Thread):
         self._second = SecondSenders() if second_senders is None else second_senders
         self._bus, self._decoder, self._store = bus, decoder, store
         self._reader = DropCountingReader(bus) if DropCountingReader.suits(bus) else None
+        counters.kernel_counted = self._reader is not None
         self._counters, self._on_command, self._clock, self._stop_event = (
             counters,
             on_command,
