@@ -25,7 +25,6 @@ from can.interfaces.socketcan.socketcan import dissect_can_frame
 SO_RXQ_OVFL = getattr(socket, "SO_RXQ_OVFL", 40)
 _TIMESPEC = struct.Struct("@ll")
 _DROPS = struct.Struct("@I")
-_ANCILLARY_BYTES = socket.CMSG_SPACE(_TIMESPEC.size) + socket.CMSG_SPACE(_DROPS.size)
 _DROPS_MODULUS = 1 << 32
 
 
@@ -36,6 +35,7 @@ class DropCountingReader:
     def __init__(self, bus: can.BusABC) -> None:
         self._socket: socket.socket = bus.socket  # type: ignore[attr-defined]
         self._socket.setsockopt(socket.SOL_SOCKET, SO_RXQ_OVFL, 1)
+        self._ancillary_bytes = socket.CMSG_SPACE(_TIMESPEC.size) + socket.CMSG_SPACE(_DROPS.size)
         self._channel: str | None = getattr(bus, "channel", None)
         self._kernel_total = 0
         self.dropped = 0
@@ -44,7 +44,10 @@ class DropCountingReader:
     def suits(bus: can.BusABC) -> bool:
         """Whether ``bus`` is read through a SocketCAN raw socket."""
         sock = getattr(bus, "socket", None)
-        return isinstance(sock, socket.socket) and sock.family == socket.AF_CAN
+        can_family = getattr(socket, "AF_CAN", None)  # Linux only
+        return (
+            isinstance(sock, socket.socket) and can_family is not None and sock.family == can_family
+        )
 
     def recv(self, timeout_s: float) -> can.Message | None:
         """The next frame, waiting up to ``timeout_s``; None if none came."""
@@ -52,7 +55,9 @@ class DropCountingReader:
             ready, _, _ = select.select([self._socket], [], [], timeout_s)
             if not ready:
                 return None
-            frame, ancillary, flags, _ = self._socket.recvmsg(constants.CANFD_MTU, _ANCILLARY_BYTES)
+            frame, ancillary, flags, _ = self._socket.recvmsg(
+                constants.CANFD_MTU, self._ancillary_bytes
+            )
         except OSError as error:
             raise can.CanOperationError(
                 f"Error receiving: {error.strerror}", error.errno
