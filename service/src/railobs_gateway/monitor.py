@@ -141,8 +141,7 @@ def _with_std(value: Any, std: Any, digits: int = 3) -> str:
 def render(latest: dict[str, dict[str, Any]], alive: set[str] | None = None) -> str:
     """The view of the latest payloads; a base not in ``alive`` (when given) is marked."""
     lines = []
-    bases = sorted({key.rsplit("/status", 1)[0] for key in latest if key.endswith("/status")} |
-                   {key.split("/est/")[0] for key in latest if "/est/" in key})  # fmt: skip
+    bases = sorted({base_of(key) for key in latest if key.endswith("/status") or "/est/" in key})
     if not bases:
         return "waiting for a gateway ..."
     for base in bases:
