@@ -18,7 +18,7 @@ from railobs_sim.sweep import CaseResult, Variation, run_case, variations
 SEED = 2026
 SUBSET = {"running-gear": 4, "locomotive": 2}
 BASELINES = ("open-loop", "wheel-speed")
-HELD_TO_THEIR_SIGMA = ("ekf-mu", "robust-lmi")
+HELD_TO_THEIR_SIGMA = ("ekf-mu", "robust-lmi", "mass-ekf")
 """The observers whose valid estimates are held to their sigma here. Over the full sweep
 ekf-pe's wheel speeds (paper 1's loose Z) and disturbance-kf's friction (in 2 of 12 wheelset
 cases) are more than 3 sigma off on up to 20 % of their valid ticks: ``docs/sweep.md``."""
@@ -75,11 +75,32 @@ def test_the_wheelset_observers_on_a_stop_braking_off_the_papers_cases() -> None
         assert share is None or share <= 0.05, (name, share)
 
 
-def test_the_vehicle_speed_is_never_valid_and_more_than_3_percent_off() -> None:
+@pytest.mark.parametrize("observer", ["robust-lmi", "mass-ekf"])
+def test_the_vehicle_speed_is_never_valid_and_more_than_3_percent_off(observer: str) -> None:
     for case in range(SUBSET["locomotive"]):
-        metrics = _case("locomotive", case).metrics["robust-lmi"]
+        metrics = _case("locomotive", case).metrics[observer]
         worst = metrics["valid_max_err_pct"]["vehicle_speed_mps"]
         assert worst is None or worst <= 3.0
+
+
+def test_mass_ekf_learns_a_mass_it_is_not_told_and_holds_the_speed_through_a_slide() -> None:
+    """Two of the sweep's stop brakings from 40-80 km/h, the train's mass 0.8-1.2 of what
+    the observer is told, that roll for 5 s before their low-adhesion stretch (if any): the
+    vehicle speed is valid most of the way and then within 1.5 % (over the full sweep: within
+    1.3 %; a slide from the first seconds leaves the mass unknown, and the speed not valid,
+    for most of the stop)."""
+    braking = [
+        v
+        for v in variations("locomotive", 6, SEED)
+        if v.parameters["manoeuvre"] == "braking" and float(v.parameters.get("drop_at_s", 99)) > 5
+    ][:2]
+    assert braking
+    for variation in braking:
+        metrics = run_case(variation).metrics
+        mass_ekf, robust = metrics["mass-ekf"], metrics["robust-lmi"]
+        assert mass_ekf["valid_max_err_pct"]["vehicle_speed_mps"] <= 1.5, variation
+        assert mass_ekf["not_valid_share"]["vehicle_speed_mps"] <= 0.5, variation
+        assert mass_ekf["brake_distance_err_m"] < robust["brake_distance_err_m"], variation
 
 
 def test_speeds_are_covered_by_their_published_two_sigma() -> None:

@@ -33,6 +33,7 @@ from railobs.runfile import Run, RunFileError, load_run
 from railobs_sim.canlog import is_log, read_log, reference_run
 from railobs_sim.runner import simulate
 from railobs_sim.scenario import Scenario, load_scenario, parse_scenario
+from railobs_sim.wiring import WIRING
 
 EXIT_BAD_INPUT = 2
 
@@ -112,10 +113,15 @@ def load_target(target: str, scenario_name: str | None = None) -> tuple[Run, Sce
 def observer_settings(scenario: Scenario, rate_hz: float = 500.0) -> ObserverSettings:
     """The observer's settings for a scenario: its rate, and its encoders' lag (half a window).
 
-    One lag serves every speed channel: the mean of the wheel and reference encoders'.
+    One lag serves every speed channel: the mean over the encoders the plant has (a
+    locomotive has no reference encoder).
     """
     sensors = scenario.settings.sensors
-    lag = 0.25 * (sensors.wheel_encoder.window_s + sensors.reference_encoder.window_s)
+    layout = WIRING[scenario.plant.name].sensors
+    windows = [sensors.wheel_encoder.window_s]
+    if layout.reference_states:
+        windows.append(sensors.reference_encoder.window_s)
+    lag = 0.5 * sum(windows) / len(windows)
     return build(ObserverSettings, {"rate_hz": rate_hz, "measurement_lag_s": lag}, source="--rate")
 
 

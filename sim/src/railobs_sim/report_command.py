@@ -273,15 +273,18 @@ def _paper3(tuned: dict[str, Any], figures: Path) -> str:
                 "vehicle speed max err [km/h]",
                 "max err [%]",
                 f"within {SPEED_BOUND_PCT:g} %",
+                "flagged valid [%]",
+                "max err while valid [%]",
             ]
         ),
-        _row(["---"] * 5),
+        _row(["---"] * 7),
     ]
-    for observer in ("robust-lmi", "wheel-speed", "open-loop"):
+    for observer in ("mass-ekf", "robust-lmi", "wheel-speed", "open-loop"):
         tuning = tuned.get(observer)
         for case in (1, 2):
             metrics, _ = _estimate(f"paper3-case{case}", observer, tuning)
             pct = metrics.vehicle_speed_max_err_pct
+            not_valid = metrics.not_valid_share.get("vehicle_speed_mps")
             lines.append(
                 _row(
                     [
@@ -290,11 +293,18 @@ def _paper3(tuned: dict[str, Any], figures: Path) -> str:
                         metrics.vehicle_speed_max_err_kmh,
                         pct,
                         "yes" if pct is not None and pct <= SPEED_BOUND_PCT else "no",
+                        None if not_valid is None else 100.0 * (1.0 - not_valid),
+                        metrics.valid_max_err_pct.get("vehicle_speed_mps"),
                     ]
                 )
             )
     lines += [
         "",
+        "`mass-ekf` (ours) learns the train's mass while its wheels roll and uses it while "
+        "they slip (`railobs/observers/mass_ekf.py`). In case 1 the wheels slip from the "
+        "first second and never roll again, so the mass it is not sure of (+-20 %) is never "
+        "learnt: its speed is close, but it cannot say so and flags it not valid throughout. "
+        "Off these cases, with the mass not told, see [sweep.md](sweep.md). "
         "`open-loop` integrates the plant itself with the true parameters: it is not "
         "available on a vehicle, whose friction is unknown, and is shown for scale only. "
         "`robust-lmi` is synthesised for `delta = |vr| / h` in [0, 50] (case 2 reaches 13; "

@@ -6,6 +6,7 @@ name                      plants            what
 ``ekf-pe``                running-gear      paper 1: EKF + friction parameter estimator
 ``ekf-mu``                running-gear      ours: one EKF on the speeds and the frictions
 ``robust-lmi``            locomotive        paper 3: robust H-infinity vehicle-speed estimator
+``mass-ekf``              locomotive        ours: vehicle speed with the train's mass learnt
 ``wheel-speed``           locomotive        paper 3's naive baseline, ``v = R omega``
 ``pe-pi``                 braked-wheelset   paper 2: parameter estimator, PI feedback
 ``disturbance-kf``        braked-wheelset   paper 2: Kalman filter with friction disturbances
@@ -69,6 +70,12 @@ OBSERVERS: Mapping[str, ObserverKind] = {
         "railobs.observers.robust_lmi",
         "RobustLmiTuning",
         "paper 3: LMI H-infinity estimator of vehicle speed from wheel speed and torque",
+    ),
+    "mass-ekf": ObserverKind(
+        ("locomotive",),
+        "railobs.observers.mass_ekf",
+        "MassEkfTuning",
+        "ours: vehicle speed from wheel speed and torque, the mass learnt while the wheels roll",
     ),
     "pe-pi": ObserverKind(
         ("braked-wheelset",),

@@ -62,8 +62,9 @@ class UncertaintySettings:
     max_speed_std_rel: float = field(default=0.015, metadata=bounds(gt=0, le=1.0))
     """A speed is valid while ``sigma`` is at most this share of it (**assumed**: ``2 sigma``
     within paper 3's 3 % target) ..."""
-    speed_std_floor_mps: float = field(default=0.05, metadata=bounds(gt=0))
-    """... or at most this, m/s (rad/s for angular speeds), near standstill (**assumed**)."""
+    speed_std_floor_mps: float = field(default=0.04, metadata=bounds(gt=0))
+    """... or at most this, m/s (rad/s for angular speeds), near standstill: 1.5 % of
+    10 km/h, where the 3 % target starts, so a valid speed keeps it there too."""
     max_mu_std: float = field(default=0.03, metadata=bounds(gt=0, le=1.0))
     """A friction coefficient is observable now while ``sigma`` is at most this (**assumed**)."""
     max_force_std_rel: float = field(default=0.25, metadata=bounds(gt=0))
