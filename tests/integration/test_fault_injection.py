@@ -32,7 +32,8 @@ STATUS = DATABASE.get_message_by_name("GwStatus")
 SPEED = DATABASE.get_message_by_name("GwSpeed12")
 WHEELS = DATABASE.get_message_by_name("RigWheelSpeed12")
 SIGMAS = DATABASE.get_message_by_name("GwSpeedStd")
-SIGMAS_BOUND = 4.0
+SIGMAS_BOUND = 3.0
+"""The promise of a valid estimate."""
 SIGMA_RESOLUTION = 0.01
 """``EstWheel1SpeedStd``'s step, rad/s."""
 WHEEL_CYCLE_S = 0.002
@@ -198,11 +199,11 @@ def test_no_valid_estimate_leaves_the_reach_of_what_the_rig_measured(attacked: d
 
 
 def test_no_valid_estimate_is_far_beyond_its_sigma_from_the_offline_truth(attacked: dict) -> None:  # type: ignore[type-arg]
-    """The promise is 3 sigma. Without attacks the worst of ~150 valid estimates a run is
-    ~2.5 sigma; after the adversary's authenticated Resets it reaches ~3.6 sigma (ekf-pe
-    settles on time after a restart, not on its innovations: a known gap). The bound of
-    :data:`SIGMAS_BOUND` catches what the attacks did before the gateway distrusted a
-    channel a second sender follows (60 sigma) or trusted it again at once (5 sigma)."""
+    """The promise is 3 sigma. After the adversary's authenticated Resets the worst of ~117
+    valid estimates a run is 0.8-1.7 sigma, now that a restarted filter is valid only once
+    its innovations say it has settled (settling on time alone, it reached 3.6 sigma). The
+    bound catches what the attacks did before the gateway distrusted a channel a second
+    sender follows (60 sigma) or trusted it again at once (5 sigma)."""
     errors = _valid_errors(attacked)
     assert errors
     beyond = [e for e in errors if e[1] > SIGMAS_BOUND * e[2] + SIGMA_RESOLUTION]

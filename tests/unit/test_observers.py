@@ -36,6 +36,11 @@ def _run(scenario: str) -> Run:
     return simulate(load_scenario(scenario))
 
 
+SETTLED_BY_S = 1.5
+"""After ``settle_s`` (0.25 s) a filter waits until its innovations are what its covariance
+predicts: here by 0.93 s (ekf-pe, with no lag compensation), 0.85 s (ekf-mu)."""
+
+
 def _observer(name: str, plant_name: str, *, speed_factor: float = 1.0):  # type: ignore[no-untyped-def]
     run = _run(SCENARIO_OF_PLANT[plant_name])
     return build_observer(
@@ -117,8 +122,8 @@ def test_nothing_is_valid_until_settled_after_a_start_and_after_a_restart(
     ticks, estimates = _drive(observer, run, 2.0)
     converging = np.array([bool(e.health & Health.CONVERGING) for e in estimates])
     valid = np.array([e.valid.any() for e in estimates])
-    assert converging[ticks < settle_s - 1e-6].all() and not valid[ticks < settle_s - 1e-6].any()
-    assert not converging[ticks >= settle_s + 0.002].any()
+    assert converging[ticks < settle_s - 1e-6].all() and not (valid & converging).any()
+    assert not converging[ticks >= SETTLED_BY_S].any()  # settle_s, and what the NIS asks
     if observer.measurement_names:
         assert valid[ticks > 1.0].all()
     else:  # a model without feedback cannot say how far it has drifted: never valid
@@ -132,10 +137,12 @@ def test_nothing_is_valid_until_settled_after_a_start_and_after_a_restart(
     converging = np.array([bool(e.health & Health.CONVERGING) for e in again])
     assert converging[ticks < settle_s - 1e-6].all()
     assert not any(e.valid.any() for e in again[: int(settle_s / 0.002) - 1])
-    assert not converging[ticks >= settle_s + 0.002].any()
+    assert not any(e.valid.any() for e, c in zip(again, converging, strict=True) if c)
+    assert not converging[ticks >= SETTLED_BY_S].any()
     error = _speed_error(run, observer, later, again)
     if observer.measurement_names:
-        assert error[ticks >= settle_s].max() < 0.05, error[ticks >= settle_s].max()
+        settled = ~converging
+        assert error[settled].max() < 0.05, error[settled].max()
     if type(observer)._start_from is not Observer._start_from:  # took over from the measurements
         assert error[0] < 0.05, error[0]
         for c, contact in enumerate(run.contact_names):  # so the first creep forces are sane

@@ -8,7 +8,8 @@ never lets a non-finite estimate out. Each observer implements only
 
 A valid flag is earned: after the observer starts, and after every
 :meth:`Observer.restart`, its estimates are flagged ``CONVERGING`` and not
-valid until it has had measurements for ``settle_s``. A restart takes no file
+valid until it has had measurements for ``settle_s`` and, for a filter, its
+recent innovations are what its covariance predicts (``_settled``). A restart takes no file
 and builds nothing: it returns to the state the observer was built with, then
 starts from the first measurements it gets where the observer knows how
 (``_start_from``), not from a belief the vehicle may have left long ago.
@@ -80,7 +81,9 @@ class Health:
     REJECTED = 1 << 4
     """The step gave a non-finite estimate: the previous step's state was kept instead."""
     CONVERGING = 1 << 5
-    """Started or restarted less than ``settle_s`` of measurements ago: nothing is valid yet."""
+    """Started or restarted less than ``settle_s`` of measurements ago, or its innovations
+    not yet what its covariance predicts (:attr:`.uncertainty.Consistency.settled`):
+    nothing is valid yet."""
     UNCERTAIN = 1 << 6
     """An estimate's standard deviation is beyond its limit (:mod:`.uncertainty`): it is
     flagged not valid (for a friction coefficient: not observable now)."""
@@ -121,6 +124,7 @@ class Observer(abc.ABC):
         self._last_time_s: float | None = None
         self._last_measured_s = -math.inf
         self._first_measured_s: float | None = None
+        self._converged = False
         self._initial: object = None
         self._start_pending = False
         self._held_inputs = np.zeros(len(self.input_names))
@@ -200,10 +204,12 @@ class Observer(abc.ABC):
             health |= Health.REJECTED
             values = self._estimates()
         std = self._std()
-        settled = (
+        self._converged = self._converged or (
             self._first_measured_s is not None
             and time_s - self._first_measured_s >= self.settings.settle_s - 1e-9
+            and self._settled()
         )
+        settled = self._converged
         if settled:
             valid = self._validity(time_s - self._last_measured_s <= self.settings.max_prediction_s)
             if self._std_limits is None:  # the subclass has set its wheel load by now
@@ -241,6 +247,7 @@ class Observer(abc.ABC):
         self._last_time_s = None
         self._last_measured_s = -math.inf
         self._first_measured_s = None
+        self._converged = False
         self._held_inputs = np.zeros(len(self.input_names))
         self._start_pending = True
 
@@ -288,6 +295,11 @@ class Observer(abc.ABC):
         for path, value in zip(self.snapshot_attributes, values, strict=True):
             owner, _, name = path.rpartition(".")
             setattr(operator.attrgetter(owner)(self) if owner else self, name, value)
+
+    def _settled(self) -> bool:
+        """Whether a converging observer's innovations say it has settled (checked once
+        ``settle_s`` has passed); by default yes."""
+        return True
 
     def _start_from(self, measurements: FloatArray, usable: np.ndarray) -> None:
         """After a restart, take the state from the usable measurements, where the observer

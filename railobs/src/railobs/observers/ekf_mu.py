@@ -158,6 +158,9 @@ class EkfMu(Observer):
             (self.x, self._contacts[:, 0], (self.plant.roller_radius_m * self.x[4],))
         )
 
+    def _settled(self) -> bool:
+        return self._consistency.settled
+
     def _std(self) -> FloatArray:
         """From ``P`` scaled by the consistency, the speeds' with the output error that is
         not noise (:class:`~railobs.observers.uncertainty.Consistency`); each creep force's

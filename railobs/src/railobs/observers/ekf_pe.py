@@ -219,6 +219,9 @@ class EkfPe(Observer):
             (self.x, self.mu, self._forces, (self.plant.roller_radius_m * self.x[4],))
         )
 
+    def _settled(self) -> bool:
+        return self._consistency.settled
+
     def _std(self) -> FloatArray:
         """The speeds' variance is ``P``'s scaled by the filter's consistency ``c`` (its least
         consistent channel's),

@@ -398,6 +398,9 @@ class MassEkf(Observer):
         omega, v = float(self._xw[0]), float(self._xv[0])
         return np.array([omega, self._radius * omega - v, v, v, self._creep_force_n()])
 
+    def _settled(self) -> bool:
+        return self._consistency.settled
+
     def _std(self) -> FloatArray:
         """``sigma_omega`` and ``sigma_F`` from ``P_w`` scaled by the consistency, with the
         output error that is not noise and what the measurement lag hides,

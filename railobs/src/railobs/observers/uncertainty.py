@@ -134,6 +134,9 @@ class Spread:
         return np.sqrt(self.mean_square)
 
 
+SETTLED_NORMALISED_RMS = 2.0
+"""A converging filter has settled once its recent normalised innovations' RMS is at most
+this (1 for a consistent filter; over 25 samples its scatter is +-30 %, **assumed**)."""
 EXCESS_MARGIN = 2.0
 """How many times its usual mean square a channel's recent one must exceed to count."""
 
@@ -154,11 +157,17 @@ class Consistency:
       variance) keeps its ``S`` large and trusts its model while a wheel's slip takes
       off, but the wheel's innovations jump against their own history within
       milliseconds; the observer adds ``excess`` to the measured quantity's ``sigma``.
+    - :attr:`settled`: on every channel the RMS of ``r_i / sqrt(S_ii)`` over ``T_fast``
+      is at most :data:`SETTLED_NORMALISED_RMS`, or at most its own RMS over ``T_c`` (a
+      filter whose innovations are steadily larger than its ``S`` has ``c`` for them):
+      the transient after a start or a reset has passed, and what remains ``c``
+      covers. The observer waits for it (``Health.CONVERGING``) beside ``settle_s``.
     """
 
     def __init__(self, channels: int, settings: UncertaintySettings) -> None:
         ones = np.ones(channels)
         self.normalised = Spread(ones, settings.running_rms_time_s)
+        self.recent_normalised = Spread(ones, settings.sudden_change_time_s)
         self.recent = Spread(np.zeros(channels), settings.sudden_change_time_s)
         self.usual = Spread(np.zeros(channels), settings.usual_innovation_time_s)
         self._usual_s = settings.usual_innovation_time_s
@@ -170,7 +179,9 @@ class Consistency:
     ) -> None:
         """``innovation`` and ``variance`` (``S_ii``) per channel; ``used`` the channels
         that have them this step."""
-        self.normalised.update(innovation / np.sqrt(variance), used, dt_s)
+        normalised = innovation / np.sqrt(variance)
+        self.normalised.update(normalised, used, dt_s)
+        self.recent_normalised.update(normalised, used, dt_s)
         self.recent.update(innovation, used, dt_s)
         # What is usual learns at T_long over its first T_long, and after that only from
         # ordinary innovations (at T_stuck from the others): a bias that lasts (a wheel
@@ -187,6 +198,11 @@ class Consistency:
         return max(float(self.normalised.std.max()), 1.0)
 
     @property
+    def settled(self) -> bool:
+        limit = np.maximum(self.normalised.mean_square, SETTLED_NORMALISED_RMS**2)
+        return bool(np.all(self.recent_normalised.mean_square <= limit))
+
+    @property
     def excess(self) -> FloatArray:
         beyond = self.recent.mean_square - EXCESS_MARGIN * self.usual.mean_square
         return np.sqrt(np.maximum(beyond, 0.0))
@@ -197,6 +213,7 @@ class Consistency:
         (rebound, never mutated, by updates)."""
         return (
             self.normalised.mean_square,
+            self.recent_normalised.mean_square,
             self.recent.mean_square,
             self.usual.mean_square,
             self._seen_s,
@@ -206,6 +223,7 @@ class Consistency:
     def state(self, value: tuple[FloatArray, ...]) -> None:
         (
             self.normalised.mean_square,
+            self.recent_normalised.mean_square,
             self.recent.mean_square,
             self.usual.mean_square,
             self._seen_s,

@@ -391,6 +391,9 @@ class DisturbanceKf(Observer):
         x: FloatArray = self.ekf.x
         return self.model.estimates(x[:2], (float(x[2]), float(x[3])))
 
+    def _settled(self) -> bool:
+        return self._consistency.settled
+
     def _std(self) -> FloatArray:
         """From ``P`` scaled by the consistency, the speeds' with the output error that is not
         noise; the friction's at least what the share of friction used lately allows (the
