@@ -41,6 +41,16 @@ def _example(folder: Path) -> str:
     return f"tls/127.0.0.1:{PORT}"
 
 
+def _wait_for_health(folder: Path) -> None:
+    """Until the gateway run from ``folder`` answers its health check (its session is up)."""
+    health = [str(BIN / "railobs-gateway"), "health", "--config", "gateway.toml"]
+    for _ in range(HEALTH_ATTEMPTS):
+        checked = subprocess.run(health, cwd=folder, capture_output=True, text=True)
+        if checked.returncode == 0:
+            return
+    raise AssertionError(checked.stderr)
+
+
 def _monitor(folder: Path, who: str, endpoint: str) -> subprocess.Popen[str]:
     return subprocess.Popen(
         [str(BIN / "railobs-gateway"), "monitor", "--mode", "client", "--connect", endpoint,
@@ -73,12 +83,7 @@ def test_only_the_certified_watcher_in_the_acl_receives_and_nobody_may_publish(
         cwd=tmp_path, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     try:
-        health = [str(BIN / "railobs-gateway"), "health", "--config", "gateway.toml"]
-        for _ in range(HEALTH_ATTEMPTS):  # the gateway's session is up once it answers
-            checked = subprocess.run(health, cwd=tmp_path, capture_output=True, text=True)
-            if checked.returncode == 0:
-                break
-        assert checked.returncode == 0, checked.stderr  # the health check over mutual TLS
+        _wait_for_health(tmp_path)  # the health check over mutual TLS
         stop = threading.Event()
         forged: list[str] = []
         forger = threading.Thread(target=_forge, args=(tmp_path, endpoint, stop, forged))
@@ -112,3 +117,57 @@ def test_only_the_certified_watcher_in_the_acl_receives_and_nobody_may_publish(
     assert "Traceback" not in said
     assert (tmp_path / "nocert.jsonl").read_text() == ""
     assert len(forged) > 10  # the forger linked and put, and the gateway dropped every put
+
+
+def _usrpwd(folder: Path, user: str, password: str, *, dictionary: bool = False) -> str:
+    """A Zenoh configuration file with ``transport.auth.usrpwd``: the listener's also names
+    the dictionary of who may link (``user:password`` lines, readable by it alone)."""
+    table = {"user": user, "password": password}
+    if dictionary:
+        credentials = folder / "credentials.txt"
+        credentials.write_text("gateway:gateway-secret\nmonitor:monitor-secret\n")
+        credentials.chmod(0o600)
+        table["dictionary_file"] = str(credentials)
+    path = folder / f"{user}-{password}.json5"
+    path.write_text(json.dumps({"transport": {"auth": {"usrpwd": table}}}))
+    return path.name
+
+
+def test_user_and_password_authentication_admits_only_who_the_dictionary_names(
+    tmp_path: Path,
+) -> None:
+    """``transport.auth.usrpwd`` through ``zenoh.config_file`` (docs/zenoh-security.md): a
+    monitor with a password the gateway's dictionary holds gets the estimates; one with a
+    wrong password cannot link (exit 2, named)."""
+    endpoint = f"tcp/127.0.0.1:{PORT + 1}"
+    gateway_file = _usrpwd(tmp_path, "gateway", "gateway-secret", dictionary=True)
+    (tmp_path / "gateway.toml").write_text(
+        '[bus]\ninterface = "virtual"\nchannel = "zenoh-usrpwd"\n'
+        f'[zenoh]\nmode = "peer"\nlisten = ["{endpoint}"]\nconfig_file = "{gateway_file}"\n'
+    )
+    gateway = subprocess.Popen(
+        [str(BIN / "railobs-gateway"), "--config", "gateway.toml", "--duration", "60"],
+        cwd=tmp_path, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        _wait_for_health(tmp_path)  # with the gateway's own name and password
+        outcomes = {}
+        for who, password in (("monitor", "monitor-secret"), ("liar", "guessed")):
+            name = _usrpwd(tmp_path, "monitor", password)
+            (tmp_path / f"{who}-zenoh.json5").write_text((tmp_path / name).read_text())
+            process = _monitor(tmp_path, who, endpoint)
+            outcomes[who] = (process.wait(timeout=120), process.communicate()[1])
+    finally:
+        gateway.terminate()
+        _, gateway_said = gateway.communicate(timeout=60)
+    assert gateway.returncode == 0, gateway_said
+
+    status, said = outcomes["monitor"]
+    assert status == 0, said
+    seen = [json.loads(line) for line in (tmp_path / "monitor.jsonl").read_text().splitlines()]
+    assert {sample["key"] for sample in seen} >= {"railobs/rig/gear1/status"}
+
+    status, said = outcomes["liar"]
+    assert status == 2 and "cannot open a client Zenoh session" in said, said
+    assert "Traceback" not in said
+    assert (tmp_path / "liar.jsonl").read_text() == ""
