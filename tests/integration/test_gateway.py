@@ -683,3 +683,55 @@ def test_a_second_sender_on_the_outputs_or_on_an_input_is_counted_and_flagged() 
     assert gateway.counters.rejected["foreign-sender"] == 1
     assert gateway.counters.rejected["counter-repeat"] == 1
     assert gateway.counters.received_add_up()
+
+
+def test_a_wheel_speed_that_jumps_faster_than_the_plant_can_is_left_out_and_flagged() -> None:
+    """Wheel 1 reads 40 rad/s, once 200 (2 ms after, with 1 N m on it: the rig's wheel could
+    have moved ~1 rad/s; a stall of 0.3 s between the frames would still leave it out), then
+    40 again: that sample is not used, counted once, and ``GwInputHealth.InputImplausible``
+    flags RigWheelSpeed12 (bit 0) for a second."""
+    scenario = cut("paper1-case1", 1.0)
+    health_frame = DATABASE.get_message_by_name("GwInputHealth")
+    implausible: list[int] = []
+    encoder = FrameEncoder(DATABASE)
+    steady = {
+        "RigWheelSpeed34": {"Wheel3Speed": 40.0, "Wheel4Speed": 40.0},
+        "RigRoller": {"RollerSpeed": 22.2, "RollerTorque": 0.0},
+        "RigMotorTorque12": {"Motor1Torque": 1.0, "Motor2Torque": 1.0},
+        "RigMotorTorque34": {"Motor3Torque": 1.0, "Motor4Torque": 1.0},
+    }
+    with (
+        can.Bus(interface="virtual", channel="jump") as gateway_bus,
+        can.Bus(interface="virtual", channel="jump") as rig,
+    ):
+        notifier = can.Notifier(
+            rig,
+            [
+                lambda m: (
+                    implausible.append(
+                        DATABASE.decode_message(m.arbitration_id, m.data)["InputImplausible"]
+                    )
+                    if m.arbitration_id == health_frame.frame_id
+                    else None
+                )
+            ],
+        )
+        gateway = Gateway(gateway_config(scenario, "jump"), gateway_bus)
+        stop = threading.Event()
+        runner = threading.Thread(target=lambda: gateway.run(stop))
+        runner.start()
+        for k in range(400):
+            wheel = 200.0 if k == 200 else 40.0
+            frames = {"RigWheelSpeed12": {"Wheel1Speed": wheel, "Wheel2Speed": 40.0}, **steady}
+            for name, signals in frames.items():
+                frame_id, data = encoder.encode(name, signals)
+                rig.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
+            time.sleep(0.002)
+        cleared = until(lambda: bool(implausible) and implausible[-1] == 0)
+        stop.set()
+        runner.join()
+        notifier.stop()
+    assert 1 in implausible  # bit 0: RigWheelSpeed12
+    assert cleared
+    assert gateway.counters.implausible_samples == 1
+    assert gateway.counters.received_add_up()

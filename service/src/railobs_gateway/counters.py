@@ -40,6 +40,9 @@ class Counters:
     """Frames the kernel dropped for want of receive buffer, where it says (SocketCAN)."""
     kernel_counted: bool = False
     """Whether the bus tells the kernel's drops: if not, ``kernel_dropped`` is unknown."""
+    implausible_samples: int = 0
+    """Speeds in frames that were used, left out because they moved faster than the plant
+    can (:mod:`.plausibility`): values, not frames, so beside the sum."""
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False, compare=False)
 
     def count_frame(self, outcome: str) -> None:
@@ -86,6 +89,7 @@ class Counters:
             "zenoh_published": self.zenoh_published,
             "zenoh_dropped": self.zenoh_dropped,
             "kernel_dropped": self.kernel_dropped if self.kernel_counted else None,
+            "implausible_samples": self.implausible_samples,
         }
 
     def summary(self) -> str:
@@ -101,5 +105,6 @@ class Counters:
             f"+ other nodes' {self.ignored} + rejected {sum(self.rejected.values())} "
             f"({rejected}); loop ticks {self.ticks}, overruns {self.overruns}; published on CAN "
             f"{self.can_published} (send failures {self.can_send_failures}, dropped "
-            f"{self.can_dropped}), on Zenoh {self.zenoh_published} (dropped {self.zenoh_dropped})"
+            f"{self.can_dropped}), on Zenoh {self.zenoh_published} (dropped {self.zenoh_dropped}); "
+            f"speeds left out as implausible {self.implausible_samples}"
         )

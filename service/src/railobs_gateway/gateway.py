@@ -33,6 +33,7 @@ from railobs.plants import load_plant
 from railobs_gateway.commands import CommandGuard, read_key_file
 from railobs_gateway.config import GatewayConfig
 from railobs_gateway.counters import Counters
+from railobs_gateway.plausibility import RateCheck
 from railobs_gateway.publishers import CanPublisher, ZenohPublisher
 from railobs_gateway.ratekeeper import RateKeeper
 from railobs_gateway.receiver import COMMAND_FRAME, Receiver, SecondSenders, kernel_filters
@@ -57,6 +58,7 @@ INPUT_FRAMES = (
     "RigBrake", "RigForceWheel1", "RigForceWheel2", "RigForceWheel3", "RigForceWheel4",
 )  # fmt: skip
 """Bit ``k`` of ``GwStatus.InputStale`` is frame ``k`` here."""
+OWN_STATUS_FRAMES = ("GwStatus", "GwInputHealth", "GwCounters")
 UNITS = (("_radps", "rad/s"), ("_mps", "m/s"), ("_n", "N"), ("_nm", "N m"), ("_bar", "bar"))
 
 
@@ -131,7 +133,13 @@ class Gateway:
         }
         receive_map = ChannelMap(plant.name, {**channel_map.inputs, **command_signals}, {}, {})
         self._decoder = FrameDecoder(database, receive_map)
-        self._store = LatestValues(sorted(set(channel_map.inputs.values())))
+        channels = sorted(set(channel_map.inputs.values()))
+        self._store = LatestValues(channels)
+        self._rate_check = RateCheck(plant, channels)
+        self._frame_of_channel = {
+            channels.index(channel): frame for (frame, _), channel in channel_map.inputs.items()
+        }
+        self._implausible_s: dict[str, float] = {}
         self._channels_of_frame = {
             frame: self._store.index_of(
                 [channel for (of, _), channel in channel_map.inputs.items() if of == frame]
@@ -157,7 +165,7 @@ class Gateway:
         cycles_s = {
             name: cycle_time_s(database, name)
             for name in (*self._used_frames, *self._estimate_encoder.frame_names, "GwStatus",
-                         "GwCounters")
+                         "GwInputHealth", "GwCounters")
         }  # fmt: skip
         # Overdue after its cycle in wall seconds: an emulated rig slowed down sends slower.
         self._stale_after_s = {
@@ -178,7 +186,7 @@ class Gateway:
         self._status_every = max(1, round(loop.rate_hz / config.zenoh.status_rate_hz))
         self._pending_reset = False
         self._pending_select: int | None = None
-        own_outputs = [*self._estimate_encoder_frames(), "GwStatus", "GwCounters"]
+        own_outputs = [*self._estimate_encoder_frames(), *OWN_STATUS_FRAMES]
         self._second = SecondSenders(
             frozenset(database.get_message_by_name(n).frame_id for n in own_outputs)
         )
@@ -188,6 +196,7 @@ class Gateway:
         self._kernel_drop_s = -math.inf
         self._guard = _command_guard(config, database.get_message_by_name(COMMAND_FRAME).frame_id)
         self._stale_mask = 0
+        self._input_health_seen = (0, 0)
         self._latest: dict[str, Estimate] = {}
         self._sequence = 0
         self.keeper: RateKeeper | None = None
@@ -328,6 +337,10 @@ class Gateway:
             self._distrusted_until_s = now + RECONVERGE_S
         ages = ages * self._scale
         t_s = (now - self.started_s) * self._scale
+        for channel in self._rate_check(values, ages, t_s):
+            ages[channel] = math.inf
+            self._implausible_s[self._frame_of_channel[channel]] = now
+        self.counters.implausible_samples = self._rate_check.refused
         for bound in self._bound:
             estimate = bound.observer.step(
                 t_s,
@@ -356,6 +369,10 @@ class Gateway:
         ):
             frames.append(self._status_frame(primary, stale, alarms))
         self._stale_mask, self._alarm_mask = stale, alarms
+        input_health = self._input_health(now, conflicts)
+        if tick % self._every["GwInputHealth"] == 0 or input_health != self._input_health_seen:
+            frames.append(self._input_health_frame(input_health))
+        self._input_health_seen = input_health
         if tick % self._every["GwCounters"] == 0:
             frames.append(self._counters_frame())
         if frames:
@@ -401,6 +418,25 @@ class Gateway:
         writes the table)."""
         seen = dict(self._second.on_inputs_s)
         return sorted(name for name, t in seen.items() if now - t <= ALARM_HOLD_S)
+
+    def _implausible_inputs(self, now: float) -> list[str]:
+        """The input frames a speed in which moved faster than the plant can, within the
+        hold."""
+        return sorted(f for f, t in self._implausible_s.items() if now - t <= ALARM_HOLD_S)
+
+    def _input_health(self, now: float, conflicts: list[str]) -> tuple[int, int]:
+        """Per input frame (``InputStale``'s bits): a second sender, an implausible speed."""
+
+        def mask(frames: list[str]) -> int:
+            return sum(1 << INPUT_FRAMES.index(f) for f in frames if f in INPUT_FRAMES)
+
+        return mask(conflicts), mask(self._implausible_inputs(now))
+
+    def _input_health_frame(self, health: tuple[int, int]) -> tuple[int, bytes]:
+        conflict, implausible = health
+        return self._encoder.encode(
+            "GwInputHealth", {"InputConflict": conflict, "InputImplausible": implausible}
+        )
 
     def _status_frame(self, primary: Estimate, stale: int, alarms: int) -> tuple[int, bytes]:
         keeper = self.keeper
@@ -465,6 +501,7 @@ class Gateway:
             "foreign_sender": bool(self._alarm_mask & 1),
             "kernel_drops": bool(self._alarm_mask & 4),
             "input_conflicts": self._conflicting_inputs(now),
+            "implausible_inputs": self._implausible_inputs(now),
             "loop": {
                 "rate_hz": self.config.loop.rate_hz,
                 "overruns": keeper.overruns if keeper else 0,

@@ -75,6 +75,16 @@ class Plant(Protocol):
         """The state rolling without slip at ``speed_mps``."""
         ...
 
+    def max_rates(self, x: FloatArray, u: FloatArray) -> FloatArray:
+        """The largest ``|dx/dt|`` of each state at ``x`` with inputs ``u`` that any
+        friction up to :data:`MAX_FRICTION` allows (``inf`` where nothing bounds it): a
+        measured speed changing faster is not the plant's."""
+        ...
+
+
+MAX_FRICTION = 1.0
+"""No wheel-rail (or wheel-roller) contact transmits more than its normal force."""
+
 
 def row_by_row(
     single: Callable[[FloatArray, FloatArray], FloatArray], x: FloatArray, mu0: FloatArray

@@ -37,7 +37,7 @@ from railobs.contact.polach import (
     FullScaleContact,
     creep_force_with_partials,
 )
-from railobs.plants.base import row_by_row
+from railobs.plants.base import MAX_FRICTION, row_by_row
 
 STATE_NAMES = ("omega_wheelset_radps", "omega_roller_radps")
 INPUT_NAMES = ("roller_torque_nm", "brake_pressure_bar")
@@ -201,6 +201,19 @@ class BrakedWheelsetPlant:
 
     def wheel_speed_mps(self, x: FloatArray) -> FloatArray:
         return np.asarray(self.params.wheel_radius_m * x[..., 0:1], dtype=float)
+
+    def max_rates(self, x: FloatArray, u: FloatArray) -> FloatArray:
+        """Wheelset ``(|tau_B| + r_W mu_max F_z) / J_W``; roller
+        ``(|tau_R| + r_R mu_max F_z) / J_R``."""
+        p = self.params
+        force = MAX_FRICTION * 2.0 * p.wheel_load_n
+        brake = abs(brake_torque_nm(float(x[0]), float(u[1]), p))
+        return np.array(
+            [
+                (brake + p.wheel_radius_m * force) / p.wheelset_inertia_kgm2,
+                (abs(float(u[0])) + p.roller_radius_m * force) / p.roller_inertia_kgm2,
+            ]
+        )
 
     def initial_state(self, speed_mps: float) -> FloatArray:
         return np.array(

@@ -29,7 +29,7 @@ import numpy as np
 from railobs.config import bounds
 from railobs.contact.lugre import LuGreParams, slip_magnitude_mps
 from railobs.contact.polach import FloatArray, FullScaleContact, full_scale_coefficients
-from railobs.plants.base import row_by_row
+from railobs.plants.base import MAX_FRICTION, row_by_row
 from railobs.resistance import DavisResistance
 
 STATE_NAMES = ("omega_wheel_radps", "vehicle_speed_mps", "bristle_m")
@@ -227,6 +227,21 @@ class LocomotivePlant:
 
     def wheel_speed_mps(self, x: FloatArray) -> FloatArray:
         return np.asarray(self.params.wheel_radius_m * x[..., 0:1], dtype=float)
+
+    def max_rates(self, x: FloatArray, u: FloatArray) -> FloatArray:
+        """Wheel ``(n_g |T| + R mu_max F_z) / J``; vehicle ``(n_w mu_max F_z + F_R) / M``;
+        the bristle unbounded."""
+        p = self.params
+        force = MAX_FRICTION * p.axle_load_n()
+        torque = abs(motor_torque_nm(float(u[0]), float(x[0]), p))
+        resistance = abs(p.resistance().force_n(float(x[1])))
+        return np.array(
+            [
+                (p.gear_ratio * torque + p.wheel_radius_m * force) / p.wheel_inertia_kgm2(),
+                (p.axles * force + resistance) / p.mass_kg,
+                np.inf,
+            ]
+        )
 
     def initial_state(self, speed_mps: float) -> FloatArray:
         return np.array([speed_mps / self.params.wheel_radius_m, speed_mps, 0.0])

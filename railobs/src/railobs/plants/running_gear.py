@@ -34,6 +34,7 @@ from railobs.contact.polach import (
     creep_force,
     creep_force_with_partials,
 )
+from railobs.plants.base import MAX_FRICTION
 from railobs.plants.running_gear_kernel import rates_and_jacobian
 
 WHEELS = ("lr", "ll", "tr", "tl")
@@ -154,6 +155,14 @@ class RunningGearPlant:
 
     def wheel_speed_mps(self, x: FloatArray) -> FloatArray:
         return np.asarray(self.params.wheel_radius_m * x[..., :4], dtype=float)
+
+    def max_rates(self, x: FloatArray, u: FloatArray) -> FloatArray:
+        """Wheels ``(|T| + r_W mu_max F_z) / J_W``; roller ``4 r_R mu_max F_z / J_R``."""
+        p, force = self.params, MAX_FRICTION * self.params.normal_force_n
+        wheels = (np.abs(np.asarray(u, dtype=float)) + p.wheel_radius_m * force) / (
+            p.wheel_inertia_kgm2
+        )
+        return np.append(wheels, 4.0 * p.roller_radius_m * force / p.roller_inertia_kgm2)
 
     def initial_state(self, speed_mps: float) -> FloatArray:
         wheel = speed_mps / self.params.wheel_radius_m
