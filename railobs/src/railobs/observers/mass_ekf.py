@@ -79,6 +79,9 @@ GATE_SIGMA = 3.0
 """How many standard deviations a rolling wheel's speed and acceleration may be off."""
 TORQUE_FAST_S = 0.02
 """The torque's fast running mean, against the sensor's noise."""
+WHEEL_FILTER_LAG_S = 0.025
+"""How far the wheel filter's acceleration lags a changing one (its ~40 rad/s bandwidth):
+the creep force's ``sigma`` has ``J / R`` times its rate of change over this lag."""
 
 
 @dataclass(frozen=True)
@@ -88,6 +91,8 @@ class MassEkfTuning:
     wheel_speed_noise_radps: float = field(default=0.05, metadata=bounds(gt=0))
     """The wheel encoder's error: a count of 4096 pulses a turn over 10 ms is 0.15 rad/s,
     0.044 rad/s RMS, with its noise (paper 3's sensors, ``sim/scenarios/paper3-*``)."""
+    torque_noise_nm: float = field(default=20.0, metadata=bounds(ge=0))
+    """The motor torque's noise (paper 3's sensors): ``n_g / R`` times it in the force."""
     wheel_acceleration_walk: float = field(default=7.0, metadata=bounds(gt=0))
     """``sqrt(q_alpha)``, rad/s^2 per sqrt(s). With the encoder's error it sets the wheel
     filter's bandwidth, ``(q_alpha / (z T_s))^(1/4)``: ~40 rad/s with a 100 Hz encoder, a
@@ -149,6 +154,7 @@ class MassEkf(Observer):
         "_window_start",
         "_window_end",
         "_consistency.state",
+        "_alpha_rate",
     )
 
     def __init__(
@@ -183,6 +189,7 @@ class MassEkf(Observer):
         )
         self._a_u_variance = uncertainty.resistance_std_mps2**2
         self._torque_nm = 0.0
+        self._alpha_rate = 0.0
         self._rolling_s = 0.0
         self._since_excitation_s = -math.inf  # no change of torque seen
         self._torque_fast_nm = self._torque_slow_nm = math.nan
@@ -277,12 +284,17 @@ class MassEkf(Observer):
         return np.array([innovation]), innovation * innovation / s
 
     def _correct_wheel(self, omega_measured: float) -> tuple[float, float]:
+        alpha_before = float(self._xw[1])
         innovation = omega_measured - float(self._xw[0])
         s = float(self._pw[0, 0]) + self._z_omega
         gain = self._pw[:, 0] / s
         self._xw = self._xw + gain * innovation
         i_kh = np.eye(2) - np.outer(gain, [1.0, 0.0])
         self._pw = i_kh @ self._pw @ i_kh.T + self._z_omega * np.outer(gain, gain)
+        rate = (float(self._xw[1]) - alpha_before) / self._dt_s
+        self._alpha_rate += running_mean_weight(self._dt_s, TORQUE_FAST_S) * (
+            rate - self._alpha_rate
+        )
         return innovation, s
 
     def _slip_deviation_mps(self) -> tuple[float, float]:
@@ -402,14 +414,23 @@ class MassEkf(Observer):
         return self._consistency.settled
 
     def _std(self) -> FloatArray:
-        """``sigma_omega`` and ``sigma_F`` from ``P_w`` scaled by the consistency, with the
-        output error that is not noise and what the measurement lag hides,
-        ``T_lag domega/dt``; ``sigma_v`` from ``P_v`` and the creep; the slip's adds both."""
+        """``sigma_omega`` and ``sigma_alpha`` from ``P_w`` scaled by the consistency, with
+        the output error that is not noise and what the measurement lag hides,
+        ``T_lag domega/dt``, and the filter's own lag behind a changing acceleration;
+        ``sigma_F`` from ``sigma_alpha``, the torque's noise and its latest step;
+        ``sigma_v`` from ``P_v``
+        and the creep; the slip's adds both."""
         factor = self._consistency.factor
         excess = float(self._consistency.excess[0])
         lag = self.settings.measurement_lag_s * self._measured_rates()[0]
         omega = math.sqrt(float(self._pw[0, 0]) * factor**2 + excess**2 + lag**2)
-        force = self._inertia / self._radius * math.sqrt(float(self._pw[1, 1])) * factor
+        alpha = math.hypot(
+            math.sqrt(float(self._pw[1, 1])) * factor, self._alpha_rate * WHEEL_FILTER_LAG_S
+        )
+        # A torque step moves F at once, and the wheel's acceleration only as the filter
+        # follows: until then the step itself, T - T_fast, is what F may be off by.
+        torque = math.hypot(self._tuning.torque_noise_nm, self._torque_nm - self._torque_fast_nm)
+        force = math.hypot(self._inertia / self._radius * alpha, self._gear * torque / self._radius)
         vehicle = math.hypot(
             math.sqrt(float(self._pv[0, 0])), self._creep_std_mps(self._radius * float(self._xw[0]))
         )
