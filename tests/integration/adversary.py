@@ -1,6 +1,7 @@
-"""An adversarial node on python-can's ``udp_multicast`` bus, in a process of its own.
+"""An adversarial node on python-can's ``udp_multicast`` bus (or any other), in a process of
+its own.
 
-    python adversary.py KEY_FILE OUT.json
+    python adversary.py KEY_FILE OUT.json [INTERFACE CHANNEL]
 
 It waits for the rig's first wheel-speed frame, then, one attack after the other:
 
@@ -71,12 +72,12 @@ def _wait_for_the_rig(bus: can.BusABC) -> bool:
     return False
 
 
-def main(key_file: str, out: str) -> None:
+def main(key_file: str, out: str, interface: str = "udp_multicast", channel: str = GROUP) -> None:
     key = read_key_file(Path(key_file), key_file)
     sent = {"unkeyed": 0, "wrong_key": 0, "reset_flood": 0, "forged": 0, "spoofed": 0,
             "flood": 0}  # fmt: skip
     ours: set[bytes] = set()  # the forged frames (the bus loops them back to us too)
-    with can.Bus(interface="udp_multicast", channel=GROUP) as bus:
+    with can.Bus(interface=interface, channel=channel) as bus:
         assert _wait_for_the_rig(bus), "the rig never sent"
         encoder = FrameEncoder(DATABASE)
         for attack, signals in (
@@ -124,4 +125,4 @@ def main(key_file: str, out: str) -> None:
 
 
 if __name__ == "__main__":
-    main(*sys.argv[1:3])
+    main(*sys.argv[1:5])

@@ -17,6 +17,7 @@ import re
 import subprocess
 import sys
 from collections import Counter
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -32,8 +33,13 @@ STATUS = DATABASE.get_message_by_name("GwStatus")
 SPEED = DATABASE.get_message_by_name("GwSpeed12")
 WHEELS = DATABASE.get_message_by_name("RigWheelSpeed12")
 SIGMAS = DATABASE.get_message_by_name("GwSpeedStd")
-SIGMAS_BOUND = 3.0
-"""The promise of a valid estimate."""
+SIGMAS_PROMISED = 3.0
+"""The promise of a valid estimate: within 3 sigma ..."""
+BEYOND_SHARE = 0.02
+"""... but for at most this share: a calibrated Gaussian error is beyond 3 sigma on 0.27 % of
+the values, so of ~110 a run one is with a chance of ~26 % ..."""
+SIGMAS_NEVER = 4.0
+"""... and never beyond this (6e-5 of the values: once in ~150 runs)."""
 SIGMA_RESOLUTION = 0.01
 """``EstWheel1SpeedStd``'s step, rad/s."""
 WHEEL_CYCLE_S = 0.002
@@ -46,10 +52,11 @@ REACH = 1.2
 forged frames claim half again as much)."""
 
 
-@pytest.fixture(scope="module")
-def attacked(tmp_path_factory: pytest.TempPathFactory) -> dict:  # type: ignore[type-arg]
-    prefix = _namespace_prefix()
-    tmp = tmp_path_factory.mktemp("attack")
+def run_attacks(
+    tmp: Path, prefix: list[str], bus: str, loop: str, pair_arguments: list[str]
+) -> dict:  # type: ignore[type-arg]
+    """Rig, gateway and adversary on a bus (``bus`` and ``loop``: the gateway config's
+    tables' lines; ``pair_arguments``: ``udp_pair.py``'s after the key file), judged here."""
     text = resolve("paper1-case1").read_text(encoding="utf-8")
     scenario = tmp / "paper1-cut.toml"
     scenario.write_text(
@@ -59,22 +66,32 @@ def attacked(tmp_path_factory: pytest.TempPathFactory) -> dict:  # type: ignore[
     write_key_file(key_file)
     config = tmp / "gateway.toml"
     config.write_text(
-        '[bus]\ninterface = "udp_multicast"\nchannel = "239.74.163.2"\n'
-        "receive_buffer_bytes = 33554432\n"  # the flood is counted, not lost in the kernel
-        "[loop]\nrate_hz = 500.0\n[zenoh]\nenabled = false\n"
+        f"[bus]\n{bus}receive_buffer_bytes = 33554432\n"  # the flood counted, not lost
+        f"[loop]\n{loop}[zenoh]\nenabled = false\n"
         f'[commands]\nenabled = true\nkey_file = "{key_file}"\n',
         encoding="utf-8",
     )
     out = tmp / "attacked.json"
     subprocess.run(
         [*prefix, sys.executable, str(HERE / "udp_pair.py"), str(scenario), str(config),
-         str(out), str(key_file)],
-        check=True, timeout=900,
+         str(out), str(key_file), *pair_arguments],
+        check=True, timeout=2400,
     )  # fmt: skip
     report = json.loads(out.read_text(encoding="utf-8"))
     report["scenario"] = str(scenario)
     print(_outcome_table(report))
     return report  # type: ignore[no-any-return]
+
+
+@pytest.fixture(scope="module")
+def attacked(tmp_path_factory: pytest.TempPathFactory) -> dict:  # type: ignore[type-arg]
+    return run_attacks(
+        tmp_path_factory.mktemp("attack"),
+        _namespace_prefix(),
+        'interface = "udp_multicast"\nchannel = "239.74.163.2"\n',
+        "rate_hz = 500.0\n",
+        [],
+    )
 
 
 def _statuses(report: dict) -> list[dict]:  # type: ignore[type-arg]
@@ -167,9 +184,11 @@ def test_every_process_ends_cleanly(attacked: dict) -> None:  # type: ignore[typ
 
 
 def test_every_frame_sent_is_received_and_counted(attacked: dict) -> None:  # type: ignore[type-arg]
+    """Received, or dropped by the kernel and counted so (SocketCAN; null on UDP)."""
     counters = _counters(attacked)
     rig_sent = int(re.search(r"rig: sent (\d+) frames", attacked["rig_stderr"]).group(1))  # type: ignore[union-attr]
-    assert counters["received"] == rig_sent + sum(attacked["attacks"]["sent"].values())
+    arrived = counters["received"] + (counters["kernel_dropped"] or 0)
+    assert arrived == rig_sent + sum(attacked["attacks"]["sent"].values())
     outcomes = counters["used"] + counters["commands"] + counters["ignored"]
     assert counters["received"] == outcomes + sum(counters["rejected"].values())
 
@@ -199,12 +218,17 @@ def test_no_valid_estimate_leaves_the_reach_of_what_the_rig_measured(attacked: d
 
 
 def test_no_valid_estimate_is_far_beyond_its_sigma_from_the_offline_truth(attacked: dict) -> None:  # type: ignore[type-arg]
-    """The promise is 3 sigma. After the adversary's authenticated Resets the worst of ~117
-    valid estimates a run is 0.8-1.7 sigma, now that a restarted filter is valid only once
-    its innovations say it has settled (settling on time alone, it reached 3.6 sigma). The
-    bound catches what the attacks did before the gateway distrusted a channel a second
-    sender follows (60 sigma) or trusted it again at once (5 sigma)."""
+    """The promise is 3 sigma. Over six runs after the adversary's authenticated Resets
+    the worst of ~110 valid estimates a run was 1.6-3.0 sigma, now that a restarted filter
+    is valid only once its innovations say it has settled (settling on time alone, it
+    reached 3.6 sigma); ~2.5 sigma without attacks. The bounds catch what the attacks did
+    before the gateway distrusted a channel a second sender follows (60 sigma) or trusted
+    it again at once (5 sigma)."""
     errors = _valid_errors(attacked)
     assert errors
-    beyond = [e for e in errors if e[1] > SIGMAS_BOUND * e[2] + SIGMA_RESOLUTION]
-    assert not beyond, beyond
+
+    def beyond(sigmas: float) -> list[tuple[float, float, float]]:
+        return [e for e in errors if e[1] > sigmas * e[2] + SIGMA_RESOLUTION]
+
+    assert not beyond(SIGMAS_NEVER), beyond(SIGMAS_NEVER)
+    assert len(beyond(SIGMAS_PROMISED)) <= BEYOND_SHARE * len(errors), beyond(SIGMAS_PROMISED)

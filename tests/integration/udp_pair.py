@@ -1,9 +1,13 @@
 """The rig emulator and the gateway as two processes on python-can's ``udp_multicast`` bus.
 
     unshare --net --map-root-user python udp_pair.py SCENARIO GATEWAY.toml OUT.json [KEY]
+    python udp_pair.py SCENARIO GATEWAY.toml OUT.json KEY socketcan vcan0 [SPEED]
 
 Run inside a network namespace of its own, whose only interface is loopback: multicast
 then cannot leave the machine (outside one, the group's default route is the real NIC).
+Given an interface and channel (SocketCAN's ``vcan0``, in the VM) it runs the same on
+that bus, the rig at ``SPEED`` plant seconds per wall second (the gateway's config must
+say the same ``time_scale``).
 It starts the gateway, waits for its first ``GwStatus``, runs the rig to the end of its
 scenario, stops the gateway with SIGTERM and writes what each process said and every
 frame it heard on the bus to ``OUT.json``; ``test_udp_multicast.py`` judges them. With
@@ -31,8 +35,9 @@ from railobs.canbus.database import load_database
 
 GROUP = "239.74.163.2"
 """python-can's IPv4 default group, routed to loopback below."""
-START_S = 120.0
-"""How long a process may take to import and open its bus (a guard against a hang only)."""
+START_S = 300.0 if os.environ.get("RAILOBS_IN_VM") == "1" else 120.0
+"""How long a process may take to import and open its bus (a guard against a hang only; in
+the emulated VM an import of NumPy and the observers takes ~45 s, more beside other work)."""
 BIN = Path(sys.executable).parent
 DATABASE = load_database()
 STATUS_ID = DATABASE.get_message_by_name("GwStatus").frame_id
@@ -77,10 +82,19 @@ class Heard(threading.Thread):
                 self.frames.append([time.monotonic(), message.arbitration_id, message.data.hex()])
 
 
-def main(scenario: str, config: str, out: str, key_file: str | None = None) -> None:
-    loopback_only()
+def main(
+    scenario: str,
+    config: str,
+    out: str,
+    key_file: str | None = None,
+    interface: str = "udp_multicast",
+    channel: str = GROUP,
+    speed: str = "1.0",
+) -> None:
+    if interface == "udp_multicast":
+        loopback_only()
     tool = {name: shutil.which(name, path=str(BIN)) for name in ("railobs-gateway", "railobs-sim")}
-    with can.Bus(interface="udp_multicast", channel=GROUP) as bus:
+    with can.Bus(interface=interface, channel=channel) as bus:
         heard = Heard(bus)
         heard.start()
         gateway = subprocess.Popen(
@@ -91,13 +105,14 @@ def main(scenario: str, config: str, out: str, key_file: str | None = None) -> N
         attacks = Path(out).with_suffix(".attacks.json")
         adversary = None if key_file is None else subprocess.Popen(
             [sys.executable, str(Path(__file__).with_name("adversary.py")), key_file,
-             str(attacks)],
+             str(attacks), interface, channel],
             stderr=subprocess.PIPE, text=True,
         )  # fmt: skip
         marks = {"rig started": time.monotonic()}
         rig = subprocess.run(
-            [tool["railobs-sim"], "rig", scenario, "-i", "udp_multicast", "-c", GROUP],
-            capture_output=True, text=True, timeout=600,
+            [tool["railobs-sim"], "rig", scenario, "-i", interface, "-c", channel,
+             "--speed", speed],
+            capture_output=True, text=True, timeout=1800,
         )  # fmt: skip
         marks["rig ended"] = time.monotonic()
         adversary_stderr = "" if adversary is None else adversary.communicate(timeout=600)[1]
@@ -122,4 +137,4 @@ def main(scenario: str, config: str, out: str, key_file: str | None = None) -> N
 
 
 if __name__ == "__main__":
-    main(*sys.argv[1:5])
+    main(*sys.argv[1:8])
