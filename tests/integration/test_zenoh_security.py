@@ -7,11 +7,13 @@ a monitor with another name's certificate sees nothing; one without a certificat
 link at all; a peer with the monitor's own certificate cannot put a forged status.
 """
 
+import contextlib
 import json
 import shutil
 import subprocess
 import sys
 import threading
+from collections.abc import Iterator
 from pathlib import Path
 
 import zenoh
@@ -41,14 +43,31 @@ def _example(folder: Path) -> str:
     return f"tls/127.0.0.1:{PORT}"
 
 
-def _wait_for_health(folder: Path) -> None:
-    """Until the gateway run from ``folder`` answers its health check (its session is up)."""
-    health = [str(BIN / "railobs-gateway"), "health", "--config", "gateway.toml"]
-    for _ in range(HEALTH_ATTEMPTS):
-        checked = subprocess.run(health, cwd=folder, capture_output=True, text=True)
-        if checked.returncode == 0:
-            return
-    raise AssertionError(checked.stderr)
+@contextlib.contextmanager
+def _gateway(folder: Path) -> Iterator[None]:
+    """The gateway of ``folder/gateway.toml``, from when it answers its health check (its
+    session is up) until the block ends; then it must stop cleanly."""
+    gateway = subprocess.Popen(
+        [str(BIN / "railobs-gateway"), "--config", "gateway.toml", "--duration", "60"],
+        cwd=folder, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        health = [str(BIN / "railobs-gateway"), "health", "--config", "gateway.toml"]
+        for _ in range(HEALTH_ATTEMPTS):
+            checked = subprocess.run(health, cwd=folder, capture_output=True, text=True)
+            if checked.returncode == 0:
+                break
+        assert checked.returncode == 0, checked.stderr
+        yield
+    finally:
+        gateway.terminate()
+        _, said = gateway.communicate(timeout=60)
+    assert gateway.returncode == 0, said
+
+
+def _recorded(folder: Path, who: str) -> list[dict]:  # type: ignore[type-arg]
+    """What monitor ``who`` recorded."""
+    return [json.loads(line) for line in (folder / f"{who}.jsonl").read_text().splitlines()]
 
 
 def _monitor(folder: Path, who: str, endpoint: str) -> subprocess.Popen[str]:
@@ -78,12 +97,7 @@ def test_only_the_certified_watcher_in_the_acl_receives_and_nobody_may_publish(
     tmp_path: Path,
 ) -> None:
     endpoint = _example(tmp_path)
-    gateway = subprocess.Popen(
-        [str(BIN / "railobs-gateway"), "--config", "gateway.toml", "--duration", "60"],
-        cwd=tmp_path, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
-    try:
-        _wait_for_health(tmp_path)  # the health check over mutual TLS
+    with _gateway(tmp_path):  # up once it answers its health check over mutual TLS
         stop = threading.Event()
         forged: list[str] = []
         forger = threading.Thread(target=_forge, args=(tmp_path, endpoint, stop, forged))
@@ -94,14 +108,10 @@ def test_only_the_certified_watcher_in_the_acl_receives_and_nobody_may_publish(
                     for who, process in monitors.items()}  # fmt: skip
         stop.set()
         forger.join()
-    finally:
-        gateway.terminate()
-        _, gateway_said = gateway.communicate(timeout=60)
-    assert gateway.returncode == 0, gateway_said
 
     status, said = outcomes["monitor"]
     assert status == 0, said
-    seen = [json.loads(line) for line in (tmp_path / "monitor.jsonl").read_text().splitlines()]
+    seen = _recorded(tmp_path, "monitor")
     keys = {sample["key"] for sample in seen}
     assert keys == {"railobs/rig/gear1/est/ekf-pe", "railobs/rig/gear1/status"}, keys
     assert all(sample["live"] for sample in seen)  # under the gateway's liveliness token
@@ -145,27 +155,19 @@ def test_user_and_password_authentication_admits_only_who_the_dictionary_names(
         '[bus]\ninterface = "virtual"\nchannel = "zenoh-usrpwd"\n'
         f'[zenoh]\nmode = "peer"\nlisten = ["{endpoint}"]\nconfig_file = "{gateway_file}"\n'
     )
-    gateway = subprocess.Popen(
-        [str(BIN / "railobs-gateway"), "--config", "gateway.toml", "--duration", "60"],
-        cwd=tmp_path, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
-    try:
-        _wait_for_health(tmp_path)  # with the gateway's own name and password
-        outcomes = {}
+    outcomes = {}
+    with _gateway(tmp_path):  # its health check links with its own name and password
         for who, password in (("monitor", "monitor-secret"), ("liar", "guessed")):
             name = _usrpwd(tmp_path, "monitor", password)
             (tmp_path / f"{who}-zenoh.json5").write_text((tmp_path / name).read_text())
             process = _monitor(tmp_path, who, endpoint)
             outcomes[who] = (process.wait(timeout=120), process.communicate()[1])
-    finally:
-        gateway.terminate()
-        _, gateway_said = gateway.communicate(timeout=60)
-    assert gateway.returncode == 0, gateway_said
 
     status, said = outcomes["monitor"]
     assert status == 0, said
-    seen = [json.loads(line) for line in (tmp_path / "monitor.jsonl").read_text().splitlines()]
-    assert {sample["key"] for sample in seen} >= {"railobs/rig/gear1/status"}
+    assert {sample["key"] for sample in _recorded(tmp_path, "monitor")} >= {
+        "railobs/rig/gear1/status"
+    }
 
     status, said = outcomes["liar"]
     assert status == 2 and "cannot open a client Zenoh session" in said, said

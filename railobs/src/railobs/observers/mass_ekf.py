@@ -71,6 +71,7 @@ import numpy as np
 from railobs.config import bounds
 from railobs.contact.polach import FloatArray
 from railobs.observers.base import Observer, ObserverSettings
+from railobs.observers.robust_lmi import RobustLmi
 from railobs.observers.uncertainty import Consistency, running_mean_weight
 from railobs.plants.base import Plant
 from railobs.plants.locomotive import LocomotiveParams, LocomotivePlant
@@ -130,15 +131,10 @@ class MassEkf(Observer):
     """The vehicle-speed estimator on plant C that learns the train's mass."""
 
     name = "mass-ekf"
-    input_names = ("motor_torque_nm",)
-    measurement_names = ("omega_wheel_radps",)
-    estimate_names = (
-        "omega_wheel_radps",
-        "slip_velocity_mps",
-        "vehicle_speed_mps",
-        "reference_speed_mps",
-        "creep_force_axle_n",
-    )
+    input_names = RobustLmi.input_names
+    measurement_names = RobustLmi.measurement_names
+    estimate_names = (*RobustLmi.estimate_names, "creep_force_axle_n")
+    """Paper 3's estimator's, and the creep force it estimates on the way."""
     snapshot_attributes = (
         "_xw",
         "_pw",
