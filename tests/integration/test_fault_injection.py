@@ -168,6 +168,11 @@ def _outcome_table(report: dict) -> str:  # type: ignore[type-arg]
     lines = ["| attack | frames | flagged |", "|---|---|---|"]
     lines += [f"| {a} | {n} | {f} |" for a, n, f in rows]
     lines.append(f"highest valid wheel-1 estimate {top:.2f} rad/s, rig's peak {peak:.2f} rad/s")
+    wheel_frames = sum(1 for frame_id, _ in _gateways(report) if frame_id == WHEELS.frame_id)
+    lines.append(f"rig wheel frames heard {wheel_frames}, the recorder's kernel drops "
+                 f"{report['heard_dropped']}; gateway CAN frames too late "
+                 f"{counters.get('can_late')}, its kernel drops "
+                 f"{counters.get('kernel_dropped')}")  # fmt: skip
     errors = _valid_errors(report)
     if errors:
         worst = max(errors, key=lambda e: e[1] / e[2])
@@ -181,6 +186,14 @@ def test_every_process_ends_cleanly(attacked: dict) -> None:  # type: ignore[typ
     assert attacked["gateway_exit"] == 0, attacked["gateway_stderr"]
     assert attacked["rig_exit"] == 0, attacked["rig_stderr"]
     assert attacked["adversary_exit"] == 0, attacked["adversary_stderr"]
+
+
+def test_the_recorder_heard_every_frame_of_the_rig(attacked: dict) -> None:  # type: ignore[type-arg]
+    """What the judgement of the estimates stands on: frame ``k`` of ``RigWheelSpeed12``
+    is the plant's time ``k`` cycles, so none may be missing from the recording."""
+    assert not attacked["heard_dropped"], attacked["heard_dropped"]
+    wheel_frames = sum(1 for frame_id, _ in _gateways(attacked) if frame_id == WHEELS.frame_id)
+    assert wheel_frames == round(SIMULATED_S / WHEEL_CYCLE_S) + 1
 
 
 def test_every_frame_sent_is_received_and_counted(attacked: dict) -> None:  # type: ignore[type-arg]

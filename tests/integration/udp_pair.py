@@ -32,6 +32,7 @@ import can
 from waiting import until
 
 from railobs.canbus.database import load_database
+from railobs_gateway.kernel_drops import DropCountingReader
 
 GROUP = "239.74.163.2"
 """python-can's IPv4 default group, routed to loopback below."""
@@ -61,6 +62,8 @@ class Heard(threading.Thread):
     def __init__(self, bus: can.BusABC) -> None:
         super().__init__(daemon=True)
         self.bus, self.frames, self.stop = bus, [], threading.Event()
+        self.reader = DropCountingReader(bus) if DropCountingReader.suits(bus) else None
+        """On SocketCAN: the kernel's count of the frames this recorder lost."""
         with socket.socket(fileno=os.dup(bus.fileno())) as raw:
             try:
                 raw.setsockopt(socket.SOL_SOCKET, SO_RCVBUFFORCE, RECEIVE_BUFFER_BYTES)
@@ -76,8 +79,9 @@ class Heard(threading.Thread):
         )
 
     def run(self) -> None:
+        receive = self.bus.recv if self.reader is None else self.reader.recv
         while not self.stop.is_set():
-            message = self.bus.recv(timeout=0.1)
+            message = receive(0.1)
             if message is not None:
                 self.frames.append([time.monotonic(), message.arbitration_id, message.data.hex()])
 
@@ -129,6 +133,7 @@ def main(
         "rig_stderr": rig.stderr,
         "marks": marks,
         "heard": heard.frames,
+        "heard_dropped": None if heard.reader is None else heard.reader.dropped,
         "adversary_exit": None if adversary is None else adversary.returncode,
         "adversary_stderr": adversary_stderr,
         "attacks": json.loads(attacks.read_text()) if attacks.exists() else {},

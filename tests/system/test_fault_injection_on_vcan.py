@@ -19,6 +19,7 @@ from test_fault_injection import (  # noqa: F401  (collected here, on vcan0)
     test_every_process_ends_cleanly,
     test_no_valid_estimate_is_far_beyond_its_sigma_from_the_offline_truth,
     test_no_valid_estimate_leaves_the_reach_of_what_the_rig_measured,
+    test_the_recorder_heard_every_frame_of_the_rig,
 )
 
 SPEED = 0.1 if IN_VM else 1.0

@@ -34,6 +34,8 @@ class Counters:
     can_send_failures: int = 0
     can_dropped: int = 0
     """Frames the publisher's queue had no room for (the loop never waits on it)."""
+    can_late: int = 0
+    """Frames not sent because they could not leave within ``LATE_PERIODS`` loop periods."""
     zenoh_published: int = 0
     zenoh_dropped: int = 0
     kernel_dropped: int = 0
@@ -86,6 +88,7 @@ class Counters:
             "can_published": self.can_published,
             "can_send_failures": self.can_send_failures,
             "can_dropped": self.can_dropped,
+            "can_late": self.can_late,
             "zenoh_published": self.zenoh_published,
             "zenoh_dropped": self.zenoh_dropped,
             "kernel_dropped": self.kernel_dropped if self.kernel_counted else None,
@@ -105,6 +108,7 @@ class Counters:
             f"+ other nodes' {self.ignored} + rejected {sum(self.rejected.values())} "
             f"({rejected}); loop ticks {self.ticks}, overruns {self.overruns}; published on CAN "
             f"{self.can_published} (send failures {self.can_send_failures}, dropped "
-            f"{self.can_dropped}), on Zenoh {self.zenoh_published} (dropped {self.zenoh_dropped}); "
-            f"speeds left out as implausible {self.implausible_samples}"
+            f"{self.can_dropped}, too late {self.can_late}), on Zenoh {self.zenoh_published} "
+            f"(dropped {self.zenoh_dropped}); speeds left out as implausible "
+            f"{self.implausible_samples}"
         )

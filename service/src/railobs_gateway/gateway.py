@@ -59,6 +59,8 @@ INPUT_FRAMES = (
 )  # fmt: skip
 """Bit ``k`` of ``GwStatus.InputStale`` is frame ``k`` here."""
 OWN_STATUS_FRAMES = ("GwStatus", "GwInputHealth", "GwCounters")
+LATE_PERIODS = 5
+"""A tick's frames that cannot leave within this many loop periods are not sent."""
 UNITS = (("_radps", "rad/s"), ("_mps", "m/s"), ("_n", "N"), ("_nm", "N m"), ("_bar", "bar"))
 
 
@@ -255,7 +257,9 @@ class Gateway:
             self._bus, self._decoder, self._store, self.counters, self._command, self._clock, stop,
             self._scale, self._second,
         )  # fmt: skip
-        can_out = CanPublisher(self._bus, self.counters, self._second.sent)
+        can_out = CanPublisher(
+            self._bus, self.counters, self._second.sent, LATE_PERIODS / self.config.loop.rate_hz
+        )
         zenoh_out = None if zenoh_session is None else ZenohPublisher(zenoh_session, self.counters)
         receiver.start()
         can_out.start()

@@ -1,7 +1,10 @@
 """Publishing off the loop's thread: the loop hands frames and samples over and never waits.
 
 Each publisher owns a bounded queue and a thread. A full queue drops what
-did not fit and counts it; the loop goes on.
+did not fit and counts it; the loop goes on. On CAN a batch that could not
+leave within ``max_latency_s`` of its tick (a starved publisher thread) is
+dropped and counted too: a controller takes a frame for now, and an estimate
+seconds old would be wrong while flagged valid.
 """
 
 from __future__ import annotations
@@ -9,7 +12,9 @@ from __future__ import annotations
 import json
 import queue
 import threading
+import time
 from collections import deque
+from collections.abc import Callable
 from typing import Any
 
 import can
@@ -26,15 +31,20 @@ class CanPublisher(threading.Thread):
         bus: can.BusABC,
         counters: Counters,
         sent: deque[tuple[int, bytes]] | None = None,
+        max_latency_s: float = float("inf"),
+        clock: Callable[[], float] = time.monotonic,
     ) -> None:
         super().__init__(name="can-publish", daemon=True)
         self._bus, self._counters = bus, counters
         self._sent = deque(maxlen=1) if sent is None else sent
-        self._queue: queue.Queue[list[tuple[int, bytes]] | None] = queue.Queue(QUEUE_LENGTH)
+        self._max_latency_s, self._clock = max_latency_s, clock
+        self._queue: queue.Queue[tuple[float, list[tuple[int, bytes]]] | None] = queue.Queue(
+            QUEUE_LENGTH
+        )
 
     def publish(self, frames: list[tuple[int, bytes]]) -> None:
         try:
-            self._queue.put_nowait(frames)
+            self._queue.put_nowait((self._clock(), frames))
         except queue.Full:
             self._counters.can_dropped += len(frames)
 
@@ -44,7 +54,11 @@ class CanPublisher(threading.Thread):
         self.join(timeout=2.0)
 
     def run(self) -> None:
-        while (frames := self._queue.get()) is not None:
+        while (batch := self._queue.get()) is not None:
+            queued_s, frames = batch
+            if self._clock() - queued_s > self._max_latency_s:
+                self._counters.can_late += len(frames)
+                continue
             for frame_id, data in frames:
                 self._sent.append((frame_id, data))  # before it can echo back
                 message = can.Message(arbitration_id=frame_id, data=data, is_extended_id=False)
