@@ -1,0 +1,46 @@
+"""The CAN publisher: what it sends, what it drops, and that nothing goes out stale."""
+
+import can
+
+from railobs_gateway.counters import Counters
+from railobs_gateway.publishers import CanPublisher
+
+
+class _Clock:
+    def __init__(self) -> None:
+        self.now_s = 0.0
+
+    def __call__(self) -> float:
+        return self.now_s
+
+
+def test_a_batch_that_waited_past_its_latency_is_dropped_and_counted_not_sent() -> None:
+    clock, counters = _Clock(), Counters()
+    with (
+        can.Bus(interface="virtual", channel="late") as bus,
+        can.Bus(interface="virtual", channel="late") as listener,
+    ):
+        publisher = CanPublisher(bus, counters, max_latency_s=0.05, clock=clock)
+        publisher.publish([(0x200, bytes(8))])  # queued at 0 s, sent while fresh
+        publisher.publish([(0x201, bytes(8)), (0x202, bytes(8))])
+        clock.now_s = 0.06  # the thread starts late: both batches have waited 60 ms
+        publisher.start()
+        publisher.close()
+        heard = listener.recv(timeout=0.1)
+    assert heard is None
+    assert counters.can_late == 3 and counters.can_published == 0
+
+
+def test_a_fresh_batch_is_sent_in_order() -> None:
+    clock, counters = _Clock(), Counters()
+    with (
+        can.Bus(interface="virtual", channel="fresh") as bus,
+        can.Bus(interface="virtual", channel="fresh") as listener,
+    ):
+        publisher = CanPublisher(bus, counters, max_latency_s=0.05, clock=clock)
+        publisher.start()
+        publisher.publish([(0x200, bytes(8)), (0x201, bytes(8))])
+        publisher.close()
+        ids = [listener.recv(timeout=1.0).arbitration_id for _ in range(2)]  # type: ignore[union-attr]
+    assert ids == [0x200, 0x201]
+    assert counters.can_published == 2 and counters.can_late == 0
