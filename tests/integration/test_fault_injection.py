@@ -53,14 +53,19 @@ forged frames claim half again as much)."""
 
 
 def run_attacks(
-    tmp: Path, prefix: list[str], bus: str, loop: str, pair_arguments: list[str]
+    tmp: Path,
+    prefix: list[str],
+    bus: str,
+    loop: str,
+    pair_arguments: list[str],
+    simulated_s: float = SIMULATED_S,
 ) -> dict:  # type: ignore[type-arg]
     """Rig, gateway and adversary on a bus (``bus`` and ``loop``: the gateway config's
     tables' lines; ``pair_arguments``: ``udp_pair.py``'s after the key file), judged here."""
     text = resolve("paper1-case1").read_text(encoding="utf-8")
     scenario = tmp / "paper1-cut.toml"
     scenario.write_text(
-        re.sub(r"(?m)^duration_s = .*$", f"duration_s = {SIMULATED_S}", text, count=1), "utf-8"
+        re.sub(r"(?m)^duration_s = .*$", f"duration_s = {simulated_s}", text, count=1), "utf-8"
     )
     key_file = tmp / "gateway.key"
     write_key_file(key_file)
@@ -78,7 +83,7 @@ def run_attacks(
         check=True, timeout=2400,
     )  # fmt: skip
     report = json.loads(out.read_text(encoding="utf-8"))
-    report["scenario"] = str(scenario)
+    report["scenario"], report["simulated_s"] = str(scenario), simulated_s
     print(_outcome_table(report))
     return report  # type: ignore[no-any-return]
 
@@ -193,7 +198,7 @@ def test_the_recorder_heard_every_frame_of_the_rig(attacked: dict) -> None:  # t
     is the plant's time ``k`` cycles, so none may be missing from the recording."""
     assert not attacked["heard_dropped"], attacked["heard_dropped"]
     wheel_frames = sum(1 for frame_id, _ in _gateways(attacked) if frame_id == WHEELS.frame_id)
-    assert wheel_frames == round(SIMULATED_S / WHEEL_CYCLE_S) + 1
+    assert wheel_frames == round(attacked["simulated_s"] / WHEEL_CYCLE_S) + 1
 
 
 def test_every_frame_sent_is_received_and_counted(attacked: dict) -> None:  # type: ignore[type-arg]

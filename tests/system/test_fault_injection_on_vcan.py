@@ -24,6 +24,9 @@ from test_fault_injection import (  # noqa: F401  (collected here, on vcan0)
 
 SPEED = 0.1 if IN_VM else 1.0
 """Plant seconds per wall second (the VM keeps a tenth), for the rig and the gateway."""
+SIMULATED_S = 4.0
+"""The attacks take ~7 s of wall time, 0.7 s of the rig's at the VM's pace: 4 s of paper 1
+leaves the gateway ~3 s to be judged after them (40 s in the VM)."""
 
 
 @pytest.fixture(scope="module")
@@ -34,4 +37,5 @@ def attacked(tmp_path_factory: pytest.TempPathFactory) -> dict:  # type: ignore[
         'interface = "socketcan"\nchannel = "vcan0"\n',
         f"rate_hz = {100.0 if IN_VM else 500.0}\ntime_scale = {SPEED}\n",
         ["socketcan", "vcan0", str(SPEED)],
+        SIMULATED_S,
     )

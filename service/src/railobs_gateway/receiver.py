@@ -1,10 +1,12 @@
 """The CAN receive thread: kernel filters, the codec's checks, the latest-value store; on
-SocketCAN, the kernel's count of the frames it dropped (:mod:`.kernel_drops`)."""
+SocketCAN, the kernel's count of the frames it dropped (:mod:`.kernel_drops`) and the time
+it took each in: a value's age runs from then, not from when this thread got to it."""
 
 from __future__ import annotations
 
 import math
 import threading
+import time
 from collections import deque
 from collections.abc import Callable, Sequence
 
@@ -89,7 +91,12 @@ class Receiver(threading.Thread):
             return True
         if message is None:
             return False
-        self.handle(message, self._clock())
+        arrival_s = self._clock()
+        if self._reader is not None and message.timestamp > 0:
+            # How long it waited in the socket since the kernel took it (SO_TIMESTAMPNS):
+            # a receiver that falls behind must not make an old value look fresh.
+            arrival_s -= max(time.time() - message.timestamp, 0.0)
+        self.handle(message, arrival_s)
         return True
 
     def handle(self, message: can.Message, arrival_s: float) -> None:
