@@ -35,7 +35,7 @@ def attacked(tmp_path_factory: pytest.TempPathFactory) -> dict:  # type: ignore[
         tmp_path_factory.mktemp("attack-vcan"),
         [],
         'interface = "socketcan"\nchannel = "vcan0"\n',
-        f"rate_hz = {100.0 if IN_VM else 500.0}\ntime_scale = {SPEED}\n",
+        f"rate_hz = {500.0 * SPEED}\ntime_scale = {SPEED}\n",  # 500 Hz of the plant's
         ["socketcan", "vcan0", str(SPEED)],
         SIMULATED_S,
     )
