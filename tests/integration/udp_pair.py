@@ -105,7 +105,9 @@ def main(
             [tool["railobs-gateway"], "--config", config, "--log-json"],
             stderr=subprocess.PIPE, text=True,
         )  # fmt: skip
-        gateway_up = until(lambda: bool(heard.frames), START_S)
+        gateway_up = until(lambda: bool(heard.frames) or gateway.poll() is not None, START_S)
+        if gateway.poll() is not None:  # it refused its configuration: nothing to run
+            raise SystemExit(f"the gateway ended at start: {gateway.communicate()[1]}")
         attacks = Path(out).with_suffix(".attacks.json")
         adversary = None if key_file is None else subprocess.Popen(
             [sys.executable, str(Path(__file__).with_name("adversary.py")), key_file,

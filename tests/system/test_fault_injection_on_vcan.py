@@ -22,11 +22,13 @@ from test_fault_injection import (  # noqa: F401  (collected here, on vcan0)
     test_the_recorder_heard_every_frame_of_the_rig,
 )
 
-SPEED = 0.1 if IN_VM else 1.0
-"""Plant seconds per wall second (the VM keeps a tenth), for the rig and the gateway."""
-SIMULATED_S = 4.0
-"""The attacks take ~7 s of wall time, 0.7 s of the rig's at the VM's pace: 4 s of paper 1
-leaves the gateway ~3 s to be judged after them (40 s in the VM)."""
+SPEED = 0.05 if IN_VM else 1.0
+"""Plant seconds per wall second, for the rig and the gateway. In the VM five processes share
+two emulated cores: at a tenth, with the gateway's loop at 100 Hz, its receiver fell behind
+its socket, and (its values dated by the kernel) nothing was valid."""
+SIMULATED_S = 3.0
+"""The attacks take ~7 s of wall time, 0.35 s of the rig's in the VM: 3 s of paper 1 (its
+wheels' speeds valid from ~1.5 s) leave the rest to be judged (60 s in the VM)."""
 
 
 @pytest.fixture(scope="module")
@@ -35,7 +37,7 @@ def attacked(tmp_path_factory: pytest.TempPathFactory) -> dict:  # type: ignore[
         tmp_path_factory.mktemp("attack-vcan"),
         [],
         'interface = "socketcan"\nchannel = "vcan0"\n',
-        f"rate_hz = {500.0 * SPEED}\ntime_scale = {SPEED}\n",  # 500 Hz of the plant's
+        f"rate_hz = {100.0 if IN_VM else 500.0}\ntime_scale = {SPEED}\n",
         ["socketcan", "vcan0", str(SPEED)],
         SIMULATED_S,
     )
