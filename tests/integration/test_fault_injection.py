@@ -244,6 +244,11 @@ def test_no_valid_estimate_is_far_beyond_its_sigma_from_the_offline_truth(attack
     it again at once (5 sigma)."""
     errors = _valid_errors(attacked)
     assert errors
+    assert_within_their_sigma(errors)
+
+
+def assert_within_their_sigma(errors: list[tuple[float, float, float]]) -> None:
+    """None beyond :data:`SIGMAS_NEVER`, at most :data:`BEYOND_SHARE` beyond the promise."""
 
     def beyond(sigmas: float) -> list[tuple[float, float, float]]:
         return [e for e in errors if e[1] > sigmas * e[2] + SIGMA_RESOLUTION]
