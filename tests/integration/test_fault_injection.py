@@ -227,6 +227,10 @@ def test_each_attack_is_refused_or_flagged_under_its_reason(attacked: dict) -> N
     statuses = _statuses(attacked)
     assert any(s["ForeignSender"] for s in statuses)
     assert any(s["InputConflict"] for s in statuses)
+    health = DATABASE.get_message_by_name("GwInputHealth").frame_id
+    conflicts = [DATABASE.decode_message(health, bytes.fromhex(data))["InputConflict"]
+                 for _, frame_id, data in attacked["heard"] if frame_id == health]  # fmt: skip
+    assert 1 in conflicts  # bit 0, RigWheelSpeed12: the frame the forger follows, and only it
 
 
 def test_no_valid_estimate_leaves_the_reach_of_what_the_rig_measured(attacked: dict) -> None:  # type: ignore[type-arg]
