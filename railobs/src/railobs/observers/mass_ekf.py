@@ -72,7 +72,7 @@ from railobs.config import bounds
 from railobs.contact.polach import FloatArray
 from railobs.observers.base import Observer, ObserverSettings
 from railobs.observers.robust_lmi import RobustLmi
-from railobs.observers.uncertainty import Consistency, running_mean_weight
+from railobs.observers.uncertainty import Consistency, running_mean_weight, std_limits
 from railobs.plants.base import Plant
 from railobs.plants.locomotive import LocomotiveParams, LocomotivePlant
 
@@ -196,6 +196,8 @@ class MassEkf(Observer):
         self._window_end: tuple[float, float, float] | None = None
         self._excitation_nm = tuning.excitation_share * plant.drive.max_torque_nm
         self._consistency = Consistency(1, uncertainty)
+        floor, share = std_limits(("vehicle_speed_mps",), uncertainty, self.wheel_load_n)
+        self._speed_limit = float(floor[0]), float(share[0])
         self._dt_s = settings.period_s
 
     def _unknown_slip_variance(self, speed_mps: float) -> float:
@@ -394,11 +396,10 @@ class MassEkf(Observer):
         return t.creep_velocity_mps + t.creep_share * abs(circumferential_mps)
 
     def _speed_known(self) -> bool:
-        """The vehicle speed's ``sigma`` within a valid one's limit."""
-        limits = self.settings.uncertainty
-        v, variance = float(self._xv[0]), float(self._pv[0, 0])
-        bound = max(limits.speed_std_floor_mps, limits.max_speed_std_rel * abs(v))
-        return variance <= bound * bound
+        """The vehicle speed's ``sigma`` within a valid one's limit (:func:`std_limits`)."""
+        floor, share = self._speed_limit
+        bound = max(floor, share * abs(float(self._xv[0])))
+        return float(self._pv[0, 0]) <= bound * bound
 
     # -- what is published ---------------------------------------------------------------
 
