@@ -1,5 +1,8 @@
 """The CAN publisher: what it sends, what it drops, and that nothing goes out stale."""
 
+import contextlib
+from collections.abc import Iterator
+
 import can
 
 from railobs_gateway.counters import Counters
@@ -14,13 +17,21 @@ class _Clock:
         return self.now_s
 
 
-def test_a_batch_that_waited_past_its_latency_is_dropped_and_counted_not_sent() -> None:
+@contextlib.contextmanager
+def _publisher(channel: str) -> Iterator[tuple[CanPublisher, can.BusABC, _Clock, Counters]]:
+    """A publisher allowing 50 ms on a virtual bus, a listener beside it, its clock and
+    counters (the thread not yet started)."""
     clock, counters = _Clock(), Counters()
     with (
-        can.Bus(interface="virtual", channel="late") as bus,
-        can.Bus(interface="virtual", channel="late") as listener,
+        can.Bus(interface="virtual", channel=channel) as bus,
+        can.Bus(interface="virtual", channel=channel) as listener,
     ):
         publisher = CanPublisher(bus, counters, max_latency_s=0.05, clock=clock)
+        yield publisher, listener, clock, counters
+
+
+def test_a_batch_that_waited_past_its_latency_is_dropped_and_counted_not_sent() -> None:
+    with _publisher("late") as (publisher, listener, clock, counters):
         publisher.publish([(0x200, bytes(8))])  # queued at 0 s, sent while fresh
         publisher.publish([(0x201, bytes(8)), (0x202, bytes(8))])
         clock.now_s = 0.06  # the thread starts late: both batches have waited 60 ms
@@ -32,12 +43,7 @@ def test_a_batch_that_waited_past_its_latency_is_dropped_and_counted_not_sent() 
 
 
 def test_a_fresh_batch_is_sent_in_order() -> None:
-    clock, counters = _Clock(), Counters()
-    with (
-        can.Bus(interface="virtual", channel="fresh") as bus,
-        can.Bus(interface="virtual", channel="fresh") as listener,
-    ):
-        publisher = CanPublisher(bus, counters, max_latency_s=0.05, clock=clock)
+    with _publisher("fresh") as (publisher, listener, _, counters):
         publisher.start()
         publisher.publish([(0x200, bytes(8)), (0x201, bytes(8))])
         publisher.close()

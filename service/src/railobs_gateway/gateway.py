@@ -138,15 +138,15 @@ class Gateway:
         channels = sorted(set(channel_map.inputs.values()))
         self._store = LatestValues(channels)
         self._rate_check = RateCheck(plant, channels)
-        self._frame_of_channel = {
-            channels.index(channel): frame for (frame, _), channel in channel_map.inputs.items()
-        }
         self._implausible_s: dict[str, float] = {}
         self._channels_of_frame = {
             frame: self._store.index_of(
                 [channel for (of, _), channel in channel_map.inputs.items() if of == frame]
             )
             for frame in channel_map.input_frames
+        }
+        self._frame_of_channel = {
+            int(i): frame for frame, indices in self._channels_of_frame.items() for i in indices
         }
         loop = config.loop
         self._scale = loop.time_scale
@@ -166,8 +166,8 @@ class Gateway:
         self._used_frames = [name for name in INPUT_FRAMES if name in channel_map.input_frames]
         cycles_s = {
             name: cycle_time_s(database, name)
-            for name in (*self._used_frames, *self._estimate_encoder.frame_names, "GwStatus",
-                         "GwInputHealth", "GwCounters")
+            for name in (*self._used_frames, *self._estimate_encoder.frame_names,
+                         *OWN_STATUS_FRAMES)
         }  # fmt: skip
         # Overdue after its cycle in wall seconds: an emulated rig slowed down sends slower.
         self._stale_after_s = {

@@ -52,7 +52,7 @@ class RateCheck:
         x = self._x.copy()
         x[self._state_of] = np.where(np.isfinite(values[self._checked]), values[self._checked], 0)
         u = np.array([values[i] if i >= 0 else np.nan for i in self._inputs])
-        bounds = self._plant.max_rates(x, np.nan_to_num(u)) if np.isfinite(u).all() else None
+        bounds = self._plant.max_rates(x, u) if np.isfinite(u).all() else None
         implausible = []
         for i, state in zip(self._checked, self._state_of, strict=True):
             value, age = float(values[i]), float(ages_s[i])
