@@ -80,6 +80,7 @@ METRIC_KEYS = {
     "vehicle_speed_max_err_kmh",
     "vehicle_speed_max_err_pct",
     "mu_mae_whole_run",
+    "mu_mae_observable",
     "coverage",
     "not_valid_share",
     "valid_max_err",

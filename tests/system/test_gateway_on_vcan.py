@@ -264,13 +264,16 @@ def test_a_killed_rig_is_seen_stale_and_a_restarted_one_is_taken_again(tmp_path:
     with Candump(tmp_path / "status.log", filters=f"{STATUS_ID:03X}:7FF") as candump:
         gateway = start_gateway(config)
         gateway_up = wait_for(lambda: bool(status_frames(candump)))
-        fresh, stale = {}, {}
+        fresh, stale, rig_errors = {}, {}, {}
         for run in ("first", "second"):
             started = time.time()
-            rig = subprocess.Popen(rig_command, stderr=subprocess.DEVNULL)
-            fresh[run] = wait_for(fresh_since(candump, started))  # takes its inputs
-            rig.kill()  # no clean stop: the frames just end
-            rig.wait(timeout=START_S)
+            rig_log = tmp_path / f"{run}-rig.stderr"
+            with rig_log.open("w") as rig_stderr:
+                rig = subprocess.Popen(rig_command, stderr=rig_stderr)
+                fresh[run] = wait_for(fresh_since(candump, started))  # takes its inputs
+                rig.kill()  # no clean stop: the frames just end
+                rig.wait(timeout=START_S)
+            rig_errors[run] = rig_log.read_text()
             stale[run] = wait_for(stale_since(candump, time.time()))
         gateway.send_signal(signal.SIGTERM)
         _, stderr = gateway.communicate(timeout=START_S)
@@ -278,7 +281,10 @@ def test_a_killed_rig_is_seen_stale_and_a_restarted_one_is_taken_again(tmp_path:
     assert gateway.returncode == 0, stderr
     assert gateway_up, "the gateway sent no GwStatus"
     for run in ("first", "second"):
-        assert fresh[run], f"{run} rig: the gateway never saw its inputs fresh"
+        assert fresh[run], (
+            f"{run} rig: the gateway never saw its inputs fresh; the rig said:\n"
+            f"{rig_errors[run]}\nthe gateway said:\n{stderr}"
+        )
         assert stale[run], f"{run} rig: the gateway never flagged its inputs stale once killed"
     counters = exit_counters(stderr)
     outcomes = counters["used"] + counters["commands"] + counters["ignored"]

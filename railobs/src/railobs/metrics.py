@@ -18,6 +18,8 @@ sensors) leaves unknown series NaN, and the metrics that need them are None.
   reference (vehicle or roller) speed error while the truth is above 10 km/h.
 - ``mu_mae_whole_run``: the friction coefficient's mean error over every tick,
   coasting included (``mu_mae`` sees only the loaded ones).
+- ``mu_mae_observable``: its mean error over the ticks each contact's estimate
+  says the friction is observable now (flagged valid); None if it never does.
 - ``coverage``: per estimate with a truth, the share of ticks whose truth lies
   within ``+-2 sigma`` of the estimate (``sigma`` its published standard deviation).
 - ``not_valid_share``: per estimate, the share of ticks it was flagged not valid.
@@ -61,6 +63,7 @@ class Metrics:
     vehicle_speed_max_err_kmh: float | None
     vehicle_speed_max_err_pct: float | None
     mu_mae_whole_run: float | None
+    mu_mae_observable: float | None
     coverage: dict[str, float]
     not_valid_share: dict[str, float]
     valid_max_err: dict[str, float | None]
@@ -93,6 +96,8 @@ def evaluate(run: Run, estimates: EstimateSeries, observer: str) -> Metrics:
     errors = {name: estimates.column(name) - actual for name, actual in truths.items()}
     valid = {name: estimates.valid[:, estimates.names.index(name)] for name in errors}
     mu_errors = [np.abs(e) for name, e in errors.items() if name.startswith("mu_")]
+    mu_observable = [np.abs(e)[valid[n]] for n, e in errors.items() if n.startswith("mu_")]
+    observed = np.concatenate(mu_observable) if mu_observable else np.empty(0)
     return Metrics(
         observer=observer,
         scenario=str(run.meta.get("scenario", "")),
@@ -104,6 +109,7 @@ def evaluate(run: Run, estimates: EstimateSeries, observer: str) -> Metrics:
         vehicle_speed_max_err_kmh=vehicle_kmh,
         vehicle_speed_max_err_pct=vehicle_pct,
         mu_mae_whole_run=float(np.mean(mu_errors)) if mu_errors else None,
+        mu_mae_observable=float(observed.mean()) if observed.size else None,
         coverage={
             name: float(np.mean(np.abs(e) <= 2.0 * estimates.std_of(name)))
             for name, e in errors.items()

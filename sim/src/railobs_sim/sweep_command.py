@@ -34,6 +34,7 @@ SUMMARY_METRICS = (
     "speed_rms_rel_err_pct",
     "mu_mae",
     "mu_mae_whole_run",
+    "mu_mae_observable",
     "creep_force_err_norm",
     "brake_distance_err_m",
     "vehicle_speed_max_err_pct",
