@@ -75,6 +75,20 @@ def test_the_wheelset_observers_on_a_stop_braking_off_the_papers_cases() -> None
         assert share is None or share <= 0.05, (name, share)
 
 
+def test_a_friction_said_observable_is_within_the_issues_target() -> None:
+    """Wherever a friction estimate is flagged valid (observable now) its mean error is at most
+    0.02 (issue 11's target; ``max_mu_std`` is 0.02). On this subset only ekf-pe says so, in
+    two cases (0.006, 0.015). Over the full sweep ekf-pe (0.025) and disturbance-kf (0.027)
+    miss it in a case, and ekf-mu never says its friction is observable (``docs/sweep.md``)."""
+    observed = 0
+    for result in _all():
+        for observer, metrics in result.metrics.items():
+            error = metrics["mu_mae_observable"]
+            observed += error is not None
+            assert error is None or error <= 0.02, (observer, error, result.variation)
+    assert observed  # somewhere a friction was said observable: the bound was put to the test
+
+
 @pytest.mark.parametrize("observer", ["robust-lmi", "mass-ekf"])
 def test_the_vehicle_speed_is_never_valid_and_more_than_3_percent_off(observer: str) -> None:
     for case in range(SUBSET["locomotive"]):

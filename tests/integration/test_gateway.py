@@ -74,6 +74,7 @@ def write(tmp_path: Path, text: str) -> Path:
         ('[plant]\nname = "tram"\n', "plant.name"),
         ('[zenoh]\nmode = "mesh"\n', "zenoh.mode"),
         ("[bus]\nbitrate = -5\n", "bus.bitrate"),
+        ('[[observers]]\nname = "ekf-pe"\nbelief_mu0 = 1.5\n', "observers[0].belief_mu0"),
     ],
 )
 def test_a_bad_config_names_its_key(tmp_path: Path, text: str, key: str) -> None:

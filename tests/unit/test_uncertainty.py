@@ -81,7 +81,7 @@ def test_a_model_following_speed_drifts_as_far_as_its_mass_may_be_off() -> None:
 def test_the_limit_of_each_kind() -> None:
     names = ("omega_lr_radps", "reference_speed_mps", "mu_lr", "creep_force_lr_n", "pad_x")
     floor, share = std_limits(names, SETTINGS, wheel_load_n=85.0)
-    assert floor.tolist() == [0.04, 0.04, 0.03, 0.02 * 85.0, 0.05]
+    assert floor.tolist() == [0.04, 0.04, 0.02, 0.02 * 85.0, 0.05]
     assert share.tolist() == [0.015, 0.015, 0.0, 0.25, 0.0]
 
 

@@ -189,9 +189,9 @@ def _friction_error(
         loaded = force > FORCE_SHARE * force.max()
         actual = truth(run.mu0[:, c])
         errors.append(np.abs(estimates.column(name) - actual)[loaded])
-    if not errors:
+    joined = np.concatenate(errors) if errors else np.empty(0)
+    if not joined.size:  # no contact transmitted force: nothing to score
         return None, None
-    joined = np.concatenate(errors)
     return float(joined.mean()), float(joined.max())
 
 

@@ -111,6 +111,9 @@ class ObserverEntry:
     """A tuned file (``railobs tune``) for this observer."""
     initial_speed_mps: float = field(default=0.0, metadata=bounds(ge=0))
     initial_mu0: float = field(default=0.3, metadata=bounds(gt=0, le=1))
+    belief_mu0: float | None = field(default=None, metadata=bounds(gt=0, le=1))
+    """What its friction estimate returns to where the wheels do not hold it off (ekf-pe);
+    default: ``initial_mu0``."""
 
 
 class StartError(RuntimeError):

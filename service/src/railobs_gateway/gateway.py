@@ -18,7 +18,7 @@ import math
 import threading
 import time
 from collections.abc import Callable, Iterable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -217,7 +217,7 @@ class Gateway:
         observer = build_observer(
             name,
             self._plant,
-            settings=self._settings,
+            settings=replace(self._settings, belief_mu0=entry.belief_mu0),
             tuning=tuning,
             initial_speed_mps=entry.initial_speed_mps,
             initial_mu0=entry.initial_mu0,

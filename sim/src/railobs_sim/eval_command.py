@@ -111,7 +111,8 @@ def load_target(target: str, scenario_name: str | None = None) -> tuple[Run, Sce
 
 
 def observer_settings(scenario: Scenario, rate_hz: float = 500.0) -> ObserverSettings:
-    """The observer's settings for a scenario: its rate, and its encoders' lag (half a window).
+    """The observer's settings for a scenario: its rate, its encoders' lag (half a window) and
+    its friction belief.
 
     One lag serves every speed channel: the mean over the encoders the plant has (a
     locomotive has no reference encoder).
@@ -122,7 +123,12 @@ def observer_settings(scenario: Scenario, rate_hz: float = 500.0) -> ObserverSet
     if layout.reference_states:
         windows.append(sensors.reference_encoder.window_s)
     lag = 0.5 * sum(windows) / len(windows)
-    return build(ObserverSettings, {"rate_hz": rate_hz, "measurement_lag_s": lag}, source="--rate")
+    table = {
+        "rate_hz": rate_hz,
+        "measurement_lag_s": lag,
+        "belief_mu0": scenario.observer_belief_mu0(),
+    }
+    return build(ObserverSettings, table, source="--rate")
 
 
 def build_for(observer: str, scenario: Scenario, recorded: Run, tuning: Any = None) -> Observer:

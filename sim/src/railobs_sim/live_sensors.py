@@ -162,5 +162,4 @@ class LiveSensors:
         if index >= contacts:
             return float(np.broadcast_to(plant.normal_force_n(), (contacts,))[index - contacts])
         state = self._state(t_s)[None, :]
-        mu0 = np.full((1, contacts), self._scenario.track(t_s))
-        return float(plant.creep_force_n(state, mu0)[0, index])
+        return float(plant.creep_force_n(state, self._stepper.mu0_at(t_s)[None, :])[0, index])

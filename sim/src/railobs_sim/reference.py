@@ -38,31 +38,39 @@ def replay(run: Run) -> Commands:
 
 def radau(scenario: Scenario, command: Commands, end_s: float | None = None) -> FloatArray:
     """The plant's states on the output grid, driven by ``command`` with ``solve_ivp(Radau)``
-    restarted at every controller period (rtol 1e-7, atol 1e-9)."""
+    restarted at every controller period (rtol 1e-7, atol 1e-9). The reference's travelled
+    distance is integrated beside them, for a track whose friction is given over distance."""
     plant = scenario.plant
     period = CommandSource(scenario).period_s
     duration = scenario.settings.scenario.duration_s if end_s is None else end_s
     rate = scenario.settings.simulation.output_rate_hz
     output_times = np.arange(round(duration * rate) + 1) / rate
-    contacts = len(plant.contact_names)
     x = plant.initial_state(scenario.settings.initial.speed_mps)
+    n = len(x)
+    zero = float(plant.reference_speed_mps(np.zeros(n)))
+    speed_gradient = np.array([float(plant.reference_speed_mps(row)) - zero for row in np.eye(n)])
+    y = np.append(x, 0.0)
     states = [x]
     for k in range(round(duration / period)):
         t0, t1 = k * period, (k + 1) * period
-        u = command(t0, x)
+        u = command(t0, y[:n])
 
         def field(t: float, y: FloatArray, u: FloatArray = u) -> FloatArray:
-            return plant.derivative(y, u, np.full(contacts, scenario.track(t)))
+            mu0 = scenario.track.mu0(t, y[n])
+            return np.append(plant.derivative(y[:n], u, mu0), plant.reference_speed_mps(y[:n]))
 
         def jacobian(t: float, y: FloatArray, u: FloatArray = u) -> FloatArray:
-            return plant.linearise(y, u, np.full(contacts, scenario.track(t)))[1]
+            full = np.zeros((n + 1, n + 1))
+            full[:n, :n] = plant.linearise(y[:n], u, scenario.track.mu0(t, y[n]))[1]
+            full[n, :n] = speed_gradient
+            return full
 
         inside = output_times[(output_times > t0 + 1e-12) & (output_times <= t1 + 1e-12)]
         segment = solve_ivp(
-            field, (t0, t1), x, method="Radau", jac=jacobian, t_eval=inside, rtol=1e-7, atol=1e-9
+            field, (t0, t1), y, method="Radau", jac=jacobian, t_eval=inside, rtol=1e-7, atol=1e-9
         )
-        states.extend(segment.y.T)
-        x = segment.y[:, -1]
+        states.extend(segment.y[:n].T)
+        y = segment.y[:, -1]
     return np.array(states)
 
 
@@ -86,13 +94,7 @@ def integration_error(scenario: Scenario, run: Run) -> IntegrationError:
     plant = scenario.plant
     speeds = [i for i, n in enumerate(plant.state_names) if n.endswith(("_radps", "_mps"))]
     difference = run.state[:rows, speeds] - reference[:rows, speeds]
-    contacts = len(plant.contact_names)
-    forces = np.array(
-        [
-            plant.creep_force_n(reference[k], np.full(contacts, scenario.track(float(t))))
-            for k, t in enumerate(run.time_s[:rows])
-        ]
-    )
+    forces = np.array([plant.creep_force_n(reference[k], run.mu0[k]) for k in range(rows)])
     force_share = np.abs(run.creep_force_n[:rows] - forces) / run.normal_force_n[:rows]
     return IntegrationError(
         speed_max=float(np.abs(difference).max()),

@@ -36,6 +36,7 @@ class _StepRecord:
     time_s: list[float]
     state: list[FloatArray]
     input: list[FloatArray]
+    distance_m: list[float]
     parts: int = 0
     """The parts ROS2 split the steps into (more than the steps where it halved some)."""
 
@@ -45,7 +46,7 @@ def simulate(scenario: Scenario, *, progress: bool = False) -> Run:
     settings = scenario.settings
     stepper = PlantStepper(scenario)
     steps = max(1, round(settings.scenario.duration_s / stepper.step_s))
-    record = _StepRecord([], [], [])
+    record = _StepRecord([], [], [], [])
     bar = tqdm(
         total=round(settings.scenario.duration_s, 3),
         desc=scenario.name,
@@ -60,6 +61,7 @@ def simulate(scenario: Scenario, *, progress: bool = False) -> Run:
         for n in range(steps):
             record.time_s.append(stepper.t_s)
             record.state.append(stepper.x)
+            record.distance_m.append(stepper.distance_m)
             stepper.step()
             record.input.append(stepper.last_step_input)
             if n % PROGRESS_EVERY_STEPS == PROGRESS_EVERY_STEPS - 1:
@@ -68,6 +70,7 @@ def simulate(scenario: Scenario, *, progress: bool = False) -> Run:
                 break
         record.time_s.append(stepper.t_s)
         record.state.append(stepper.x)
+        record.distance_m.append(stepper.distance_m)
         record.input.append(stepper.applied_input())
     record.parts = stepper.parts
     return _to_run(scenario, record)
@@ -87,7 +90,8 @@ def _to_run(scenario: Scenario, record: _StepRecord) -> Run:
     )
     held = np.clip(np.searchsorted(step_time, time_s + 1e-12, side="right") - 1, 0, None)
     inputs = step_input[held]
-    mu0 = np.repeat(scenario.track.sample(time_s)[:, None], len(plant.contact_names), axis=1)
+    distance_m = np.interp(time_s, step_time, np.asarray(record.distance_m))
+    mu0 = scenario.track.sample(time_s, distance_m)
     creep = plant.creep_force_n(state, mu0)
     normal = np.broadcast_to(plant.normal_force_n(), creep.shape).copy()
 

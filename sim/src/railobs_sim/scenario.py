@@ -5,13 +5,14 @@ A scenario is a TOML file (examples in ``sim/scenarios/``)::
     [scenario]            name, plant, duration_s, description, seed
     [plant]               plain-valued overrides of the plant's parameter file
     [initial]             speed_mps: rolling without slip at t = 0
-    [track]               time_s, mu0: the track friction, piecewise linear over time
+    [track]               time_s or distance_m, mu0: the track friction, piecewise linear
+    [track.offset]        optional: added to mu0 under named contacts (a wheel, a side)
     [command]             time_s and the demand of each plant input, piecewise linear
     [command.readhesion]  optional: rule-based slip/slide control of the demand
     [command.speed_limiter] optional: traction fades below a limit, braking near standstill
     [simulation]          step_s, output_rate_hz, stop_at_standstill
     [sensors.*]           wheel_encoder, reference_encoder, torque, pressure, force
-    [observer]            the observer's initial beliefs: initial_speed_mps, initial_mu0
+    [observer]            the observer's beliefs: initial_speed_mps, initial_mu0, belief_mu0
     [observer.model]      where the observers' plant model differs from the plant (unknowns)
 
 Every key is checked: an unknown key, a missing one, a wrong type or unit,
@@ -32,6 +33,7 @@ from railobs.plants import PLANTS, Plant, load_plant
 from railobs_sim.controllers import ReadhesionSettings, SpeedLimiter
 from railobs_sim.profiles import PiecewiseLinear
 from railobs_sim.sensors import Sensors
+from railobs_sim.track import Track
 from railobs_sim.wiring import WIRING
 
 MAX_TORQUE_NM = 1e6
@@ -72,8 +74,10 @@ class InitialConditions:
 
 @dataclass(frozen=True)
 class TrackSettings:
-    time_s: tuple[float, ...]
     mu0: tuple[float, ...] = field(metadata=bounds(gt=0, le=1))
+    time_s: tuple[float, ...] | None = None
+    distance_m: tuple[float, ...] | None = None
+    """The reference's travelled distance since the start: ``mu0`` over the track, not time."""
 
 
 @dataclass(frozen=True)
@@ -99,7 +103,11 @@ class ObserverBeliefs:
     initial_speed_mps: float | None = field(default=None, metadata=bounds(ge=0))
     """Defaults to the plant's true initial speed."""
     initial_mu0: float | None = field(default=None, metadata=bounds(gt=0, le=1))
-    """Defaults to the track's friction at t = 0."""
+    """The friction estimate's start; defaults to the track's friction at t = 0 (the mean
+    over the contacts)."""
+    belief_mu0: float | None = field(default=None, metadata=bounds(gt=0, le=1))
+    """What a friction estimator returns to where it is not observed (ekf-pe's belief);
+    defaults to ``initial_mu0``."""
 
 
 @dataclass(frozen=True)
@@ -121,7 +129,7 @@ class Scenario:
     plant: Plant
     observer_plant: Plant
     """The plant as the observers believe it: ``[plant]`` with ``[observer.model]`` over it."""
-    track: PiecewiseLinear
+    track: Track
     demands: tuple[PiecewiseLinear, ...]
     """One profile per demand channel of the plant (``WIRING[plant].demand_channels``)."""
     source: str
@@ -137,7 +145,11 @@ class Scenario:
 
     def observer_initial_mu0(self) -> float:
         belief = self.settings.observer.initial_mu0
-        return self.track(0.0) if belief is None else belief
+        return self.track.at_start() if belief is None else belief
+
+    def observer_belief_mu0(self) -> float:
+        belief = self.settings.observer.belief_mu0
+        return self.observer_initial_mu0() if belief is None else belief
 
 
 def bundled_scenarios() -> dict[str, Path]:
@@ -173,6 +185,11 @@ def parse_scenario(document: Mapping[str, Any], *, source: str, text: str = "") 
     """Build a scenario from an already parsed TOML document."""
     body = dict(document)
     overrides = body.pop("plant", {})
+    offsets: Any = {}
+    if isinstance(body.get("track"), Mapping):
+        track_table = dict(body["track"])
+        offsets = track_table.pop("offset", {})
+        body["track"] = track_table
     model_overrides: Any = {}
     if isinstance(body.get("observer"), Mapping):
         observer_table = dict(body["observer"])
@@ -194,9 +211,8 @@ def parse_scenario(document: Mapping[str, Any], *, source: str, text: str = "") 
         overrides_source=source,
         overrides_prefix="observer.model",
     )
-    track = PiecewiseLinear.from_lists(
-        settings.track.time_s, settings.track.mu0, source=source, key="track.mu0"
-    )
+    t = settings.track
+    track = Track.build(t.time_s, t.distance_m, t.mu0, offsets, plant.contact_names, source=source)
     demands = _demand_profiles(settings.command, header.plant, source)
     _check_sampling(settings, source)
     return Scenario(settings, plant, observer_plant, track, demands, source, text)

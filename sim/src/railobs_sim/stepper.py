@@ -1,7 +1,9 @@
 """The plant advanced one fixed step at a time: what the offline runner and the rig emulator share.
 
 Each step integrates the plant with the L-stable ROS2 method over the
-scenario's ``step_s``, with the track friction at the step's midpoint, halved
+scenario's ``step_s``, with the track friction at the step's midpoint (in time,
+or in distance: the reference's travelled distance, integrated by the
+trapezoidal rule step by step), halved
 where ROS2's error estimate on a speed exceeds
 ``simulation.speed_tolerance + simulation.speed_tolerance_rel * |speed|``
 (a wheel re-adhering after a slide is stiff enough to make a 5 ms step chatter
@@ -48,6 +50,8 @@ class PlantStepper:
         self.parts = 0
         """Parts the steps so far took (as many as steps where no step was halved)."""
         self.x: FloatArray = self.plant.initial_state(scenario.settings.initial.speed_mps)
+        self.distance_m = 0.0
+        """How far the reference (roller surface, vehicle) has travelled since the start."""
         self.u: FloatArray = self._source(0.0, self.x)
         self.last_step_input: FloatArray = self.applied_input()
         """The input the plant saw over the last step."""
@@ -63,6 +67,11 @@ class PlantStepper:
     def applied_input(self) -> FloatArray:
         return self.plant.applied_input(self.x, self.u)
 
+    def mu0_at(self, t_s: float) -> FloatArray:
+        """Each contact's track friction at ``t_s``, from the last step on at its speed."""
+        ahead_m = float(self.plant.reference_speed_mps(self.x)) * (t_s - self.t_s)
+        return self._scenario.track.mu0(t_s, self.distance_m + ahead_m)
+
     def standstill(self) -> bool:
         simulation = self._scenario.settings.simulation
         return simulation.stop_at_standstill and (
@@ -76,7 +85,7 @@ class PlantStepper:
             self.u = self._source(t, self.x) if self._external is None else self._external
         u = self.u
         self.last_step_input = self.plant.applied_input(self.x, u)
-        mu0 = np.full(len(self.plant.contact_names), self._scenario.track(t + 0.5 * self.step_s))
+        mu0 = self.mu0_at(t + 0.5 * self.step_s)
         plant = self.plant
 
         def derivative(state: FloatArray) -> FloatArray:
@@ -92,5 +101,7 @@ class PlantStepper:
                 f"{self._scenario.source}: the plant state went non-finite "
                 f"at t = {t + self.step_s:.4f} s"
             )
+        speeds_mps = plant.reference_speed_mps(self.x) + plant.reference_speed_mps(x)
+        self.distance_m += 0.5 * float(speeds_mps) * self.step_s
         self.x = x
         self._steps += 1

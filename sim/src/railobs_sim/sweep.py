@@ -11,6 +11,8 @@ and what its observers are not told (the issue's list):
 - the wheel load +-15 % (running gear, wheelset) or the train's mass +-20 %
   (locomotive), in the plant only: the observers keep the nominal value;
 - the encoders' noise x0.5-x3;
+- under the running gear, one side's friction (the left wheels') off the other's by up to
+  +-0.1 (``[track.offset]``; within what keeps every ``mu0`` above 0.05);
 - stop brakings of the wheelset from 60-200 km/h, of the locomotive from 40-80 km/h
   (its top speed).
 
@@ -39,6 +41,8 @@ from railobs_sim.scenario import parse_scenario, resolve
 
 KMH_PER_MPS = 3.6
 Document = dict[str, Any]
+SIDE_MU_FLOOR = 0.05
+"""The lowest friction a side's offset may make (``mu0`` must stay above 0)."""
 
 
 @dataclass(frozen=True)
@@ -127,6 +131,10 @@ def _running_gear(rng: np.random.Generator) -> tuple[str, Document, dict[str, An
     _untold(document, "normal_force_n", 85.0, load)
     parameters["load_factor"] = load
     _common(rng, document, level, parameters)
+    lowest = min(mu)
+    side = max(float(rng.uniform(-0.1, 0.1)), SIDE_MU_FLOOR - lowest)
+    document["track"]["offset"] = {"ll": side, "tl": side}
+    parameters["left_side_offset"] = side
     return "paper1-case1", document, parameters
 
 

@@ -60,6 +60,9 @@ class ObserverSettings:
     0.01-0.32 s from paper 1's Table 2 starts)."""
     uncertainty: UncertaintySettings = field(default_factory=UncertaintySettings)
     """What a valid flag promises of each estimate's standard deviation."""
+    belief_mu0: float | None = field(default=None, metadata=bounds(gt=0, le=1))
+    """The friction a friction estimator returns to where the wheels do not hold it off
+    (ekf-pe's belief); None: its initial estimate."""
 
     @property
     def period_s(self) -> float:

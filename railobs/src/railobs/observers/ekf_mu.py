@@ -15,7 +15,8 @@ random walk:
 
 so the measurement update moves each friction coefficient exactly as far as
 its wheel's and the roller's innovations say, weighted by how much the force
-depends on it (``dFx/dmu0`` in the Jacobian): while a wheel coasts that
+depends on it (``dFx/dmu0`` in the Jacobian), above a roller speed where the
+slip ratio means something (``friction_min_speed_mps``): while a wheel coasts that
 partial vanishes, the friction holds its last observed value and its variance
 grows by ``q_mu`` per second, and the published ``sigma_mu`` says it is not
 observable now. No belief is returned to; the initial belief is only the
@@ -69,6 +70,12 @@ class EkfMuTuning:
     """``sigma_prior``: how far the belief may be off (issue 11's +-0.1)."""
     mu_min: float = field(default=0.02, metadata=bounds(gt=0))
     mu_max: float = field(default=1.0, metadata=bounds(gt=0))
+    friction_min_speed_mps: float = field(default=0.05, metadata=bounds(ge=0))
+    """Below this roller speed the measurements do not move the frictions: about twice the
+    slip velocity the wheel encoders' noise makes (0.2 rad/s on a 0.1 m wheel: 0.02 m/s).
+    There the slip ratio ``w / v`` is that noise over a vanishing ``v``, which the creep law
+    reads as a saturated contact: at standstill it made a friction of 0.02-0.06 under a
+    true 0.18 look observed."""
 
 
 class EkfMu(Observer):
@@ -143,6 +150,8 @@ class EkfMu(Observer):
         p_h = self.p[:, used]  # P H^T
         gain = np.linalg.solve(factor.T, np.linalg.solve(factor, p_h.T)).T
         whitened = np.linalg.solve(factor, innovation)
+        if self.plant.roller_radius_m * abs(self.x[4]) < self.tuning.friction_min_speed_mps:
+            gain[SPEEDS:] = 0.0  # the Joseph form below holds for any gain
         self.x = self._clipped(self.x + gain @ innovation)
         i_kh = np.eye(STATES)
         i_kh[:, used] -= gain

@@ -157,12 +157,12 @@ class EkfPe(Observer):
         )
         self._mu_bounds = (tuning.mu_min, tuning.mu_max)
         self._integral_law = tuning.law is EstimatorLaw.INTEGRAL
-        self._mu_belief = initial_mu0
+        self._mu_belief = initial_mu0 if settings.belief_mu0 is None else settings.belief_mu0
         wheel = initial_speed_mps / plant.wheel_radius_m
         self.x = np.array([wheel, wheel, wheel, wheel, initial_speed_mps / plant.roller_radius_m])
         self.p = np.eye(5) * tuning.initial_speed_variance
         self.mu = np.full(4, initial_mu0)
-        self._integral = np.zeros(4)
+        self._integral = self.mu - self._mu_belief  # the integral law starts at the estimate
         self._all_measurements = np.arange(5)
         self._dt_s = settings.period_s
         self._contacts = rates_and_jacobian(self.x, np.zeros(4), self.mu, self._constants)[2]

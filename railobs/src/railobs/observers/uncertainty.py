@@ -65,8 +65,10 @@ class UncertaintySettings:
     speed_std_floor_mps: float = field(default=0.04, metadata=bounds(gt=0))
     """... or at most this, m/s (rad/s for angular speeds), near standstill: 1.5 % of
     10 km/h, where the 3 % target starts, so a valid speed keeps it there too."""
-    max_mu_std: float = field(default=0.03, metadata=bounds(gt=0, le=1.0))
-    """A friction coefficient is observable now while ``sigma`` is at most this (**assumed**)."""
+    max_mu_std: float = field(default=0.02, metadata=bounds(gt=0, le=1.0))
+    """A friction coefficient is observable now while ``sigma`` is at most this: issue 11's
+    target, a mean error of at most 0.02 wherever it is observable (a calibrated estimate's
+    mean error is 0.8 sigma)."""
     max_force_std_rel: float = field(default=0.25, metadata=bounds(gt=0))
     """A creep force is valid while ``sigma`` is at most this share of it ..."""
     force_std_floor_share: float = field(default=0.02, metadata=bounds(gt=0))
@@ -90,7 +92,7 @@ class UncertaintySettings:
     wheel_load_std_rel: float = field(default=0.075, metadata=bounds(ge=0, le=0.5))
     """``epsilon_Fz``: the wheel load's relative uncertainty (**assumed**: +-15 % with the
     vehicle's load, as ``2 sigma``; a load the model does not know reads as friction, so
-    above ``mu`` ~0.4 the friction is never known to 0.03)."""
+    above ``mu`` ~0.27 the friction is never known to 0.02)."""
     mass_std_rel: float = field(default=0.1, metadata=bounds(ge=0, le=0.5))
     """``sigma_M / M``: the vehicle mass's relative uncertainty (**assumed**: +-20 % with its
     load, as ``2 sigma``)."""
