@@ -77,8 +77,8 @@ def main() -> int:
     base = load_config(
         None, overrides={"bus.interface": args.interface, "bus.channel": args.channel}
     )
-    observer = {"running-gear": "ekf-pe", "braked-wheelset": "disturbance-kf",
-                "locomotive": "robust-lmi"}[scenario.plant.name]  # fmt: skip
+    observer = {"running-gear": "ekf-mu", "braked-wheelset": "disturbance-kf",
+                "locomotive": "mass-ekf"}[scenario.plant.name]  # fmt: skip
     tuning = ROOT / "docs" / "tuned" / f"{observer}.toml"
     config = GatewayConfig(
         bus=base.bus,

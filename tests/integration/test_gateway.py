@@ -48,6 +48,7 @@ from railobs_sim.scenario import parse_scenario, resolve
 
 DATABASE = load_database()
 BIN = Path(sys.executable).parent
+DEFAULT_OBSERVER = GatewayConfig().observers[0].name
 ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -490,7 +491,7 @@ def test_the_monitor_shows_records_and_plots_what_a_gateway_publishes(tmp_path: 
     _, stderr = gateway.communicate(timeout=60)
     assert monitor.returncode == 0, monitor.stderr
     assert gateway.returncode == 0, stderr
-    assert "railobs/mon/gear1  primary ekf-pe" in monitor.stdout
+    assert f"railobs/mon/gear1  primary {DEFAULT_OBSERVER}" in monitor.stdout
     assert "stale RigWheelSpeed12" in monitor.stdout  # no rig: every input is missing, and says so
     skipped = re.search(r"(\d+) malformed skipped", monitor.stderr)
     assert skipped and int(skipped.group(1)) > 0, monitor.stderr
@@ -499,7 +500,7 @@ def test_the_monitor_shows_records_and_plots_what_a_gateway_publishes(tmp_path: 
     assert foreign and int(foreign.group(1)) > 0, monitor.stderr
     recorded = [json.loads(line) for line in record.read_text().splitlines()]
     assert {r["key"] for r in recorded} == {
-        "railobs/mon/gear1/est/ekf-pe",
+        f"railobs/mon/gear1/est/{DEFAULT_OBSERVER}",
         "railobs/mon/gear1/status",
         "railobs/mon/ghost/status",
     }

@@ -18,11 +18,13 @@ from pathlib import Path
 
 import zenoh
 
+from railobs_gateway.config import GatewayConfig
 from railobs_gateway.zenoh_link import session_config
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLE = ROOT / "docs" / "zenoh-security"
 BIN = Path(sys.executable).parent
+DEFAULT_OBSERVER = GatewayConfig().observers[0].name
 PORT = 17495
 HEALTH_ATTEMPTS = 60
 MONITOR_S = "4"
@@ -113,10 +115,10 @@ def test_only_the_certified_watcher_in_the_acl_receives_and_nobody_may_publish(
     assert status == 0, said
     seen = _recorded(tmp_path, "monitor")
     keys = {sample["key"] for sample in seen}
-    assert keys == {"railobs/rig/gear1/est/ekf-pe", "railobs/rig/gear1/status"}, keys
+    assert keys == {f"railobs/rig/gear1/est/{DEFAULT_OBSERVER}", "railobs/rig/gear1/status"}, keys
     assert all(sample["live"] for sample in seen)  # under the gateway's liveliness token
     statuses = [s["payload"] for s in seen if s["key"].endswith("/status")]
-    assert statuses and all(payload["primary"] == "ekf-pe" for payload in statuses)
+    assert statuses and all(payload["primary"] == DEFAULT_OBSERVER for payload in statuses)
 
     status, said = outcomes["intruder"]  # a certificate the CA signed, a name the ACL lacks
     assert status == 0, said

@@ -22,10 +22,13 @@ unknown observer or an impossible value stops start-up with the key named.
     measurement_lag_s = 0.002
 
     [[observers]]             # the first one's estimates go on CAN; all go on Zenoh
-    name = "ekf-pe"
-    tuning = "docs/tuned/ekf-pe.toml"
+    name = "ekf-mu"           # the running gear's default (docs/sweep.md)
     initial_speed_mps = 0.0
     initial_mu0 = 0.3
+
+    [[observers]]             # paper 1's estimator beside it, on Zenoh
+    name = "ekf-pe"
+    tuning = "docs/tuned/ekf-pe.toml"
 
     [zenoh]
     mode = "peer"
@@ -166,7 +169,10 @@ class GatewayConfig:
     bus: BusSettings = field(default_factory=BusSettings)
     plant: PlantSettings = field(default_factory=PlantSettings)
     loop: LoopSettings = field(default_factory=LoopSettings)
-    observers: tuple[ObserverEntry, ...] = (ObserverEntry("ekf-pe"),)
+    observers: tuple[ObserverEntry, ...] = (ObserverEntry("ekf-mu"),)
+    """The running gear's default is ekf-mu: over the sweep its valid wheel speeds are within
+    3 sigma on 95 % of their ticks, where paper 1's ekf-pe's are not on a third of them when
+    one side's friction differs (``docs/sweep.md``)."""
     zenoh: ZenohSettings = field(default_factory=ZenohSettings)
     commands: CommandSettings = field(default_factory=CommandSettings)
     plant_params: Mapping[str, Any] = field(default_factory=dict)
