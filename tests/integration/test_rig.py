@@ -10,9 +10,9 @@ import can
 import numpy as np
 import pytest
 
-from railobs.canbus.channels import CHANNEL_MAPS
 from railobs.canbus.codec import FrameDecoder, FrameEncoder, Reading
 from railobs.canbus.database import load_database
+from railobs.canbus.mapping import shipped_mapping
 from railobs_sim.canlog import read_log, reference_run
 from railobs_sim.eval_command import build_for, score
 from railobs_sim.rig import RigEmulator
@@ -20,6 +20,7 @@ from railobs_sim.runner import simulate
 from railobs_sim.scenario import load_scenario, parse_scenario
 
 DATABASE = load_database()
+CHANNEL_MAPS = shipped_mapping().plants
 
 
 def short(name: str, duration_s: float) -> object:

@@ -18,9 +18,9 @@ from typing import Any
 import can
 from bus_tools import IN_VM, START_S, Candump, parse_candump, tool, wait_for
 
-from railobs.canbus.channels import CHANNEL_MAPS
 from railobs.canbus.codec import FrameDecoder, Reading
 from railobs.canbus.database import load_database
+from railobs.canbus.mapping import shipped_mapping
 from railobs_sim.scenario import resolve
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -32,6 +32,7 @@ valid (their sigma, from the slip the friction's uncertainty allows, is over 1.5
 with 2 s a run beside two hogs got no valid estimate at all."""
 ZENOH_PORT = 17471
 DATABASE = load_database()
+CHANNEL_MAPS = shipped_mapping().plants
 STATUS_ID = DATABASE.get_message_by_name("GwStatus").frame_id
 ESTIMATE = DATABASE.get_message_by_name("GwSpeed12")
 MEASURED = DATABASE.get_message_by_name("RigWheelSpeed12")

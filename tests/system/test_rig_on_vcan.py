@@ -12,14 +12,15 @@ from pathlib import Path
 import pytest
 from bus_tools import IN_VM, START_S, Candump, parse_candump, tool, wait_for
 
-from railobs.canbus.channels import CHANNEL_MAPS
 from railobs.canbus.checksum import frame_checksum
 from railobs.canbus.codec import FrameDecoder, Reading
 from railobs.canbus.database import load_database
+from railobs.canbus.mapping import shipped_mapping
 
 ROOT = Path(__file__).resolve().parents[2]
 DBC = ROOT / "dbc" / "railobs.dbc"
 DATABASE = load_database()
+CHANNEL_MAPS = shipped_mapping().plants
 SPEED = 0.1 if IN_VM else 1.0
 """Simulated seconds per wall second: the emulated guest keeps a tenth of real time."""
 RECORD_SIMULATED_S = 10.5 * SPEED

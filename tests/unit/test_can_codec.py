@@ -15,7 +15,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from railobs.canbus.busload import DEFAULT_BITRATE_BPS, LOAD_BUDGET, bus_load, frame_bits_worst_case
-from railobs.canbus.channels import CHANNEL_MAPS, ChannelMap
+from railobs.canbus.channels import ChannelMap
 from railobs.canbus.checksum import crc8, frame_checksum
 from railobs.canbus.codec import (
     EncodeError,
@@ -27,11 +27,13 @@ from railobs.canbus.codec import (
     Rejection,
 )
 from railobs.canbus.database import CHECKSUM, COUNTER, load_database
+from railobs.canbus.mapping import shipped_mapping
 from railobs.observers import OBSERVERS, Observer, ObserverSettings, build_observer
 from railobs.plants import load_plant
 
 ROOT = Path(__file__).resolve().parents[2]
 DATABASE = load_database()
+CHANNEL_MAPS = shipped_mapping().plants
 PAYLOAD = {
     m.name: [s for s in m.signals if s.name not in (COUNTER, CHECKSUM)] for m in DATABASE.messages
 }

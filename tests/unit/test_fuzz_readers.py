@@ -22,9 +22,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from toml_text import toml_text
 
-from railobs.canbus.channels import CHANNEL_MAPS
 from railobs.canbus.codec import FrameDecoder, Reading, Rejection
 from railobs.canbus.database import load_database
+from railobs.canbus.mapping import shipped_mapping
 from railobs.config import ConfigError
 from railobs.logcheck import LogError, checked_frames
 from railobs.observers import load_tuned_file
@@ -35,6 +35,7 @@ FUZZ_DIR = Path(tempfile.mkdtemp(prefix="railobs-fuzz-readers-"))
 SHIPPED = tomllib.loads((ROOT / "sim" / "scenarios" / "paper1-case1.toml").read_text())
 TUNED = tomllib.loads((ROOT / "docs" / "tuned" / "ekf-pe.toml").read_text())
 DATABASE = load_database()
+CHANNEL_MAPS = shipped_mapping().plants
 
 VALUES = st.one_of(
     st.booleans(),

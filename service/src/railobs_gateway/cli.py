@@ -8,6 +8,7 @@
     railobs-gateway self-check [--config gateway.toml]
     railobs-gateway replay LOG [--config gateway.toml] [--csv ESTIMATES.csv]
     railobs-gateway health [--config gateway.toml]
+    railobs-gateway check-mapping [--config gateway.toml] [--mapping MAPPING.toml]
 
 Environment variables (``RAILOBS_INTERFACE``, ``RAILOBS_CHANNEL``,
 ``RAILOBS_BITRATE``, ``RAILOBS_RATE_HZ``, ``RAILOBS_TIME_SCALE``, ``RAILOBS_ZENOH_MODE``,
@@ -66,6 +67,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _replay(args[1:])
     if args and args[0] == "health":
         return _health(args[1:])
+    if args and args[0] == "check-mapping":
+        return _check_mapping(args[1:])
     return _run(args)
 
 
@@ -207,6 +210,45 @@ def _self_check(argv: list[str]) -> int:
         f"railobs-gateway self-check: ok ({config.plant.name}, {gateway.primary}, "
         f"{counters.ticks} ticks, {counters.can_published} frames out)"
     )
+    return 0
+
+
+def _check_mapping(argv: list[str]) -> int:
+    """Check a mapping file against its DBC (the config's, or ``--mapping``) and print the
+    resolved table and the bus load of each plant's cyclic frames."""
+    parser = argparse.ArgumentParser(prog="railobs-gateway check-mapping")
+    parser.add_argument("--config", type=Path)
+    parser.add_argument("--mapping", type=Path, help="a mapping file (default: the config's)")
+    args = parser.parse_args(argv)
+    from railobs.canbus.busload import DEFAULT_BITRATE_BPS, LOAD_BUDGET, bus_load
+    from railobs.canbus.mapping import load_mapping, resolved_table
+
+    try:
+        config = load_config(args.config)
+        path = args.mapping or (Path(config.bus.mapping) if config.bus.mapping else None)
+        mapping = load_mapping(path)
+    except (ConfigError, ValueError, OSError) as error:
+        print(f"railobs-gateway check-mapping: {error}", file=sys.stderr)
+        return EXIT_BAD_CONFIG
+    print("\n".join(resolved_table(mapping)))
+    bitrate = config.bus.bitrate or DEFAULT_BITRATE_BPS
+    over = []
+    for plant, channel_map in mapping.plants.items():
+        frames = {f for f, _ in (*channel_map.inputs, *channel_map.outputs.values())}
+        frames |= set(channel_map.std_frames.values()) & {
+            f for f, _ in channel_map.std_outputs.values()
+        }
+        load = bus_load(
+            mapping.database, bitrate, frames | {"GwStatus", "GwInputHealth", "GwCounters"}
+        )
+        print(f"{plant}: bus load {100 * load:.1f} % of {bitrate / 1e6:g} Mbit/s "
+              f"(budget {100 * LOAD_BUDGET:.0f} %)")  # fmt: skip
+        if load > LOAD_BUDGET:
+            over.append(plant)
+    if over:
+        print(f"railobs-gateway check-mapping: {', '.join(over)} over the bus-load budget",
+              file=sys.stderr)  # fmt: skip
+        return EXIT_BAD_CONFIG
     return 0
 
 

@@ -84,6 +84,9 @@ class BusSettings:
     )
     """``SO_RCVBUF`` on a socket-backed bus (SocketCAN, UDP multicast): bursts beyond the
     default buffer are lost (python-can #657)."""
+    mapping: str | None = None
+    """A mapping file (``docs/mapping.md``): which frame and signal of its DBC carries each
+    channel, estimate and command; the shipped rig's (``dbc/railobs.mapping.toml``) if absent."""
 
 
 @dataclass(frozen=True)

@@ -25,9 +25,11 @@ from typing import Any, Protocol
 import can
 import numpy as np
 
-from railobs.canbus.channels import CHANNEL_MAPS, ChannelMap
+from railobs.canbus.channels import ChannelMap
 from railobs.canbus.codec import EstimateEncoder, FrameDecoder, FrameEncoder, Reading
-from railobs.canbus.database import cycle_time_s, load_database
+from railobs.canbus.database import cycle_time_s
+from railobs.canbus.mapping import BusMapping, load_mapping, shipped_mapping
+from railobs.config import ConfigError
 from railobs.observers import Estimate, Observer, ObserverSettings, build_observer, load_tuned_file
 from railobs.plants import load_plant
 from railobs_gateway.commands import CommandGuard, read_key_file
@@ -53,11 +55,6 @@ was 5 sigma off when valid at once, ~4 sigma after its 0.25 s settling time."""
 FRESH_AGAIN_CYCLES = 5
 """A stale frame is fresh again once it has kept its deadline this many cycles in a row
 (**assumed**): without it the flag flapped 254 times in 26 s under ordinary jitter."""
-INPUT_FRAMES = (
-    "RigWheelSpeed12", "RigWheelSpeed34", "RigRoller", "RigMotorTorque12", "RigMotorTorque34",
-    "RigBrake", "RigForceWheel1", "RigForceWheel2", "RigForceWheel3", "RigForceWheel4",
-)  # fmt: skip
-"""Bit ``k`` of ``GwStatus.InputStale`` is frame ``k`` here."""
 OWN_STATUS_FRAMES = ("GwStatus", "GwInputHealth", "GwCounters")
 LATE_PERIODS = 5
 """A tick's frames that cannot leave within this many loop periods are not sent."""
@@ -113,7 +110,10 @@ class Gateway:
         self._clock = clock
         self._on_estimates = on_estimates
         self.counters = Counters()
-        database = load_database()
+        mapping = (
+            load_mapping(Path(config.bus.mapping)) if config.bus.mapping else shipped_mapping()
+        )
+        database = mapping.database
         self._database = database
         plant = load_plant(
             config.plant.name,
@@ -125,15 +125,17 @@ class Gateway:
             overrides_prefix="plant.params",
         )
         self._plant = plant
-        channel_map = CHANNEL_MAPS[plant.name]
+        channel_map = _plant_map(mapping, plant.name)
         self._channel_map = channel_map
+        self._status_frames = mapping.status_frames
+        """Bit ``k`` of ``GwStatus.InputStale`` (and ``GwInputHealth``'s) is frame ``k`` here."""
         command_signals = {
             (COMMAND_FRAME, "Reset"): "command.reset",
             (COMMAND_FRAME, "SelectObserver"): "command.select",
             (COMMAND_FRAME, "Freshness"): "command.freshness",
             (COMMAND_FRAME, "Mac"): "command.mac",
         }
-        receive_map = ChannelMap(plant.name, {**channel_map.inputs, **command_signals}, {}, {})
+        receive_map = replace(channel_map, inputs={**channel_map.inputs, **command_signals})
         self._decoder = FrameDecoder(database, receive_map)
         channels = sorted(set(channel_map.inputs.values()))
         self._store = LatestValues(channels)
@@ -163,7 +165,7 @@ class Gateway:
         self._modes = {str(name): int(code) for code, name in (mode_choices or {}).items()}
         self._primary = 0
         self._estimate_encoder = self._make_estimate_encoder()
-        self._used_frames = [name for name in INPUT_FRAMES if name in channel_map.input_frames]
+        self._used_frames = [f for f in self._status_frames if f in channel_map.input_frames]
         cycles_s = {
             name: cycle_time_s(database, name)
             for name in (*self._used_frames, *self._estimate_encoder.frame_names,
@@ -395,7 +397,7 @@ class Gateway:
         fresh again only once it has kept its deadline for ``FRESH_AGAIN_CYCLES`` cycles."""
         mask = self._stale_mask
         for name, age_s in self._store.frame_ages_s(self._used_frames, now).items():
-            bit = 1 << INPUT_FRAMES.index(name)
+            bit = 1 << self._status_frames.index(name)
             if age_s > self._stale_after_s[name]:
                 mask |= bit
                 self._fresh_since_s.pop(name, None)
@@ -431,8 +433,10 @@ class Gateway:
     def _input_health(self, now: float, conflicts: list[str]) -> tuple[int, int]:
         """Per input frame (``InputStale``'s bits): a second sender, an implausible speed."""
 
+        order = self._status_frames
+
         def mask(frames: list[str]) -> int:
-            return sum(1 << INPUT_FRAMES.index(f) for f in frames if f in INPUT_FRAMES)
+            return sum(1 << order.index(f) for f in frames if f in order)
 
         return mask(conflicts), mask(self._implausible_inputs(now))
 
@@ -492,9 +496,7 @@ class Gateway:
 
     def status(self) -> dict[str, Any]:
         keeper = self.keeper
-        stale = [
-            name for name in INPUT_FRAMES if self._stale_mask & (1 << INPUT_FRAMES.index(name))
-        ]
+        stale = [name for k, name in enumerate(self._status_frames) if self._stale_mask & (1 << k)]
         now = self._clock()
         return {
             "t_s": (now - self.started_s),
@@ -562,3 +564,29 @@ def _command_guard(config: GatewayConfig, frame_id: int) -> CommandGuard:
         settings.freshness_window,
         None if settings.freshness_file is None else Path(settings.freshness_file),
     )
+
+
+GATEWAY_FRAMES = (*OWN_STATUS_FRAMES, COMMAND_FRAME)
+"""The frames the gateway itself sends or obeys: a mapping's DBC must have them."""
+
+
+def _plant_map(mapping: BusMapping, plant: str) -> ChannelMap:
+    """``plant``'s channel map in ``mapping``, which must also carry the gateway's own frames
+    and as many ``InputStale`` bits as it names status frames."""
+    if plant not in mapping.plants:
+        raise ConfigError(
+            mapping.source, "plants", f"has no {plant!r}; it maps {', '.join(mapping.plants)}"
+        )
+    names = {m.name for m in mapping.database.messages}
+    for frame in GATEWAY_FRAMES:
+        if frame not in names:
+            raise ConfigError(mapping.source, "dbc", f"lacks the gateway's own frame {frame}")
+    bits = mapping.database.get_message_by_name("GwStatus").get_signal_by_name("InputStale")
+    if len(mapping.status_frames) > bits.length:
+        raise ConfigError(
+            mapping.source,
+            "status_frames",
+            f"names {len(mapping.status_frames)} frames; GwStatus.InputStale has "
+            f"{bits.length} bits",
+        )
+    return mapping.plants[plant]

@@ -21,9 +21,8 @@ import can
 import numpy as np
 
 import railobs
-from railobs.canbus.channels import CHANNEL_MAPS
 from railobs.canbus.codec import FrameDecoder, Reading
-from railobs.canbus.database import load_database
+from railobs.canbus.mapping import BusMapping, shipped_mapping
 from railobs.logcheck import LogError, checked_frames
 from railobs.runfile import Measurement, Run, RunFileError
 from railobs_sim.scenario import Scenario
@@ -47,11 +46,13 @@ def is_log(target: str) -> bool:
     return Path(target).suffix.lower() in LOG_SUFFIXES
 
 
-def read_log(path: Path, plant: str) -> CanLog:
-    """Every frame of the log at ``path`` decoded for ``plant``'s channels."""
+def read_log(path: Path, plant: str, mapping: BusMapping | None = None) -> CanLog:
+    """Every frame of the log at ``path`` decoded for ``plant``'s channels (through
+    ``mapping``, the shipped rig's if None)."""
     if not path.is_file():
         raise RunFileError(f"{path}: no such log file")
-    decoder = FrameDecoder(load_database(), CHANNEL_MAPS[plant])
+    mapping = shipped_mapping() if mapping is None else mapping
+    decoder = FrameDecoder(mapping.database, mapping.plants[plant])
     samples: dict[str, tuple[list[float], list[float]]] = {}
     log = CanLog({})
     start: float | None = None

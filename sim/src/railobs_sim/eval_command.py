@@ -19,6 +19,7 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
+from railobs.canbus.mapping import BusMapping, load_mapping
 from railobs.config import ConfigError, build
 from railobs.evaluation import EstimateSeries, run_observer
 from railobs.metrics import Metrics, evaluate
@@ -42,6 +43,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("target", help="run file (.npz), scenario file or shipped scenario name")
     parser.add_argument("--observer", required=True, choices=sorted(OBSERVERS))
     parser.add_argument("--scenario", help="for a CAN log: the scenario that describes the rig")
+    parser.add_argument("--mapping", type=Path, help="for a CAN log: its bus's mapping file")
     parser.add_argument("--tuning", type=Path, help="a tuned file (railobs tune) for the observer")
     parser.add_argument("--rate", type=float, default=500.0, help="observer rate, Hz (100-2000)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
@@ -50,7 +52,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     try:
-        recorded, scenario = load_target(args.target, args.scenario)
+        mapping = None if args.mapping is None else load_mapping(args.mapping)
+        recorded, scenario = load_target(args.target, args.scenario, mapping)
         tuning = None
         if args.tuning is not None:
             tuned_for, tuning = load_tuned_file(args.tuning)
@@ -93,13 +96,16 @@ def run(args: argparse.Namespace) -> int:
     return 0 if metrics.finite else 1
 
 
-def load_target(target: str, scenario_name: str | None = None) -> tuple[Run, Scenario]:
-    """The run to evaluate on and its scenario (whose observer plant model and sensors count)."""
+def load_target(
+    target: str, scenario_name: str | None = None, mapping: BusMapping | None = None
+) -> tuple[Run, Scenario]:
+    """The run to evaluate on and its scenario (whose observer plant model and sensors count);
+    a CAN log is read through ``mapping`` (the rig's if None)."""
     if is_log(target):
         if scenario_name is None:
             raise ValueError(f"{target}: a CAN log needs --scenario to say which rig recorded it")
         scenario = load_scenario(scenario_name)
-        log = read_log(Path(target), scenario.plant.name)
+        log = read_log(Path(target), scenario.plant.name, mapping)
         return reference_run(log, scenario, target), scenario
     if target.endswith(".npz"):
         recorded = load_run(Path(target))

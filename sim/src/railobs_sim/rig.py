@@ -32,9 +32,10 @@ import can
 import numpy as np
 from cantools.database.can import Database
 
-from railobs.canbus.channels import CHANNEL_MAPS, ChannelMap
+from railobs.canbus.channels import ChannelMap, Conversion
 from railobs.canbus.codec import FrameDecoder, FrameEncoder, Reading, signal_range
-from railobs.canbus.database import CHECKSUM, COUNTER, cycle_time_s, load_database
+from railobs.canbus.database import CHECKSUM, COUNTER, cycle_time_s
+from railobs.canbus.mapping import BusMapping, shipped_mapping
 from railobs_sim.live_sensors import LiveSensors
 from railobs_sim.scenario import Scenario
 from railobs_sim.stepper import PlantStepper
@@ -84,6 +85,8 @@ class _Frame:
     channels: tuple[str | None, ...]
     """The channel each signal carries; None for a slot this plant does not have (sent as 0)."""
     ranges: tuple[tuple[float, float], ...]
+    conversions: tuple[Conversion, ...]
+    """Each signal's channel value to the signal's (the mapping's, inverted)."""
 
 
 class RigEmulator:
@@ -96,7 +99,9 @@ class RigEmulator:
         closed_loop: bool = False,
         listener: can.Listener | None = None,
         clock: Callable[[], float] = time.monotonic,
+        mapping: BusMapping | None = None,
     ) -> None:
+        """``mapping``: the frames the rig sends and obeys (the shipped rig's if None)."""
         if not speed > 0:
             raise ValueError(f"--speed must be above 0, not {speed}")
         self._scenario = scenario
@@ -104,22 +109,17 @@ class RigEmulator:
         self._speed = speed
         self._listener = listener
         self._clock = clock
-        database = load_database()
+        mapping = shipped_mapping() if mapping is None else mapping
+        database = mapping.database
         self._encoder = FrameEncoder(database)
         self._stepper = PlantStepper(scenario)
         seed = scenario.settings.scenario.seed
         self._sensors = LiveSensors(scenario, self._stepper, np.random.default_rng(seed))
-        channel_map = CHANNEL_MAPS[scenario.plant.name]
+        channel_map = mapping.plants[scenario.plant.name]
         self._frames = self._input_frames(database, channel_map)
         self._commands: FrameDecoder | None = None
         if closed_loop:
-            command_map = ChannelMap(
-                channel_map.plant,
-                {signal: name for name, signal in channel_map.commands.items()},
-                {},
-                {},
-            )
-            self._commands = FrameDecoder(database, command_map)
+            self._commands = FrameDecoder(database, channel_map.commands_as_inputs())
         inputs = scenario.plant.input_names
         self._command_index = {name: inputs.index(name) for name in channel_map.commands}
         self._command_frames = {frame for frame, _ in channel_map.commands.values()}
@@ -143,7 +143,8 @@ class RigEmulator:
             period = cycle_time_s(database, name)
             assert period is not None, f"{name} has no cycle time"
             ranges = tuple(signal_range(message.get_signal_by_name(s)) for s in signals)
-            frames.append(_Frame(name, period, signals, channels, ranges))
+            conversions = tuple(channel_map.conversion((name, s)) for s in signals)
+            frames.append(_Frame(name, period, signals, channels, ranges, conversions))
         return frames
 
     @property
@@ -214,10 +215,10 @@ class RigEmulator:
     def _prepare(self, frame: _Frame, t_s: float, timestamp: float) -> can.Message:
         sampled = self._sensors.sample(t_s, [c for c in frame.channels if c is not None])
         payload = {}
-        for signal, channel, (low, high) in zip(
-            frame.signals, frame.channels, frame.ranges, strict=True
+        for signal, channel, (low, high), conversion in zip(
+            frame.signals, frame.channels, frame.ranges, frame.conversions, strict=True
         ):
-            value = 0.0 if channel is None else sampled[channel]
+            value = 0.0 if channel is None else conversion.to_signal(sampled[channel])
             if not low <= value <= high:
                 self.report.saturated[signal] += 1
                 value = min(max(value, low), high)

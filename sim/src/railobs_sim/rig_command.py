@@ -22,6 +22,7 @@ from typing import Any
 import can
 
 from railobs.canbus.database import load_database
+from railobs.canbus.mapping import load_mapping
 from railobs.stopping import stop_on_signals
 from railobs_sim.rig import RigEmulator
 from railobs_sim.scenario import Scenario, load_scenario
@@ -42,6 +43,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
     """python-can's conventions: ``-i/--interface``, ``-c/--channel``, ``-b/--bitrate``."""
+    parser.add_argument(
+        "--mapping", type=Path, help="a mapping file: the frames to send (default: the rig's)"
+    )
     parser.add_argument("-i", "--interface", default=DEFAULT_INTERFACE)
     parser.add_argument("-c", "--channel", default=DEFAULT_CHANNEL)
     parser.add_argument("-b", "--bitrate", type=int, help="bit/s (real interfaces only)")
@@ -59,7 +63,13 @@ def run(args: argparse.Namespace) -> int:
     if not args.speed > 0:
         print(f"railobs-sim rig: --speed must be above 0, not {args.speed}", file=sys.stderr)
         return 2
-    _warn_about_rates(scenario)
+    try:
+        mapping = None if args.mapping is None else load_mapping(args.mapping)
+    except ValueError as error:  # a ConfigError, or a DBC that cannot be read
+        print(f"railobs-sim rig: {error}", file=sys.stderr)
+        return 2
+    if mapping is None:
+        _warn_about_rates(scenario)
     try:
         bus = open_bus(args)
     except (can.CanError, OSError, ValueError) as error:
@@ -74,7 +84,12 @@ def run(args: argparse.Namespace) -> int:
         logger = None if args.record is None else can.Logger(args.record)
         try:
             emulator = RigEmulator(
-                scenario, bus, speed=args.speed, closed_loop=args.closed_loop, listener=logger
+                scenario,
+                bus,
+                speed=args.speed,
+                closed_loop=args.closed_loop,
+                listener=logger,
+                mapping=mapping,
             )
             print(
                 f"rig: {scenario.name} on {args.interface} {args.channel}, speed {args.speed:g}x"

@@ -36,7 +36,7 @@ from typing import cast
 import numpy as np
 from cantools.database.can import Database, Message, Signal
 
-from railobs.canbus.channels import ChannelMap
+from railobs.canbus.channels import ChannelMap, Conversion
 from railobs.canbus.checksum import frame_checksum
 from railobs.canbus.database import CHECKSUM, COUNTER, VALID_SUFFIX
 
@@ -109,6 +109,8 @@ class _RxFrame:
     ranges: tuple[tuple[str, float, float], ...]
     channel_signals: tuple[str, ...]
     channels: tuple[str, ...]
+    conversions: tuple[Conversion, ...]
+    """Each channel signal's value to its channel's (the mapping's unit and scale)."""
 
 
 class FrameDecoder:
@@ -133,6 +135,7 @@ class FrameDecoder:
                 ),
                 channel_signals=tuple(signal for signal, _ in mapped),
                 channels=tuple(channel for _, channel in mapped),
+                conversions=tuple(channel_map.conversion((message.name, s)) for s, _ in mapped),
             )
         self._sequences = {frame_id: _Sequence() for frame_id in self._frames}
 
@@ -173,7 +176,10 @@ class FrameDecoder:
             message.name,
             time_s,
             frame.channels,
-            tuple(float(decoded[signal]) for signal in frame.channel_signals),
+            tuple(
+                conversion.to_channel(float(decoded[signal]))
+                for signal, conversion in zip(frame.channel_signals, frame.conversions, strict=True)
+            ),
         )
 
     def _check_sequence(self, frame: _RxFrame, counter: int, time_s: float) -> Rejection | None:
@@ -228,6 +234,8 @@ class _TxFrame:
     """For each signal below, the estimate's index; -1 where the plant has no such estimate."""
     signals: tuple[str, ...]
     ranges: tuple[tuple[float, float], ...]
+    conversions: tuple[Conversion, ...]
+    """Each signal's channel value to the signal's (the mapping's, inverted)."""
 
 
 @dataclass(frozen=True)
@@ -240,6 +248,9 @@ class _StdFrame:
     """The top code's physical value: the signal's maximum."""
     at_least: tuple[float, ...]
     """The code below it: this standard deviation or more."""
+    factors: tuple[float, ...]
+    """Each value signal's ``|factor|``: a standard deviation in the channel's unit over it
+    is the signal's."""
 
 
 def _estimate_positions(
@@ -279,13 +290,21 @@ class EstimateEncoder:
                     positions=tuple(used.get(s.name, -1) for s in flagged),
                     signals=tuple(s.name for s in flagged),
                     ranges=tuple(signal_range(s) for s in flagged),
+                    conversions=tuple(
+                        channel_map.conversion((frame_name, s.name)) for s in flagged
+                    ),
                 )
             )
         self._std_frames = []
         std_outputs = channel_map.std_outputs
+        value_signal = {std: channel_map.outputs[name] for name, std in std_outputs.items()}
         for frame_name, used in _estimate_positions(std_outputs, estimate_names).items():
             message = encoder.message(frame_name)
             carried = [s for s in message.signals if s.name not in (COUNTER, CHECKSUM)]
+            factors = []
+            for s in carried:
+                of = value_signal.get((frame_name, s.name))
+                factors.append(abs(channel_map.conversion(of).factor) if of else 1.0)
             self._std_frames.append(
                 _StdFrame(
                     name=frame_name,
@@ -293,6 +312,7 @@ class EstimateEncoder:
                     signals=tuple(s.name for s in carried),
                     not_observable=tuple(signal_range(s)[1] for s in carried),
                     at_least=tuple(signal_range(s)[1] - float(s.scale) for s in carried),
+                    factors=tuple(factors),
                 )
             )
 
@@ -315,10 +335,15 @@ class EstimateEncoder:
             if only is not None and frame.name not in only:
                 continue
             payload = {}
-            for signal, position, top, below_top in zip(
-                frame.signals, frame.positions, frame.not_observable, frame.at_least, strict=True
+            for signal, position, top, below_top, factor in zip(
+                frame.signals,
+                frame.positions,
+                frame.not_observable,
+                frame.at_least,
+                frame.factors,
+                strict=True,
             ):
-                sigma = float(std[position]) if position >= 0 else math.inf
+                sigma = float(std[position]) / factor if position >= 0 else math.inf
                 payload[signal] = min(max(sigma, 0.0), below_top) if math.isfinite(sigma) else top
             frames.append(self._encoder.encode(frame.name, payload))
         return frames
@@ -331,10 +356,10 @@ class EstimateEncoder:
             if only is not None and frame.name not in only:
                 continue
             payload: dict[str, float] = {}
-            for signal, position, (low, high) in zip(
-                frame.signals, frame.positions, frame.ranges, strict=True
+            for signal, position, (low, high), conversion in zip(
+                frame.signals, frame.positions, frame.ranges, frame.conversions, strict=True
             ):
-                value = float(values[position]) if position >= 0 else math.nan
+                value = conversion.to_signal(float(values[position])) if position >= 0 else math.nan
                 usable = position >= 0 and bool(valid[position]) and low <= value <= high
                 payload[signal] = value if usable else 0.0
                 payload[f"{signal}{VALID_SUFFIX}"] = 1.0 if usable else 0.0

@@ -1,0 +1,295 @@
+"""A mapping file: which DBC frame and signal carries each plant channel, estimate and command.
+
+The gateway, the rig emulator and the log reader read the bus through one
+mapping (TOML, ``docs/mapping.md``), checked against its DBC at start-up::
+
+    dbc = "railobs.dbc"                  # relative to the mapping file
+    status_frames = ["RigWheelSpeed12", ...]  # InputStale's bit order (optional)
+
+    [std_frames]                         # value frame = the frame of its "...Std" signals
+    GwSpeed12 = "GwSpeedStd"
+
+    [plants.running-gear.inputs]         # channel = where it arrives
+    omega_lr_radps = { frame = "RigWheelSpeed12", signal = "Wheel1Speed" }
+    [plants.locomotive.inputs]
+    omega_wheel_radps = { frame = "WheelSpeed", signal = "AxleRpm", scale = -0.2 }
+    [plants.running-gear.outputs]        # estimate = where it goes
+    [plants.running-gear.commands]       # plant input = the command signal that sets it
+
+A channel's unit is its name's suffix (``_radps``, ``_mps``, ``_nm``, ``_n``,
+``_bar``; none for a friction); the signal's is the DBC's. Between them
+
+.. math::
+
+    x_{channel} = k_{unit}\\, k_{scale}\\, x_{signal} + x_{offset}
+
+with ``k_unit`` the unit conversion (rpm to rad/s, km/h to m/s, kN to N, ...),
+``scale`` the gear ratio and sign (default 1) and ``offset`` in the channel's
+unit (default 0); outputs are converted the other way. Every mistake is a
+:class:`~railobs.config.ConfigError` naming the file and the key: a frame or
+signal not in the DBC, a unit that does not convert, a channel the plant does
+not have, an input frame that is also an output frame.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from importlib.resources import files
+from pathlib import Path
+from typing import Any
+
+from cantools.database.can import Database
+
+from railobs.canbus.channels import ChannelMap, Conversion, Signal
+from railobs.canbus.database import load_database
+from railobs.config import ConfigError, parse_toml, read_text_file
+
+MAPPING_NAME = "railobs.mapping.toml"
+KINDS = ("inputs", "outputs", "commands")
+ENTRY_KEYS = {"frame", "signal", "scale", "offset"}
+
+CHANNEL_UNITS = (
+    ("_radps", "rad/s"), ("_mps", "m/s"), ("_nm", "N.m"), ("_n", "N"), ("_bar", "bar"),
+)  # fmt: skip
+"""A channel's unit, by its name's suffix (checked in this order); none: dimensionless."""
+UNIT_FACTORS: Mapping[str, Mapping[str, float]] = {
+    "rad/s": {"rad/s": 1.0, "rpm": math.pi / 30.0, "1/min": math.pi / 30.0,
+              "deg/s": math.pi / 180.0},
+    "m/s": {"m/s": 1.0, "km/h": 1.0 / 3.6, "kph": 1.0 / 3.6},
+    "N.m": {"N.m": 1.0, "Nm": 1.0, "N m": 1.0, "kN.m": 1000.0, "kNm": 1000.0},
+    "N": {"N": 1.0, "kN": 1000.0},
+    "bar": {"bar": 1.0, "kPa": 0.01, "MPa": 10.0, "Pa": 1e-5},
+    "": {"": 1.0, "-": 1.0, "1": 1.0},
+}  # fmt: skip
+"""Signal unit to channel unit: the factor a signal's value is multiplied by."""
+
+
+def channel_unit(channel: str) -> str:
+    for suffix, unit in CHANNEL_UNITS:
+        if channel.endswith(suffix):
+            return unit
+    return ""
+
+
+@dataclass(frozen=True)
+class BusMapping:
+    """A checked mapping file: its DBC, each plant's channel map, the status bits' frames."""
+
+    source: str
+    database: Database
+    plants: Mapping[str, ChannelMap]
+    status_frames: tuple[str, ...]
+    """The input frames in the order of ``GwStatus.InputStale``'s bits."""
+
+
+def shipped_mapping_path() -> Path:
+    return Path(str(files("railobs.canbus").joinpath(MAPPING_NAME)))
+
+
+@functools.cache
+def shipped_mapping() -> BusMapping:
+    """The shipped rig's mapping (``dbc/railobs.mapping.toml`` over ``dbc/railobs.dbc``)."""
+    return load_mapping()
+
+
+def load_mapping(path: Path | None = None, dbc: Path | None = None) -> BusMapping:
+    """The mapping at ``path`` (the shipped rig's if None) over its DBC (``dbc`` overrides
+    the file's ``dbc`` key), checked."""
+    path = shipped_mapping_path() if path is None else path
+    source = str(path)
+    document = parse_toml(read_text_file(path), source)
+    unknown = set(document) - {"dbc", "status_frames", "std_frames", "plants"}
+    if unknown:
+        raise ConfigError(source, sorted(unknown)[0], "unknown key; expected dbc, "
+                          "status_frames, std_frames or plants")  # fmt: skip
+    dbc_path = dbc if dbc is not None else path.parent / _string(document, "dbc", source)
+    database = load_database(dbc_path)
+    names = {m.name for m in database.messages}
+    std_frames = _std_frames(document.get("std_frames", {}), names, source)
+    plants_table = document.get("plants", {})
+    if not isinstance(plants_table, Mapping) or not plants_table:
+        raise ConfigError(source, "plants", "expected a table of plants")
+    plants = {
+        plant: _channel_map(plant, table, database, std_frames, source)
+        for plant, table in plants_table.items()
+    }
+    status_frames = _status_frames(document, plants, names, source)
+    return BusMapping(source, database, plants, status_frames)
+
+
+def _string(document: Mapping[str, Any], key: str, source: str) -> str:
+    value = document.get(key)
+    if not isinstance(value, str) or not value:
+        raise ConfigError(source, key, f"expected a file name, got {value!r}")
+    return value
+
+
+def _std_frames(table: object, frames: set[str], source: str) -> dict[str, str]:
+    if not isinstance(table, Mapping):
+        raise ConfigError(source, "std_frames", "expected a table of frame = frame")
+    for value_frame, std_frame in table.items():
+        for name in (value_frame, std_frame):
+            if name not in frames:
+                raise ConfigError(source, f"std_frames.{value_frame}", _no_frame(str(name)))
+    return dict(table)
+
+
+def _no_frame(name: str) -> str:
+    return f"frame {name!r} is not in the DBC"
+
+
+def _status_frames(
+    document: Mapping[str, Any], plants: Mapping[str, ChannelMap], frames: set[str], source: str
+) -> tuple[str, ...]:
+    inputs = list(dict.fromkeys(f for m in plants.values() for f, _ in m.inputs))
+    given = document.get("status_frames")
+    if given is None:
+        return tuple(inputs)
+    if not isinstance(given, list) or not all(isinstance(f, str) for f in given):
+        raise ConfigError(source, "status_frames", "expected a list of frame names")
+    for name in given:
+        if name not in frames:
+            raise ConfigError(source, "status_frames", _no_frame(name))
+    missing = [f for f in inputs if f not in given]
+    if missing:
+        raise ConfigError(source, "status_frames", f"lacks input frame {missing[0]!r}")
+    return tuple(given)
+
+
+def _channel_map(
+    plant: str, table: object, database: Database, std_frames: dict[str, str], source: str
+) -> ChannelMap:
+    from railobs.plants import PLANTS, load_plant  # the plants' channels, checked here only
+
+    prefix = f"plants.{plant}"
+    if plant not in PLANTS:
+        raise ConfigError(source, prefix, f"no such plant; known: {', '.join(PLANTS)}")
+    if not isinstance(table, Mapping):
+        raise ConfigError(source, prefix, "expected a table of inputs, outputs and commands")
+    for key in table:
+        if key not in KINDS:
+            raise ConfigError(source, f"{prefix}.{key}", f"expected one of {', '.join(KINDS)}")
+    model = load_plant(plant)
+    forces = [f"{k}_force_{c}_n" for c in model.contact_names for k in ("creep", "normal")]
+    known = {
+        "inputs": {*model.state_names, *model.input_names, *forces},
+        "commands": set(model.input_names),
+    }
+    parsed: dict[str, dict[str, tuple[Signal, Conversion]]] = {}
+    for kind in KINDS:
+        entries = table.get(kind, {})
+        if not isinstance(entries, Mapping):
+            raise ConfigError(source, f"{prefix}.{kind}", "expected a table of channel = entry")
+        parsed[kind] = {}
+        for channel, entry in entries.items():
+            key = f"{prefix}.{kind}.{channel}"
+            if kind in known and channel not in known[kind]:
+                raise ConfigError(
+                    source, key, f"plant {plant!r} has no such channel; it has "
+                    f"{', '.join(sorted(known[kind]))}",
+                )  # fmt: skip
+            parsed[kind][channel] = _entry(channel, entry, database, key, source)
+    inputs = {signal: channel for channel, (signal, _) in parsed["inputs"].items()}
+    output_frames = {signal[0] for signal, _ in parsed["outputs"].values()}
+    for channel, (signal, _) in parsed["inputs"].items():
+        if signal[0] in output_frames:
+            raise ConfigError(
+                source, f"{prefix}.inputs.{channel}",
+                f"frame {signal[0]!r} is also an output frame: the gateway would hear itself",
+            )  # fmt: skip
+    conversions = {
+        signal: conversion
+        for kind in KINDS
+        for signal, conversion in parsed[kind].values()
+        if conversion != Conversion()
+    }
+    return ChannelMap(
+        plant=plant,
+        inputs=inputs,
+        outputs={channel: signal for channel, (signal, _) in parsed["outputs"].items()},
+        commands={channel: signal for channel, (signal, _) in parsed["commands"].items()},
+        conversions=conversions,
+        std_frames=std_frames,
+        frame_order=tuple(m.name for m in sorted(database.messages, key=lambda m: m.frame_id)),
+    )
+
+
+def _entry(
+    channel: str, entry: object, database: Database, key: str, source: str
+) -> tuple[Signal, Conversion]:
+    if not isinstance(entry, Mapping):
+        raise ConfigError(source, key, "expected { frame = ..., signal = ... }")
+    unknown = set(entry) - ENTRY_KEYS
+    if unknown:
+        raise ConfigError(
+            source,
+            f"{key}.{sorted(unknown)[0]}",
+            f"unknown key; expected {', '.join(sorted(ENTRY_KEYS))}",
+        )
+    frame, signal = entry.get("frame"), entry.get("signal")
+    if not isinstance(frame, str) or not isinstance(signal, str):
+        raise ConfigError(source, key, "needs frame and signal, both names")
+    try:
+        message = database.get_message_by_name(frame)
+    except KeyError:
+        raise ConfigError(source, f"{key}.frame", _no_frame(frame)) from None
+    found = next((s for s in message.signals if s.name == signal), None)
+    if found is None:
+        raise ConfigError(source, f"{key}.signal", f"frame {frame!r} has no signal {signal!r}")
+    numbers = {}
+    for name, default in (("scale", 1.0), ("offset", 0.0)):
+        value = entry.get(name, default)
+        if (
+            isinstance(value, bool)
+            or not isinstance(value, int | float)
+            or not math.isfinite(value)
+        ):
+            raise ConfigError(source, f"{key}.{name}", f"expected a finite number, got {value!r}")
+        numbers[name] = float(value)
+    if numbers["scale"] == 0.0:
+        raise ConfigError(source, f"{key}.scale", "must not be 0")
+    wanted = channel_unit(channel)
+    unit = (found.unit or "").strip()
+    factor = UNIT_FACTORS[wanted].get(unit)
+    if factor is None:
+        raise ConfigError(
+            source, f"{key}.signal",
+            f"{frame}.{signal} is in {unit or 'no unit'!r}, which does not convert to "
+            f"{channel}'s {wanted or 'no unit'!r}; it converts from "
+            f"{', '.join(repr(u) for u in UNIT_FACTORS[wanted])}",
+        )  # fmt: skip
+    return (frame, signal), Conversion(factor * numbers["scale"], numbers["offset"])
+
+
+def resolved_table(mapping: BusMapping) -> list[str]:
+    """The mapping as ``check-mapping`` prints it: per plant, each channel's frame (id,
+    cycle), signal, the signal's unit and the conversion to the channel's."""
+    lines = [f"mapping {mapping.source}", "status frames (InputStale bits): " + ", ".join(
+        f"{bit} {name}" for bit, name in enumerate(mapping.status_frames))]  # fmt: skip
+    for plant, channel_map in mapping.plants.items():
+        lines.append(f"\n{plant}")
+        lines.append(f"  {'kind':8} {'channel':24} {'frame':22} {'id':>6} {'cycle':>7}  "
+                     f"{'signal':24} {'unit':6} conversion")  # fmt: skip
+        rows = [
+            *(("input", channel, signal) for signal, channel in channel_map.inputs.items()),
+            *(("output", name, signal) for name, signal in channel_map.outputs.items()),
+            *(("command", name, signal) for name, signal in channel_map.commands.items()),
+        ]
+        for kind, channel, (frame, signal) in rows:
+            message = mapping.database.get_message_by_name(frame)
+            unit = message.get_signal_by_name(signal).unit or ""
+            cycle = f"{message.cycle_time} ms" if message.cycle_time else "event"
+            conversion = channel_map.conversion((frame, signal))
+            converted = (
+                "-"
+                if conversion == Conversion()
+                else f"x {conversion.factor:.6g} + {conversion.offset:g} {channel_unit(channel)}"
+            )
+            lines.append(
+                f"  {kind:8} {channel:24} {frame:22} {message.frame_id:#6x} {cycle:>7}  "
+                f"{signal:24} {unit:6} {converted}"
+            )
+    return lines

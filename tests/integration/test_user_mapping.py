@@ -1,0 +1,159 @@
+"""A bus laid out otherwise than the rig's: other frame ids and wheel speeds that count the other
+way, read through a mapping file. The rig emits through it, and the gateway's estimates from it
+are those from the shipped mapping."""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+import threading
+from pathlib import Path
+
+import can
+import numpy as np
+
+from railobs.canbus.codec import FrameDecoder, FrameEncoder, Reading
+from railobs.canbus.mapping import BusMapping, load_mapping, shipped_mapping, shipped_mapping_path
+from railobs_gateway.config import BusSettings, GatewayConfig, ObserverEntry, ZenohSettings
+from railobs_gateway.gateway import Gateway
+from railobs_sim.rig import RigEmulator
+from railobs_sim.scenario import load_scenario
+
+ROOT = Path(__file__).resolve().parents[2]
+ID_SHIFT = 0x40
+"""The other bus's rig frames sit this far above the rig's."""
+MIRRORED = ("Wheel1Speed", "Wheel2Speed", "Wheel3Speed", "Wheel4Speed", "RollerSpeed")
+
+
+def _mirrored_bus(folder: Path) -> Path:
+    """A DBC whose rig frames are renumbered and a mapping that reads its speeds negated."""
+    dbc = (ROOT / "dbc" / "railobs.dbc").read_text(encoding="utf-8")
+    dbc = re.sub(
+        r"^BO_ (\d+) (Rig\w+):",
+        lambda m: f"BO_ {int(m.group(1)) + ID_SHIFT} {m.group(2)}:",
+        dbc,
+        flags=re.MULTILINE,
+    )
+    (folder / "vehicle.dbc").write_text(_shift_attributes(dbc), encoding="utf-8")
+    mapping = shipped_mapping_path().read_text(encoding="utf-8")
+    mapping = mapping.replace('dbc = "railobs.dbc"', 'dbc = "vehicle.dbc"')
+    for signal in MIRRORED:
+        mapping = re.sub(
+            rf'(\{{ frame = "Rig\w+", signal = "{signal}") \}}', r"\1, scale = -1 }", mapping
+        )
+    path = folder / "vehicle.mapping.toml"
+    path.write_text(mapping, encoding="utf-8")
+    return path
+
+
+def _shift_attributes(dbc: str) -> str:
+    """Cycle times and comments name frames by id: shift those of the rig frames too."""
+    rig_ids = {int(m.group(1)) for m in re.finditer(r"^BO_ (\d+) Rig", dbc, re.MULTILINE)}
+    old_ids = {i - ID_SHIFT for i in rig_ids}
+
+    def shifted(match: re.Match[str]) -> str:
+        frame_id = int(match.group(2))
+        return f"{match.group(1)}{frame_id + ID_SHIFT if frame_id in old_ids else frame_id}"
+
+    return re.sub(r'(BA_ "\w+" BO_ |CM_ BO_ |CM_ SG_ |VAL_ )(\d+)', shifted, dbc)
+
+
+def _transcoded(
+    messages: list[can.Message], source: BusMapping, target: BusMapping
+) -> list[can.Message]:
+    """The rig's frames as the other bus carries them: each channel's value re-encoded through
+    ``target`` (the counters and checksums its own), at the same instants."""
+    plant = "running-gear"
+    decoder = FrameDecoder(source.database, source.plants[plant])
+    encoder = FrameEncoder(target.database)
+    channel_map = target.plants[plant]
+    out = []
+    for message in messages:
+        reading = decoder.decode(message.arbitration_id, bytes(message.data), 0.0)
+        assert isinstance(reading, Reading), reading
+        values = dict(zip(reading.channels, reading.values, strict=True))
+        frame = target.database.get_message_by_name(reading.message)
+        payload = {}
+        for signal in frame.signals:
+            if signal.name in ("Counter", "Checksum"):
+                continue
+            channel = channel_map.inputs.get((frame.name, signal.name))
+            conversion = channel_map.conversion((frame.name, signal.name))
+            payload[signal.name] = 0.0 if channel is None else conversion.to_signal(values[channel])
+        frame_id, data = encoder.encode(frame.name, payload)
+        out.append(can.Message(arbitration_id=frame_id, data=data, timestamp=message.timestamp,
+                               is_extended_id=False))  # fmt: skip
+    return out
+
+
+def _rig_frames(mapping: BusMapping, seconds: float) -> list[can.Message]:
+    scenario = load_scenario(ROOT / "sim" / "scenarios" / "paper1-case1.toml")
+    scenario = dataclasses.replace(
+        scenario,
+        settings=dataclasses.replace(
+            scenario.settings,
+            scenario=dataclasses.replace(scenario.settings.scenario, duration_s=seconds),
+        ),
+    )
+    sent = can.BufferedReader()
+    with can.Bus(interface="virtual", channel=f"mirror-{id(mapping)}") as rig_bus:
+        RigEmulator(scenario, rig_bus, speed=50.0, mapping=mapping, listener=sent).run(
+            threading.Event()
+        )
+    heard = []
+    while (message := sent.get_message(0.0)) is not None:
+        heard.append(message)
+    return heard
+
+
+def _replayed(messages: list[can.Message], mapping_path: Path | None) -> dict[float, np.ndarray]:
+    config = GatewayConfig(
+        bus=BusSettings(mapping=None if mapping_path is None else str(mapping_path)),
+        observers=(ObserverEntry("ekf-mu", initial_speed_mps=0.1, initial_mu0=0.3),),
+        zenoh=ZenohSettings(enabled=False),
+    )
+    rows: dict[float, np.ndarray] = {}
+    with can.Bus(interface="virtual", channel="mirror-replay") as bus:
+        gateway = Gateway(config, bus, on_estimates=lambda t, _, e: rows.__setitem__(t, e.values))
+        counters = gateway.replay(messages)
+    assert counters.received_add_up() and not counters.rejected, counters
+    return rows
+
+
+def test_the_rig_emits_through_another_mapping_the_values_it_emits_through_the_shipped(
+    tmp_path: Path,
+) -> None:
+    mirrored = load_mapping(_mirrored_bus(tmp_path))
+    shipped = shipped_mapping()
+    ours, theirs = _rig_frames(shipped, 0.2), _rig_frames(mirrored, 0.2)
+    assert {m.arbitration_id for m in theirs} == {m.arbitration_id + ID_SHIFT for m in ours}
+    plant = "running-gear"
+    decoded = [
+        list(
+            (r.message, r.channels, r.values)
+            for m in frames
+            if isinstance(
+                r := FrameDecoder(mapping.database, mapping.plants[plant]).decode(
+                    m.arbitration_id, bytes(m.data), 0.0
+                ),
+                Reading,
+            )
+        )
+        for frames, mapping in ((ours, shipped), (theirs, mirrored))
+    ]
+    assert len(decoded[0]) == len(ours) and decoded[0] == decoded[1]
+    wheel = next(m for m in theirs if m.arbitration_id == 0x100 + ID_SHIFT)
+    raw = mirrored.database.get_message_by_name("RigWheelSpeed12").decode(wheel.data)
+    assert raw["Wheel1Speed"] < 0  # on that bus a forward wheel counts negative
+
+
+def test_the_gateway_estimates_through_another_mapping_what_it_does_through_the_shipped(
+    tmp_path: Path,
+) -> None:
+    path = _mirrored_bus(tmp_path)
+    ours = _rig_frames(shipped_mapping(), 2.0)
+    theirs = _transcoded(ours, shipped_mapping(), load_mapping(path))
+    shipped_rows, mirrored_rows = _replayed(ours, None), _replayed(theirs, path)
+    assert shipped_rows.keys() == mirrored_rows.keys() and len(shipped_rows) > 900
+    for t, values in shipped_rows.items():
+        np.testing.assert_allclose(mirrored_rows[t], values, atol=1e-9, rtol=0)
