@@ -4,9 +4,9 @@ are those from the shipped mapping."""
 
 from __future__ import annotations
 
-import dataclasses
 import re
 import threading
+import tomllib
 from pathlib import Path
 
 import can
@@ -17,7 +17,7 @@ from railobs.canbus.mapping import BusMapping, load_mapping, shipped_mapping, sh
 from railobs_gateway.config import BusSettings, GatewayConfig, ObserverEntry, ZenohSettings
 from railobs_gateway.gateway import Gateway
 from railobs_sim.rig import RigEmulator
-from railobs_sim.scenario import load_scenario
+from railobs_sim.scenario import parse_scenario
 
 ROOT = Path(__file__).resolve().parents[2]
 ID_SHIFT = 0x40
@@ -61,40 +61,49 @@ def _shift_attributes(dbc: str) -> str:
 def _transcoded(
     messages: list[can.Message], source: BusMapping, target: BusMapping
 ) -> list[can.Message]:
-    """The rig's frames as the other bus carries them: each channel's value re-encoded through
-    ``target`` (the counters and checksums its own), at the same instants."""
+    """The rig's frames as the other bus carries them: each frame's channels re-encoded into
+    the ``target`` frame that carries them (its own scaling, counter and checksum), at the
+    same instant; a frame whose channels the other bus lacks is left out."""
     plant = "running-gear"
     decoder = FrameDecoder(source.database, source.plants[plant])
-    encoder = FrameEncoder(target.database)
     channel_map = target.plants[plant]
+    encoder = FrameEncoder(target.database, channel_map.protections)
+    where = {channel: signal for signal, channel in channel_map.inputs.items()}
     out = []
     for message in messages:
         reading = decoder.decode(message.arbitration_id, bytes(message.data), 0.0)
         assert isinstance(reading, Reading), reading
+        carried = [c for c in reading.channels if c in where]
+        if not carried:
+            continue
+        (frame_name,) = {where[c][0] for c in carried}
         values = dict(zip(reading.channels, reading.values, strict=True))
-        frame = target.database.get_message_by_name(reading.message)
+        frame = target.database.get_message_by_name(frame_name)
+        owned = channel_map.protection(frame_name).signals
         payload = {}
         for signal in frame.signals:
-            if signal.name in ("Counter", "Checksum"):
+            if signal.name in owned:
                 continue
-            channel = channel_map.inputs.get((frame.name, signal.name))
-            conversion = channel_map.conversion((frame.name, signal.name))
+            channel = channel_map.inputs.get((frame_name, signal.name))
+            conversion = channel_map.conversion((frame_name, signal.name))
             payload[signal.name] = 0.0 if channel is None else conversion.to_signal(values[channel])
-        frame_id, data = encoder.encode(frame.name, payload)
+        frame_id, data = encoder.encode(frame_name, payload)
         out.append(can.Message(arbitration_id=frame_id, data=data, timestamp=message.timestamp,
                                is_extended_id=False))  # fmt: skip
     return out
 
 
-def _rig_frames(mapping: BusMapping, seconds: float) -> list[can.Message]:
-    scenario = load_scenario(ROOT / "sim" / "scenarios" / "paper1-case1.toml")
-    scenario = dataclasses.replace(
-        scenario,
-        settings=dataclasses.replace(
-            scenario.settings,
-            scenario=dataclasses.replace(scenario.settings.scenario, duration_s=seconds),
-        ),
-    )
+def _rig_frames(mapping: BusMapping, seconds: float, *, noise: bool = True) -> list[can.Message]:
+    """What the rig sends of paper 1's case through ``mapping`` in ``seconds``; without
+    ``noise`` its sensors are exact (their noise draws depend on which channels it samples)."""
+    with (ROOT / "sim" / "scenarios" / "paper1-case1.toml").open("rb") as file:
+        document = tomllib.load(file)
+    document["scenario"]["duration_s"] = seconds
+    if not noise:
+        for sensor in document["sensors"].values():
+            for key in [k for k in sensor if k.startswith("noise_")]:
+                sensor[key] = 0.0
+    scenario = parse_scenario(document, source="paper1-case1")
     sent = can.BufferedReader()
     with can.Bus(interface="virtual", channel=f"mirror-{id(mapping)}") as rig_bus:
         RigEmulator(scenario, rig_bus, speed=50.0, mapping=mapping, listener=sent).run(
@@ -157,3 +166,43 @@ def test_the_gateway_estimates_through_another_mapping_what_it_does_through_the_
     assert shipped_rows.keys() == mirrored_rows.keys() and len(shipped_rows) > 900
     for t, values in shipped_rows.items():
         np.testing.assert_allclose(mirrored_rows[t], values, atol=1e-9, rtol=0)
+
+
+VEHICLE = ROOT / "dbc" / "examples" / "vehicle.mapping.toml"
+
+
+def _channel_values(frames: list[can.Message], mapping: BusMapping) -> dict[str, list[float]]:
+    decoder = FrameDecoder(mapping.database, mapping.plants["running-gear"])
+    values: dict[str, list[float]] = {}
+    for message in frames:
+        reading = decoder.decode(message.arbitration_id, bytes(message.data), 0.0)
+        assert isinstance(reading, Reading), reading
+        for channel, value in zip(reading.channels, reading.values, strict=True):
+            values.setdefault(channel, []).append(value)
+    return values
+
+
+def test_the_example_vehicle_bus_carries_what_the_rig_bus_does() -> None:
+    """Paper 1's rig through the example vehicle mapping (Profile 2, Motorola, other scalings,
+    kN.m, negated wheels): every channel the vehicle bus has, sample for sample, to the rig
+    bus's resolution (exact sensors: which channels the rig samples changes its noise draws)."""
+    vehicle = load_mapping(VEHICLE)
+    ours = _channel_values(_rig_frames(shipped_mapping(), 0.2, noise=False), shipped_mapping())
+    theirs = _channel_values(_rig_frames(vehicle, 0.2, noise=False), vehicle)
+    assert set(theirs) == {c for c in ours if "_force_" not in c}  # the vehicle has no F/T
+    shipped = shipped_mapping()
+    for channel, values in theirs.items():
+        frame, signal = shipped.plants["running-gear"].signal_of(channel) or ("", "")
+        step = shipped.database.get_message_by_name(frame).get_signal_by_name(signal).scale
+        # within half a step of the rig bus's coarser scaling (its torques: 0.01 N m)
+        np.testing.assert_allclose(values, ours[channel], atol=step / 2 + 1e-9, rtol=0,
+                                   err_msg=channel)  # fmt: skip
+
+
+def test_the_gateway_on_the_example_vehicle_bus_estimates_what_it_does_on_the_rig_bus() -> None:
+    ours = _rig_frames(shipped_mapping(), 2.0)
+    theirs = _transcoded(ours, shipped_mapping(), load_mapping(VEHICLE))
+    shipped_rows, vehicle_rows = _replayed(ours, None), _replayed(theirs, VEHICLE)
+    assert shipped_rows.keys() == vehicle_rows.keys() and len(shipped_rows) > 900
+    for t, values in shipped_rows.items():
+        np.testing.assert_allclose(vehicle_rows[t], values, atol=1e-9, rtol=0)

@@ -160,7 +160,7 @@ class Gateway:
             measurement_lag_s=loop.measurement_lag_s,
         )
         self._bound = [self._bind(entry.name) for entry in config.observers]
-        self._encoder = FrameEncoder(database)
+        self._encoder = FrameEncoder(database, channel_map.protections)
         mode_choices = database.get_message_by_name("GwStatus").get_signal_by_name("Mode").choices
         self._modes = {str(name): int(code) for code, name in (mode_choices or {}).items()}
         self._primary = 0

@@ -34,7 +34,7 @@ from cantools.database.can import Database
 
 from railobs.canbus.channels import ChannelMap, Conversion
 from railobs.canbus.codec import FrameDecoder, FrameEncoder, Reading, signal_range
-from railobs.canbus.database import CHECKSUM, COUNTER, cycle_time_s
+from railobs.canbus.database import cycle_time_s
 from railobs.canbus.mapping import BusMapping, shipped_mapping
 from railobs_sim.live_sensors import LiveSensors
 from railobs_sim.scenario import Scenario
@@ -111,7 +111,7 @@ class RigEmulator:
         self._clock = clock
         mapping = shipped_mapping() if mapping is None else mapping
         database = mapping.database
-        self._encoder = FrameEncoder(database)
+        self._encoder = FrameEncoder(database, mapping.plants[scenario.plant.name].protections)
         self._stepper = PlantStepper(scenario)
         seed = scenario.settings.scenario.seed
         self._sensors = LiveSensors(scenario, self._stepper, np.random.default_rng(seed))
@@ -131,7 +131,8 @@ class RigEmulator:
         frames = []
         for name in channel_map.input_frames:
             message = self._encoder.message(name)
-            signals = tuple(s.name for s in message.signals if s.name not in (COUNTER, CHECKSUM))
+            owned = channel_map.protection(name).signals
+            signals = tuple(s.name for s in message.signals if s.name not in owned)
             channels = tuple(
                 channel_map.inputs.get((name, s))
                 if channel_map.inputs.get((name, s)) in self._sensors.channels

@@ -14,6 +14,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
+from railobs.canbus.protection import RAILOBS, Protection
+
 Signal = tuple[str, str]
 """``(frame name, signal name)`` in the DBC."""
 STD_SUFFIX = "Std"
@@ -52,9 +54,14 @@ class ChannelMap:
     """Value frame to the frame that carries its estimates' standard deviations."""
     frame_order: tuple[str, ...] = ()
     """The DBC's frames in id order: the order input frames are listed (and sent) in."""
+    protections: Mapping[str, Protection] = field(default_factory=dict)
+    """Frame name to its end-to-end protection (absent: railobs' own)."""
 
     def conversion(self, signal: Signal) -> Conversion:
         return self.conversions.get(signal, IDENTITY)
+
+    def protection(self, frame: str) -> Protection:
+        return self.protections.get(frame, RAILOBS)
 
     @property
     def input_frames(self) -> tuple[str, ...]:
@@ -90,4 +97,5 @@ class ChannelMap:
             self.conversions,
             self.std_frames,
             self.frame_order,
+            self.protections,
         )

@@ -37,8 +37,8 @@ import numpy as np
 from cantools.database.can import Database, Message, Signal
 
 from railobs.canbus.channels import ChannelMap, Conversion
-from railobs.canbus.checksum import frame_checksum
-from railobs.canbus.database import CHECKSUM, COUNTER, VALID_SUFFIX
+from railobs.canbus.database import VALID_SUFFIX
+from railobs.canbus.protection import RAILOBS, Protection
 
 COUNTER_MODULUS = 16
 RESYNC_CYCLES = 10
@@ -111,6 +111,7 @@ class _RxFrame:
     channels: tuple[str, ...]
     conversions: tuple[Conversion, ...]
     """Each channel signal's value to its channel's (the mapping's unit and scale)."""
+    protection: Protection
 
 
 class FrameDecoder:
@@ -136,6 +137,7 @@ class FrameDecoder:
                 channel_signals=tuple(signal for signal, _ in mapped),
                 channels=tuple(channel for _, channel in mapped),
                 conversions=tuple(channel_map.conversion((message.name, s)) for s, _ in mapped),
+                protection=channel_map.protection(message.name),
             )
         self._sequences = {frame_id: _Sequence() for frame_id in self._frames}
 
@@ -151,12 +153,13 @@ class FrameDecoder:
                 message.name,
                 f"{len(data)} bytes, the DBC says {message.length}",
             )
-        expected = frame_checksum(frame_id, data)
-        if data[-1] != expected:
+        protection = frame.protection
+        expected = protection.expected(frame_id, data)
+        if expected is not None and data[protection.checksum_byte] != expected:
             return Rejection(
                 Reject.BAD_CHECKSUM,
                 message.name,
-                f"checksum 0x{data[-1]:02X}, computed 0x{expected:02X}",
+                f"checksum 0x{data[protection.checksum_byte]:02X}, computed 0x{expected:02X}",
             )
         decoded = cast(
             "Mapping[str, float]", message.decode_simple(data, decode_choices=False, scaling=True)
@@ -169,9 +172,10 @@ class FrameDecoder:
                     message.name,
                     f"{name} = {value:g} outside [{low:g}, {high:g}]",
                 )
-        rejection = self._check_sequence(frame, int(decoded[COUNTER]), time_s)
-        if rejection is not None:
-            return rejection
+        if protection.counter is not None:
+            rejection = self._check_sequence(frame, int(decoded[protection.counter]), time_s)
+            if rejection is not None:
+                return rejection
         return Reading(
             message.name,
             time_s,
@@ -202,8 +206,12 @@ class FrameDecoder:
 class FrameEncoder:
     """Encodes frames by DBC name with their rolling counter and checksum; one per sender."""
 
-    def __init__(self, database: Database) -> None:
+    def __init__(
+        self, database: Database, protections: Mapping[str, Protection] | None = None
+    ) -> None:
+        """``protections``: frame name to its end-to-end protection (default: railobs')."""
         self._database = database
+        self._protections = protections or {}
         self._counters: dict[str, int] = {}
 
     def message(self, name: str) -> Message:
@@ -215,16 +223,22 @@ class FrameEncoder:
         for signal, value in values.items():
             if not math.isfinite(value):
                 raise EncodeError(f"{name}.{signal}: {value} is not a number the bus can carry")
+        protection = self._protections.get(name, RAILOBS)
         counter = self._counters.get(name, 0)
+        owned = {protection.counter: counter, protection.checksum: 0}
         try:
             data = bytearray(
-                message.encode({**values, COUNTER: counter, CHECKSUM: 0}, scaling=True, strict=True)
+                message.encode(
+                    {**values, **{k: v for k, v in owned.items() if k is not None}},
+                    scaling=True,
+                    strict=True,
+                )
             )
         except Exception as error:  # cantools raises EncodeError, KeyError and others
             raise EncodeError(f"{name}: {error}") from error
-        data[-1] = frame_checksum(message.frame_id, bytes(data))
-        self._counters[name] = (counter + 1) % COUNTER_MODULUS
-        return message.frame_id, bytes(data)
+        if protection.counter is not None:
+            self._counters[name] = (counter + 1) % COUNTER_MODULUS
+        return message.frame_id, protection.signed(message.frame_id, data)
 
 
 @dataclass(frozen=True)
@@ -300,7 +314,8 @@ class EstimateEncoder:
         value_signal = {std: channel_map.outputs[name] for name, std in std_outputs.items()}
         for frame_name, used in _estimate_positions(std_outputs, estimate_names).items():
             message = encoder.message(frame_name)
-            carried = [s for s in message.signals if s.name not in (COUNTER, CHECKSUM)]
+            owned = channel_map.protection(frame_name).signals
+            carried = [s for s in message.signals if s.name not in owned]
             factors = []
             for s in carried:
                 of = value_signal.get((frame_name, s.name))

@@ -20,8 +20,10 @@ class DatabaseError(ValueError):
     """A DBC that cannot serve as railobs' database (unreadable, or a frame without the tail)."""
 
 
-def load_database(path: Path | None = None) -> Database:
-    """The packaged DBC, or the one at ``path``; every frame must carry a counter and checksum."""
+def load_database(path: Path | None = None, *, protected: bool = True) -> Database:
+    """The packaged DBC, or the one at ``path``; every frame must carry a counter and checksum
+    unless not ``protected`` (a mapping then says which frames do:
+    :mod:`railobs.canbus.mapping`)."""
     source = path if path is not None else files("railobs.canbus").joinpath(DBC_NAME)
     try:
         database = cantools.database.load_string(
@@ -31,7 +33,7 @@ def load_database(path: Path | None = None) -> Database:
         raise DatabaseError(f"{source}: not a readable DBC ({error})") from error
     if not isinstance(database, Database):
         raise DatabaseError(f"{source}: not a CAN database")
-    for message in database.messages:
+    for message in database.messages if protected else ():
         names = {signal.name for signal in message.signals}
         if COUNTER not in names or CHECKSUM not in names:
             raise DatabaseError(f"{source}: frame {message.name} lacks {COUNTER} or {CHECKSUM}")

@@ -9,6 +9,12 @@ mapping (TOML, ``docs/mapping.md``), checked against its DBC at start-up::
     [std_frames]                         # value frame = the frame of its "...Std" signals
     GwSpeed12 = "GwSpeedStd"
 
+    [frames.WheelSpeeds]                 # end-to-end protection (default: railobs')
+    e2e = "profile2"                     # railobs | profile2 | none
+    counter = "WheelCounter"             # the counter's and checksum's signals
+    checksum = "WheelCrc"
+    data_ids = [0x10, 0x11, ...]         # profile2: DataIDList, 16 bytes
+
     [plants.running-gear.inputs]         # channel = where it arrives
     omega_lr_radps = { frame = "RigWheelSpeed12", signal = "Wheel1Speed" }
     [plants.locomotive.inputs]
@@ -28,7 +34,9 @@ with ``k_unit`` the unit conversion (rpm to rad/s, km/h to m/s, kN to N, ...),
 unit (default 0); outputs are converted the other way. Every mistake is a
 :class:`~railobs.config.ConfigError` naming the file and the key: a frame or
 signal not in the DBC, a unit that does not convert, a channel the plant does
-not have, an input frame that is also an output frame.
+not have, an input frame that is also an output frame, a protection whose signals the
+frame lacks or that sit where its profile does not put them
+(:mod:`railobs.canbus.protection`).
 """
 
 from __future__ import annotations
@@ -44,7 +52,8 @@ from typing import Any
 from cantools.database.can import Database
 
 from railobs.canbus.channels import ChannelMap, Conversion, Signal
-from railobs.canbus.database import load_database
+from railobs.canbus.database import CHECKSUM, COUNTER, load_database
+from railobs.canbus.protection import DATA_IDS, PROFILES, Protection
 from railobs.config import ConfigError, parse_toml, read_text_file
 
 MAPPING_NAME = "railobs.mapping.toml"
@@ -101,19 +110,20 @@ def load_mapping(path: Path | None = None, dbc: Path | None = None) -> BusMappin
     path = shipped_mapping_path() if path is None else path
     source = str(path)
     document = parse_toml(read_text_file(path), source)
-    unknown = set(document) - {"dbc", "status_frames", "std_frames", "plants"}
+    unknown = set(document) - {"dbc", "status_frames", "std_frames", "frames", "plants"}
     if unknown:
         raise ConfigError(source, sorted(unknown)[0], "unknown key; expected dbc, "
-                          "status_frames, std_frames or plants")  # fmt: skip
+                          "status_frames, std_frames, frames or plants")  # fmt: skip
     dbc_path = dbc if dbc is not None else path.parent / _string(document, "dbc", source)
-    database = load_database(dbc_path)
+    database = load_database(dbc_path, protected=False)
     names = {m.name for m in database.messages}
     std_frames = _std_frames(document.get("std_frames", {}), names, source)
+    protections = _protections(document.get("frames", {}), database, source)
     plants_table = document.get("plants", {})
     if not isinstance(plants_table, Mapping) or not plants_table:
         raise ConfigError(source, "plants", "expected a table of plants")
     plants = {
-        plant: _channel_map(plant, table, database, std_frames, source)
+        plant: _channel_map(plant, table, database, std_frames, protections, source)
         for plant, table in plants_table.items()
     }
     status_frames = _status_frames(document, plants, names, source)
@@ -159,8 +169,70 @@ def _status_frames(
     return tuple(given)
 
 
+def _protections(table: object, database: Database, source: str) -> dict[str, Protection]:
+    """Every frame's protection: railobs' unless ``[frames.NAME]`` says otherwise."""
+    if not isinstance(table, Mapping):
+        raise ConfigError(source, "frames", "expected a table of frame = protection")
+    names = {m.name for m in database.messages}
+    for name in table:
+        if name not in names:
+            raise ConfigError(source, f"frames.{name}", _no_frame(name))
+    return {
+        m.name: _protection(m, table.get(m.name, {}), f"frames.{m.name}", source)
+        for m in database.messages
+    }
+
+
+def _protection(message: Any, entry: object, key: str, source: str) -> Protection:
+    if not isinstance(entry, Mapping):
+        raise ConfigError(source, key, "expected { e2e = ..., counter = ..., checksum = ... }")
+    unknown = set(entry) - {"e2e", "counter", "checksum", "data_ids"}
+    if unknown:
+        raise ConfigError(source, f"{key}.{sorted(unknown)[0]}",
+                          "unknown key; expected e2e, counter, checksum or data_ids")  # fmt: skip
+    profile = entry.get("e2e", "railobs")
+    if profile not in PROFILES:
+        raise ConfigError(source, f"{key}.e2e", f"expected one of {', '.join(PROFILES)}")
+    if profile == "none":
+        return Protection("none", None, None)
+    signals = {s.name: s for s in message.signals}
+    chosen = {}
+    for role, default in (("counter", COUNTER), ("checksum", CHECKSUM)):
+        name = entry.get(role, default)
+        if name not in signals:
+            raise ConfigError(source, f"{key}.{role}", f"frame {message.name} has no signal "
+                              f"{name!r} (its {profile} {role})")  # fmt: skip
+        chosen[role] = signals[name]
+    counter, checksum = chosen["counter"], chosen["checksum"]
+    if counter.length != 4:
+        raise ConfigError(source, f"{key}.counter", f"{counter.name} has {counter.length} bits; "
+                          "the counter counts modulo 16 in 4")  # fmt: skip
+    if profile == "railobs":
+        at = (8 * (message.length - 1), 8)
+        if (checksum.start, checksum.length) != at:
+            raise ConfigError(source, f"{key}.checksum", f"{checksum.name} must be the last byte")
+        return Protection("railobs", counter.name, checksum.name)
+    if (checksum.start, checksum.length) != (0, 8) or (counter.start, counter.length) != (8, 4):
+        raise ConfigError(source, key, "profile2 puts its CRC in byte 0 and its counter in the "
+                          "low nibble of byte 1 (bits 0-7 and 8-11)")  # fmt: skip
+    data_ids = entry.get("data_ids")
+    if (
+        not isinstance(data_ids, list)
+        or len(data_ids) != DATA_IDS
+        or not all(isinstance(i, int) and not isinstance(i, bool) and 0 <= i <= 255
+                   for i in data_ids)
+    ):  # fmt: skip
+        raise ConfigError(source, f"{key}.data_ids", f"profile2 needs {DATA_IDS} data ids, 0-255")
+    return Protection("profile2", counter.name, checksum.name, tuple(data_ids))
+
+
 def _channel_map(
-    plant: str, table: object, database: Database, std_frames: dict[str, str], source: str
+    plant: str,
+    table: object,
+    database: Database,
+    std_frames: dict[str, str],
+    protections: dict[str, Protection],
+    source: str,
 ) -> ChannelMap:
     from railobs.plants import PLANTS, load_plant  # the plants' channels, checked here only
 
@@ -214,6 +286,7 @@ def _channel_map(
         conversions=conversions,
         std_frames=std_frames,
         frame_order=tuple(m.name for m in sorted(database.messages, key=lambda m: m.frame_id)),
+        protections=protections,
     )
 
 

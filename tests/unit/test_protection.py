@@ -1,0 +1,122 @@
+"""End-to-end protection per frame: railobs' own, AUTOSAR E2E Profile 2, none; as a mapping
+file sets it, on the example vehicle bus (``dbc/examples``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from railobs.canbus.checksum import crc8, crc8h2f
+from railobs.canbus.codec import FrameDecoder, FrameEncoder, Reading, Reject, Rejection
+from railobs.canbus.mapping import load_mapping
+from railobs.config import ConfigError
+
+ROOT = Path(__file__).resolve().parents[2]
+VEHICLE = ROOT / "dbc" / "examples" / "vehicle.mapping.toml"
+MAPPING = load_mapping(VEHICLE)
+GEAR = MAPPING.plants["running-gear"]
+WHEELS = {"LeftFrontSpeed": -12.34, "RightFrontSpeed": 12.5}
+
+
+def _encoder() -> FrameEncoder:
+    return FrameEncoder(MAPPING.database, GEAR.protections)
+
+
+def _decoder() -> FrameDecoder:
+    return FrameDecoder(MAPPING.database, GEAR)
+
+
+def test_the_crcs_check_values() -> None:
+    assert crc8(b"123456789") == 0x4B  # CRC-8/SAE-J1850
+    assert crc8h2f(b"123456789") == 0xDF  # CRC-8H2F (AUTOSAR)
+
+
+def test_a_profile_2_frame_carries_its_crc_in_byte_0_and_its_counter_in_byte_1() -> None:
+    encoder, decoder = _encoder(), _decoder()
+    ids = GEAR.protection("VehWheelSpeedFront").data_ids
+    for k in range(20):  # past the counter's wrap
+        frame_id, data = encoder.encode("VehWheelSpeedFront", WHEELS)
+        assert data[1] & 0x0F == k % 16
+        assert data[0] == crc8h2f(data[1:] + bytes((ids[k % 16],)))
+        reading = decoder.decode(frame_id, data, 0.002 * k)
+        assert isinstance(reading, Reading), reading
+        values = dict(zip(reading.channels, reading.values, strict=True))
+        assert values == pytest.approx({"omega_ll_radps": 12.34, "omega_lr_radps": 12.5})
+
+
+def test_a_profile_2_frame_altered_or_sent_under_another_data_id_list_is_rejected() -> None:
+    encoder, decoder = _encoder(), _decoder()
+    frame_id, data = encoder.encode("VehWheelSpeedFront", WHEELS)
+    altered = bytearray(data)
+    altered[3] ^= 0x01
+    result = decoder.decode(frame_id, bytes(altered), 0.0)
+    assert isinstance(result, Rejection) and result.reason is Reject.BAD_CHECKSUM
+    rear_ids = GEAR.protection("VehWheelSpeedRear").data_ids
+    forged = bytearray(data)
+    forged[0] = crc8h2f(bytes(forged[1:]) + bytes((rear_ids[forged[1] & 0x0F],)))
+    result = decoder.decode(frame_id, bytes(forged), 0.0)
+    assert isinstance(result, Rejection) and result.reason is Reject.BAD_CHECKSUM
+
+
+def test_a_profile_2_counter_that_repeats_is_rejected() -> None:
+    encoder, decoder = _encoder(), _decoder()
+    frame_id, data = encoder.encode("VehWheelSpeedFront", WHEELS)
+    assert isinstance(decoder.decode(frame_id, data, 0.0), Reading)
+    result = decoder.decode(frame_id, data, 0.002)
+    assert isinstance(result, Rejection) and result.reason is Reject.COUNTER_REPEAT
+
+
+def test_railobs_protection_under_other_signal_names_and_a_frame_without_any() -> None:
+    encoder, decoder = _encoder(), _decoder()
+    frame_id, data = encoder.encode(
+        "VehTorqueFront", {"LeftFrontTorque": 0.0026, "RightFrontTorque": -0.0018}
+    )
+    reading = decoder.decode(frame_id, data, 0.0)
+    assert isinstance(reading, Reading)
+    values = dict(zip(reading.channels, reading.values, strict=True))
+    assert values == pytest.approx({"motor_torque_ll_nm": 2.6, "motor_torque_lr_nm": -1.8})
+    tampered = bytearray(data)
+    tampered[0] ^= 0x10
+    assert isinstance(decoder.decode(frame_id, bytes(tampered), 0.0), Rejection)
+    frame_id, data = encoder.encode("VehRoller", {"RollerSpeed": 27.5})
+    for t_s in (0.0, 0.002):  # no counter: the same frame twice is two readings
+        reading = decoder.decode(frame_id, data, t_s)
+        assert isinstance(reading, Reading) and reading.values == pytest.approx((27.5,))
+
+
+def _edited(tmp_path: Path, old: str, new: str) -> Path:
+    text = VEHICLE.read_text(encoding="utf-8")
+    assert old in text
+    path = tmp_path / "vehicle.mapping.toml"
+    path.write_text(text.replace(old, new, 1), encoding="utf-8")
+    (tmp_path / "vehicle.dbc").write_bytes((VEHICLE.parent / "vehicle.dbc").read_bytes())
+    return path
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "key", "words"),
+    [
+        ('e2e = "none"', 'e2e = "crc16"', "frames.VehRoller.e2e", "railobs, profile2, none"),
+        ('counter = "FrontCounter"', 'counter = "FrontAlive"', "frames.VehWheelSpeedFront.counter",
+         "no signal 'FrontAlive'"),
+        ('checksum = "FrontCrc"', 'checksum = "FrontCounter"', "frames.VehWheelSpeedFront",
+         "byte 0"),
+        ("data_ids = [0x31, 0x47, ", "data_ids = [", "frames.VehWheelSpeedFront.data_ids",
+         "16 data ids"),
+        ("data_ids = [0x31,", "data_ids = [0x131,", "frames.VehWheelSpeedFront.data_ids",
+         "0-255"),
+        ('[frames.VehRoller]\ne2e = "none"', "[frames.VehRoller]", "frames.VehRoller.counter",
+         "no signal 'Counter'"),
+        ("[frames.VehRoller]", "[frames.VehRollerX]", "frames.VehRollerX", "not in the DBC"),
+        ('e2e = "none"', 'e2e = "none"\ncrc = 1', "frames.VehRoller.crc", "unknown key"),
+        ('counter = "TorqueFrontAlive"', 'counter = "TorqueFrontCrc"',
+         "frames.VehTorqueFront.counter", "8 bits"),
+    ],
+)  # fmt: skip
+def test_a_mistake_in_a_frames_protection_is_a_named_error(
+    tmp_path: Path, old: str, new: str, key: str, words: str
+) -> None:
+    with pytest.raises(ConfigError) as caught:
+        load_mapping(_edited(tmp_path, old, new))
+    assert caught.value.key == key and words in caught.value.message, caught.value
