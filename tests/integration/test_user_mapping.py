@@ -11,9 +11,11 @@ from pathlib import Path
 
 import can
 import numpy as np
+import pytest
 
 from railobs.canbus.codec import FrameDecoder, FrameEncoder, Reading
 from railobs.canbus.mapping import BusMapping, load_mapping, shipped_mapping, shipped_mapping_path
+from railobs.config import ConfigError
 from railobs_gateway.config import BusSettings, GatewayConfig, ObserverEntry, ZenohSettings
 from railobs_gateway.gateway import Gateway
 from railobs_sim.rig import RigEmulator
@@ -71,7 +73,9 @@ def _transcoded(
     where = {channel: signal for signal, channel in channel_map.inputs.items()}
     out = []
     for message in messages:
-        reading = decoder.decode(message.arbitration_id, bytes(message.data), 0.0)
+        reading = decoder.decode(
+            message.arbitration_id, bytes(message.data), 0.0, message.is_extended_id
+        )
         assert isinstance(reading, Reading), reading
         carried = [c for c in reading.channels if c in where]
         if not carried:
@@ -89,7 +93,7 @@ def _transcoded(
             payload[signal.name] = 0.0 if channel is None else conversion.to_signal(values[channel])
         frame_id, data = encoder.encode(frame_name, payload)
         out.append(can.Message(arbitration_id=frame_id, data=data, timestamp=message.timestamp,
-                               is_extended_id=False))  # fmt: skip
+                               is_extended_id=bool(frame.is_extended_frame)))  # fmt: skip
     return out
 
 
@@ -175,7 +179,9 @@ def _channel_values(frames: list[can.Message], mapping: BusMapping) -> dict[str,
     decoder = FrameDecoder(mapping.database, mapping.plants["running-gear"])
     values: dict[str, list[float]] = {}
     for message in frames:
-        reading = decoder.decode(message.arbitration_id, bytes(message.data), 0.0)
+        reading = decoder.decode(
+            message.arbitration_id, bytes(message.data), 0.0, message.is_extended_id
+        )
         assert isinstance(reading, Reading), reading
         for channel, value in zip(reading.channels, reading.values, strict=True):
             values.setdefault(channel, []).append(value)
@@ -206,3 +212,30 @@ def test_the_gateway_on_the_example_vehicle_bus_estimates_what_it_does_on_the_ri
     assert shipped_rows.keys() == vehicle_rows.keys() and len(shipped_rows) > 900
     for t, values in shipped_rows.items():
         np.testing.assert_allclose(vehicle_rows[t], values, atol=1e-9, rtol=0)
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "words"),
+    [
+        ("BO_ 529 GwCounters:", "BO_ 529 GwCountersX:", "lacks the gateway's own frame GwCounters"),
+        ("BO_ 512 GwSpeed12:", f"BO_ {0x80000000 | 0x200} GwSpeed12:",
+         "GwSpeed12 has an extended id"),
+    ],
+)  # fmt: skip
+def test_the_gateway_refuses_a_bus_it_cannot_send_its_own_frames_on(
+    tmp_path: Path, old: str, new: str, words: str
+) -> None:
+    dbc = (VEHICLE.parent / "vehicle.dbc").read_text(encoding="utf-8")
+    assert old in dbc
+    (tmp_path / "vehicle.dbc").write_text(dbc.replace(old, new), encoding="utf-8")
+    mapping = tmp_path / "vehicle.mapping.toml"
+    mapping.write_bytes(VEHICLE.read_bytes())
+    config = GatewayConfig(
+        bus=BusSettings(mapping=str(mapping)), zenoh=ZenohSettings(enabled=False)
+    )
+    with (
+        can.Bus(interface="virtual", channel="refused") as bus,
+        pytest.raises(ConfigError) as caught,
+    ):
+        Gateway(config, bus)
+    assert caught.value.key in ("dbc", "plants") and words in caught.value.message

@@ -136,6 +136,14 @@ def test_a_mistake_in_a_mapping_is_a_named_error(
     assert error.key == key and words in error.message, error
 
 
+def test_a_frame_longer_than_classic_can_carries_is_a_named_error(tmp_path: Path) -> None:
+    path = _user_mapping(
+        tmp_path, dbc_edit=("BO_ 256 RigWheelSpeed12: 8 RIG", "BO_ 256 RigWheelSpeed12: 12 RIG")
+    )
+    error = _rejection(path)
+    assert error.key.endswith(".frame") and "classic CAN" in error.message, error
+
+
 def test_a_missing_dbc_is_a_clear_error(tmp_path: Path) -> None:
     path = _user_mapping(tmp_path, 'dbc = "railobs.dbc"', 'dbc = "vehicle.dbc"')
     with pytest.raises(ValueError, match=r"vehicle\.dbc"):

@@ -23,8 +23,26 @@ def _encoder() -> FrameEncoder:
     return FrameEncoder(MAPPING.database, GEAR.protections)
 
 
-def _decoder() -> FrameDecoder:
-    return FrameDecoder(MAPPING.database, GEAR)
+class _Decoder:
+    """The vehicle's input frames have 29-bit ids."""
+
+    def __init__(self) -> None:
+        self._decoder = FrameDecoder(MAPPING.database, GEAR)
+
+    def decode(self, frame_id: int, data: bytes, time_s: float) -> Reading | Rejection:
+        return self._decoder.decode(frame_id, data, time_s, extended=True)
+
+
+def _decoder() -> _Decoder:
+    return _Decoder()
+
+
+def test_an_extended_id_is_not_the_standard_id_of_the_same_number() -> None:
+    frame_id, data = _encoder().encode("VehRoller", {"RollerSpeed": 1.0})
+    assert frame_id > 0x7FF
+    result = FrameDecoder(MAPPING.database, GEAR).decode(frame_id & 0x7FF, data, 0.0)
+    assert isinstance(result, Rejection) and result.reason is Reject.UNKNOWN_ID
+    assert isinstance(_decoder().decode(frame_id, data, 0.0), Reading)
 
 
 def test_the_crcs_check_values() -> None:

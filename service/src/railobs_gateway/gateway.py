@@ -27,7 +27,7 @@ import numpy as np
 
 from railobs.canbus.channels import ChannelMap
 from railobs.canbus.codec import EstimateEncoder, FrameDecoder, FrameEncoder, Reading
-from railobs.canbus.database import cycle_time_s
+from railobs.canbus.database import CHECKSUM, COUNTER, cycle_time_s
 from railobs.canbus.mapping import BusMapping, load_mapping, shipped_mapping
 from railobs.config import ConfigError
 from railobs.observers import Estimate, Observer, ObserverSettings, build_observer, load_tuned_file
@@ -246,11 +246,14 @@ class Gateway:
         outputs = [*self._channel_map.outputs.values(), *self._channel_map.std_outputs.values()]
         return sorted({frame for frame, _ in outputs})
 
-    def frame_ids_received(self) -> list[int]:
-        """The inputs, commands, and the gateway's own outputs (to hear a second sender)."""
+    def frame_ids_received(self) -> list[tuple[int, bool]]:
+        """``(id, extended)`` of the inputs, the commands, and the gateway's own outputs (to
+        hear a second sender)."""
         names = [*self._channel_map.input_frames, COMMAND_FRAME]
-        ids = [self._database.get_message_by_name(n).frame_id for n in names]
-        return ids + sorted(self._second.own_ids)
+        messages = [self._database.get_message_by_name(n) for n in names]
+        return [(m.frame_id, bool(m.is_extended_frame)) for m in messages] + [
+            (i, False) for i in sorted(self._second.own_ids)
+        ]
 
     def run(self, stop: threading.Event, zenoh_session: Any = None) -> Counters:
         """Run until ``stop`` is set; the publishers send what they hold before this returns."""
@@ -581,6 +584,21 @@ def _plant_map(mapping: BusMapping, plant: str) -> ChannelMap:
     for frame in GATEWAY_FRAMES:
         if frame not in names:
             raise ConfigError(mapping.source, "dbc", f"lacks the gateway's own frame {frame}")
+        signals = {s.name for s in mapping.database.get_message_by_name(frame).signals}
+        if not {COUNTER, CHECKSUM} <= signals:
+            raise ConfigError(
+                mapping.source, "dbc", f"{frame} lacks {COUNTER} or {CHECKSUM}: the gateway "
+                "protects its own frames as railobs' DBC does",
+            )  # fmt: skip
+    channel_map = mapping.plants[plant]
+    sent = {*GATEWAY_FRAMES, *(f for f, _ in channel_map.outputs.values())}
+    sent |= {f for f, _ in channel_map.std_outputs.values()}
+    for frame in sorted(sent):
+        if mapping.database.get_message_by_name(frame).is_extended_frame:
+            raise ConfigError(
+                mapping.source, "plants", f"{frame} has an extended id: the gateway sends 11-bit "
+                "ids only (it reads both)",
+            )  # fmt: skip
     bits = mapping.database.get_message_by_name("GwStatus").get_signal_by_name("InputStale")
     if len(mapping.status_frames) > bits.length:
         raise ConfigError(

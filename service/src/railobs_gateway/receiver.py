@@ -40,9 +40,13 @@ class SecondSenders:
         sender, and an echo is not counted as received."""
 
 
-def kernel_filters(frame_ids: Sequence[int]) -> list[CanFilter]:
-    """python-can filters passing exactly ``frame_ids`` (SocketCAN applies them in the kernel)."""
-    return [{"can_id": i, "can_mask": 0x7FF, "extended": False} for i in frame_ids]
+def kernel_filters(frames: Sequence[tuple[int, bool]]) -> list[CanFilter]:
+    """python-can filters passing exactly ``frames``, ``(id, extended)`` (SocketCAN applies
+    them in the kernel)."""
+    return [
+        {"can_id": i, "can_mask": 0x1FFFFFFF if extended else 0x7FF, "extended": extended}
+        for i, extended in frames
+    ]
 
 
 class Receiver(threading.Thread):
@@ -107,17 +111,19 @@ class Receiver(threading.Thread):
 
     def _outcome(self, message: can.Message, arrival_s: float) -> str | None:
         """What became of ``message`` (None: our own frame heard back, not received)."""
-        own = message.arbitration_id in self._second.own_ids
+        own = message.arbitration_id in self._second.own_ids and not message.is_extended_id
         if own and (message.arbitration_id, bytes(message.data)) in self._second.sent:
             return None
-        if message.is_error_frame or message.is_remote_frame or message.is_extended_id:
+        if message.is_error_frame or message.is_remote_frame:
             return "not-a-data-frame"
         if own:
             self._second.on_outputs_s = arrival_s
             return FOREIGN_SENDER
         # The counter's resynchronisation waits for a silence of cycle times, in plant time.
         plant_s = arrival_s * self._time_scale
-        result = self._decoder.decode(message.arbitration_id, bytes(message.data), plant_s)
+        result = self._decoder.decode(
+            message.arbitration_id, bytes(message.data), plant_s, message.is_extended_id
+        )
         if not isinstance(result, Reading):
             if result.reason is Reject.COUNTER_REPEAT and result.message is not None:
                 self._second.on_inputs_s[result.message] = arrival_s

@@ -63,7 +63,10 @@ def read_log(path: Path, plant: str, mapping: BusMapping | None = None) -> CanLo
             log.received += 1
             start = message.timestamp if start is None else start
             result = decoder.decode(
-                message.arbitration_id, bytes(message.data), message.timestamp - start
+                message.arbitration_id,
+                bytes(message.data),
+                message.timestamp - start,
+                message.is_extended_id,
             )
             if not isinstance(result, Reading):
                 log.rejected[result.reason.value] += 1

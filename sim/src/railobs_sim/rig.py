@@ -228,7 +228,7 @@ class RigEmulator:
         return can.Message(
             arbitration_id=frame_id,
             data=data,
-            is_extended_id=False,
+            is_extended_id=bool(self._encoder.message(frame.name).is_extended_frame),
             is_rx=False,
             timestamp=timestamp,
         )
@@ -260,10 +260,12 @@ class RigEmulator:
 
     def _take_command(self, message: can.Message) -> None:
         assert self._commands is not None
-        if message.is_error_frame or message.is_remote_frame or message.is_extended_id:
+        if message.is_error_frame or message.is_remote_frame:
             return
         now = self._clock()
-        result = self._commands.decode(message.arbitration_id, bytes(message.data), now)
+        result = self._commands.decode(
+            message.arbitration_id, bytes(message.data), now, message.is_extended_id
+        )
         if not isinstance(result, Reading):
             if result.message in self._command_frames:  # other nodes' frames are not the rig's
                 self.report.commands_rejected[result.reason.value] += 1

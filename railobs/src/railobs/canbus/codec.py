@@ -118,7 +118,7 @@ class FrameDecoder:
     """Decodes the frames a channel map names into readings; one instance per receiver."""
 
     def __init__(self, database: Database, channel_map: ChannelMap) -> None:
-        self._frames: dict[int, _RxFrame] = {}
+        self._frames: dict[tuple[int, bool], _RxFrame] = {}
         for message in database.messages:
             mapped = [
                 (signal, channel_map.inputs[(message.name, signal)])
@@ -126,7 +126,7 @@ class FrameDecoder:
                 if isinstance(signal, str) and (message.name, signal) in channel_map.inputs
             ]
             cycle_s = (message.cycle_time or 0) / 1000.0
-            self._frames[message.frame_id] = _RxFrame(
+            self._frames[(message.frame_id, bool(message.is_extended_frame))] = _RxFrame(
                 message=message,
                 resync_s=RESYNC_CYCLES * cycle_s if cycle_s else EVENT_RESYNC_S,
                 ranges=tuple(
@@ -139,13 +139,17 @@ class FrameDecoder:
                 conversions=tuple(channel_map.conversion((message.name, s)) for s, _ in mapped),
                 protection=channel_map.protection(message.name),
             )
-        self._sequences = {frame_id: _Sequence() for frame_id in self._frames}
+        self._sequences = {key: _Sequence() for key in self._frames}
 
-    def decode(self, frame_id: int, data: bytes, time_s: float) -> Reading | Rejection:
-        """Check and decode one frame received at ``time_s`` (seconds, any monotonic origin)."""
-        frame = self._frames.get(frame_id)
+    def decode(
+        self, frame_id: int, data: bytes, time_s: float, extended: bool = False
+    ) -> Reading | Rejection:
+        """Check and decode one frame received at ``time_s`` (seconds, any monotonic origin);
+        ``extended``: a 29-bit id (an 11-bit one is another frame, even with the same number)."""
+        frame = self._frames.get((frame_id, extended))
         if frame is None:
-            return Rejection(Reject.UNKNOWN_ID, None, f"id 0x{frame_id:03X} is not in the DBC")
+            kind = "extended id" if extended else "id"
+            return Rejection(Reject.UNKNOWN_ID, None, f"{kind} 0x{frame_id:03X} is not in the DBC")
         message = frame.message
         if len(data) != message.length:
             return Rejection(
@@ -187,7 +191,7 @@ class FrameDecoder:
         )
 
     def _check_sequence(self, frame: _RxFrame, counter: int, time_s: float) -> Rejection | None:
-        sequence = self._sequences[frame.message.frame_id]
+        sequence = self._sequences[(frame.message.frame_id, bool(frame.message.is_extended_frame))]
         previous, silent_s = sequence.last_counter, time_s - sequence.last_time_s
         sequence.last_counter, sequence.last_time_s = counter, time_s
         if previous is None or silent_s > frame.resync_s:

@@ -44,7 +44,7 @@ from __future__ import annotations
 import functools
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from importlib.resources import files
 from pathlib import Path
 from typing import Any
@@ -57,6 +57,8 @@ from railobs.canbus.protection import DATA_IDS, PROFILES, Protection
 from railobs.config import ConfigError, parse_toml, read_text_file
 
 MAPPING_NAME = "railobs.mapping.toml"
+CLASSIC_BYTES = 8
+"""The most a classic CAN frame carries (CAN FD frames are not read yet)."""
 KINDS = ("inputs", "outputs", "commands")
 ENTRY_KEYS = {"frame", "signal", "scale", "offset"}
 
@@ -118,14 +120,16 @@ def load_mapping(path: Path | None = None, dbc: Path | None = None) -> BusMappin
     database = load_database(dbc_path, protected=False)
     names = {m.name for m in database.messages}
     std_frames = _std_frames(document.get("std_frames", {}), names, source)
-    protections = _protections(document.get("frames", {}), database, source)
     plants_table = document.get("plants", {})
     if not isinstance(plants_table, Mapping) or not plants_table:
         raise ConfigError(source, "plants", "expected a table of plants")
     plants = {
-        plant: _channel_map(plant, table, database, std_frames, protections, source)
+        plant: _channel_map(plant, table, database, std_frames, source)
         for plant, table in plants_table.items()
     }
+    used = {f for m in plants.values() for f in _frames_of(m)}
+    protections = _protections(document.get("frames", {}), database, used, source)
+    plants = {name: replace(m, protections=protections) for name, m in plants.items()}
     status_frames = _status_frames(document, plants, names, source)
     return BusMapping(source, database, plants, status_frames)
 
@@ -169,8 +173,16 @@ def _status_frames(
     return tuple(given)
 
 
-def _protections(table: object, database: Database, source: str) -> dict[str, Protection]:
-    """Every frame's protection: railobs' unless ``[frames.NAME]`` says otherwise."""
+def _frames_of(channel_map: ChannelMap) -> set[str]:
+    signals = [*channel_map.inputs, *channel_map.outputs.values(), *channel_map.commands.values()]
+    return {f for f, _ in signals} | {f for f, _ in channel_map.std_outputs.values()}
+
+
+def _protections(
+    table: object, database: Database, used: set[str], source: str
+) -> dict[str, Protection]:
+    """The protection of each frame a plant uses or ``[frames]`` names: railobs' unless
+    ``[frames.NAME]`` says otherwise (a frame not in the mapping has railobs' too)."""
     if not isinstance(table, Mapping):
         raise ConfigError(source, "frames", "expected a table of frame = protection")
     names = {m.name for m in database.messages}
@@ -180,6 +192,7 @@ def _protections(table: object, database: Database, source: str) -> dict[str, Pr
     return {
         m.name: _protection(m, table.get(m.name, {}), f"frames.{m.name}", source)
         for m in database.messages
+        if m.name in used or m.name in table
     }
 
 
@@ -231,7 +244,6 @@ def _channel_map(
     table: object,
     database: Database,
     std_frames: dict[str, str],
-    protections: dict[str, Protection],
     source: str,
 ) -> ChannelMap:
     from railobs.plants import PLANTS, load_plant  # the plants' channels, checked here only
@@ -286,7 +298,6 @@ def _channel_map(
         conversions=conversions,
         std_frames=std_frames,
         frame_order=tuple(m.name for m in sorted(database.messages, key=lambda m: m.frame_id)),
-        protections=protections,
     )
 
 
@@ -309,6 +320,12 @@ def _entry(
         message = database.get_message_by_name(frame)
     except KeyError:
         raise ConfigError(source, f"{key}.frame", _no_frame(frame)) from None
+    if message.length > CLASSIC_BYTES or message.is_fd:
+        raise ConfigError(
+            source, f"{key}.frame", f"{frame} is {message.length} bytes"
+            f"{' (CAN FD)' if message.is_fd else ''}: this gateway reads classic CAN frames of "
+            f"at most {CLASSIC_BYTES}",
+        )  # fmt: skip
     found = next((s for s in message.signals if s.name == signal), None)
     if found is None:
         raise ConfigError(source, f"{key}.signal", f"frame {frame!r} has no signal {signal!r}")
