@@ -5,6 +5,8 @@ are those from the shipped mapping."""
 from __future__ import annotations
 
 import re
+import subprocess
+import sys
 import threading
 import tomllib
 from pathlib import Path
@@ -22,6 +24,7 @@ from railobs_sim.rig import RigEmulator
 from railobs_sim.scenario import parse_scenario
 
 ROOT = Path(__file__).resolve().parents[2]
+BIN = Path(sys.executable).parent
 ID_SHIFT = 0x40
 """The other bus's rig frames sit this far above the rig's."""
 MIRRORED = ("Wheel1Speed", "Wheel2Speed", "Wheel3Speed", "Wheel4Speed", "RollerSpeed")
@@ -239,3 +242,32 @@ def test_the_gateway_refuses_a_bus_it_cannot_send_its_own_frames_on(
     ):
         Gateway(config, bus)
     assert caught.value.key in ("dbc", "plants") and words in caught.value.message
+
+
+def test_cantools_decodes_the_vehicle_bus_into_the_values_we_read() -> None:
+    """What the rig puts on the example bus, as candump would log it, through ``cantools
+    decode`` of the vehicle DBC: the same signals our decoder reads, before the mapping's
+    conversion."""
+    vehicle = load_mapping(VEHICLE)
+    frames = _rig_frames(vehicle, 0.1)
+    lines = [
+        f"({m.timestamp:.6f}) vcan0 {m.arbitration_id:08X}#{bytes(m.data).hex().upper()}"
+        for m in frames
+    ]
+    done = subprocess.run(
+        [str(BIN / "cantools"), "decode", "--single-line", str(VEHICLE.parent / "vehicle.dbc")],
+        input="\n".join(lines) + "\n", capture_output=True, text=True, timeout=120, check=True,
+    )  # fmt: skip
+    decoded = [line for line in done.stdout.splitlines() if " :: " in line]
+    assert len(decoded) == len(frames)
+    gear = vehicle.plants["running-gear"]
+    decoder = FrameDecoder(vehicle.database, gear)
+    for line, message in zip(decoded, frames, strict=True):
+        reading = decoder.decode(message.arbitration_id, bytes(message.data), 0.0, True)
+        assert isinstance(reading, Reading), (line, reading)
+        signals = dict(re.findall(r"(\w+): (-?[\d.e+-]+)", line.split(" :: ", 1)[1]))
+        for channel, value in zip(reading.channels, reading.values, strict=True):
+            signal = gear.signal_of(channel)
+            assert signal is not None
+            conversion = gear.conversion(signal)
+            assert conversion.to_channel(float(signals[signal[1]])) == pytest.approx(value)
