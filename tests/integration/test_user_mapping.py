@@ -271,3 +271,14 @@ def test_cantools_decodes_the_vehicle_bus_into_the_values_we_read() -> None:
             assert signal is not None
             conversion = gear.conversion(signal)
             assert conversion.to_channel(float(signals[signal[1]])) == pytest.approx(value)
+
+
+def test_a_bus_too_slow_for_the_mapped_frames_is_refused_at_start_up() -> None:
+    """Paper 1's running gear takes about half of 1 Mbit/s: at 500 kbit/s it does not fit."""
+    config = GatewayConfig(bus=BusSettings(bitrate=500_000), zenoh=ZenohSettings(enabled=False))
+    with (
+        can.Bus(interface="virtual", channel="too-slow") as bus,
+        pytest.raises(ConfigError) as caught,
+    ):
+        Gateway(config, bus)
+    assert caught.value.key == "plants" and "the budget is 60 %" in caught.value.message

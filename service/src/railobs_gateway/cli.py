@@ -220,8 +220,8 @@ def _check_mapping(argv: list[str]) -> int:
     parser.add_argument("--config", type=Path)
     parser.add_argument("--mapping", type=Path, help="a mapping file (default: the config's)")
     args = parser.parse_args(argv)
-    from railobs.canbus.busload import DEFAULT_BITRATE_BPS, LOAD_BUDGET, bus_load
-    from railobs.canbus.mapping import load_mapping, resolved_table
+    from railobs.canbus.busload import DEFAULT_BITRATE_BPS, LOAD_BUDGET
+    from railobs.canbus.mapping import load_mapping, plant_bus_load, resolved_table
 
     try:
         config = load_config(args.config)
@@ -233,14 +233,8 @@ def _check_mapping(argv: list[str]) -> int:
     print("\n".join(resolved_table(mapping)))
     bitrate = config.bus.bitrate or DEFAULT_BITRATE_BPS
     over = []
-    for plant, channel_map in mapping.plants.items():
-        frames = {f for f, _ in (*channel_map.inputs, *channel_map.outputs.values())}
-        frames |= set(channel_map.std_frames.values()) & {
-            f for f, _ in channel_map.std_outputs.values()
-        }
-        load = bus_load(
-            mapping.database, bitrate, frames | {"GwStatus", "GwInputHealth", "GwCounters"}
-        )
+    for plant in mapping.plants:
+        load = plant_bus_load(mapping, plant, bitrate)
         print(f"{plant}: bus load {100 * load:.1f} % of {bitrate / 1e6:g} Mbit/s "
               f"(budget {100 * LOAD_BUDGET:.0f} %)")  # fmt: skip
         if load > LOAD_BUDGET:

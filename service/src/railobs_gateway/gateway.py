@@ -25,10 +25,11 @@ from typing import Any, Protocol
 import can
 import numpy as np
 
+from railobs.canbus.busload import DEFAULT_BITRATE_BPS, LOAD_BUDGET
 from railobs.canbus.channels import ChannelMap
 from railobs.canbus.codec import EstimateEncoder, FrameDecoder, FrameEncoder, Reading
 from railobs.canbus.database import CHECKSUM, COUNTER, cycle_time_s
-from railobs.canbus.mapping import BusMapping, load_mapping, shipped_mapping
+from railobs.canbus.mapping import BusMapping, load_mapping, plant_bus_load, shipped_mapping
 from railobs.config import ConfigError
 from railobs.observers import Estimate, Observer, ObserverSettings, build_observer, load_tuned_file
 from railobs.plants import load_plant
@@ -126,6 +127,7 @@ class Gateway:
         )
         self._plant = plant
         channel_map = _plant_map(mapping, plant.name)
+        _check_bus_load(mapping, plant.name, config.bus.bitrate or DEFAULT_BITRATE_BPS)
         self._channel_map = channel_map
         self._status_frames = mapping.status_frames
         """Bit ``k`` of ``GwStatus.InputStale`` (and ``GwInputHealth``'s) is frame ``k`` here."""
@@ -608,3 +610,13 @@ def _plant_map(mapping: BusMapping, plant: str) -> ChannelMap:
             f"{bits.length} bits",
         )
     return mapping.plants[plant]
+
+
+def _check_bus_load(mapping: BusMapping, plant: str, bitrate_bps: float) -> None:
+    """The plant's cyclic frames must fit the bus-load budget at the bus's bit rate."""
+    load = plant_bus_load(mapping, plant, bitrate_bps)
+    if load > LOAD_BUDGET:
+        raise ConfigError(
+            mapping.source, "plants", f"{plant}'s cyclic frames take {100 * load:.1f} % of "
+            f"{bitrate_bps / 1e6:g} Mbit/s; the budget is {100 * LOAD_BUDGET:.0f} %",
+        )  # fmt: skip

@@ -51,6 +51,7 @@ from typing import Any
 
 from cantools.database.can import Database
 
+from railobs.canbus.busload import bus_load
 from railobs.canbus.channels import ChannelMap, Conversion, Signal
 from railobs.canbus.database import CHECKSUM, COUNTER, load_database
 from railobs.canbus.protection import DATA_IDS, PROFILES, Protection
@@ -352,6 +353,19 @@ def _entry(
             f"{', '.join(repr(u) for u in UNIT_FACTORS[wanted])}",
         )  # fmt: skip
     return (frame, signal), Conversion(factor * numbers["scale"], numbers["offset"])
+
+
+STATUS_FRAMES_SENT = ("GwStatus", "GwInputHealth", "GwCounters")
+"""The gateway's own cyclic frames, on every bus it runs on."""
+
+
+def plant_bus_load(mapping: BusMapping, plant: str, bitrate_bps: float) -> float:
+    """The share of the bus one plant's cyclic frames take: its inputs, its estimates and
+    their standard deviations, and the gateway's status frames (worst-case stuffing)."""
+    channel_map = mapping.plants[plant]
+    frames = {f for f, _ in (*channel_map.inputs, *channel_map.outputs.values())}
+    frames |= {f for f, _ in channel_map.std_outputs.values()} | set(STATUS_FRAMES_SENT)
+    return bus_load(mapping.database, bitrate_bps, frames)
 
 
 def resolved_table(mapping: BusMapping) -> list[str]:
