@@ -79,13 +79,20 @@ def _corrupt_frames() -> tuple[can.Message, ...]:
 CORRUPT_FRAMES = _corrupt_frames()
 
 
+PLUMBING_OBSERVER = '[[observers]]\nname = "ekf-pe"\n'
+"""The observer of the tests about the bus, not the estimates: ekf-pe, whose compiled kernel
+keeps the emulated guest's loop on time (ekf-mu's NumPy step, the default's, overran half its
+ticks there, and the inputs of a loop that late are rightly stale)."""
+
+
 def gateway_toml(tmp_path: Path, rest: str, bus: str = "") -> Path:
-    """A gateway config on vcan0 at the VM's pace; ``rest`` continues its ``[loop]`` table,
-    ``bus`` its ``[bus]`` table."""
+    """A gateway config on vcan0 at the VM's pace; ``rest`` continues its ``[loop]`` table
+    (and names the observers, else :data:`PLUMBING_OBSERVER`), ``bus`` its ``[bus]`` table."""
     path = tmp_path / "gateway.toml"
     bus_table = f'[bus]\ninterface = "socketcan"\nchannel = "vcan0"\n{bus}'
     loop = f"[loop]\nrate_hz = {100.0 if IN_VM else 500.0}\ntime_scale = {SPEED}\n"
-    path.write_text(bus_table + loop + rest, "utf-8")
+    observers = "" if "[[observers]]" in rest else PLUMBING_OBSERVER
+    path.write_text(bus_table + loop + observers + rest, "utf-8")
     return path
 
 
