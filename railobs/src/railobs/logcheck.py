@@ -1,6 +1,7 @@
 """A recorded CAN log's frames, checked as they are read: readable, in time order, no jumps.
 
-python-can's readers parse the files (candump ``.log``, ``.asc``, ``.blf``); what
+python-can's readers parse the files (candump ``.log``, ``.asc``, ``.blf``, ASAM
+MDF4 ``.mf4`` with asammdf installed); what
 they leave to the caller is here, once for ``railobs eval`` and the gateway's
 replay: a file that is not a log, or ends in a line cut mid-write (a recorder
 killed while writing), timestamps that are not numbers, run backwards or jump. A cut last line is
@@ -45,6 +46,8 @@ def checked_frames(open_reader: Callable[[], Iterable[F]], path: Path) -> Iterat
     """The frames ``open_reader()`` reads from ``path``, checked (see the module's text)."""
     try:
         frames = iter(open_reader())
+    except NotImplementedError as error:  # a reader whose optional dependency is missing
+        raise LogError(f"{path}: cannot be read here ({error})") from None
     except PARSE_ERRORS as error:
         raise LogError(f"{path}: not a readable CAN log ({error})") from None
     previous: float | None = None

@@ -6,7 +6,7 @@
                     [--mode peer|client] [--zenoh-config ZENOH.json5]
                     [--record FILE.jsonl] [--plot FILE.png]
     railobs-gateway self-check [--config gateway.toml]
-    railobs-gateway replay LOG [--config gateway.toml] [--csv ESTIMATES.csv]
+    railobs-gateway replay LOG [--config gateway.toml] [--csv ESTIMATES.csv] [--mf4 EST.mf4]
     railobs-gateway health [--config gateway.toml]
     railobs-gateway check-mapping [--config gateway.toml] [--mapping MAPPING.toml]
 
@@ -31,12 +31,13 @@ from pathlib import Path
 from typing import Any
 
 import can
+import numpy as np
 
 from railobs.config import ConfigError, positive_seconds
 from railobs.logcheck import checked_frames
 from railobs.stopping import stop_on_signals
 from railobs_gateway.config import GatewayConfig, StartError, load_config
-from railobs_gateway.gateway import Gateway
+from railobs_gateway.gateway import Gateway, unit_of
 
 EXIT_BAD_CONFIG = 2
 SO_RCVBUFFORCE = getattr(socket, "SO_RCVBUFFORCE", 33)
@@ -287,11 +288,14 @@ def _health(argv: list[str]) -> int:
 def _replay(argv: list[str]) -> int:
     """Run the configured observers over a recorded log as fast as possible (``Gateway.replay``)."""
     parser = argparse.ArgumentParser(prog="railobs-gateway replay")
-    parser.add_argument("log", type=Path, help="candump .log, .asc or .blf")
+    parser.add_argument("log", type=Path, help="candump .log, .asc, .blf or .mf4")
     parser.add_argument("--config", type=Path)
     parser.add_argument("--csv", type=Path, help="write the primary observer's estimates")
+    parser.add_argument(
+        "--mf4", type=Path, help="write them as MDF4, with units, validity and sigma"
+    )
     args = parser.parse_args(argv)
-    rows: list[str] = []
+    kept: list[tuple[float, Any]] = []
     try:
         config = load_config(args.config)
         if not args.log.is_file():
@@ -301,15 +305,25 @@ def _replay(argv: list[str]) -> int:
 
             def keep(t_s: float, name: str, estimate: Any) -> None:
                 if name == primary:
-                    rows.append(",".join([f"{t_s:.6f}", *(f"{v:.9g}" for v in estimate.values)]))
+                    kept.append((t_s, estimate))
 
             gateway = Gateway(config, bus, on_estimates=keep)
             counters = gateway.replay(checked_frames(lambda: can.LogReader(args.log), args.log))
-    except (ConfigError, ValueError, OSError) as error:
+        names = gateway.estimate_names(primary)
+        if args.mf4 is not None:
+            from railobs_gateway.mf4_estimates import write_estimates_mf4
+
+            write_estimates_mf4(
+                args.mf4, primary, names, [unit_of(n) for n in names],
+                np.array([t for t, _ in kept]), np.array([e.values for _, e in kept]),
+                np.array([e.valid for _, e in kept]), np.array([e.std for _, e in kept]),
+            )  # fmt: skip
+    except (ConfigError, ValueError, OSError, RuntimeError) as error:
         print(f"railobs-gateway replay: {error}", file=sys.stderr)
         return EXIT_BAD_CONFIG
     if args.csv is not None:
-        header = ",".join(["t_s", *gateway.estimate_names(primary)])
+        rows = [",".join([f"{t:.6f}", *(f"{v:.9g}" for v in e.values)]) for t, e in kept]
+        header = ",".join(["t_s", *names])
         args.csv.write_text("\n".join([header, *rows]) + "\n", encoding="utf-8")
     print(f"railobs-gateway replay: {args.log}: {counters.summary()}")
     return 0

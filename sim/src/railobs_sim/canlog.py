@@ -1,4 +1,5 @@
-"""Recorded CAN logs (candump ``.log``, ``.asc``, ``.blf``) as measurements and a reference.
+"""Recorded CAN logs (candump ``.log``, ``.asc``, ``.blf``, MDF4 ``.mf4``) as measurements and a
+reference.
 
 Frames are read with python-can's readers and checked by the same codec as
 the gateway's (counter, checksum, ranges): a rejected frame is counted, never
@@ -27,7 +28,7 @@ from railobs.logcheck import LogError, checked_frames
 from railobs.runfile import Measurement, Run, RunFileError
 from railobs_sim.scenario import Scenario
 
-LOG_SUFFIXES = (".log", ".asc", ".blf")
+LOG_SUFFIXES = (".log", ".asc", ".blf", ".mf4")
 MIN_EVALUATED_S = 0.1
 """A log must span at least this much for its metrics to mean anything."""
 

@@ -4,7 +4,7 @@
                  [--plot FILE.png]
 
 TARGET is a run file (``.npz``), a scenario file, a shipped scenario's name
-(simulated on the fly), or a recorded CAN log (``.log``, ``.asc``, ``.blf``),
+(simulated on the fly), or a recorded CAN log (``.log``, ``.asc``, ``.blf``, ``.mf4``),
 for which ``--scenario`` names the rig (its plant model, sensors and the
 observer's beliefs) and the rig's own sensors are the reference
 (:mod:`railobs_sim.canlog`). The metrics are those of :mod:`railobs.metrics`.

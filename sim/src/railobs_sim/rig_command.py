@@ -1,7 +1,7 @@
 """``railobs-sim rig``: the rig emulator on a CAN bus.
 
     railobs-sim rig SCENARIO [-i socketcan] [-c vcan0] [-b BITRATE] [--speed 1.0]
-                    [--closed-loop] [--record FILE.log|.asc|.blf]
+                    [--closed-loop] [--record FILE.log|.asc|.blf|.mf4]
 
 Runs the scenario's plant in real time and sends every sensor frame of
 ``dbc/railobs.dbc`` at its cycle time; ``--closed-loop`` takes the plant's
@@ -38,7 +38,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--closed-loop", action="store_true", help="take the inputs from command frames"
     )
-    parser.add_argument("--record", type=Path, help="log what the rig sends (.log, .asc, .blf)")
+    parser.add_argument(
+        "--record", type=Path, help="log what the rig sends (.log, .asc, .blf, .mf4)"
+    )
 
 
 def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
@@ -81,7 +83,11 @@ def run(args: argparse.Namespace) -> int:
     stop = threading.Event()
     stop_on_signals(stop, "railobs-sim rig")
     with bus:
-        logger = None if args.record is None else can.Logger(args.record)
+        try:
+            logger = None if args.record is None else can.Logger(args.record)
+        except (NotImplementedError, ValueError, OSError) as error:  # .mf4 needs asammdf
+            print(f"railobs-sim rig: cannot record to {args.record}: {error}", file=sys.stderr)
+            return 2
         try:
             emulator = RigEmulator(
                 scenario,
