@@ -14,6 +14,7 @@ import can
 from can.typechecking import CanFilter
 
 from railobs.canbus.codec import FrameDecoder, Reading, Reject
+from railobs.canbus.ingest import ingest
 from railobs_gateway.counters import COMMAND, IGNORED, USED, Counters
 from railobs_gateway.kernel_drops import DropCountingReader
 from railobs_gateway.store import LatestValues
@@ -114,16 +115,11 @@ class Receiver(threading.Thread):
         own = message.arbitration_id in self._second.own_ids and not message.is_extended_id
         if own and (message.arbitration_id, bytes(message.data)) in self._second.sent:
             return None
-        if message.is_error_frame or message.is_remote_frame:
-            return "not-a-data-frame"
-        if own:
+        if own and not (message.is_error_frame or message.is_remote_frame):
             self._second.on_outputs_s = arrival_s
             return FOREIGN_SENDER
         # The counter's resynchronisation waits for a silence of cycle times, in plant time.
-        plant_s = arrival_s * self._time_scale
-        result = self._decoder.decode(
-            message.arbitration_id, bytes(message.data), plant_s, message.is_extended_id
-        )
+        result = ingest(self._decoder, message, arrival_s * self._time_scale)
         if not isinstance(result, Reading):
             if result.reason is Reject.COUNTER_REPEAT and result.message is not None:
                 self._second.on_inputs_s[result.message] = arrival_s

@@ -23,6 +23,7 @@ import numpy as np
 
 import railobs
 from railobs.canbus.codec import FrameDecoder, Reading
+from railobs.canbus.ingest import ingest
 from railobs.canbus.mapping import BusMapping, shipped_mapping
 from railobs.logcheck import LogError, checked_frames
 from railobs.runfile import Measurement, Run, RunFileError
@@ -59,16 +60,9 @@ def read_log(path: Path, plant: str, mapping: BusMapping | None = None) -> CanLo
     start: float | None = None
     try:
         for message in checked_frames(lambda: can.LogReader(path), path):
-            if message.is_error_frame or message.is_remote_frame:
-                continue
             log.received += 1
             start = message.timestamp if start is None else start
-            result = decoder.decode(
-                message.arbitration_id,
-                bytes(message.data),
-                message.timestamp - start,
-                message.is_extended_id,
-            )
+            result = ingest(decoder, message, message.timestamp - start)
             if not isinstance(result, Reading):
                 log.rejected[result.reason.value] += 1
                 continue

@@ -35,6 +35,7 @@ from cantools.database.can import Database
 from railobs.canbus.channels import ChannelMap, Conversion
 from railobs.canbus.codec import FrameDecoder, FrameEncoder, Reading, signal_range
 from railobs.canbus.database import cycle_time_s
+from railobs.canbus.ingest import ingest
 from railobs.canbus.mapping import BusMapping, shipped_mapping
 from railobs_sim.live_sensors import LiveSensors
 from railobs_sim.scenario import Scenario
@@ -260,12 +261,8 @@ class RigEmulator:
 
     def _take_command(self, message: can.Message) -> None:
         assert self._commands is not None
-        if message.is_error_frame or message.is_remote_frame:
-            return
         now = self._clock()
-        result = self._commands.decode(
-            message.arbitration_id, bytes(message.data), now, message.is_extended_id
-        )
+        result = ingest(self._commands, message, now)
         if not isinstance(result, Reading):
             if result.message in self._command_frames:  # other nodes' frames are not the rig's
                 self.report.commands_rejected[result.reason.value] += 1

@@ -66,6 +66,7 @@ def _decoded_range(signal: Signal) -> tuple[float, float]:
 class Reject(enum.Enum):
     """Why a frame was rejected; the value is the name counters and logs use."""
 
+    NOT_A_DATA_FRAME = "not-a-data-frame"
     UNKNOWN_ID = "unknown-id"
     WRONG_LENGTH = "wrong-length"
     BAD_CHECKSUM = "bad-checksum"
