@@ -25,6 +25,7 @@ from railobs_sim.scenario import parse_scenario
 
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
+VEHICLE = ROOT / "dbc" / "examples" / "vehicle.mapping.toml"
 ID_SHIFT = 0x40
 """The other bus's rig frames sit this far above the rig's."""
 MIRRORED = ("Wheel1Speed", "Wheel2Speed", "Wheel3Speed", "Wheel4Speed", "RollerSpeed")
@@ -163,19 +164,19 @@ def test_the_rig_emits_through_another_mapping_the_values_it_emits_through_the_s
     assert raw["Wheel1Speed"] < 0  # on that bus a forward wheel counts negative
 
 
+@pytest.mark.parametrize("bus", ["mirrored", "example vehicle"])
 def test_the_gateway_estimates_through_another_mapping_what_it_does_through_the_shipped(
-    tmp_path: Path,
+    tmp_path: Path, bus: str
 ) -> None:
-    path = _mirrored_bus(tmp_path)
+    """Paper 1's rig replayed through the shipped mapping and, frame for frame at the same
+    instants, through another bus's: the estimates agree to 1e-9."""
+    path = _mirrored_bus(tmp_path) if bus == "mirrored" else VEHICLE
     ours = _rig_frames(shipped_mapping(), 2.0)
     theirs = _transcoded(ours, shipped_mapping(), load_mapping(path))
-    shipped_rows, mirrored_rows = _replayed(ours, None), _replayed(theirs, path)
-    assert shipped_rows.keys() == mirrored_rows.keys() and len(shipped_rows) > 900
+    shipped_rows, other_rows = _replayed(ours, None), _replayed(theirs, path)
+    assert shipped_rows.keys() == other_rows.keys() and len(shipped_rows) > 900
     for t, values in shipped_rows.items():
-        np.testing.assert_allclose(mirrored_rows[t], values, atol=1e-9, rtol=0)
-
-
-VEHICLE = ROOT / "dbc" / "examples" / "vehicle.mapping.toml"
+        np.testing.assert_allclose(other_rows[t], values, atol=1e-9, rtol=0)
 
 
 def _channel_values(frames: list[can.Message], mapping: BusMapping) -> dict[str, list[float]]:
@@ -206,15 +207,6 @@ def test_the_example_vehicle_bus_carries_what_the_rig_bus_does() -> None:
         # within half a step of the rig bus's coarser scaling (its torques: 0.01 N m)
         np.testing.assert_allclose(values, ours[channel], atol=step / 2 + 1e-9, rtol=0,
                                    err_msg=channel)  # fmt: skip
-
-
-def test_the_gateway_on_the_example_vehicle_bus_estimates_what_it_does_on_the_rig_bus() -> None:
-    ours = _rig_frames(shipped_mapping(), 2.0)
-    theirs = _transcoded(ours, shipped_mapping(), load_mapping(VEHICLE))
-    shipped_rows, vehicle_rows = _replayed(ours, None), _replayed(theirs, VEHICLE)
-    assert shipped_rows.keys() == vehicle_rows.keys() and len(shipped_rows) > 900
-    for t, values in shipped_rows.items():
-        np.testing.assert_allclose(vehicle_rows[t], values, atol=1e-9, rtol=0)
 
 
 @pytest.mark.parametrize(
