@@ -59,9 +59,11 @@ def run_attacks(
     loop: str,
     pair_arguments: list[str],
     simulated_s: float = SIMULATED_S,
+    observers: str = "",
 ) -> dict:  # type: ignore[type-arg]
     """Rig, gateway and adversary on a bus (``bus`` and ``loop``: the gateway config's
-    tables' lines; ``pair_arguments``: ``udp_pair.py``'s after the key file), judged here."""
+    tables' lines; ``observers`` its ``[[observers]]`` tables, the default if empty;
+    ``pair_arguments``: ``udp_pair.py``'s after the key file), judged here."""
     text = resolve("paper1-case1").read_text(encoding="utf-8")
     scenario = tmp / "paper1-cut.toml"
     scenario.write_text(
@@ -72,7 +74,7 @@ def run_attacks(
     config = tmp / "gateway.toml"
     config.write_text(
         f"[bus]\n{bus}receive_buffer_bytes = 33554432\n"  # the flood counted, not lost
-        f"[loop]\n{loop}[zenoh]\nenabled = false\n"
+        f"[loop]\n{loop}{observers}[zenoh]\nenabled = false\n"
         f'[commands]\nenabled = true\nkey_file = "{key_file}"\n',
         encoding="utf-8",
     )

@@ -24,6 +24,11 @@ START_S = 300.0 if IN_VM else 60.0
 """How long a process may take to start (a guard against a hang, not a bound): in the VM,
 importing NumPy, Numba and the compiled observers from their cache takes ~45 s, more when the
 host is busy."""
+PLUMBING_OBSERVER = '[[observers]]\nname = "ekf-pe"\n'
+"""The observer of the tests about the bus, not the estimates: ekf-pe, whose compiled kernel
+keeps the emulated guest's loop on time (ekf-mu's NumPy step, the default's, overran half its
+ticks there: the inputs of a loop that late are rightly stale, and the load stays in the guest
+for the tests after it)."""
 PROBE_ID = 0x7F0
 """A frame no node of ours sends: the test's own, to see that candump is listening."""
 

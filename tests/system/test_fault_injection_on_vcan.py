@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from bus_tools import IN_VM
+from bus_tools import IN_VM, PLUMBING_OBSERVER
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "integration"))
 
@@ -39,6 +39,7 @@ def attacked(tmp_path_factory: pytest.TempPathFactory) -> dict:  # type: ignore[
         f"rate_hz = {100.0 if IN_VM else 500.0}\ntime_scale = {SPEED}\n",
         ["socketcan", "vcan0", str(SPEED)],
         SIMULATED_S,
+        PLUMBING_OBSERVER,
     )
 
 

@@ -16,7 +16,15 @@ from pathlib import Path
 from typing import Any
 
 import can
-from bus_tools import IN_VM, START_S, Candump, parse_candump, tool, wait_for
+from bus_tools import (
+    IN_VM,
+    PLUMBING_OBSERVER,
+    START_S,
+    Candump,
+    parse_candump,
+    tool,
+    wait_for,
+)
 
 from railobs.canbus.codec import FrameDecoder, Reading
 from railobs.canbus.database import load_database
@@ -77,12 +85,6 @@ def _corrupt_frames() -> tuple[can.Message, ...]:
 
 
 CORRUPT_FRAMES = _corrupt_frames()
-
-
-PLUMBING_OBSERVER = '[[observers]]\nname = "ekf-pe"\n'
-"""The observer of the tests about the bus, not the estimates: ekf-pe, whose compiled kernel
-keeps the emulated guest's loop on time (ekf-mu's NumPy step, the default's, overran half its
-ticks there, and the inputs of a loop that late are rightly stale)."""
 
 
 def gateway_toml(tmp_path: Path, rest: str, bus: str = "") -> Path:
