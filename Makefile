@@ -6,13 +6,13 @@ STAMP  := $(VENV)/.installed
 SCENARIO ?= paper1-case1
 RUN_DIR  := runs
 
-.PHONY: demo test system-test test-under-load test-repeat docker-check lint typecheck bench report sweep figures clean
+.PHONY: demo test system-test mf4-test test-under-load test-repeat docker-check lint typecheck bench report sweep figures clean
 
 $(STAMP): pyproject.toml railobs/pyproject.toml sim/pyproject.toml service/pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade "pip>=25.1"
 	$(BIN)/python -m pip install --quiet -c constraints.txt --group dev \
-		-e 'railobs[synth]' -e 'sim[udp-multicast,mf4]' -e 'service[udp-multicast,mf4]'
+		-e 'railobs[synth]' -e 'sim[udp-multicast]' -e 'service[udp-multicast]'
 	touch $(STAMP)
 
 ## demo: the rig emulator, the gateway and the live monitor on paper 1's scenario
@@ -32,6 +32,14 @@ test: $(STAMP)
 	@scripts/tier.sh integration $(BIN)/pytest tests/integration
 	@scripts/tier.sh accuracy $(BIN)/pytest tests/accuracy
 	@scripts/tier.sh system $(MAKE) --no-print-directory system-test
+	@scripts/tier.sh mf4 $(MAKE) --no-print-directory mf4-test
+
+## mf4-test: install the optional MDF4 support (asammdf, through python-can's mf4 extra) and
+##           test it; last, because once installed python-can imports asammdf and pandas
+##           with every `import can` (~0.5 s, ten times that in the emulated VM)
+mf4-test: $(STAMP)
+	$(BIN)/python -m pip install --quiet -c constraints.txt 'python-can[mf4]'
+	$(BIN)/pytest tests/mf4
 
 system-test: $(STAMP)
 	tests/system/vm/run.sh $(BIN)/pytest -p no:cacheprovider tests/system

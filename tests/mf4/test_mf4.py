@@ -1,5 +1,8 @@
 """ASAM MDF4 logs: the rig records one, `railobs eval` and the gateway's replay read it as they
-read a candump log, the replay writes the estimates as one, and asammdf itself opens both."""
+read a candump log, the replay writes the estimates as one, and asammdf itself opens both.
+
+A tier of its own (`make mf4-test`, last in `make test`): it installs the optional asammdf,
+which python-can then imports with every `import can`."""
 
 from __future__ import annotations
 
