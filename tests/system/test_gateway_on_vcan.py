@@ -87,12 +87,13 @@ def _corrupt_frames() -> tuple[can.Message, ...]:
 CORRUPT_FRAMES = _corrupt_frames()
 
 
-def gateway_toml(tmp_path: Path, rest: str, bus: str = "") -> Path:
-    """A gateway config on vcan0 at the VM's pace; ``rest`` continues its ``[loop]`` table
-    (and names the observers, else :data:`PLUMBING_OBSERVER`), ``bus`` its ``[bus]`` table."""
+def gateway_toml(tmp_path: Path, rest: str, bus: str = "", speed: float = SPEED) -> Path:
+    """A gateway config on vcan0 at the VM's pace (a rig at ``speed``); ``rest`` continues its
+    ``[loop]`` table (and names the observers, else :data:`PLUMBING_OBSERVER`), ``bus`` its
+    ``[bus]`` table."""
     path = tmp_path / "gateway.toml"
     bus_table = f'[bus]\ninterface = "socketcan"\nchannel = "vcan0"\n{bus}'
-    loop = f"[loop]\nrate_hz = {100.0 if IN_VM else 500.0}\ntime_scale = {SPEED}\n"
+    loop = f"[loop]\nrate_hz = {100.0 if IN_VM else 500.0}\ntime_scale = {speed}\n"
     observers = "" if "[[observers]]" in rest else PLUMBING_OBSERVER
     path.write_text(bus_table + loop + observers + rest, "utf-8")
     return path
@@ -267,10 +268,19 @@ def test_rig_gateway_zenoh_and_candump_as_separate_processes(tmp_path: Path) -> 
     assert all(math.isfinite(v) for e in moving for v in e["values"].values() if v is not None)
 
 
+RESTART_SPEED = SPEED / 2
+"""The killed-rig test's rig runs at half the others' pace: in the emulated guest, decoding a
+rig's 290 frames a wall second beside the 100 Hz loop overran most of its ticks on a slow
+host (16,409 of 28,422), and the inputs of a loop that late are rightly never fresh."""
+
+
 def test_a_killed_rig_is_seen_stale_and_a_restarted_one_is_taken_again(tmp_path: Path) -> None:
-    config = gateway_toml(tmp_path, "[zenoh]\nenabled = false\n")
-    rig_command = [tool("railobs-sim"), "rig", "paper1-case1", "-i", "socketcan", "-c", "vcan0",
-                   "--speed", str(SPEED)]  # fmt: skip
+    config = gateway_toml(tmp_path, "[zenoh]\nenabled = false\n", speed=RESTART_SPEED)
+    text = resolve("paper1-case1").read_text(encoding="utf-8")
+    scenario = tmp_path / "paper1-cut.toml"  # if never taken, a rig that ends in minutes
+    scenario.write_text(re.sub(r"(?m)^duration_s = .*$", "duration_s = 8.0", text, count=1))
+    rig_command = [tool("railobs-sim"), "rig", str(scenario), "-i", "socketcan", "-c", "vcan0",
+                   "--speed", str(RESTART_SPEED)]  # fmt: skip
     with Candump(tmp_path / "status.log", filters=f"{STATUS_ID:03X}:7FF") as candump:
         gateway = start_gateway(config)
         gateway_up = wait_for(lambda: bool(status_frames(candump)))
