@@ -29,7 +29,13 @@ from railobs.canbus.busload import DEFAULT_BITRATE_BPS, LOAD_BUDGET
 from railobs.canbus.channels import ChannelMap
 from railobs.canbus.codec import EstimateEncoder, FrameDecoder, FrameEncoder, Reading
 from railobs.canbus.database import CHECKSUM, COUNTER, cycle_time_s
-from railobs.canbus.mapping import BusMapping, load_mapping, plant_bus_load, shipped_mapping
+from railobs.canbus.mapping import (
+    STATUS_FRAMES_SENT,
+    BusMapping,
+    load_mapping,
+    plant_bus_load,
+    shipped_mapping,
+)
 from railobs.config import ConfigError
 from railobs.observers import Estimate, Observer, ObserverSettings, build_observer, load_tuned_file
 from railobs.plants import load_plant
@@ -56,7 +62,7 @@ was 5 sigma off when valid at once, ~4 sigma after its 0.25 s settling time."""
 FRESH_AGAIN_CYCLES = 5
 """A stale frame is fresh again once it has kept its deadline this many cycles in a row
 (**assumed**): without it the flag flapped 254 times in 26 s under ordinary jitter."""
-OWN_STATUS_FRAMES = ("GwStatus", "GwInputHealth", "GwCounters")
+OWN_STATUS_FRAMES = STATUS_FRAMES_SENT
 LATE_PERIODS = 5
 """A tick's frames that cannot leave within this many loop periods are not sent."""
 UNITS = (("_radps", "rad/s"), ("_mps", "m/s"), ("_n", "N"), ("_nm", "N m"), ("_bar", "bar"))

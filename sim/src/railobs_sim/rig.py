@@ -88,6 +88,8 @@ class _Frame:
     ranges: tuple[tuple[float, float], ...]
     conversions: tuple[Conversion, ...]
     """Each signal's channel value to the signal's (the mapping's, inverted)."""
+    extended: bool
+    """A 29-bit id."""
 
 
 class RigEmulator:
@@ -146,7 +148,8 @@ class RigEmulator:
             assert period is not None, f"{name} has no cycle time"
             ranges = tuple(signal_range(message.get_signal_by_name(s)) for s in signals)
             conversions = tuple(channel_map.conversion((name, s)) for s in signals)
-            frames.append(_Frame(name, period, signals, channels, ranges, conversions))
+            extended = bool(message.is_extended_frame)
+            frames.append(_Frame(name, period, signals, channels, ranges, conversions, extended))
         return frames
 
     @property
@@ -229,7 +232,7 @@ class RigEmulator:
         return can.Message(
             arbitration_id=frame_id,
             data=data,
-            is_extended_id=bool(self._encoder.message(frame.name).is_extended_frame),
+            is_extended_id=frame.extended,
             is_rx=False,
             timestamp=timestamp,
         )
