@@ -17,7 +17,9 @@ import pytest
 
 from railobs.canbus.codec import FrameDecoder, FrameEncoder, Reading
 from railobs.canbus.mapping import BusMapping, load_mapping, shipped_mapping, shipped_mapping_path
+from railobs.canbus.multiplex import pages_of
 from railobs.config import ConfigError
+from railobs.observers.base import Health
 from railobs_gateway.config import BusSettings, GatewayConfig, ObserverEntry, ZenohSettings
 from railobs_gateway.gateway import Gateway
 from railobs_sim.rig import RigEmulator
@@ -67,37 +69,43 @@ def _shift_attributes(dbc: str) -> str:
 def _transcoded(
     messages: list[can.Message], source: BusMapping, target: BusMapping
 ) -> list[can.Message]:
-    """The rig's frames as the other bus carries them: each frame's channels re-encoded into
-    the ``target`` frame that carries them (its own scaling, counter and checksum), at the
-    same instant; a frame whose channels the other bus lacks is left out."""
+    """The rig's frames as the other bus carries them: each frame's channels re-encoded, at
+    the same instant, into the ``target`` frame and page that carry them (its own scaling,
+    counter and checksum; a frame that carries more channels has the latest of the others); a
+    frame whose channels the other bus lacks is left out."""
     plant = "running-gear"
     decoder = FrameDecoder(source.database, source.plants[plant])
     channel_map = target.plants[plant]
     encoder = FrameEncoder(target.database, channel_map.protections)
     where = {channel: signal for signal, channel in channel_map.inputs.items()}
+    latest: dict[str, float] = {}
     out = []
     for message in messages:
         reading = decoder.decode(
             message.arbitration_id, bytes(message.data), 0.0, message.is_extended_id
         )
         assert isinstance(reading, Reading), reading
+        latest.update(zip(reading.channels, reading.values, strict=True))
         carried = [c for c in reading.channels if c in where]
         if not carried:
             continue
-        (frame_name,) = {where[c][0] for c in carried}
-        values = dict(zip(reading.channels, reading.values, strict=True))
+        ((frame_name, page_signal),) = {where[c] for c in carried[:1]}
         frame = target.database.get_message_by_name(frame_name)
+        page = next(p for p in pages_of(frame) if page_signal in p.signals)
         owned = channel_map.protection(frame_name).signals
-        payload = {}
-        for signal in frame.signals:
-            if signal.name in owned:
+        payload: dict[str, float] = dict(page.selector)
+        for signal in page.signals:
+            if signal in owned:
                 continue
-            channel = channel_map.inputs.get((frame_name, signal.name))
-            conversion = channel_map.conversion((frame_name, signal.name))
-            payload[signal.name] = 0.0 if channel is None else conversion.to_signal(values[channel])
+            channel = channel_map.inputs.get((frame_name, signal))
+            conversion = channel_map.conversion((frame_name, signal))
+            payload[signal] = (
+                0.0 if channel is None else conversion.to_signal(latest.get(channel, 0.0))
+            )
         frame_id, data = encoder.encode(frame_name, payload)
         out.append(can.Message(arbitration_id=frame_id, data=data, timestamp=message.timestamp,
-                               is_extended_id=bool(frame.is_extended_frame)))  # fmt: skip
+                               is_extended_id=bool(frame.is_extended_frame),
+                               is_fd=bool(frame.is_fd)))  # fmt: skip
     return out
 
 
@@ -179,6 +187,48 @@ def test_the_gateway_estimates_through_another_mapping_what_it_does_through_the_
         np.testing.assert_allclose(other_rows[t], values, atol=1e-9, rtol=0)
 
 
+def test_the_vehicle_rigs_own_frames_are_all_used_and_a_lost_page_is_seen_stale() -> None:
+    """The rig through the vehicle mapping (its roller speed on one page of a multiplexed frame,
+    its torques in one CAN FD frame) replayed into the gateway: every frame is used and no
+    input is stale. Without the roller speed's page after 1 s, VehRoller is stale although its
+    other page keeps coming, and the observer says it updates without that measurement."""
+    vehicle = load_mapping(VEHICLE)
+    frames = _rig_frames(vehicle, 2.0)
+    assert any(m.is_fd and len(m.data) == 16 for m in frames)
+    config = GatewayConfig(
+        bus=BusSettings(mapping=str(VEHICLE)),
+        observers=(ObserverEntry("ekf-mu", initial_speed_mps=0.1, initial_mu0=0.3),),
+        zenoh=ZenohSettings(enabled=False),
+    )
+    roller = vehicle.database.get_message_by_name("VehRoller")
+    start_s = frames[0].timestamp
+    for lose_page in (False, True):
+        sent = [
+            m
+            for m in frames
+            if not (
+                lose_page
+                and m.arbitration_id == roller.frame_id
+                and roller.decode(m.data)["RollerPage"] == 0
+                and m.timestamp - start_s > 1.0
+            )
+        ]
+        health: list[int] = []
+        with can.Bus(interface="virtual", channel="vehicle-replay") as bus:
+            gateway = Gateway(config, bus, on_estimates=lambda t, _, e, out=health: out.append(
+                e.health))  # fmt: skip
+            counters = gateway.replay(sent)
+        assert counters.received_add_up() and not counters.rejected, counters
+        temperature_pages = sum(
+            m.arbitration_id == roller.frame_id and roller.decode(m.data)["RollerPage"] == 1
+            for m in sent
+        )
+        assert counters.received == len(sent) and counters.ignored == temperature_pages > 900
+        stale = gateway.status()["stale_inputs"]
+        assert stale == (["VehRoller"] if lose_page else []), stale
+        assert bool(health[-1] & Health.MEASUREMENT_STALE) is lose_page
+
+
 def _channel_values(frames: list[can.Message], mapping: BusMapping) -> dict[str, list[float]]:
     decoder = FrameDecoder(mapping.database, mapping.plants["running-gear"])
     values: dict[str, list[float]] = {}
@@ -239,19 +289,23 @@ def test_the_gateway_refuses_a_bus_it_cannot_send_its_own_frames_on(
 def test_cantools_decodes_the_vehicle_bus_into_the_values_we_read() -> None:
     """What the rig puts on the example bus, as candump would log it, through ``cantools
     decode`` of the vehicle DBC: the same signals our decoder reads, before the mapping's
-    conversion."""
+    conversion, the CAN FD torques and both pages of the multiplexed roller frame too."""
     vehicle = load_mapping(VEHICLE)
     frames = _rig_frames(vehicle, 0.1)
-    lines = [
-        f"({m.timestamp:.6f}) vcan0 {m.arbitration_id:08X}#{bytes(m.data).hex().upper()}"
+    lines = [  # candump -L: "##" and a flags digit (1: bit-rate switch) before CAN FD data
+        f"({m.timestamp:.6f}) vcan0 {m.arbitration_id:08X}#{'#1' if m.is_fd else ''}"
+        f"{bytes(m.data).hex().upper()}"
         for m in frames
     ]
+    assert any(m.is_fd for m in frames)
     done = subprocess.run(
         [str(BIN / "cantools"), "decode", "--single-line", str(VEHICLE.parent / "vehicle.dbc")],
         input="\n".join(lines) + "\n", capture_output=True, text=True, timeout=120, check=True,
     )  # fmt: skip
     decoded = [line for line in done.stdout.splitlines() if " :: " in line]
     assert len(decoded) == len(frames)
+    for signal in ("RollerSpeed", "RollerTemperature", "LeftRearTorque"):  # both pages, FD
+        assert any(re.search(rf"\b{signal}: ", line) for line in decoded), signal
     gear = vehicle.plants["running-gear"]
     decoder = FrameDecoder(vehicle.database, gear)
     for line, message in zip(decoded, frames, strict=True):

@@ -6,6 +6,7 @@ a line has arrived) and its timeout only guards against a hang.
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import signal
@@ -15,8 +16,11 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 from types import TracebackType
+from typing import Any
 
 import can
+
+from railobs.canbus.database import load_database
 
 BIN = Path(sys.executable).parent
 IN_VM = os.environ.get("RAILOBS_IN_VM") == "1"
@@ -29,6 +33,8 @@ PLUMBING_OBSERVER = '[[observers]]\nname = "ekf-pe"\n'
 keeps the emulated guest's loop on time (ekf-mu's NumPy step, the default's, overran half its
 ticks there: the inputs of a loop that late are rightly stale, and the load stays in the guest
 for the tests after it)."""
+STATUS_ID = load_database().get_message_by_name("GwStatus").frame_id
+"""The gateway's status frame, on every bus (its own frames are railobs.dbc's)."""
 PROBE_ID = 0x7F0
 """A frame no node of ours sends: the test's own, to see that candump is listening."""
 
@@ -49,17 +55,18 @@ def wait_for(condition: Callable[[], bool], timeout_s: float = START_S) -> bool:
 
 
 def parse_candump(lines: list[str]) -> list[tuple[float, int, bytes]]:
-    """``(stamp, id, data)`` of candump ``-L`` lines."""
+    """``(stamp, id, data)`` of candump ``-L`` lines (a CAN FD frame's: ``id##<flags><data>``)."""
     frames = []
     for line in lines:
         stamp, _, frame = line.split()
-        frame_id, data = frame.split("#")
+        frame_id, _, data = frame.partition("#")
+        data = data[2:] if data.startswith("#") else data
         frames.append((float(stamp.strip("()")), int(frame_id, 16), bytes.fromhex(data)))
     return frames
 
 
 class Candump:
-    """``candump -L`` on vcan0 into ``path``, seen listening before it is used.
+    """``candump -L`` on ``channel`` (vcan0) into ``path``, seen listening before it is used.
 
     On entry the test sends :data:`PROBE_ID` frames until one is written, so no frame sent
     after that can be missed; :meth:`stop` waits for the lines it is told to expect before
@@ -67,9 +74,10 @@ class Candump:
     ``id:mask`` filters; the probe's is added.
     """
 
-    def __init__(self, path: Path, filters: str | None = None) -> None:
+    def __init__(self, path: Path, filters: str | None = None, channel: str = "vcan0") -> None:
         self.path = path
-        self._interface = "vcan0" if filters is None else f"vcan0,{filters},{PROBE_ID:03X}:7FF"
+        self.channel = channel
+        self._interface = channel if filters is None else f"{channel},{filters},{PROBE_ID:03X}:7FF"
         self._process: subprocess.Popen[bytes] | None = None
         self._read_to = 0
         self._lines: list[str] = []
@@ -83,7 +91,7 @@ class Candump:
                 [tool("candump"), "-L", "-r", "4194304", self._interface], stdout=out
             )
         probe = can.Message(arbitration_id=PROBE_ID, data=b"\x00", is_extended_id=False)
-        with can.Bus(interface="socketcan", channel="vcan0") as bus:
+        with can.Bus(interface="socketcan", channel=self.channel) as bus:
             listening = wait_for(lambda: bus.send(probe) or self._read() or self._probed, START_S)
         assert listening, "candump wrote nothing"
         return self
@@ -129,3 +137,34 @@ class Candump:
         if self._process is not None and self._process.poll() is None:
             self._process.kill()
             self._process.wait(timeout=30)
+
+
+def exit_counters(stderr: str) -> dict[str, Any]:
+    """The counters of the gateway's last structured log line (its exit summary)."""
+    reports = [json.loads(line) for line in stderr.splitlines() if line.startswith("{")]
+    assert reports, stderr
+    return reports[-1]["counters"]  # type: ignore[no-any-return]
+
+
+def stale_bits(line: str) -> int:
+    """``GwStatus.InputStale`` of a candump -L line."""
+    data = bytes.fromhex(line.split("#")[1])
+    return data[1] >> 4 | data[2] << 4
+
+
+def status_frames(candump: Candump) -> list[tuple[float, int]]:
+    """``(stamp, InputStale)`` of each GwStatus candump has written so far."""
+    return [
+        (float(line.split()[0].strip("()")), stale_bits(line))
+        for line in candump.lines_of(STATUS_ID)
+    ]
+
+
+def fresh_since(candump: Candump, since: float) -> Callable[[], bool]:
+    """Whether a GwStatus after ``since`` (wall clock) says every input is fresh."""
+    return lambda: any(stamp > since and bits == 0 for stamp, bits in status_frames(candump))
+
+
+def stale_since(candump: Candump, since: float) -> Callable[[], bool]:
+    """Whether a GwStatus after ``since`` (wall clock) flags an input stale."""
+    return lambda: any(stamp > since and bits != 0 for stamp, bits in status_frames(candump))

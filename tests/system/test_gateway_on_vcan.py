@@ -11,17 +11,20 @@ import subprocess
 import sys
 import textwrap
 import time
-from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 import can
 from bus_tools import (
     IN_VM,
     PLUMBING_OBSERVER,
     START_S,
+    STATUS_ID,
     Candump,
+    exit_counters,
+    fresh_since,
     parse_candump,
+    stale_since,
+    status_frames,
     tool,
     wait_for,
 )
@@ -41,7 +44,6 @@ with 2 s a run beside two hogs got no valid estimate at all."""
 ZENOH_PORT = 17471
 DATABASE = load_database()
 CHANNEL_MAPS = shipped_mapping().plants
-STATUS_ID = DATABASE.get_message_by_name("GwStatus").frame_id
 ESTIMATE = DATABASE.get_message_by_name("GwSpeed12")
 MEASURED = DATABASE.get_message_by_name("RigWheelSpeed12")
 WHEEL_1 = CHANNEL_MAPS["running-gear"].inputs[("RigWheelSpeed12", "Wheel1Speed")]
@@ -105,37 +107,6 @@ def start_gateway(config: Path) -> subprocess.Popen[str]:
         [tool("railobs-gateway"), "--config", str(config), "--log-json"],
         stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
-
-
-def exit_counters(stderr: str) -> dict[str, Any]:
-    """The counters of the gateway's last structured log line (its exit summary)."""
-    reports = [json.loads(line) for line in stderr.splitlines() if line.startswith("{")]
-    assert reports, stderr
-    return reports[-1]["counters"]  # type: ignore[no-any-return]
-
-
-def stale_bits(line: str) -> int:
-    """``GwStatus.InputStale`` of a candump -L line."""
-    data = bytes.fromhex(line.split("#")[1])
-    return data[1] >> 4 | data[2] << 4
-
-
-def status_frames(candump: Candump) -> list[tuple[float, int]]:
-    """``(stamp, InputStale)`` of each GwStatus candump has written so far."""
-    return [
-        (float(line.split()[0].strip("()")), stale_bits(line))
-        for line in candump.lines_of(STATUS_ID)
-    ]
-
-
-def fresh_since(candump: Candump, since: float) -> Callable[[], bool]:
-    """Whether a GwStatus after ``since`` (wall clock) says every input is fresh."""
-    return lambda: any(stamp > since and bits == 0 for stamp, bits in status_frames(candump))
-
-
-def stale_since(candump: Candump, since: float) -> Callable[[], bool]:
-    """Whether a GwStatus after ``since`` (wall clock) flags an input stale."""
-    return lambda: any(stamp > since and bits != 0 for stamp, bits in status_frames(candump))
 
 
 def wheel_speeds(lines: list[str]) -> tuple[list[float], list[tuple[float, float, bool]]]:

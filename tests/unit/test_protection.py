@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from railobs.canbus.checksum import crc8, crc8h2f
+from railobs.canbus.checksum import crc8, crc8h2f, frame_checksum
 from railobs.canbus.codec import FrameDecoder, FrameEncoder, Reading, Reject, Rejection
 from railobs.canbus.mapping import load_mapping
 from railobs.config import ConfigError
@@ -38,7 +38,7 @@ def _decoder() -> _Decoder:
 
 
 def test_an_extended_id_is_not_the_standard_id_of_the_same_number() -> None:
-    frame_id, data = _encoder().encode("VehRoller", {"RollerSpeed": 1.0})
+    frame_id, data = _encoder().encode("VehRoller", {"RollerPage": 0, "RollerSpeed": 1.0})
     assert frame_id > 0x7FF
     result = FrameDecoder(MAPPING.database, GEAR).decode(frame_id & 0x7FF, data, 0.0)
     assert isinstance(result, Rejection) and result.reason is Reject.UNKNOWN_ID
@@ -87,17 +87,21 @@ def test_a_profile_2_counter_that_repeats_is_rejected() -> None:
 
 def test_railobs_protection_under_other_signal_names_and_a_frame_without_any() -> None:
     encoder, decoder = _encoder(), _decoder()
+    torques = {"LeftFrontTorque": 0.0026, "RightFrontTorque": -0.0018}
     frame_id, data = encoder.encode(
-        "VehTorqueFront", {"LeftFrontTorque": 0.0026, "RightFrontTorque": -0.0018}
+        "VehTorques", {**torques, "LeftRearTorque": 0.001, "RightRearTorque": 0.0}
     )
+    assert data[-1] == frame_checksum(frame_id, data)  # the last of its 16 bytes (CAN FD)
     reading = decoder.decode(frame_id, data, 0.0)
     assert isinstance(reading, Reading)
     values = dict(zip(reading.channels, reading.values, strict=True))
-    assert values == pytest.approx({"motor_torque_ll_nm": 2.6, "motor_torque_lr_nm": -1.8})
+    expected = {"motor_torque_ll_nm": 2.6, "motor_torque_lr_nm": -1.8, "motor_torque_tl_nm": 1.0,
+                "motor_torque_tr_nm": 0.0}  # fmt: skip
+    assert values == pytest.approx(expected)
     tampered = bytearray(data)
     tampered[0] ^= 0x10
     assert isinstance(decoder.decode(frame_id, bytes(tampered), 0.0), Rejection)
-    frame_id, data = encoder.encode("VehRoller", {"RollerSpeed": 27.5})
+    frame_id, data = encoder.encode("VehRoller", {"RollerPage": 0, "RollerSpeed": 27.5})
     for t_s in (0.0, 0.002):  # no counter: the same frame twice is two readings
         reading = decoder.decode(frame_id, data, t_s)
         assert isinstance(reading, Reading) and reading.values == pytest.approx((27.5,))
@@ -128,8 +132,8 @@ def _edited(tmp_path: Path, old: str, new: str) -> Path:
          "no signal 'Counter'"),
         ("[frames.VehRoller]", "[frames.VehRollerX]", "frames.VehRollerX", "not in the DBC"),
         ('e2e = "none"', 'e2e = "none"\ncrc = 1', "frames.VehRoller.crc", "unknown key"),
-        ('counter = "TorqueFrontAlive"', 'counter = "TorqueFrontCrc"',
-         "frames.VehTorqueFront.counter", "8 bits"),
+        ('counter = "TorqueAlive"', 'counter = "TorqueCrc"', "frames.VehTorques.counter",
+         "8 bits"),
     ],
 )  # fmt: skip
 def test_a_mistake_in_a_frames_protection_is_a_named_error(

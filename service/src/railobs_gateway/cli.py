@@ -37,7 +37,8 @@ from railobs.config import ConfigError, positive_seconds
 from railobs.logcheck import checked_frames
 from railobs.stopping import stop_on_signals
 from railobs_gateway.config import GatewayConfig, StartError, load_config
-from railobs_gateway.gateway import Gateway, unit_of
+from railobs_gateway.gateway import Gateway, bus_mapping, unit_of
+from railobs_gateway.keys import info_key
 
 EXIT_BAD_CONFIG = 2
 SO_RCVBUFFORCE = getattr(socket, "SO_RCVBUFFORCE", 33)
@@ -99,10 +100,13 @@ def configure(args: argparse.Namespace) -> GatewayConfig:
     )
 
 
-def open_bus(config: GatewayConfig) -> can.BusABC:
+def open_bus(config: GatewayConfig, fd: bool = False) -> can.BusABC:
+    """The configured bus; ``fd``: opened for CAN FD frames (the mapping reads some)."""
     options: dict[str, Any] = {"interface": config.bus.interface, "channel": config.bus.channel}
     if config.bus.bitrate is not None:
         options["bitrate"] = config.bus.bitrate
+    if fd:
+        options["fd"] = True
     bus = can.Bus(**options)
     _size_receive_buffer(bus, config.bus.receive_buffer_bytes)
     return bus
@@ -133,11 +137,12 @@ def _run(argv: list[str]) -> int:
     logging.basicConfig(level=logging.INFO, handlers=[handler], force=True)
     try:
         config = configure(args)
-    except (ConfigError, OSError) as error:
+        fd = bus_mapping(config).carries_fd
+    except (ConfigError, OSError, ValueError) as error:  # ValueError: a DBC unreadable
         print(f"railobs-gateway: {error}", file=sys.stderr)
         return EXIT_BAD_CONFIG
     try:
-        bus = open_bus(config)
+        bus = open_bus(config, fd)
     except (can.CanError, OSError, ValueError) as error:
         print(
             f"railobs-gateway: cannot open {config.bus.interface} channel {config.bus.channel}: "
@@ -263,7 +268,7 @@ def _health(argv: list[str]) -> int:
         print(f"railobs-gateway health: {error}", file=sys.stderr)
         return EXIT_BAD_CONFIG
     endpoints = [*config.zenoh.listen, *config.zenoh.connect]
-    key = f"{config.zenoh.base_key}/info"
+    key = info_key(config.zenoh.base_key)
     try:
         zenoh_config = session_config("client", [], endpoints, False, config.zenoh.config_file)
         # The gateway's access control is for the links it accepts; on this outbound client

@@ -42,6 +42,7 @@ from railobs.plants import load_plant
 from railobs_gateway.commands import CommandGuard, read_key_file
 from railobs_gateway.config import GatewayConfig
 from railobs_gateway.counters import Counters
+from railobs_gateway.keys import estimate_key, status_key
 from railobs_gateway.plausibility import RateCheck
 from railobs_gateway.publishers import CanPublisher, ZenohPublisher
 from railobs_gateway.ratekeeper import RateKeeper
@@ -66,6 +67,11 @@ OWN_STATUS_FRAMES = STATUS_FRAMES_SENT
 LATE_PERIODS = 5
 """A tick's frames that cannot leave within this many loop periods are not sent."""
 UNITS = (("_radps", "rad/s"), ("_mps", "m/s"), ("_n", "N"), ("_nm", "N m"), ("_bar", "bar"))
+
+
+def bus_mapping(config: GatewayConfig) -> BusMapping:
+    """The mapping the config names (``bus.mapping``), or the shipped rig's."""
+    return load_mapping(Path(config.bus.mapping)) if config.bus.mapping else shipped_mapping()
 
 
 def unit_of(estimate: str) -> str:
@@ -117,9 +123,7 @@ class Gateway:
         self._clock = clock
         self._on_estimates = on_estimates
         self.counters = Counters()
-        mapping = (
-            load_mapping(Path(config.bus.mapping)) if config.bus.mapping else shipped_mapping()
-        )
+        mapping = bus_mapping(config)
         database = mapping.database
         self._database = database
         plant = load_plant(
@@ -174,25 +178,20 @@ class Gateway:
         self._primary = 0
         self._estimate_encoder = self._make_estimate_encoder()
         self._used_frames = [f for f in self._status_frames if f in channel_map.input_frames]
-        cycles_s = {
-            name: cycle_time_s(database, name)
-            for name in (*self._used_frames, *self._estimate_encoder.frame_names,
-                         *OWN_STATUS_FRAMES)
-        }  # fmt: skip
-        # Overdue after its cycle in wall seconds: an emulated rig slowed down sends slower.
+        # Overdue after its timeout in wall seconds: an emulated rig slowed down sends slower.
+        timeouts_s = channel_map.timeouts_s
         self._stale_after_s = {
-            name: (cycles_s[name] or 0.0) / loop.time_scale + STALE_GRACE_PERIODS / loop.rate_hz
+            name: timeouts_s[name] / loop.time_scale + STALE_GRACE_PERIODS / loop.rate_hz
             for name in self._used_frames
         }
         self._fresh_again_after_s = {
-            name: FRESH_AGAIN_CYCLES * (cycles_s[name] or 0.0) / loop.time_scale
+            name: FRESH_AGAIN_CYCLES * timeouts_s[name] / loop.time_scale
             for name in self._used_frames
         }
         self._fresh_since_s: dict[str, float] = {}
         self._every = {  # each output frame's cycle in whole loop ticks
-            name: max(1, round((cycle or 0.0) * loop.rate_hz))
-            for name, cycle in cycles_s.items()
-            if name not in self._used_frames
+            name: max(1, round((cycle_time_s(database, name) or 0.0) * loop.rate_hz))
+            for name in (*self._estimate_encoder.frame_names, *OWN_STATUS_FRAMES)
         }
         self._zenoh_every = max(1, round(loop.rate_hz / config.zenoh.publish_rate_hz))
         self._status_every = max(1, round(loop.rate_hz / config.zenoh.status_rate_hz))
@@ -343,6 +342,8 @@ class Gateway:
         counters.ticks += 1
         self._apply_commands()
         values, ages = self._store.snapshot(now)
+        # A frame is as old as its oldest channel: a multiplexed frame's pages come in turn.
+        frame_ages_s = {f: float(ages[self._channels_of_frame[f]].max()) for f in self._used_frames}
         # A second sender follows an input's counter: its values are not used, and nothing is
         # valid while it does (which estimates a forged channel would bend is the observer's
         # model, not the bus's; a forged wheel speed taken once bent ekf-pe's by 60 sigma),
@@ -378,7 +379,7 @@ class Gateway:
             if due
             else []
         )
-        stale, alarms = self._stale_inputs(now), self._alarms(now, bool(conflicts))
+        stale, alarms = self._stale_inputs(now, frame_ages_s), self._alarms(now, bool(conflicts))
         if (
             tick % self._every["GwStatus"] == 0
             or stale != self._stale_mask
@@ -398,16 +399,16 @@ class Gateway:
             if tick % self._zenoh_every == 0:
                 self._sequence += 1
                 for name, estimate in self._latest.items():
-                    zenoh_out.publish(f"{self.config.zenoh.base_key}/est/{name}",
+                    zenoh_out.publish(estimate_key(self.config.zenoh.base_key, name),
                                       self._estimate_payload(name, estimate, t_s))  # fmt: skip
             if tick % self._status_every == 0:
-                zenoh_out.publish(f"{self.config.zenoh.base_key}/status", self.status())
+                zenoh_out.publish(status_key(self.config.zenoh.base_key), self.status())
 
-    def _stale_inputs(self, now: float) -> int:
+    def _stale_inputs(self, now: float, frame_ages_s: dict[str, float]) -> int:
         """The stale mask, with hysteresis: a frame is stale as soon as it is overdue, and
         fresh again only once it has kept its deadline for ``FRESH_AGAIN_CYCLES`` cycles."""
         mask = self._stale_mask
-        for name, age_s in self._store.frame_ages_s(self._used_frames, now).items():
+        for name, age_s in frame_ages_s.items():
             bit = 1 << self._status_frames.index(name)
             if age_s > self._stale_after_s[name]:
                 mask |= bit

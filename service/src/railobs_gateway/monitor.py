@@ -33,6 +33,7 @@ import zenoh
 
 from railobs.config import ConfigError, positive_seconds
 from railobs.stopping import stop_on_signals
+from railobs_gateway.keys import base_of, is_estimate, is_status, observer_of, status_key
 from railobs_gateway.zenoh_link import session_config, zenoh_reason
 
 REFRESH_S = 0.5
@@ -54,7 +55,7 @@ def well_formed(key: str, payload: Any) -> bool:
     every field the view and the plot read."""
     if not isinstance(payload, dict):
         return False
-    if key.endswith("/status"):
+    if is_status(key):
         counters, loop, stale = (
             payload.get("counters"),
             payload.get("loop"),
@@ -68,7 +69,7 @@ def well_formed(key: str, payload: Any) -> bool:
             and _table_of(counters.get("rejected", {}), _is_number)
             and _table_of(loop, _is_number)
         )
-    if "/est/" in key:
+    if is_estimate(key):
         return (
             _is_number(payload.get("t_s"))
             and isinstance(payload.get("observer"), str)
@@ -76,13 +77,6 @@ def well_formed(key: str, payload: Any) -> bool:
             and _table_of(payload.get("std", {}), lambda v: v is None or _is_number(v))
         )
     return True  # another key under the expression (the queryable's): not drawn
-
-
-def base_of(key: str) -> str:
-    """The ``<prefix>/<vehicle>/<unit>`` a gateway's key is under (its liveliness token)."""
-    if "/est/" in key:
-        return key.split("/est/")[0]
-    return key.rsplit("/", 1)[0]
 
 
 class Seen:
@@ -141,11 +135,11 @@ def _with_std(value: Any, std: Any, digits: int = 3) -> str:
 def render(latest: dict[str, dict[str, Any]], alive: set[str] | None = None) -> str:
     """The view of the latest payloads; a base not in ``alive`` (when given) is marked."""
     lines = []
-    bases = sorted({base_of(key) for key in latest if key.endswith("/status") or "/est/" in key})
+    bases = sorted({base_of(key) for key in latest if is_status(key) or is_estimate(key)})
     if not bases:
         return "waiting for a gateway ..."
     for base in bases:
-        status = latest.get(f"{base}/status", {})
+        status = latest.get(status_key(base), {})
         counters = status.get("counters", {})
         loop = status.get("loop", {})
         stale = ",".join(status.get("stale_inputs", [])) or "none"
@@ -159,7 +153,7 @@ def render(latest: dict[str, dict[str, Any]], alive: set[str] | None = None) -> 
             f"tx CAN {counters.get('can_published', '-')} "
             f"Zenoh {counters.get('zenoh_published', '-')}"
         )
-        for key in sorted(k for k in latest if k.startswith(f"{base}/est/")):
+        for key in sorted(k for k in latest if is_estimate(k) and base_of(k) == base):
             payload = latest[key]
             values, std = payload.get("values", {}), payload.get("std", {})
             speeds = [f"{n.removeprefix('omega_').removesuffix('_radps')} {_number(v, 2)}"
@@ -257,7 +251,7 @@ def plot(samples: Sequence[tuple[float, str, dict[str, Any]]], path: Path) -> No
 
     series: dict[str, dict[str, list[tuple[float, float]]]] = {}
     for _, key, payload in samples:
-        if "/est/" not in key:
+        if not is_estimate(key):
             continue
         for name, value in payload.get("values", {}).items():
             if value is not None:
@@ -273,7 +267,7 @@ def plot(samples: Sequence[tuple[float, str, dict[str, Any]]], path: Path) -> No
             for name, points in by_name.items():
                 if pattern in name:
                     t, v = zip(*points, strict=True)
-                    axis.plot(t, v, label=f"{key.split('/est/')[1]} {name}", linewidth=0.8)
+                    axis.plot(t, v, label=f"{observer_of(key)} {name}", linewidth=0.8)
         axis.set_ylabel(title)
         if axis.lines:
             axis.legend(fontsize=6, loc="center left", bbox_to_anchor=(1.0, 0.5))

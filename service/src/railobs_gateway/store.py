@@ -22,7 +22,6 @@ class LatestValues:
         self._index = {name: i for i, name in enumerate(self.channels)}
         self._values = [math.nan] * len(self.channels)
         self._times = [-math.inf] * len(self.channels)
-        self._frame_times: dict[str, float] = {}
         self._lock = threading.Lock()
 
     def index_of(self, names: Sequence[str]) -> np.ndarray:
@@ -35,7 +34,6 @@ class LatestValues:
                 i = self._index[channel]
                 self._values[i] = value
                 self._times[i] = arrived_s
-            self._frame_times[reading.message] = arrived_s
 
     def snapshot(self, now_s: float) -> tuple[FloatArray, FloatArray]:
         """``(values, ages)`` of every channel, NaN and infinity for one never received."""
@@ -44,13 +42,7 @@ class LatestValues:
             times = np.array([*self._times, -math.inf])
         return values, now_s - times
 
-    def frame_ages_s(self, frames: Sequence[str], now_s: float) -> dict[str, float]:
-        """Each frame's age (infinity for one never received), read under one lock."""
-        with self._lock:
-            return {f: now_s - self._frame_times.get(f, -math.inf) for f in frames}
-
     def clear(self) -> None:
         with self._lock:
             self._values = [math.nan] * len(self.channels)
             self._times = [-math.inf] * len(self.channels)
-            self._frame_times.clear()

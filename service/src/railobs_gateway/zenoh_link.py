@@ -1,7 +1,7 @@
 """The gateway's Zenoh session: peer on loopback by default, a liveliness token, a queryable.
 
-Keys (``<base>`` is ``<prefix>/<vehicle>/<unit>``), every payload encoded
-``application/json`` and stamped with the session's hybrid logical clock:
+Keys (:mod:`railobs_gateway.keys`; ``<base>`` is ``<prefix>/<vehicle>/<unit>``), every
+payload encoded ``application/json`` and stamped with the session's hybrid logical clock:
 
 - ``<base>/est/<observer>``: JSON ``{t_s, seq, observer, health, values, valid, std, units}``
   at ``zenoh.publish_rate_hz``; an invalid value is ``null``, its ``std`` still given;
@@ -31,6 +31,7 @@ import zenoh
 
 from railobs.config import read_text_file
 from railobs_gateway.config import StartError, ZenohSettings
+from railobs_gateway.keys import info_key
 from railobs_gateway.ratelimit import RateLimit
 
 
@@ -97,7 +98,7 @@ class ZenohLink:
         def answer(query: zenoh.Query) -> None:
             if limit.take(time.monotonic()):
                 query.reply(
-                    f"{base}/info",
+                    info_key(base),
                     json.dumps(describe(), default=str),
                     encoding=zenoh.Encoding.APPLICATION_JSON,
                     timestamp=self.session.new_timestamp(),
@@ -106,7 +107,7 @@ class ZenohLink:
                 self.queries_refused += 1
                 query.reply_err("rate limited")
 
-        self._queryable = self.session.declare_queryable(f"{base}/info", answer)
+        self._queryable = self.session.declare_queryable(info_key(base), answer)
 
     def close(self) -> None:
         self._queryable.undeclare()

@@ -25,18 +25,19 @@ import math
 import threading
 import time
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
 import can
 import numpy as np
-from cantools.database.can import Database
+from cantools.database.can import Database, Message
 
 from railobs.canbus.channels import ChannelMap, Conversion
 from railobs.canbus.codec import FrameDecoder, FrameEncoder, Reading, signal_range
 from railobs.canbus.database import cycle_time_s
 from railobs.canbus.ingest import ingest
 from railobs.canbus.mapping import BusMapping, shipped_mapping
+from railobs.canbus.multiplex import Page, pages_of
 from railobs_sim.live_sensors import LiveSensors
 from railobs_sim.scenario import Scenario
 from railobs_sim.stepper import PlantStepper
@@ -90,6 +91,12 @@ class _Frame:
     """Each signal's channel value to the signal's (the mapping's, inverted)."""
     extended: bool
     """A 29-bit id."""
+    fd: bool
+    """A CAN FD frame (sent with bit-rate switching)."""
+    selector: Mapping[str, int]
+    """The page of a multiplexed frame this is (its multiplexer's value); empty if plain."""
+    phase_s: float
+    """When its first instance is due: a multiplexed frame's pages go in turn, one a cycle."""
 
 
 class RigEmulator:
@@ -119,6 +126,7 @@ class RigEmulator:
         seed = scenario.settings.scenario.seed
         self._sensors = LiveSensors(scenario, self._stepper, np.random.default_rng(seed))
         channel_map = mapping.plants[scenario.plant.name]
+        self._cycles_s: dict[str, float] = {}
         self._frames = self._input_frames(database, channel_map)
         self._commands: FrameDecoder | None = None
         if closed_loop:
@@ -131,26 +139,48 @@ class RigEmulator:
         self.report = RigReport()
 
     def _input_frames(self, database: Database, channel_map: ChannelMap) -> list[_Frame]:
+        """Each input frame the rig has a sensor for, a page of a multiplexed frame each."""
         frames = []
         for name in channel_map.input_frames:
             message = self._encoder.message(name)
-            owned = channel_map.protection(name).signals
-            signals = tuple(s.name for s in message.signals if s.name not in owned)
-            channels = tuple(
-                channel_map.inputs.get((name, s))
-                if channel_map.inputs.get((name, s)) in self._sensors.channels
-                else None
-                for s in signals
-            )
-            if not any(channels):
+            pages = [self._page(message, page, channel_map) for page in pages_of(message)]
+            if not any(channel for _, channels in pages for channel in channels):
                 continue
-            period = cycle_time_s(database, name)
-            assert period is not None, f"{name} has no cycle time"
-            ranges = tuple(signal_range(message.get_signal_by_name(s)) for s in signals)
-            conversions = tuple(channel_map.conversion((name, s)) for s in signals)
-            extended = bool(message.is_extended_frame)
-            frames.append(_Frame(name, period, signals, channels, ranges, conversions, extended))
+            cycle_s = cycle_time_s(database, name)
+            assert cycle_s is not None, f"{name} has no cycle time"
+            self._cycles_s[name] = cycle_s
+            for k, (page, channels) in enumerate(pages):
+                signals = page.signals
+                frames.append(
+                    _Frame(
+                        name=name,
+                        period_s=cycle_s * len(pages),
+                        signals=signals,
+                        channels=channels,
+                        ranges=tuple(signal_range(message.get_signal_by_name(s)) for s in signals),
+                        conversions=tuple(channel_map.conversion((name, s)) for s in signals),
+                        extended=bool(message.is_extended_frame),
+                        fd=bool(message.is_fd),
+                        selector=page.selector,
+                        phase_s=k * cycle_s,
+                    )
+                )
         return frames
+
+    def _page(
+        self, message: Message, page: Page, channel_map: ChannelMap
+    ) -> tuple[Page, tuple[str | None, ...]]:
+        """``page`` without the signals the protection owns, and the channel each signal
+        carries (None: a slot this rig has no sensor for, sent as 0)."""
+        owned = channel_map.protection(message.name).signals
+        signals = tuple(s for s in page.signals if s not in owned)
+        channels = tuple(
+            channel_map.inputs.get((message.name, s))
+            if channel_map.inputs.get((message.name, s)) in self._sensors.channels
+            else None
+            for s in signals
+        )
+        return Page(page.selector, signals), channels
 
     @property
     def plant(self) -> PlantStepper:
@@ -159,12 +189,13 @@ class RigEmulator:
 
     @property
     def frame_periods_s(self) -> dict[str, float]:
-        return {frame.name: frame.period_s for frame in self._frames}
+        """Each frame's cycle: the time between two of its instances (pages)."""
+        return dict(self._cycles_s)
 
     def run(self, stop: threading.Event) -> RigReport:
         """Run to the scenario's end, a standstill (if the scenario says) or ``stop``."""
         duration = self._scenario.settings.scenario.duration_s
-        due = [(0.0, order, 0) for order in range(len(self._frames))]
+        due = [(frame.phase_s, order, 0) for order, frame in enumerate(self._frames)]
         heapq.heapify(due)
         start_wall, start_epoch = self._clock(), time.time()
         report = self.report
@@ -192,7 +223,7 @@ class RigEmulator:
             for (order, k), message in zip(burst, messages, strict=True):
                 frame = self._frames[order]
                 self._send(frame.name, message)
-                heapq.heappush(due, ((k + 1) * frame.period_s, order, k + 1))
+                heapq.heappush(due, (frame.phase_s + (k + 1) * frame.period_s, order, k + 1))
         self._drain_commands()
         report.simulated_s = self._stepper.t_s
         report.wall_s = self._clock() - start_wall
@@ -219,7 +250,7 @@ class RigEmulator:
 
     def _prepare(self, frame: _Frame, t_s: float, timestamp: float) -> can.Message:
         sampled = self._sensors.sample(t_s, [c for c in frame.channels if c is not None])
-        payload = {}
+        payload: dict[str, float] = dict(frame.selector)
         for signal, channel, (low, high), conversion in zip(
             frame.signals, frame.channels, frame.ranges, frame.conversions, strict=True
         ):
@@ -233,6 +264,8 @@ class RigEmulator:
             arbitration_id=frame_id,
             data=data,
             is_extended_id=frame.extended,
+            is_fd=frame.fd,
+            bitrate_switch=frame.fd,
             is_rx=False,
             timestamp=timestamp,
         )

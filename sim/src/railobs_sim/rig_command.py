@@ -53,10 +53,13 @@ def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("-b", "--bitrate", type=int, help="bit/s (real interfaces only)")
 
 
-def open_bus(args: argparse.Namespace) -> can.BusABC:
+def open_bus(args: argparse.Namespace, fd: bool = False) -> can.BusABC:
+    """The bus the arguments name; ``fd``: opened for CAN FD frames (the mapping has some)."""
     options: dict[str, Any] = {"interface": args.interface, "channel": args.channel}
     if args.bitrate is not None:
         options["bitrate"] = args.bitrate
+    if fd:
+        options["fd"] = True
     return can.Bus(**options)
 
 
@@ -73,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
     if mapping is None:
         _warn_about_rates(scenario)
     try:
-        bus = open_bus(args)
+        bus = open_bus(args, fd=mapping is not None and mapping.carries_fd)
     except (can.CanError, OSError, ValueError) as error:
         print(
             f"railobs-sim rig: cannot open {args.interface} channel {args.channel}: {error}",

@@ -56,6 +56,9 @@ class ChannelMap:
     """The DBC's frames in id order: the order input frames are listed (and sent) in."""
     protections: Mapping[str, Protection] = field(default_factory=dict)
     """Frame name to its end-to-end protection (absent: railobs' own)."""
+    timeouts_s: Mapping[str, float] = field(default_factory=dict)
+    """Input frame to how long each of its channels may go unrefreshed (s): the mapping's
+    ``timeout_ms``, else the DBC's cycle time times the frame's pages (0: an event frame)."""
 
     def conversion(self, signal: Signal) -> Conversion:
         return self.conversions.get(signal, IDENTITY)

@@ -35,9 +35,11 @@ from typing import cast
 
 import numpy as np
 from cantools.database.can import Database, Message, Signal
+from cantools.database.errors import DecodeError
 
 from railobs.canbus.channels import ChannelMap, Conversion
 from railobs.canbus.database import VALID_SUFFIX
+from railobs.canbus.multiplex import pages_of
 from railobs.canbus.protection import RAILOBS, Protection
 
 COUNTER_MODULUS = 16
@@ -104,15 +106,44 @@ class _Sequence:
 
 
 @dataclass(frozen=True)
-class _RxFrame:
-    message: Message
-    resync_s: float
+class _RxPage:
+    """What one page of a frame (:mod:`railobs.canbus.multiplex`; a plain frame has one)
+    carries: the signals to range-check and the channels to read."""
+
     ranges: tuple[tuple[str, float, float], ...]
     channel_signals: tuple[str, ...]
     channels: tuple[str, ...]
     conversions: tuple[Conversion, ...]
     """Each channel signal's value to its channel's (the mapping's unit and scale)."""
+
+
+@dataclass(frozen=True)
+class _RxFrame:
+    message: Message
+    resync_s: float
     protection: Protection
+    multiplexer: str | None
+    """The signal whose value says which page arrived; None for a plain frame."""
+    pages: Mapping[int, _RxPage]
+    """By the multiplexer's value (a plain frame's one page: 0)."""
+
+
+def _rx_page(message: Message, signals: Sequence[str], channel_map: ChannelMap) -> _RxPage:
+    mapped = [
+        (signal, channel_map.inputs[(message.name, signal)])
+        for signal in signals
+        if (message.name, signal) in channel_map.inputs
+    ]
+    return _RxPage(
+        ranges=tuple(
+            (s.name, *_decoded_range(s))
+            for s in message.signals
+            if s.name in signals and s.minimum is not None and s.maximum is not None
+        ),
+        channel_signals=tuple(signal for signal, _ in mapped),
+        channels=tuple(channel for _, channel in mapped),
+        conversions=tuple(channel_map.conversion((message.name, s)) for s, _ in mapped),
+    )
 
 
 class FrameDecoder:
@@ -121,24 +152,19 @@ class FrameDecoder:
     def __init__(self, database: Database, channel_map: ChannelMap) -> None:
         self._frames: dict[tuple[int, bool], _RxFrame] = {}
         for message in database.messages:
-            mapped = [
-                (signal, channel_map.inputs[(message.name, signal)])
-                for signal in message.signal_tree
-                if isinstance(signal, str) and (message.name, signal) in channel_map.inputs
-            ]
             cycle_s = (message.cycle_time or 0) / 1000.0
+            pages = pages_of(message)
             self._frames[(message.frame_id, bool(message.is_extended_frame))] = _RxFrame(
                 message=message,
                 resync_s=RESYNC_CYCLES * cycle_s if cycle_s else EVENT_RESYNC_S,
-                ranges=tuple(
-                    (s.name, *_decoded_range(s))
-                    for s in message.signals
-                    if s.minimum is not None and s.maximum is not None
-                ),
-                channel_signals=tuple(signal for signal, _ in mapped),
-                channels=tuple(channel for _, channel in mapped),
-                conversions=tuple(channel_map.conversion((message.name, s)) for s, _ in mapped),
                 protection=channel_map.protection(message.name),
+                multiplexer=next(iter(pages[0].selector), None),
+                pages={
+                    next(iter(page.selector.values()), 0): _rx_page(
+                        message, (*page.selector, *page.signals), channel_map
+                    )
+                    for page in pages
+                },
             )
         self._sequences = {key: _Sequence() for key in self._frames}
 
@@ -166,10 +192,15 @@ class FrameDecoder:
                 message.name,
                 f"checksum 0x{data[protection.checksum_byte]:02X}, computed 0x{expected:02X}",
             )
-        decoded = cast(
-            "Mapping[str, float]", message.decode_simple(data, decode_choices=False, scaling=True)
-        )
-        for name, low, high in frame.ranges:
+        try:
+            decoded = cast(
+                "Mapping[str, float]",
+                message.decode_simple(data, decode_choices=False, scaling=True),
+            )
+        except DecodeError as error:  # a multiplexer value the DBC does not define
+            return Rejection(Reject.OUT_OF_RANGE, message.name, str(error))
+        page = frame.pages[0 if frame.multiplexer is None else int(decoded[frame.multiplexer])]
+        for name, low, high in page.ranges:
             value = float(decoded[name])
             if not low <= value <= high:
                 return Rejection(
@@ -184,10 +215,10 @@ class FrameDecoder:
         return Reading(
             message.name,
             time_s,
-            frame.channels,
+            page.channels,
             tuple(
                 conversion.to_channel(float(decoded[signal]))
-                for signal, conversion in zip(frame.channel_signals, frame.conversions, strict=True)
+                for signal, conversion in zip(page.channel_signals, page.conversions, strict=True)
             ),
         )
 

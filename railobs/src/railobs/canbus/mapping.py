@@ -51,17 +51,19 @@ from typing import Any
 
 from cantools.database.can import Database
 
-from railobs.canbus.busload import bus_load
+from railobs.canbus.busload import FD_LENGTHS, bus_load
 from railobs.canbus.channels import ChannelMap, Conversion, Signal
 from railobs.canbus.database import CHECKSUM, COUNTER, load_database
+from railobs.canbus.multiplex import MultiplexError, page_count, pages_of
 from railobs.canbus.protection import DATA_IDS, PROFILES, Protection
 from railobs.config import ConfigError, parse_toml, read_text_file
 
 MAPPING_NAME = "railobs.mapping.toml"
 CLASSIC_BYTES = 8
-"""The most a classic CAN frame carries (CAN FD frames are not read yet)."""
+"""The most a classic CAN frame carries."""
 KINDS = ("inputs", "outputs", "commands")
 ENTRY_KEYS = {"frame", "signal", "scale", "offset"}
+FRAME_KEYS = {"e2e", "counter", "checksum", "data_ids", "timeout_ms"}
 
 CHANNEL_UNITS = (
     ("_radps", "rad/s"), ("_mps", "m/s"), ("_nm", "N.m"), ("_n", "N"), ("_bar", "bar"),
@@ -95,6 +97,12 @@ class BusMapping:
     plants: Mapping[str, ChannelMap]
     status_frames: tuple[str, ...]
     """The input frames in the order of ``GwStatus.InputStale``'s bits."""
+
+    @property
+    def carries_fd(self) -> bool:
+        """Whether a plant reads a CAN FD frame: its bus must be opened for CAN FD."""
+        frames = {f for channel_map in self.plants.values() for f in channel_map.input_frames}
+        return any(self.database.get_message_by_name(f).is_fd for f in frames)
 
 
 def shipped_mapping_path() -> Path:
@@ -130,7 +138,15 @@ def load_mapping(path: Path | None = None, dbc: Path | None = None) -> BusMappin
     }
     used = {f for m in plants.values() for f in _frames_of(m)}
     protections = _protections(document.get("frames", {}), database, used, source)
-    plants = {name: replace(m, protections=protections) for name, m in plants.items()}
+    timeouts = _timeouts(document.get("frames", {}), database, source)
+    plants = {
+        name: replace(
+            m,
+            protections=protections,
+            timeouts_s={f: timeouts[f] for f in m.input_frames},
+        )
+        for name, m in plants.items()
+    }
     status_frames = _status_frames(document, plants, names, source)
     return BusMapping(source, database, plants, status_frames)
 
@@ -197,13 +213,30 @@ def _protections(
     }
 
 
+def _timeouts(table: Mapping[str, Any], database: Database, source: str) -> dict[str, float]:
+    """Each frame's timeout (s): how long each of its signals may go unrefreshed. The
+    mapping's ``timeout_ms``, else the DBC's cycle time for each of its pages (0 for an
+    event frame)."""
+    timeouts = {}
+    for message in database.messages:
+        given = table.get(message.name, {}).get("timeout_ms")
+        if given is None:
+            timeouts[message.name] = (message.cycle_time or 0) * page_count(message) / 1000.0
+            continue
+        if isinstance(given, bool) or not isinstance(given, int | float) or not given > 0:
+            raise ConfigError(source, f"frames.{message.name}.timeout_ms",
+                              f"expected milliseconds above 0, got {given!r}")  # fmt: skip
+        timeouts[message.name] = float(given) / 1000.0
+    return timeouts
+
+
 def _protection(message: Any, entry: object, key: str, source: str) -> Protection:
     if not isinstance(entry, Mapping):
         raise ConfigError(source, key, "expected { e2e = ..., counter = ..., checksum = ... }")
-    unknown = set(entry) - {"e2e", "counter", "checksum", "data_ids"}
+    unknown = set(entry) - FRAME_KEYS
     if unknown:
         raise ConfigError(source, f"{key}.{sorted(unknown)[0]}",
-                          "unknown key; expected e2e, counter, checksum or data_ids")  # fmt: skip
+                          f"unknown key; expected {', '.join(sorted(FRAME_KEYS))}")  # fmt: skip
     profile = entry.get("e2e", "railobs")
     if profile not in PROFILES:
         raise ConfigError(source, f"{key}.e2e", f"expected one of {', '.join(PROFILES)}")
@@ -276,7 +309,7 @@ def _channel_map(
                     source, key, f"plant {plant!r} has no such channel; it has "
                     f"{', '.join(sorted(known[kind]))}",
                 )  # fmt: skip
-            parsed[kind][channel] = _entry(channel, entry, database, key, source)
+            parsed[kind][channel] = _entry(channel, entry, database, kind, key, source)
     inputs = {signal: channel for channel, (signal, _) in parsed["inputs"].items()}
     output_frames = {signal[0] for signal, _ in parsed["outputs"].values()}
     for channel, (signal, _) in parsed["inputs"].items():
@@ -302,8 +335,37 @@ def _channel_map(
     )
 
 
+def _check_frame_kind(message: Any, kind: str, key: str, source: str) -> None:
+    """Inputs may arrive in any frame railobs reads (classic or CAN FD, one multiplexer);
+    the gateway sends its estimates, and a controller its commands, in classic frames of
+    one page."""
+    try:
+        pages = pages_of(message)
+    except MultiplexError as error:
+        raise ConfigError(source, key, f"{error}: railobs reads one multiplexer of plain "
+                          "signals") from None  # fmt: skip
+    if not message.is_fd and message.length > CLASSIC_BYTES:
+        raise ConfigError(source, key, f"{message.name} is {message.length} bytes: a classic "
+                          f"CAN frame carries at most {CLASSIC_BYTES} (a CAN FD frame says so "
+                          "in the DBC's VFrameFormat)")  # fmt: skip
+    if message.is_fd and message.length not in FD_LENGTHS:
+        raise ConfigError(source, key, f"{message.name} is {message.length} bytes: a CAN FD "
+                          f"frame carries one of {', '.join(map(str, FD_LENGTHS))}")  # fmt: skip
+    if kind == "inputs":
+        return
+    if message.length > CLASSIC_BYTES or message.is_fd:
+        raise ConfigError(
+            source, key, f"{message.name} is {message.length} bytes"
+            f"{' (CAN FD)' if message.is_fd else ''}: {kind} go in classic CAN frames of at "
+            f"most {CLASSIC_BYTES}",
+        )  # fmt: skip
+    if len(pages) > 1:
+        raise ConfigError(source, key, f"{message.name} is multiplexed: {kind} go in plain "
+                          "frames")  # fmt: skip
+
+
 def _entry(
-    channel: str, entry: object, database: Database, key: str, source: str
+    channel: str, entry: object, database: Database, kind: str, key: str, source: str
 ) -> tuple[Signal, Conversion]:
     if not isinstance(entry, Mapping):
         raise ConfigError(source, key, "expected { frame = ..., signal = ... }")
@@ -321,12 +383,7 @@ def _entry(
         message = database.get_message_by_name(frame)
     except KeyError:
         raise ConfigError(source, f"{key}.frame", _no_frame(frame)) from None
-    if message.length > CLASSIC_BYTES or message.is_fd:
-        raise ConfigError(
-            source, f"{key}.frame", f"{frame} is {message.length} bytes"
-            f"{' (CAN FD)' if message.is_fd else ''}: this gateway reads classic CAN frames of "
-            f"at most {CLASSIC_BYTES}",
-        )  # fmt: skip
+    _check_frame_kind(message, kind, f"{key}.frame", source)
     found = next((s for s in message.signals if s.name == signal), None)
     if found is None:
         raise ConfigError(source, f"{key}.signal", f"frame {frame!r} has no signal {signal!r}")
@@ -369,14 +426,15 @@ def plant_bus_load(mapping: BusMapping, plant: str, bitrate_bps: float) -> float
 
 
 def resolved_table(mapping: BusMapping) -> list[str]:
-    """The mapping as ``check-mapping`` prints it: per plant, each channel's frame (id,
-    cycle), signal, the signal's unit and the conversion to the channel's."""
+    """The mapping as ``check-mapping`` prints it: per plant, each channel's frame (id, cycle,
+    CAN FD; an input's timeout), signal, the signal's unit and the conversion to the
+    channel's."""
     lines = [f"mapping {mapping.source}", "status frames (InputStale bits): " + ", ".join(
         f"{bit} {name}" for bit, name in enumerate(mapping.status_frames))]  # fmt: skip
     for plant, channel_map in mapping.plants.items():
         lines.append(f"\n{plant}")
-        lines.append(f"  {'kind':8} {'channel':24} {'frame':22} {'id':>6} {'cycle':>7}  "
-                     f"{'signal':24} {'unit':6} conversion")  # fmt: skip
+        lines.append(f"  {'kind':8} {'channel':24} {'frame':22} {'id':>10} {'cycle':>10} "
+                     f"{'timeout':>8}  {'signal':24} {'unit':6} conversion")  # fmt: skip
         rows = [
             *(("input", channel, signal) for signal, channel in channel_map.inputs.items()),
             *(("output", name, signal) for name, signal in channel_map.outputs.items()),
@@ -386,6 +444,9 @@ def resolved_table(mapping: BusMapping) -> list[str]:
             message = mapping.database.get_message_by_name(frame)
             unit = message.get_signal_by_name(signal).unit or ""
             cycle = f"{message.cycle_time} ms" if message.cycle_time else "event"
+            cycle += " FD" if message.is_fd else ""
+            timeout_s = channel_map.timeouts_s.get(frame) if kind == "input" else None
+            timeout = "-" if timeout_s is None else f"{1000 * timeout_s:g} ms"
             conversion = channel_map.conversion((frame, signal))
             converted = (
                 "-"
@@ -393,7 +454,7 @@ def resolved_table(mapping: BusMapping) -> list[str]:
                 else f"x {conversion.factor:.6g} + {conversion.offset:g} {channel_unit(channel)}"
             )
             lines.append(
-                f"  {kind:8} {channel:24} {frame:22} {message.frame_id:#6x} {cycle:>7}  "
-                f"{signal:24} {unit:6} {converted}"
+                f"  {kind:8} {channel:24} {frame:22} {message.frame_id:#10x} {cycle:>10} "
+                f"{timeout:>8}  {signal:24} {unit:6} {converted}"
             )
     return lines
