@@ -5,11 +5,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from railobs.plants.channels import Sensor
 from railobs.runfile import RunFileError, load_run, save_run
 from railobs_sim.runner import simulate
 from railobs_sim.scenario import load_scenario
 from railobs_sim.sensors import EncoderSettings, Sensors, Truth, measure
-from railobs_sim.wiring import SensorLayout
 
 
 def _truth(omega: float, seconds: float = 1.0) -> Truth:
@@ -27,8 +27,8 @@ def _truth(omega: float, seconds: float = 1.0) -> Truth:
     )
 
 
-def _encoder_only(encoder: EncoderSettings) -> tuple[SensorLayout, Sensors]:
-    return SensorLayout((0,), (), (), (), False), Sensors(wheel_encoder=encoder)
+def _encoder_only(encoder: EncoderSettings) -> tuple[tuple[Sensor, ...], Sensors]:
+    return (Sensor("omega_radps", "wheel-encoder", 0),), Sensors(wheel_encoder=encoder)
 
 
 def test_encoder_counts_pulses_over_its_window() -> None:

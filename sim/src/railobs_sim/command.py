@@ -7,7 +7,6 @@ from numpy.typing import NDArray
 
 from railobs_sim.controllers import ReadhesionController
 from railobs_sim.scenario import Scenario
-from railobs_sim.wiring import WIRING
 
 FloatArray = NDArray[np.float64]
 
@@ -21,13 +20,13 @@ class CommandSource:
 
     def __init__(self, scenario: Scenario) -> None:
         self._scenario = scenario
-        self._wiring = WIRING[scenario.plant.name]
+        self._channels = scenario.plant.channels
         command = scenario.settings.command
         self._limiter = command.speed_limiter
         self._readhesion = (
             None
             if command.readhesion is None
-            else ReadhesionController(command.readhesion, len(self._wiring.controlled_inputs))
+            else ReadhesionController(command.readhesion, len(self._channels.controlled_inputs))
         )
         self.period_s = (
             scenario.settings.simulation.step_s
@@ -40,8 +39,8 @@ class CommandSource:
         demand: FloatArray = np.array(
             [profile(t_s) for profile in self._scenario.demands], dtype=float
         )
-        u = demand[list(self._wiring.input_demand)]
-        controlled = list(self._wiring.controlled_inputs)
+        u = demand[list(self._channels.input_demand)]
+        controlled = list(self._channels.controlled_inputs)
         wheel_speed = plant.wheel_speed_mps(x)
         if self._limiter is not None:
             u[controlled] *= self._limiter.scale(u[controlled], wheel_speed)
@@ -50,7 +49,7 @@ class CommandSource:
             # Torque channels drive when positive; a brake-pressure channel always brakes.
             direction = (
                 np.sign(u[controlled])
-                if self._wiring.torque_controlled
+                if self._channels.torque_controlled
                 else np.full(len(controlled), -1.0)
             )
             u[controlled] *= self._readhesion.update(slip, direction)

@@ -34,7 +34,6 @@ from railobs.runfile import Run, RunFileError, load_run
 from railobs_sim.canlog import is_log, read_log, reference_run
 from railobs_sim.runner import simulate
 from railobs_sim.scenario import Scenario, load_scenario, parse_scenario
-from railobs_sim.wiring import WIRING
 
 EXIT_BAD_INPUT = 2
 
@@ -124,9 +123,8 @@ def observer_settings(scenario: Scenario, rate_hz: float = 500.0) -> ObserverSet
     locomotive has no reference encoder).
     """
     sensors = scenario.settings.sensors
-    layout = WIRING[scenario.plant.name].sensors
     windows = [sensors.wheel_encoder.window_s]
-    if layout.reference_states:
+    if scenario.plant.channels.reference_states:
         windows.append(sensors.reference_encoder.window_s)
     lag = 0.5 * sum(windows) / len(windows)
     table = {

@@ -18,10 +18,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from railobs.plants.channels import sensors_of
 from railobs_sim.scenario import Scenario
 from railobs_sim.sensors import EncoderSettings, FloatArray
 from railobs_sim.stepper import PlantStepper
-from railobs_sim.wiring import WIRING
 
 
 @dataclass(frozen=True)
@@ -52,34 +52,27 @@ class LiveSensors:
         self._rng = rng
         plant = scenario.plant
         sensors = scenario.settings.sensors
-        layout = WIRING[plant.name].sensors
         channels: dict[str, _Channel] = {}
-        for states, encoder in (
-            (layout.wheel_states, sensors.wheel_encoder),
-            (layout.reference_states, sensors.reference_encoder),
-        ):
-            for index in states:
-                channels[plant.state_names[index]] = _Channel(
-                    "encoder", index, encoder.noise_radps, encoder.resolution_radps, encoder
+        for sensor in sensors_of(plant):
+            if sensor.kind in ("wheel-encoder", "reference-encoder"):
+                encoder = sensors.encoder(sensor.kind)
+                channels[sensor.channel] = _Channel(
+                    "encoder", sensor.index, encoder.noise_radps, encoder.resolution_radps, encoder
                 )
-        for index in layout.torque_inputs:
-            t = sensors.torque
-            channels[plant.input_names[index]] = _Channel(
-                "input", index, t.noise_nm, t.resolution_nm
-            )
-        for index in layout.pressure_inputs:
-            p = sensors.pressure
-            channels[plant.input_names[index]] = _Channel(
-                "input", index, p.noise_bar, p.resolution_bar
-            )
-        if layout.force_torque_sensors:
-            f = sensors.force
-            for c, contact in enumerate(plant.contact_names):
-                channels[f"creep_force_{contact}_n"] = _Channel(
-                    "force", c, f.noise_n, f.resolution_n
+            elif sensor.kind == "torque":
+                t = sensors.torque
+                channels[sensor.channel] = _Channel(
+                    "input", sensor.index, t.noise_nm, t.resolution_nm
                 )
-                channels[f"normal_force_{contact}_n"] = _Channel(
-                    "force", len(plant.contact_names) + c, f.noise_n, f.resolution_n
+            elif sensor.kind == "pressure":
+                p = sensors.pressure
+                channels[sensor.channel] = _Channel(
+                    "input", sensor.index, p.noise_bar, p.resolution_bar
+                )
+            else:
+                f = sensors.force
+                channels[sensor.channel] = _Channel(
+                    "force", sensor.index, f.noise_n, f.resolution_n
                 )
         self.channels = channels
         self._phase = {name: rng.uniform(0.0, 2.0 * math.pi) for name in channels}

@@ -17,11 +17,11 @@ from numpy.typing import NDArray
 from tqdm import tqdm
 
 import railobs
+from railobs.plants.channels import sensors_of
 from railobs.runfile import Run
 from railobs_sim.scenario import Scenario
 from railobs_sim.sensors import Truth, measure
 from railobs_sim.stepper import PlantStepper
-from railobs_sim.wiring import WIRING
 
 FloatArray = NDArray[np.float64]
 PROGRESS_DELAY_S = 2.0
@@ -106,7 +106,7 @@ def _to_run(scenario: Scenario, record: _StepRecord) -> Run:
         plant.contact_names,
     )
     rng = np.random.default_rng(settings.scenario.seed)
-    measurements = measure(truth, WIRING[plant.name].sensors, settings.sensors, rng)
+    measurements = measure(truth, sensors_of(plant), settings.sensors, rng)
     meta = {
         "scenario": scenario.name,
         "description": settings.scenario.description,

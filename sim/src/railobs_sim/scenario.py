@@ -30,11 +30,11 @@ from typing import Any
 from railobs.config import ConfigError, bounds, build, parse_toml, read_text_file
 from railobs.parameters import merge_tables
 from railobs.plants import PLANTS, Plant, load_plant
+from railobs.plants.channels import DEMANDS
 from railobs_sim.controllers import ReadhesionSettings, SpeedLimiter
 from railobs_sim.profiles import PiecewiseLinear
 from railobs_sim.sensors import Sensors
 from railobs_sim.track import Track
-from railobs_sim.wiring import WIRING
 
 MAX_TORQUE_NM = 1e6
 """Ten times a heavy locomotive's axle torque: a larger demand is a typo, not a test case."""
@@ -131,7 +131,7 @@ class Scenario:
     """The plant as the observers believe it: ``[plant]`` with ``[observer.model]`` over it."""
     track: Track
     demands: tuple[PiecewiseLinear, ...]
-    """One profile per demand channel of the plant (``WIRING[plant].demand_channels``)."""
+    """One profile per demand channel of the plant (``plant.channels.demand_channels``)."""
     source: str
     text: str
 
@@ -221,12 +221,8 @@ def parse_scenario(document: Mapping[str, Any], *, source: str, text: str = "") 
 def _demand_profiles(
     command: CommandSettings, plant_name: str, source: str
 ) -> tuple[PiecewiseLinear, ...]:
-    wanted = WIRING[plant_name].demand_channels
-    given = {
-        name: getattr(command, name)
-        for name in ("motor_torque_nm", "roller_torque_nm", "brake_pressure_bar")
-        if getattr(command, name) is not None
-    }
+    wanted = PLANTS[plant_name].channels.demand_channels
+    given = {name: getattr(command, name) for name in DEMANDS if getattr(command, name) is not None}
     for name in given:
         if name not in wanted:
             raise ConfigError(
@@ -274,7 +270,7 @@ def _check_sampling(settings: ScenarioSettings, source: str) -> None:
             )
     if (
         settings.command.speed_limiter is not None
-        and not WIRING[settings.scenario.plant].torque_controlled
+        and not PLANTS[settings.scenario.plant].channels.torque_controlled
     ):
         raise ConfigError(
             source,

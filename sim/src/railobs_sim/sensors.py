@@ -11,14 +11,15 @@ of its CAN signal, at its own sample rate (the frame's cycle time).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 
 from railobs.config import bounds
+from railobs.plants.channels import Sensor, SensorKind
 from railobs.runfile import Measurement
-from railobs_sim.wiring import SensorLayout
 
 FloatArray = NDArray[np.float64]
 
@@ -63,6 +64,10 @@ class Sensors:
     pressure: PressureSensorSettings = field(default_factory=PressureSensorSettings)
     force: ForceSensorSettings = field(default_factory=ForceSensorSettings)
 
+    def encoder(self, kind: SensorKind) -> EncoderSettings:
+        """The encoder model of a ``wheel-encoder`` or ``reference-encoder`` channel."""
+        return self.wheel_encoder if kind == "wheel-encoder" else self.reference_encoder
+
     def sample_rates_hz(self) -> dict[str, float]:
         """Each sensor's sample rate, by its scenario key."""
         return {
@@ -89,43 +94,41 @@ class Truth:
 
 
 def measure(
-    truth: Truth, layout: SensorLayout, sensors: Sensors, rng: np.random.Generator
+    truth: Truth, channels: Sequence[Sensor], sensors: Sensors, rng: np.random.Generator
 ) -> dict[str, Measurement]:
-    """Every sensor channel of ``layout`` over the run, by channel name."""
-    channels: dict[str, Measurement] = {}
-    for states, encoder in (
-        (layout.wheel_states, sensors.wheel_encoder),
-        (layout.reference_states, sensors.reference_encoder),
-    ):
-        for index in states:
-            name = truth.state_names[index]
-            channels[name] = _encoder(truth.time_s, truth.state[:, index], encoder, rng)
-    for index in layout.torque_inputs:
-        t = sensors.torque
-        channels[truth.input_names[index]] = _sampled(
-            truth.time_s, truth.input[:, index], t.sample_rate_hz, t.noise_nm, t.resolution_nm, rng
-        )
-    for index in layout.pressure_inputs:
-        p = sensors.pressure
-        channels[truth.input_names[index]] = _sampled(
-            truth.time_s,
-            truth.input[:, index],
-            p.sample_rate_hz,
-            p.noise_bar,
-            p.resolution_bar,
-            rng,
-        )
-    if layout.force_torque_sensors:
-        f = sensors.force
-        for c, contact in enumerate(truth.contact_names):
-            for quantity, values in (
-                ("creep_force", truth.creep_force_n[:, c]),
-                ("normal_force", truth.normal_force_n[:, c]),
-            ):
-                channels[f"{quantity}_{contact}_n"] = _sampled(
-                    truth.time_s, values, f.sample_rate_hz, f.noise_n, f.resolution_n, rng
-                )
-    return channels
+    """Every sensor channel (:func:`railobs.plants.channels.sensors_of`) over the run, by
+    channel name, their noise drawn in that order."""
+    measured: dict[str, Measurement] = {}
+    contacts = len(truth.contact_names)
+    for sensor in channels:
+        i = sensor.index
+        if sensor.kind in ("wheel-encoder", "reference-encoder"):
+            encoder = sensors.encoder(sensor.kind)
+            measured[sensor.channel] = _encoder(truth.time_s, truth.state[:, i], encoder, rng)
+        elif sensor.kind == "torque":
+            t = sensors.torque
+            measured[sensor.channel] = _sampled(
+                truth.time_s, truth.input[:, i], t.sample_rate_hz, t.noise_nm, t.resolution_nm, rng
+            )
+        elif sensor.kind == "pressure":
+            p = sensors.pressure
+            measured[sensor.channel] = _sampled(
+                truth.time_s,
+                truth.input[:, i],
+                p.sample_rate_hz,
+                p.noise_bar,
+                p.resolution_bar,
+                rng,
+            )
+        else:
+            f = sensors.force
+            force = (
+                truth.creep_force_n[:, i] if i < contacts else truth.normal_force_n[:, i - contacts]
+            )
+            measured[sensor.channel] = _sampled(
+                truth.time_s, force, f.sample_rate_hz, f.noise_n, f.resolution_n, rng
+            )
+    return measured
 
 
 def _sample_times(time_s: FloatArray, rate_hz: float) -> FloatArray:

@@ -281,6 +281,7 @@ def _channel_map(
     source: str,
 ) -> ChannelMap:
     from railobs.plants import PLANTS, load_plant  # the plants' channels, checked here only
+    from railobs.plants.channels import sensors_of
 
     prefix = f"plants.{plant}"
     if plant not in PLANTS:
@@ -291,9 +292,8 @@ def _channel_map(
         if key not in KINDS:
             raise ConfigError(source, f"{prefix}.{key}", f"expected one of {', '.join(KINDS)}")
     model = load_plant(plant)
-    forces = [f"{k}_force_{c}_n" for c in model.contact_names for k in ("creep", "normal")]
     known = {
-        "inputs": {*model.state_names, *model.input_names, *forces},
+        "inputs": {*model.state_names, *model.input_names, *(s.channel for s in sensors_of(model))},
         "commands": set(model.input_names),
     }
     parsed: dict[str, dict[str, tuple[Signal, Conversion]]] = {}

@@ -12,25 +12,33 @@ from pathlib import Path
 from typing import Any
 
 from railobs.parameters import bundled_path, load_parameters
+from railobs.plants import braked_wheelset, locomotive, running_gear
 from railobs.plants.base import Plant
 from railobs.plants.braked_wheelset import BrakedWheelsetParams, BrakedWheelsetPlant
+from railobs.plants.channels import PlantChannels
 from railobs.plants.locomotive import LocomotiveParams, LocomotivePlant
 from railobs.plants.running_gear import RunningGearParams, RunningGearPlant
 
 
 @dataclass(frozen=True)
 class PlantKind:
-    """One plant: its parameter class, its bundled parameter file and its constructor."""
+    """One plant: its parameter class, its bundled parameter file, its constructor and its
+    channels."""
 
     params_cls: type[Any]
     parameter_file: str
     make: Callable[[Any], Plant]
+    channels: PlantChannels
 
 
 PLANTS: Mapping[str, PlantKind] = {
-    "running-gear": PlantKind(RunningGearParams, "running_gear", RunningGearPlant),
-    "braked-wheelset": PlantKind(BrakedWheelsetParams, "braked_wheelset", BrakedWheelsetPlant),
-    "locomotive": PlantKind(LocomotiveParams, "locomotive", LocomotivePlant),
+    "running-gear": PlantKind(
+        RunningGearParams, "running_gear", RunningGearPlant, running_gear.CHANNELS
+    ),
+    "braked-wheelset": PlantKind(
+        BrakedWheelsetParams, "braked_wheelset", BrakedWheelsetPlant, braked_wheelset.CHANNELS
+    ),
+    "locomotive": PlantKind(LocomotiveParams, "locomotive", LocomotivePlant, locomotive.CHANNELS),
 }
 
 

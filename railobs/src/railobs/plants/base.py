@@ -8,6 +8,7 @@ from typing import Protocol
 import numpy as np
 
 from railobs.contact.polach import FloatArray
+from railobs.plants.channels import PlantChannels
 
 
 class Plant(Protocol):
@@ -35,6 +36,11 @@ class Plant(Protocol):
     @property
     def contact_names(self) -> tuple[str, ...]:
         """The wheels (plant A) or the wheelset or axle that touch the rail."""
+        ...
+
+    @property
+    def channels(self) -> PlantChannels:
+        """Which states and inputs are sensor and demand channels."""
         ...
 
     def derivative(self, x: FloatArray, u: FloatArray, mu0: FloatArray) -> FloatArray:

@@ -38,10 +38,24 @@ from railobs.contact.polach import (
     creep_force_with_partials,
 )
 from railobs.plants.base import MAX_FRICTION, row_by_row
+from railobs.plants.channels import PlantChannels
 
 STATE_NAMES = ("omega_wheelset_radps", "omega_roller_radps")
 INPUT_NAMES = ("roller_torque_nm", "brake_pressure_bar")
 CONTACTS = ("wheelset",)
+CHANNELS = PlantChannels(
+    wheel_states=(0,),
+    reference_states=(1,),
+    torque_inputs=(0,),
+    pressure_inputs=(1,),
+    force_torque_sensors=True,
+    demand_channels=("roller_torque_nm", "brake_pressure_bar"),
+    input_demand=(0, 1),
+    controlled_inputs=(1,),
+    torque_controlled=False,
+)
+"""The wheelset's and the roller's encoders, the roller torque and the brake pressure, a
+force-torque sensor; the brake pressure is slide-controlled."""
 PASCAL_PER_BAR = 1e5
 
 
@@ -176,6 +190,7 @@ class BrakedWheelsetPlant:
     state_names: tuple[str, ...] = STATE_NAMES
     input_names: tuple[str, ...] = INPUT_NAMES
     contact_names: tuple[str, ...] = CONTACTS
+    channels: PlantChannels = CHANNELS
 
     def derivative(self, x: FloatArray, u: FloatArray, mu0: FloatArray) -> FloatArray:
         return derivative(x, u, mu0, self.params)

@@ -30,11 +30,24 @@ from railobs.config import bounds
 from railobs.contact.lugre import LuGreParams, slip_magnitude_mps
 from railobs.contact.polach import FloatArray, FullScaleContact, full_scale_coefficients
 from railobs.plants.base import MAX_FRICTION, row_by_row
+from railobs.plants.channels import PlantChannels
 from railobs.resistance import DavisResistance
 
 STATE_NAMES = ("omega_wheel_radps", "vehicle_speed_mps", "bristle_m")
 INPUT_NAMES = ("motor_torque_nm",)
 CONTACTS = ("axle",)
+CHANNELS = PlantChannels(
+    wheel_states=(0,),
+    reference_states=(),
+    torque_inputs=(0,),
+    pressure_inputs=(),
+    force_torque_sensors=False,
+    demand_channels=("motor_torque_nm",),
+    input_demand=(0,),
+    controlled_inputs=(0,),
+    torque_controlled=True,
+)
+"""A locomotive measures only its motors' speed and torque: no axle gives the true speed."""
 GRAVITY_MPS2 = 9.81
 
 
@@ -200,6 +213,7 @@ class LocomotivePlant:
     state_names: tuple[str, ...] = STATE_NAMES
     input_names: tuple[str, ...] = INPUT_NAMES
     contact_names: tuple[str, ...] = CONTACTS
+    channels: PlantChannels = CHANNELS
 
     def derivative(self, x: FloatArray, u: FloatArray, mu0: FloatArray) -> FloatArray:
         return derivative(x, u, mu0, self.params)

@@ -35,11 +35,25 @@ from railobs.contact.polach import (
     creep_force_with_partials,
 )
 from railobs.plants.base import MAX_FRICTION
+from railobs.plants.channels import PlantChannels
 from railobs.plants.running_gear_kernel import rates_and_jacobian
 
 WHEELS = ("lr", "ll", "tr", "tl")
 STATE_NAMES = (*(f"omega_{wheel}_radps" for wheel in WHEELS), "omega_roller_radps")
 INPUT_NAMES = tuple(f"motor_torque_{wheel}_nm" for wheel in WHEELS)
+CHANNELS = PlantChannels(
+    wheel_states=(0, 1, 2, 3),
+    reference_states=(4,),
+    torque_inputs=(0, 1, 2, 3),
+    pressure_inputs=(),
+    force_torque_sensors=True,
+    demand_channels=("motor_torque_nm",),
+    input_demand=(0, 0, 0, 0),
+    controlled_inputs=(0, 1, 2, 3),
+    torque_controlled=True,
+)
+"""Four wheel encoders and the roller's, the four motor torques, a force-torque sensor in each
+wheel module; one torque demand for all four motors, each slip-controlled."""
 _WHEEL_INDEX = np.arange(4)
 
 
@@ -131,6 +145,7 @@ class RunningGearPlant:
     state_names: tuple[str, ...] = STATE_NAMES
     input_names: tuple[str, ...] = INPUT_NAMES
     contact_names: tuple[str, ...] = WHEELS
+    channels: PlantChannels = CHANNELS
 
     def derivative(self, x: FloatArray, u: FloatArray, mu0: FloatArray) -> FloatArray:
         return derivative(x, u, mu0, self.params)
