@@ -595,6 +595,39 @@ def test_an_authenticated_command_selects_the_observer_on_can_and_restarts_them(
     assert modes[0] == 1  # GwStatus.Mode: ekf-pe, then open-loop
 
 
+def test_selecting_an_observer_with_more_estimates_than_the_first_sends_its_frames_too(
+    tmp_path: Path,
+) -> None:
+    """open-loop first (no friction), then ekf-pe selected: GwFriction and its sigmas go out
+    from the next tick, on their own cycle (the schedule knows every frame an estimate may go
+    in, not only the first observer's)."""
+    log = tmp_path / "rig.log"
+    scenario = record_rig_log(log, 0.6, speed=50.0)
+    key_file = tmp_path / "gateway.key"
+    write_key_file(key_file)
+    base = gateway_config(scenario, "select-more")
+    config = dataclasses.replace(
+        base,
+        observers=tuple(reversed(base.observers)),
+        commands=CommandSettings(enabled=True, key_file=str(key_file), max_per_s=100.0),
+    )
+    frames = list(can.LogReader(log))
+    command_id = DATABASE.get_message_by_name("GwCommand").frame_id
+    _, data = FrameEncoder(DATABASE).encode(
+        "GwCommand", command_signals(read_key_file(key_file, "test"), command_id, False, 1, 1)
+    )
+    at = next(m.timestamp for m in frames if m.timestamp - frames[0].timestamp >= 0.3)
+    command = can.Message(timestamp=at, arbitration_id=command_id, data=data, is_extended_id=False)
+    friction = DATABASE.get_message_by_name("GwFriction").frame_id
+    with can.Bus(interface="virtual", channel="select-more") as bus:
+        gateway = Gateway(config, bus)
+        assert gateway.primary == "open-loop"
+        gateway.replay(sorted([*frames, command], key=lambda m: m.timestamp))
+    assert gateway.primary == "ekf-pe" and gateway.counters.commands == 1
+    sent = [t for t, frame_id, _ in gateway.replayed_frames if frame_id == friction]
+    assert sent and min(sent) >= 0.3 and len(sent) >= 0.25 * config.loop.rate_hz / 5
+
+
 def test_commands_are_refused_unless_enabled() -> None:
     scenario = cut("paper1-case1", 1.0)
     with (

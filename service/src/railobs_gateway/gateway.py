@@ -18,7 +18,7 @@ import math
 import threading
 import time
 from collections.abc import Callable, Iterable
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -26,9 +26,7 @@ import can
 import numpy as np
 
 from railobs.canbus.busload import DEFAULT_BITRATE_BPS, LOAD_BUDGET
-from railobs.canbus.channels import ChannelMap
 from railobs.canbus.codec import EstimateEncoder, FrameDecoder, FrameEncoder, Reading
-from railobs.canbus.database import CHECKSUM, COUNTER, cycle_time_s
 from railobs.canbus.mapping import (
     STATUS_FRAMES_SENT,
     BusMapping,
@@ -37,16 +35,25 @@ from railobs.canbus.mapping import (
     shipped_mapping,
 )
 from railobs.config import ConfigError
-from railobs.observers import Estimate, Observer, ObserverSettings, build_observer, load_tuned_file
+from railobs.observers import Estimate, ObserverSettings
 from railobs.plants import load_plant
 from railobs_gateway.commands import CommandGuard, read_key_file
 from railobs_gateway.config import GatewayConfig
 from railobs_gateway.counters import Counters
 from railobs_gateway.keys import estimate_key, status_key
+from railobs_gateway.observer_bank import ObserverBank
 from railobs_gateway.plausibility import RateCheck
 from railobs_gateway.publishers import CanPublisher, ZenohPublisher
 from railobs_gateway.ratekeeper import RateKeeper
 from railobs_gateway.receiver import COMMAND_FRAME, Receiver, SecondSenders, kernel_filters
+from railobs_gateway.schedule import OutputSchedule
+from railobs_gateway.status_codec import (
+    FOREIGN_SENDER,
+    INPUT_CONFLICT,
+    KERNEL_DROPS,
+    StatusCodec,
+    checked_plant_map,
+)
 from railobs_gateway.store import LatestValues
 from railobs_gateway.systemd import Notifier
 
@@ -63,7 +70,6 @@ was 5 sigma off when valid at once, ~4 sigma after its 0.25 s settling time."""
 FRESH_AGAIN_CYCLES = 5
 """A stale frame is fresh again once it has kept its deadline this many cycles in a row
 (**assumed**): without it the flag flapped 254 times in 26 s under ordinary jitter."""
-OWN_STATUS_FRAMES = STATUS_FRAMES_SENT
 LATE_PERIODS = 5
 """A tick's frames that cannot leave within this many loop periods are not sent."""
 UNITS = (("_radps", "rad/s"), ("_mps", "m/s"), ("_n", "N"), ("_nm", "N m"), ("_bar", "bar"))
@@ -100,15 +106,6 @@ class _Discard:
         self.frames += [(self.now_s, frame_id, data) for frame_id, data in frames]
 
 
-@dataclass(frozen=True)
-class _Bound:
-    """An observer and where its channels sit in the store's snapshot."""
-
-    observer: Observer
-    inputs: np.ndarray
-    measurements: np.ndarray
-
-
 class Gateway:
     def __init__(
         self,
@@ -136,7 +133,7 @@ class Gateway:
             overrides_prefix="plant.params",
         )
         self._plant = plant
-        channel_map = _plant_map(mapping, plant.name)
+        channel_map = checked_plant_map(mapping, plant.name)
         _check_bus_load(mapping, plant.name, config.bus.bitrate or DEFAULT_BITRATE_BPS)
         self._channel_map = channel_map
         self._status_frames = mapping.status_frames
@@ -171,11 +168,11 @@ class Gateway:
             max_prediction_s=loop.max_prediction_s,
             measurement_lag_s=loop.measurement_lag_s,
         )
-        self._bound = [self._bind(entry.name) for entry in config.observers]
+        self._bank = ObserverBank(config.observers, plant, self._settings, self._store.index_of)
         self._encoder = FrameEncoder(database, channel_map.protections)
         mode_choices = database.get_message_by_name("GwStatus").get_signal_by_name("Mode").choices
         self._modes = {str(name): int(code) for code, name in (mode_choices or {}).items()}
-        self._primary = 0
+        self._status_codec = StatusCodec(self._encoder, self._modes, self._status_frames)
         self._estimate_encoder = self._make_estimate_encoder()
         self._used_frames = [f for f in self._status_frames if f in channel_map.input_frames]
         # Overdue after its timeout in wall seconds: an emulated rig slowed down sends slower.
@@ -189,15 +186,13 @@ class Gateway:
             for name in self._used_frames
         }
         self._fresh_since_s: dict[str, float] = {}
-        self._every = {  # each output frame's cycle in whole loop ticks
-            name: max(1, round((cycle_time_s(database, name) or 0.0) * loop.rate_hz))
-            for name in (*self._estimate_encoder.frame_names, *OWN_STATUS_FRAMES)
-        }
-        self._zenoh_every = max(1, round(loop.rate_hz / config.zenoh.publish_rate_hz))
-        self._status_every = max(1, round(loop.rate_hz / config.zenoh.status_rate_hz))
+        own_outputs = [*self._estimate_encoder_frames(), *STATUS_FRAMES_SENT]
+        self._schedule = OutputSchedule.build(
+            database, own_outputs, loop.rate_hz, config.zenoh.publish_rate_hz,
+            config.zenoh.status_rate_hz,
+        )  # fmt: skip
         self._pending_reset = False
         self._pending_select: int | None = None
-        own_outputs = [*self._estimate_encoder_frames(), *OWN_STATUS_FRAMES]
         self._second = SecondSenders(
             frozenset(database.get_message_by_name(n).frame_id for n in own_outputs)
         )
@@ -216,40 +211,20 @@ class Gateway:
         self._systemd = Notifier()
         self._watchdog_s = self._systemd.watchdog_interval_s
 
-    def _bind(self, name: str) -> _Bound:
-        entry = next(e for e in self.config.observers if e.name == name)
-        tuning = None
-        if entry.tuning is not None:
-            tuned_for, tuning = load_tuned_file(Path(entry.tuning))
-            if tuned_for != name:
-                raise ValueError(f"{entry.tuning}: tuned for {tuned_for!r}, not {name!r}")
-        observer = build_observer(
-            name,
-            self._plant,
-            settings=replace(self._settings, belief_mu0=entry.belief_mu0),
-            tuning=tuning,
-            initial_speed_mps=entry.initial_speed_mps,
-            initial_mu0=entry.initial_mu0,
-        )
-        return _Bound(
-            observer,
-            self._store.index_of(observer.input_names),
-            self._store.index_of(observer.measurement_names),
-        )
-
     def _make_estimate_encoder(self) -> EstimateEncoder:
-        observer = self._bound[self._primary].observer
-        return EstimateEncoder(self._encoder, self._channel_map, observer.estimate_names)
+        names = self._bank.primary.estimate_names
+        return EstimateEncoder(self._encoder, self._channel_map, names)
 
     def estimate_names(self, observer: str) -> tuple[str, ...]:
-        return next(b.observer for b in self._bound if b.observer.name == observer).estimate_names
+        return self._bank.estimate_names(observer)
 
     @property
     def primary(self) -> str:
-        return self._bound[self._primary].observer.name
+        return self._bank.primary.name
 
     def _estimate_encoder_frames(self) -> list[str]:
-        """Every frame any of the observers' estimates or their sigmas would go out in."""
+        """Every frame an estimate or its sigma may go out in: the mapping's, whichever
+        observer is primary."""
         outputs = [*self._channel_map.outputs.values(), *self._channel_map.std_outputs.values()]
         return sorted({frame for frame, _ in outputs})
 
@@ -359,21 +334,14 @@ class Gateway:
             ages[channel] = math.inf
             self._implausible_s[self._frame_of_channel[channel]] = now
         self.counters.implausible_samples = self._rate_check.refused
-        for bound in self._bound:
-            estimate = bound.observer.step(
-                t_s,
-                values[bound.inputs],
-                ages[bound.inputs],
-                values[bound.measurements],
-                ages[bound.measurements],
-            )
+        for name, estimate in self._bank.step(t_s, values, ages).items():
             if now < self._distrusted_until_s:
                 estimate.valid = np.zeros_like(estimate.valid)
-            self._latest[bound.observer.name] = estimate
+            self._latest[name] = estimate
             if self._on_estimates is not None:
-                self._on_estimates(t_s, bound.observer.name, estimate)
+                self._on_estimates(t_s, name, estimate)
         primary = self._latest[self.primary]
-        due = [n for n in self._estimate_encoder.frame_names if tick % self._every[n] == 0]
+        due = self._schedule.due(tick, self._estimate_encoder.frame_names)
         frames = (
             self._estimate_encoder.encode(primary.values, primary.valid, primary.std, due)
             if due
@@ -381,27 +349,30 @@ class Gateway:
         )
         stale, alarms = self._stale_inputs(now, frame_ages_s), self._alarms(now, bool(conflicts))
         if (
-            tick % self._every["GwStatus"] == 0
+            self._schedule.frame_due(tick, "GwStatus")
             or stale != self._stale_mask
             or alarms != self._alarm_mask
         ):
             frames.append(self._status_frame(primary, stale, alarms))
         self._stale_mask, self._alarm_mask = stale, alarms
         input_health = self._input_health(now, conflicts)
-        if tick % self._every["GwInputHealth"] == 0 or input_health != self._input_health_seen:
-            frames.append(self._input_health_frame(input_health))
+        if (
+            self._schedule.frame_due(tick, "GwInputHealth")
+            or input_health != self._input_health_seen
+        ):
+            frames.append(self._status_codec.input_health(*input_health))
         self._input_health_seen = input_health
-        if tick % self._every["GwCounters"] == 0:
-            frames.append(self._counters_frame())
+        if self._schedule.frame_due(tick, "GwCounters"):
+            frames.append(self._status_codec.counters(*self.counters.frames()))
         if frames:
             can_out.publish(frames)
         if zenoh_out is not None:
-            if tick % self._zenoh_every == 0:
+            if self._schedule.estimates_due(tick):
                 self._sequence += 1
                 for name, estimate in self._latest.items():
                     zenoh_out.publish(estimate_key(self.config.zenoh.base_key, name),
                                       self._estimate_payload(name, estimate, t_s))  # fmt: skip
-            if tick % self._status_every == 0:
+            if self._schedule.status_due(tick):
                 zenoh_out.publish(status_key(self.config.zenoh.base_key), self.status())
 
     def _stale_inputs(self, now: float, frame_ages_s: dict[str, float]) -> int:
@@ -421,15 +392,14 @@ class Gateway:
         return mask
 
     def _alarms(self, now: float, on_inputs: bool) -> int:
-        """Within the hold: bit 0 another node on the gateway's outputs, bit 1 a second sender
-        on an input (``on_inputs``), bit 2 frames the kernel dropped before the gateway could
-        read them."""
+        """Within the hold: another node on the gateway's outputs, a second sender on an input
+        (``on_inputs``), frames the kernel dropped before the gateway could read them."""
         dropped = self.counters.kernel_dropped
         if dropped > self._kernel_dropped_seen:
             self._kernel_dropped_seen, self._kernel_drop_s = dropped, now
         on_outputs = now - self._second.on_outputs_s <= ALARM_HOLD_S
         kernel = now - self._kernel_drop_s <= ALARM_HOLD_S
-        return int(on_outputs) | int(on_inputs) << 1 | int(kernel) << 2
+        return FOREIGN_SENDER * on_outputs + INPUT_CONFLICT * on_inputs + KERNEL_DROPS * kernel
 
     def _conflicting_inputs(self, now: float) -> list[str]:
         """The input frames a second sender followed within the hold (a copy: the receiver
@@ -444,46 +414,15 @@ class Gateway:
 
     def _input_health(self, now: float, conflicts: list[str]) -> tuple[int, int]:
         """Per input frame (``InputStale``'s bits): a second sender, an implausible speed."""
-
-        order = self._status_frames
-
-        def mask(frames: list[str]) -> int:
-            return sum(1 << order.index(f) for f in frames if f in order)
-
-        return mask(conflicts), mask(self._implausible_inputs(now))
-
-    def _input_health_frame(self, health: tuple[int, int]) -> tuple[int, bytes]:
-        conflict, implausible = health
-        return self._encoder.encode(
-            "GwInputHealth", {"InputConflict": conflict, "InputImplausible": implausible}
-        )
+        codec = self._status_codec
+        return codec.mask(conflicts), codec.mask(self._implausible_inputs(now))
 
     def _status_frame(self, primary: Estimate, stale: int, alarms: int) -> tuple[int, bytes]:
         keeper = self.keeper
         jitter_us = keeper.take_max_lateness() * 1e6 if keeper else 0.0
-        return self._encoder.encode(
-            "GwStatus",
-            {
-                "Mode": self._modes.get(self.primary, 0),
-                "Health": primary.health & 0xFF,
-                "InputStale": stale,
-                "Overruns": (keeper.overruns if keeper else 0) % 65536,
-                "JitterMax": min(max(jitter_us, 0.0), 2550.0),
-                "ForeignSender": alarms & 1,
-                "InputConflict": alarms >> 1 & 1,
-                "KernelDrops": alarms >> 2 & 1,
-            },
-        )
-
-    def _counters_frame(self) -> tuple[int, bytes]:
-        received, rejected, published = self.counters.frames()
-        return self._encoder.encode(
-            "GwCounters",
-            {
-                "FramesReceived": received % 65536,
-                "FramesRejected": rejected % 65536,
-                "FramesPublished": published % 65536,
-            },
+        overruns = keeper.overruns if keeper else 0
+        return self._status_codec.status(
+            self.primary, primary.health, stale, overruns, jitter_us, alarms
         )
 
     def _estimate_payload(self, name: str, estimate: Estimate, t_s: float) -> dict[str, Any]:
@@ -508,16 +447,16 @@ class Gateway:
 
     def status(self) -> dict[str, Any]:
         keeper = self.keeper
-        stale = [name for k, name in enumerate(self._status_frames) if self._stale_mask & (1 << k)]
+        stale = self._status_codec.frames_of(self._stale_mask)
         now = self._clock()
         return {
             "t_s": (now - self.started_s),
             "primary": self.primary,
-            "observers": [b.observer.name for b in self._bound],
+            "observers": self._bank.names,
             "health": {n: int(e.health) for n, e in self._latest.items()},
             "stale_inputs": stale,
-            "foreign_sender": bool(self._alarm_mask & 1),
-            "kernel_drops": bool(self._alarm_mask & 4),
+            "foreign_sender": bool(self._alarm_mask & FOREIGN_SENDER),
+            "kernel_drops": bool(self._alarm_mask & KERNEL_DROPS),
             "input_conflicts": self._conflicting_inputs(now),
             "implausible_inputs": self._implausible_inputs(now),
             "loop": {
@@ -553,14 +492,11 @@ class Gateway:
     def _apply_commands(self) -> None:
         if self._pending_select is not None:
             code, self._pending_select = self._pending_select, None
-            for index, bound in enumerate(self._bound):
-                if self._modes.get(bound.observer.name) == code:
-                    self._primary = index
-                    self._estimate_encoder = self._make_estimate_encoder()
+            if self._bank.select(code, self._modes):
+                self._estimate_encoder = self._make_estimate_encoder()
         if self._pending_reset:
             self._pending_reset = False
-            for bound in self._bound:  # no file, no build: the observers start anew
-                bound.observer.restart()
+            self._bank.restart()
 
 
 def _command_guard(config: GatewayConfig, frame_id: int) -> CommandGuard:
@@ -576,47 +512,6 @@ def _command_guard(config: GatewayConfig, frame_id: int) -> CommandGuard:
         settings.freshness_window,
         None if settings.freshness_file is None else Path(settings.freshness_file),
     )
-
-
-GATEWAY_FRAMES = (*OWN_STATUS_FRAMES, COMMAND_FRAME)
-"""The frames the gateway itself sends or obeys: a mapping's DBC must have them."""
-
-
-def _plant_map(mapping: BusMapping, plant: str) -> ChannelMap:
-    """``plant``'s channel map in ``mapping``, which must also carry the gateway's own frames
-    and as many ``InputStale`` bits as it names status frames."""
-    if plant not in mapping.plants:
-        raise ConfigError(
-            mapping.source, "plants", f"has no {plant!r}; it maps {', '.join(mapping.plants)}"
-        )
-    names = {m.name for m in mapping.database.messages}
-    for frame in GATEWAY_FRAMES:
-        if frame not in names:
-            raise ConfigError(mapping.source, "dbc", f"lacks the gateway's own frame {frame}")
-        signals = {s.name for s in mapping.database.get_message_by_name(frame).signals}
-        if not {COUNTER, CHECKSUM} <= signals:
-            raise ConfigError(
-                mapping.source, "dbc", f"{frame} lacks {COUNTER} or {CHECKSUM}: the gateway "
-                "protects its own frames as railobs' DBC does",
-            )  # fmt: skip
-    channel_map = mapping.plants[plant]
-    sent = {*GATEWAY_FRAMES, *(f for f, _ in channel_map.outputs.values())}
-    sent |= {f for f, _ in channel_map.std_outputs.values()}
-    for frame in sorted(sent):
-        if mapping.database.get_message_by_name(frame).is_extended_frame:
-            raise ConfigError(
-                mapping.source, "plants", f"{frame} has an extended id: the gateway sends 11-bit "
-                "ids only (it reads both)",
-            )  # fmt: skip
-    bits = mapping.database.get_message_by_name("GwStatus").get_signal_by_name("InputStale")
-    if len(mapping.status_frames) > bits.length:
-        raise ConfigError(
-            mapping.source,
-            "status_frames",
-            f"names {len(mapping.status_frames)} frames; GwStatus.InputStale has "
-            f"{bits.length} bits",
-        )
-    return mapping.plants[plant]
 
 
 def _check_bus_load(mapping: BusMapping, plant: str, bitrate_bps: float) -> None:

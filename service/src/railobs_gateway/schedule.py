@@ -1,0 +1,59 @@
+"""When each output goes: the gateway's output schedule, computed once from the loop's rate.
+
+Each output frame at its DBC cycle time in whole loop ticks (at least one, an event frame's
+too); the Zenoh estimates at ``zenoh.publish_rate_hz`` and the status at
+``zenoh.status_rate_hz``, in whole ticks as well. Something due every ``n`` ticks goes on the
+ticks that are multiples of ``n``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+
+from cantools.database.can import Database
+
+from railobs.canbus.database import cycle_time_s
+
+
+def every_ticks(period_s: float, rate_hz: float) -> int:
+    """``period_s`` in whole ticks of a loop at ``rate_hz``, at least one."""
+    return max(1, round(period_s * rate_hz))
+
+
+@dataclass(frozen=True)
+class OutputSchedule:
+    frame_ticks: Mapping[str, int]
+    """Each output frame's cycle, in loop ticks."""
+    estimate_ticks: int
+    """The Zenoh estimates' period, in loop ticks."""
+    status_ticks: int
+    """The Zenoh status' period, in loop ticks."""
+
+    @classmethod
+    def build(
+        cls,
+        database: Database,
+        frames: Iterable[str],
+        rate_hz: float,
+        estimates_hz: float,
+        status_hz: float,
+    ) -> OutputSchedule:
+        return cls(
+            {name: every_ticks(cycle_time_s(database, name) or 0.0, rate_hz) for name in frames},
+            every_ticks(1.0 / estimates_hz, rate_hz),
+            every_ticks(1.0 / status_hz, rate_hz),
+        )
+
+    def frame_due(self, tick: int, name: str) -> bool:
+        return tick % self.frame_ticks[name] == 0
+
+    def due(self, tick: int, frames: Iterable[str]) -> list[str]:
+        """Those of ``frames`` due on ``tick``."""
+        return [name for name in frames if tick % self.frame_ticks[name] == 0]
+
+    def estimates_due(self, tick: int) -> bool:
+        return tick % self.estimate_ticks == 0
+
+    def status_due(self, tick: int) -> bool:
+        return tick % self.status_ticks == 0
