@@ -36,6 +36,11 @@ unknown observer or an impossible value stops start-up with the key named.
     vehicle = "rig"
     unit = "gear1"
     listen = ["tcp/127.0.0.1:7447"]
+
+    [realtime]                # a real-time host; each off by default
+    priority = 50             # SCHED_FIFO, 1-99
+    cpus = [1]                # CPU affinity
+    lock_memory = true        # mlockall
 """
 
 from __future__ import annotations
@@ -168,6 +173,20 @@ class CommandSettings:
 
 
 @dataclass(frozen=True)
+class RealtimeSettings:
+    """Settings for a real-time host, each off by default (``railobs_gateway.realtime``,
+    ``docs/gateway.md``); where the host does not allow one, start-up stops with it named."""
+
+    priority: int = field(default=0, metadata=bounds(ge=0, le=99))
+    """``SCHED_FIFO`` priority of the loop and the threads it starts; 0: the default
+    scheduler."""
+    cpus: tuple[int, ...] = ()
+    """The CPUs the gateway may run on (its affinity); empty: any."""
+    lock_memory: bool = False
+    """``mlockall``: every page of the process stays in memory, none is faulted in later."""
+
+
+@dataclass(frozen=True)
 class GatewayConfig:
     bus: BusSettings = field(default_factory=BusSettings)
     plant: PlantSettings = field(default_factory=PlantSettings)
@@ -178,6 +197,7 @@ class GatewayConfig:
     one side's friction differs (``docs/sweep.md``)."""
     zenoh: ZenohSettings = field(default_factory=ZenohSettings)
     commands: CommandSettings = field(default_factory=CommandSettings)
+    realtime: RealtimeSettings = field(default_factory=RealtimeSettings)
     plant_params: Mapping[str, Any] = field(default_factory=dict)
     """``[plant.params]``: overrides of the plant's parameter file."""
 

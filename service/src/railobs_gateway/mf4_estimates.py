@@ -13,10 +13,11 @@ from pathlib import Path
 
 import numpy as np
 
+from railobs.cli.dispatch import MissingDependencyError
 from railobs.contact.polach import FloatArray
 
 
-class Mf4UnavailableError(RuntimeError):
+class Mf4UnavailableError(MissingDependencyError):
     """asammdf is not installed."""
 
 

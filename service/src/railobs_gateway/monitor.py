@@ -1,4 +1,4 @@
-"""``railobs-gateway monitor``: a live terminal view of one gateway or a fleet, over Zenoh.
+"""A live terminal view of one gateway or a fleet, over Zenoh: ``railobs-gateway monitor``.
 
 It subscribes to ``<key>`` (a key expression: ``railobs/**`` for every
 gateway, ``railobs/rig/gear1/**`` for one) and shows, per gateway, its
@@ -174,10 +174,7 @@ def render(latest: dict[str, dict[str, Any]], alive: set[str] | None = None) -> 
     return "\n".join(lines)
 
 
-def main(argv: Sequence[str]) -> int:
-    parser = argparse.ArgumentParser(
-        prog="railobs-gateway monitor", description=__doc__.split("\n\n")[0]
-    )
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--key", default="railobs/**", help="key expression of the gateways")
     parser.add_argument("--connect", action="append", help="Zenoh endpoint (repeatable)")
     parser.add_argument("--mode", default="peer", choices=("peer", "client"))
@@ -188,7 +185,9 @@ def main(argv: Sequence[str]) -> int:
     parser.add_argument("--record", type=Path, help="write every sample taken (JSON lines)")
     parser.add_argument("--plot", type=Path, help="draw the estimates seen (.png)")
     parser.add_argument("--quiet", action="store_true", help="no live view")
-    args = parser.parse_args(argv)
+
+
+def run(args: argparse.Namespace) -> int:
     try:
         record = None if args.record is None else args.record.open("w", encoding="utf-8")
     except OSError as error:

@@ -1,4 +1,4 @@
-"""``railobs-sim rig``: the rig emulator on a CAN bus.
+"""Emulate the rig on a CAN bus, in real time.
 
     railobs-sim rig SCENARIO [-i socketcan] [-c vcan0] [-b BITRATE] [--speed 1.0]
                     [--closed-loop] [--record FILE.log|.asc|.blf|.mf4]

@@ -1,4 +1,4 @@
-"""``railobs``: the offline commands, one module each (cantools style).
+"""``railobs``: the offline commands, one module each (:mod:`railobs.cli.dispatch`).
 
 Commands are found through the ``railobs.commands`` entry-point group, so a
 distribution that knows more (the simulator, for ``eval``) can add its own
@@ -8,34 +8,21 @@ without this library importing it. Each command module provides
 
 from __future__ import annotations
 
-import argparse
 import importlib
 import sys
 from collections.abc import Sequence
 from importlib.metadata import entry_points
 
-from railobs.config import ConfigError
-
-EXIT_BAD_INPUT = 2
+from railobs.cli.dispatch import dispatch
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog="railobs", description="Running-gear dynamics and wheel-rail adhesion: offline tools."
-    )
-    commands = parser.add_subparsers(dest="command", required=True)
-    modules = {}
-    for entry in sorted(entry_points(group="railobs.commands"), key=lambda e: e.name):
-        module = importlib.import_module(entry.value)
-        modules[entry.name] = module
-        sub = commands.add_parser(entry.name, help=(module.__doc__ or "").strip().splitlines()[0])
-        module.add_arguments(sub)
-    args = parser.parse_args(argv)
-    try:
-        return int(modules[args.command].run(args))
-    except ConfigError as error:
-        print(f"railobs {args.command}: {error}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+    commands = {
+        entry.name: importlib.import_module(entry.value)
+        for entry in sorted(entry_points(group="railobs.commands"), key=lambda e: e.name)
+    }
+    description = "Running-gear dynamics and wheel-rail adhesion: offline tools."
+    return dispatch("railobs", description, commands, argv)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,50 @@
+"""Check a mapping file against its DBC; print the resolved table and the bus load.
+
+    railobs-gateway check-mapping [--config gateway.toml] [--mapping MAPPING.toml]
+
+The mapping is the config's (``bus.mapping``) unless ``--mapping`` names one; the bus load of
+each plant's cyclic frames is against the config's bit rate. Exit status 2 for a mistake or a
+plant over the 60 % budget.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from railobs.config import ConfigError
+from railobs_gateway.config import load_config
+from railobs_gateway.run_command import EXIT_BAD_CONFIG
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--config", type=Path)
+    parser.add_argument("--mapping", type=Path, help="a mapping file (default: the config's)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from railobs.canbus.busload import DEFAULT_BITRATE_BPS, LOAD_BUDGET
+    from railobs.canbus.mapping import load_mapping, plant_bus_load, resolved_table
+
+    try:
+        config = load_config(args.config)
+        path = args.mapping or (Path(config.bus.mapping) if config.bus.mapping else None)
+        mapping = load_mapping(path)
+    except (ConfigError, ValueError, OSError) as error:
+        print(f"railobs-gateway check-mapping: {error}", file=sys.stderr)
+        return EXIT_BAD_CONFIG
+    print("\n".join(resolved_table(mapping)))
+    bitrate = config.bus.bitrate or DEFAULT_BITRATE_BPS
+    over = []
+    for plant in mapping.plants:
+        load = plant_bus_load(mapping, plant, bitrate)
+        print(f"{plant}: bus load {100 * load:.1f} % of {bitrate / 1e6:g} Mbit/s "
+              f"(budget {100 * LOAD_BUDGET:.0f} %)")  # fmt: skip
+        if load > LOAD_BUDGET:
+            over.append(plant)
+    if over:
+        print(f"railobs-gateway check-mapping: {', '.join(over)} over the bus-load budget",
+              file=sys.stderr)  # fmt: skip
+        return EXIT_BAD_CONFIG
+    return 0
