@@ -175,6 +175,10 @@ class Gateway:
         self._status_codec = StatusCodec(self._encoder, self._modes, self._status_frames)
         self._estimate_encoder = self._make_estimate_encoder()
         self._used_frames = [f for f in self._status_frames if f in channel_map.input_frames]
+        # Each used frame's channels, one run each, for its age in one reduction a tick.
+        runs = [self._channels_of_frame[f] for f in self._used_frames]
+        self._age_channels = np.concatenate(runs) if runs else np.zeros(0, dtype=np.intp)
+        self._age_starts = np.cumsum([0, *map(len, runs)])[:-1]
         # Overdue after its timeout in wall seconds: an emulated rig slowed down sends slower.
         timeouts_s = channel_map.timeouts_s
         self._stale_after_s = {
@@ -318,7 +322,7 @@ class Gateway:
         self._apply_commands()
         values, ages = self._store.snapshot(now)
         # A frame is as old as its oldest channel: a multiplexed frame's pages come in turn.
-        frame_ages_s = {f: float(ages[self._channels_of_frame[f]].max()) for f in self._used_frames}
+        frame_ages_s = np.maximum.reduceat(ages[self._age_channels], self._age_starts).tolist()
         # A second sender follows an input's counter: its values are not used, and nothing is
         # valid while it does (which estimates a forged channel would bend is the observer's
         # model, not the bus's; a forged wheel speed taken once bent ekf-pe's by 60 sigma),
@@ -375,11 +379,11 @@ class Gateway:
             if self._schedule.status_due(tick):
                 zenoh_out.publish(status_key(self.config.zenoh.base_key), self.status())
 
-    def _stale_inputs(self, now: float, frame_ages_s: dict[str, float]) -> int:
+    def _stale_inputs(self, now: float, frame_ages_s: list[float]) -> int:
         """The stale mask, with hysteresis: a frame is stale as soon as it is overdue, and
         fresh again only once it has kept its deadline for ``FRESH_AGAIN_CYCLES`` cycles."""
         mask = self._stale_mask
-        for name, age_s in frame_ages_s.items():
+        for name, age_s in zip(self._used_frames, frame_ages_s, strict=True):
             bit = 1 << self._status_frames.index(name)
             if age_s > self._stale_after_s[name]:
                 mask |= bit
