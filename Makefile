@@ -75,6 +75,7 @@ bench: $(STAMP)
 	$(BIN)/python bench/observer_step.py
 	$(BIN)/python bench/rig_timing.py
 	$(BIN)/python bench/gateway_loop.py
+	$(BIN)/python bench/gateway_processes.py
 
 ## report: every observer on every shipped scenario, beside the papers' numbers (docs/results.md)
 report: $(STAMP)

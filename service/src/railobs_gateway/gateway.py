@@ -25,7 +25,7 @@ from typing import Any, Protocol
 import can
 import numpy as np
 
-from railobs.canbus.busload import DEFAULT_BITRATE_BPS, LOAD_BUDGET
+from railobs.canbus.busload import DEFAULT_BITRATE_BPS, LOAD_BUDGET, SATURATED_FPS
 from railobs.canbus.codec import EstimateEncoder, FrameDecoder, FrameEncoder, Reading
 from railobs.canbus.mapping import (
     STATUS_FRAMES_SENT,
@@ -70,6 +70,10 @@ was 5 sigma off when valid at once, ~4 sigma after its 0.25 s settling time."""
 FRESH_AGAIN_CYCLES = 5
 """A stale frame is fresh again once it has kept its deadline this many cycles in a row
 (**assumed**): without it the flag flapped 254 times in 26 s under ordinary jitter."""
+DRAIN_BUS_SHARE = 2.0
+DRAIN_MIN_FRAMES = 16
+"""Receiving in the loop, a tick takes at most twice what a saturated bus carries in a period
+(and at least 16 frames); the rest waits in the kernel for the next tick."""
 LATE_PERIODS = 5
 """A tick's frames that cannot leave within this many loop periods are not sent."""
 UNITS = (("_radps", "rad/s"), ("_mps", "m/s"), ("_n", "N"), ("_nm", "N m"), ("_bar", "bar"))
@@ -252,7 +256,12 @@ class Gateway:
             self._bus, self.counters, self._second.sent, LATE_PERIODS / self.config.loop.rate_hz
         )
         zenoh_out = None if zenoh_session is None else ZenohPublisher(zenoh_session, self.counters)
-        receiver.start()
+        in_loop = self.config.loop.receive_in_loop
+        most = max(
+            DRAIN_MIN_FRAMES, math.ceil(DRAIN_BUS_SHARE * SATURATED_FPS / self.config.loop.rate_hz)
+        )
+        if not in_loop:
+            receiver.start()
         can_out.start()
         if zenoh_out is not None:
             zenoh_out.start()
@@ -263,6 +272,8 @@ class Gateway:
         try:
             while not stop.is_set():
                 now = keeper.wait()
+                if in_loop:
+                    receiver.drain(most)
                 self._tick(keeper.tick, now, can_out, zenoh_out)
                 if self._watchdog_s is not None and now - fed_s >= self._watchdog_s:
                     self._systemd.notify("WATCHDOG=1")  # from the loop: a stalled loop starves it
@@ -270,7 +281,11 @@ class Gateway:
         finally:
             self._systemd.notify("STOPPING=1")
             stop.set()
-            receiver.join(timeout=5.0)
+            if in_loop:  # what the kernel still holds arrived before the stop: count it too
+                while receiver.drain(most):
+                    pass
+            else:
+                receiver.join(timeout=5.0)
             can_out.close()
             if zenoh_out is not None:
                 zenoh_out.close()

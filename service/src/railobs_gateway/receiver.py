@@ -83,6 +83,14 @@ class Receiver(threading.Thread):
         while self._receive(0.0):
             pass
 
+    def drain(self, most: int) -> int:
+        """Take what the socket holds now, up to ``most`` frames (the rest waits in the kernel
+        for the next call): how the loop receives when it has no receive thread."""
+        taken = 0
+        while taken < most and self._receive(0.0):
+            taken += 1
+        return taken
+
     def _receive(self, timeout_s: float) -> bool:
         """Take one frame, waiting up to ``timeout_s``; False if none came."""
         try:

@@ -35,6 +35,9 @@ from collections.abc import Iterable
 from cantools.database.can import Database
 
 DEFAULT_BITRATE_BPS = 1_000_000
+SATURATED_FPS = DEFAULT_BITRATE_BPS / 135
+"""Eight-byte frames a second a saturated 1 Mbit/s classic bus carries, at worst-case stuffing
+(:func:`frame_bits_worst_case`: 135 bits)."""
 LOAD_BUDGET = 0.60
 """The share of the bus the configured cycle times may take (CAN practice: 50-70 %)."""
 
