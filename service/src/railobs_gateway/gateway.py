@@ -1,7 +1,8 @@
 """The gateway: CAN in, observers at a fixed rate, estimates out on CAN and Zenoh.
 
-Threads: the receiver fills the latest-value store; the loop (the caller's
-thread) wakes on monotonic deadlines, gives every observer the store's
+Threads: the loop (the caller's thread) wakes on monotonic deadlines, takes
+what the socket holds into the latest-value store (``loop.receive_in_loop``,
+the default; else a receive thread fills it), gives every observer the store's
 latest inputs and measurements with their ages, and hands estimates to the
 CAN and Zenoh publishers, which send from their own threads. The first
 observer of the configuration is the one whose estimates go on CAN (or the
