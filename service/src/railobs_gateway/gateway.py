@@ -15,6 +15,7 @@ estimates at ``zenoh.publish_rate_hz``, the status at ``zenoh.status_rate_hz``.
 
 from __future__ import annotations
 
+import gc
 import math
 import threading
 import time
@@ -266,6 +267,10 @@ class Gateway:
         can_out.start()
         if zenoh_out is not None:
             zenoh_out.start()
+        # Everything built so far lives as long as the loop: out of the collector's scans, so
+        # that a collection in the loop walks only what the ticks allocate.
+        gc.collect()
+        gc.freeze()
         keeper = self.keeper = RateKeeper(self.config.loop.rate_hz, self._clock)
         self.started_s = keeper.start_s
         self._systemd.notify("READY=1")
@@ -291,6 +296,7 @@ class Gateway:
             if zenoh_out is not None:
                 zenoh_out.close()
             self.counters.overruns = keeper.overruns
+            gc.unfreeze()
         return self.counters
 
     def replay(self, messages: Iterable[can.Message], *, until_s: float | None = None) -> Counters:

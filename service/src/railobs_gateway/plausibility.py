@@ -36,9 +36,13 @@ class RateCheck:
     def __init__(self, plant: Plant, channels: Sequence[str]) -> None:
         """``channels``: the store's channel names, in its order."""
         self._plant = plant
-        self._checked = [i for i, name in enumerate(channels) if name in plant.state_names]
-        self._state_of = [plant.state_names.index(channels[i]) for i in self._checked]
-        self._inputs = [channels.index(n) if n in channels else -1 for n in plant.input_names]
+        checked = [i for i, name in enumerate(channels) if name in plant.state_names]
+        self._checked = np.array(checked, dtype=np.intp)
+        self._state_of = np.array([plant.state_names.index(channels[i]) for i in checked],
+                                  dtype=np.intp)  # fmt: skip
+        inputs = [channels.index(n) if n in channels else -1 for n in plant.input_names]
+        self._input_at = np.array([max(i, 0) for i in inputs], dtype=np.intp)
+        self._input_missing = np.array([i < 0 for i in inputs], dtype=bool)
         self._x = plant.initial_state(0.0)
         self._taken = np.full(len(channels), np.nan)
         self._taken_at_s = np.full(len(channels), -math.inf)
@@ -49,24 +53,24 @@ class RateCheck:
     def __call__(self, values: FloatArray, ages_s: FloatArray, t_s: float) -> list[int]:
         """The channels (store indices) whose value this tick moved too fast; ``ages_s`` and
         ``t_s`` in plant seconds. Each is counted once per sample."""
+        checked = self._checked
+        value, sampled_s = values[checked], t_s - ages_s[checked]
+        usable = np.isfinite(value) & np.isfinite(sampled_s)
         x = self._x.copy()
-        x[self._state_of] = np.where(np.isfinite(values[self._checked]), values[self._checked], 0)
-        u = np.array([values[i] if i >= 0 else np.nan for i in self._inputs])
-        bounds = self._plant.max_rates(x, u) if np.isfinite(u).all() else None
-        implausible = []
-        for i, state in zip(self._checked, self._state_of, strict=True):
-            value, age = float(values[i]), float(ages_s[i])
-            if not (math.isfinite(value) and math.isfinite(age)):
-                continue
-            sampled_s = t_s - age
-            taken = float(self._taken[i])
-            if math.isfinite(taken) and bounds is not None:
-                allowed = float(bounds[state]) * (sampled_s - self._taken_at_s[i])
-                if abs(value - taken) > allowed + SLACK_SHARE * abs(taken) + SLACK_FLOOR:
-                    if self._refused_at_s[i] != sampled_s:
-                        self._refused_at_s[i] = sampled_s
-                        self.refused += 1
-                    implausible.append(i)
-                    continue
-            self._taken[i], self._taken_at_s[i] = value, sampled_s
-        return implausible
+        x[self._state_of] = np.where(np.isfinite(value), value, 0.0)
+        u = np.where(self._input_missing, np.nan, values[self._input_at])
+        taken = self._taken[checked]
+        too_fast = np.zeros(len(checked), dtype=bool)
+        if np.isfinite(u).all():  # without every torque, no speed is judged
+            bounds = self._plant.max_rates(x, u)[self._state_of]
+            with np.errstate(invalid="ignore"):  # never taken yet: NaN, judged not too fast
+                allowed = bounds * (sampled_s - self._taken_at_s[checked])
+                slack = allowed + SLACK_SHARE * np.abs(taken) + SLACK_FLOOR
+                too_fast = usable & np.isfinite(taken) & (np.abs(value - taken) > slack)
+        new = too_fast & (self._refused_at_s[checked] != sampled_s)
+        self.refused += int(new.sum())
+        self._refused_at_s[checked[new]] = sampled_s[new]
+        good = usable & ~too_fast
+        self._taken[checked[good]] = value[good]
+        self._taken_at_s[checked[good]] = sampled_s[good]
+        return [int(i) for i in checked[too_fast]]
