@@ -37,6 +37,8 @@ from railobs_gateway.keys import base_of, is_estimate, is_status, observer_of, s
 from railobs_gateway.zenoh_link import session_config, zenoh_reason
 
 REFRESH_S = 0.5
+TOKEN_QUERY_S = 2.0
+"""How long the monitor waits at start for the liveliness tokens alive now."""
 WINDOW_SAMPLES = 20_000
 """Samples kept for ``--plot``: memory stays bounded however long the monitor runs."""
 EXIT_BAD_ARGUMENT = 2
@@ -217,6 +219,11 @@ def _monitor(args: argparse.Namespace, seen: Seen) -> int:
         return EXIT_BAD_ARGUMENT
     with session:
         tokens = session.liveliness().declare_subscriber(args.key, seen.token, history=True)
+        # The tokens alive now, before the first sample: the subscriber's history comes
+        # asynchronously, and a gateway's first samples could beat it and look foreign.
+        for reply in session.liveliness().get(args.key, timeout=TOKEN_QUERY_S):
+            if reply.ok is not None:
+                seen.token(reply.ok)
         subscriber = session.declare_subscriber(args.key, seen.take)
         started = time.monotonic()
         while not stop.wait(REFRESH_S if interactive else 1.0):
