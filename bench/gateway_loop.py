@@ -32,6 +32,7 @@ import can
 import numpy as np
 
 import railobs_gateway.gateway as gateway_module
+from railobs.canbus.busload import SATURATED_FPS
 from railobs.canbus.codec import FrameEncoder
 from railobs.canbus.database import load_database
 from railobs_gateway.config import GatewayConfig, LoopSettings, ObserverEntry, ZenohSettings
@@ -42,7 +43,6 @@ from railobs_sim.scenario import parse_scenario, resolve
 
 DURATION_S = 6.0
 DATABASE = load_database()
-SATURATED_FPS = 1_000_000 / 135
 
 
 class RecordingKeeper(RateKeeper):

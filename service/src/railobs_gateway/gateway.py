@@ -120,13 +120,15 @@ class Gateway:
         *,
         clock: Callable[[], float] = time.monotonic,
         on_estimates: Callable[[float, str, Estimate], None] | None = None,
+        mapping: BusMapping | None = None,
     ) -> None:
+        """``mapping``: the config's (:func:`bus_mapping`), when the caller has loaded it."""
         self.config = config
         self._bus = bus
         self._clock = clock
         self._on_estimates = on_estimates
         self.counters = Counters()
-        mapping = bus_mapping(config)
+        mapping = bus_mapping(config) if mapping is None else mapping
         database = mapping.database
         self._database = database
         plant = load_plant(

@@ -107,12 +107,12 @@ def run(args: argparse.Namespace) -> int:
     logging.basicConfig(level=logging.INFO, handlers=[handler], force=True)
     try:
         config = configure(args)
-        fd = bus_mapping(config).carries_fd
+        mapping = bus_mapping(config)
     except (ConfigError, OSError, ValueError) as error:  # ValueError: a DBC unreadable
         print(f"railobs-gateway: {error}", file=sys.stderr)
         return EXIT_BAD_CONFIG
     try:
-        bus = open_bus(config, fd)
+        bus = open_bus(config, mapping.carries_fd)
     except (can.CanError, OSError, ValueError) as error:
         print(
             f"railobs-gateway: cannot open {config.bus.interface} channel {config.bus.channel}: "
@@ -128,7 +128,7 @@ def run(args: argparse.Namespace) -> int:
         deadline.start()
     with bus:
         try:
-            gateway = Gateway(config, bus)
+            gateway = Gateway(config, bus, mapping=mapping)
         except (ConfigError, ValueError) as error:
             print(f"railobs-gateway: {error}", file=sys.stderr)
             return EXIT_BAD_CONFIG
