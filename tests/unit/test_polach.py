@@ -16,8 +16,8 @@ from railobs.contact.polach import (
     friction_coefficient,
     full_scale_coefficients,
 )
+from railobs.contact.polach_kernel import contact_point
 from railobs.plants import load_plant
-from railobs.plants.running_gear_kernel import contact_point
 
 RIG = load_plant("running-gear").params.contact  # type: ignore[attr-defined]
 FULL = load_plant("braked-wheelset").params.contact  # type: ignore[attr-defined]

@@ -171,6 +171,11 @@ class EkfPe(Observer):
         self._friction_confidence = FrictionConfidence(self.mu, settings.uncertainty)
         self._consistency = Consistency(5, settings.uncertainty)
         self._rates = np.zeros(5)
+        self._std_geometry = (
+            plant.wheel_radius_m,
+            plant.roller_radius_m,
+            settings.measurement_lag_s,
+        )
 
     def _predict(self, dt_s: float, inputs: FloatArray) -> None:
         q = self._q_step if dt_s == self.settings.period_s else self._q_rate * dt_s
@@ -232,31 +237,22 @@ class EkfPe(Observer):
         each creep force's follows from both along its partials:
         ``sigma_F^2 = g P g^T + (dFx/dmu0 sigma_mu)^2`` with
         ``g = dFx/d(omega_ij, omega_R) = (r_W dFx/dw, r_R (dFx/dv - dFx/dw))``.
+        Compiled: :func:`~railobs.observers.ekf_pe_kernel.estimate_std`.
         """
-        p = self.p * self._consistency.factor**2
-        excess = self._consistency.excess
-        r_wheel, r_roller = self.plant.wheel_radius_m, self.plant.roller_radius_m
-        d_w, d_v, d_mu = self._contacts[:, 1], self._contacts[:, 2], self._contacts[:, 3]
-        g_wheel, g_roller = r_wheel * d_w, r_roller * (d_v - d_w)
-        shown_force_error = np.hypot(g_wheel * excess[:4], g_roller * excess[4])
-        mu = self._friction_confidence.std(self.mu, shown_force_error, d_mu)
-        slip_variance = np.square(d_mu * mu / (r_wheel * np.maximum(np.abs(d_w), 1e-9)))
-        lag = self.settings.measurement_lag_s * self._rates
-        speeds = np.sqrt(
-            np.diag(p)
-            + excess**2
-            + lag**2
-            + np.concatenate((np.minimum(slip_variance, self._z_diagonal[:4]), (0.0,)))
+        confidence = self._friction_confidence
+        return kernel.estimate_std(
+            self.p,
+            self._consistency.factor,
+            self._consistency.excess,
+            self._contacts,
+            self.mu,
+            confidence.observed_share,
+            confidence.mean_mu,
+            self._rates,
+            self._z_diagonal,
+            confidence.stds,
+            self._std_geometry,
         )
-        wheels = np.arange(4)
-        force_variance = (
-            g_wheel**2 * p[wheels, wheels]
-            + 2.0 * g_wheel * g_roller * p[wheels, 4]
-            + g_roller**2 * p[4, 4]
-            + shown_force_error**2
-            + (d_mu * mu) ** 2
-        )
-        return np.concatenate((speeds, mu, np.sqrt(force_variance), (r_roller * speeds[4],)))
 
     def _start_from(self, measurements: FloatArray, usable: np.ndarray) -> None:
         """The five speeds are measured directly (``C = I``): take them, and the creep

@@ -27,6 +27,7 @@ from numba import types
 
 from railobs.compiled import compiled
 from railobs.contact.polach import FloatArray
+from railobs.observers.uncertainty import friction_std
 from railobs.plants.running_gear_kernel import VECTOR, rates_and_jacobian
 
 F8 = types.float64
@@ -309,3 +310,55 @@ def update(
         constants[4],
     )
     return x, p, innovation, nis, forces, mu, new_integrals
+
+
+@compiled(
+    *(MATRIX, F8, VECTOR, MATRIX, VECTOR, VECTOR, VECTOR, VECTOR, VECTOR),
+    *(types.UniTuple(F8, 3), types.UniTuple(F8, 3)),
+)
+def estimate_std(
+    p: FloatArray,
+    consistency_factor: float,
+    excess: FloatArray,
+    contacts: FloatArray,
+    mu: FloatArray,
+    observed_share: FloatArray,
+    mean_mu: FloatArray,
+    rates: FloatArray,
+    z_diagonal: FloatArray,
+    friction_stds: tuple[float, float, float],
+    geometry: tuple[float, float, float],
+) -> FloatArray:
+    """``sigma`` of every estimate (the equations: :meth:`railobs.observers.ekf_pe.EkfPe._std`):
+    the five speeds, the four frictions, the four creep forces, the roller's surface speed.
+    ``friction_stds`` is :attr:`~railobs.observers.uncertainty.FrictionConfidence.stds`,
+    ``geometry`` ``(r_W, r_R, T_lag)``."""
+    r_wheel, r_roller, lag_s = geometry
+    scale = consistency_factor * consistency_factor
+    g_wheel, g_roller, shown, d_mu = np.empty(4), np.empty(4), np.empty(4), np.empty(4)
+    for i in range(4):
+        g_wheel[i] = r_wheel * contacts[i, 1]
+        g_roller[i] = r_roller * (contacts[i, 2] - contacts[i, 1])
+        shown[i] = math.hypot(g_wheel[i] * excess[i], g_roller[i] * excess[4])
+        d_mu[i] = contacts[i, 3]
+    mu_std = friction_std(observed_share, mean_mu, mu, shown, d_mu, friction_stds)
+    sigma = np.empty(14)
+    for i in range(5):
+        lag = lag_s * rates[i]
+        variance = p[i, i] * scale + excess[i] * excess[i] + lag * lag
+        if i < 4:
+            slip = d_mu[i] * mu_std[i] / (r_wheel * max(abs(contacts[i, 1]), 1e-9))
+            variance += min(slip * slip, z_diagonal[i])
+        sigma[i] = math.sqrt(variance)
+    for i in range(4):
+        sigma[5 + i] = mu_std[i]
+        force_variance = (
+            g_wheel[i] * g_wheel[i] * (p[i, i] * scale)
+            + 2.0 * g_wheel[i] * g_roller[i] * (p[i, 4] * scale)
+            + g_roller[i] * g_roller[i] * (p[4, 4] * scale)
+            + shown[i] * shown[i]
+            + (d_mu[i] * mu_std[i]) ** 2
+        )
+        sigma[9 + i] = math.sqrt(force_variance)
+    sigma[13] = r_roller * sigma[4]
+    return sigma

@@ -50,9 +50,15 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import types
 
+from railobs.compiled import compiled
 from railobs.config import bounds
 from railobs.contact.polach import FloatArray
+
+F8 = types.float64
+VECTOR = types.float64[:]
+MASK = types.Array(types.boolean, 1, "A", readonly=True)
 
 
 @dataclass(frozen=True)
@@ -136,6 +142,8 @@ class Spread:
         return np.sqrt(self.mean_square)
 
 
+ConsistencyState = tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]
+"""What a :class:`Consistency` holds, as a snapshot takes it."""
 SETTLED_NORMALISED_RMS = 2.0
 """A converging filter has settled once its recent normalised innovations' RMS is at most
 this (1 for a consistent filter; over 25 samples its scatter is +-30 %, **assumed**)."""
@@ -167,69 +175,99 @@ class Consistency:
     """
 
     def __init__(self, channels: int, settings: UncertaintySettings) -> None:
-        ones = np.ones(channels)
-        self.normalised = Spread(ones, settings.running_rms_time_s)
-        self.recent_normalised = Spread(ones, settings.sudden_change_time_s)
-        self.recent = Spread(np.zeros(channels), settings.sudden_change_time_s)
-        self.usual = Spread(np.zeros(channels), settings.usual_innovation_time_s)
-        self._usual_s = settings.usual_innovation_time_s
-        self._stuck_s = settings.lasting_excess_time_s
-        self._seen_s = np.zeros(channels)
+        self._times_s = (
+            settings.running_rms_time_s,
+            settings.sudden_change_time_s,
+            settings.usual_innovation_time_s,
+            settings.lasting_excess_time_s,
+        )
+        ones, zeros = np.ones(channels), np.zeros(channels)
+        self.state = (ones, ones.copy(), zeros, zeros.copy(), zeros.copy())
 
     def update(
         self, innovation: FloatArray, variance: FloatArray, used: np.ndarray, dt_s: float
     ) -> None:
         """``innovation`` and ``variance`` (``S_ii``) per channel; ``used`` the channels
         that have them this step."""
-        normalised = innovation / np.sqrt(variance)
-        self.normalised.update(normalised, used, dt_s)
-        self.recent_normalised.update(normalised, used, dt_s)
-        self.recent.update(innovation, used, dt_s)
-        # What is usual learns at T_long over its first T_long, and after that only from
-        # ordinary innovations (at T_stuck from the others): a bias that lasts (a wheel
-        # sliding for seconds, a forged channel) stays excess instead of becoming usual.
-        self._seen_s = self._seen_s + np.where(used, dt_s, 0.0)
-        ordinary = (self._seen_s < self._usual_s) | (
-            self.recent.mean_square <= EXCESS_MARGIN * self.usual.mean_square
+        self.state = _consistency_step(
+            self.state,
+            np.asarray(innovation, dtype=float),
+            np.asarray(variance, dtype=float),
+            np.asarray(used, dtype=np.bool_),
+            dt_s,
+            self._times_s,
         )
-        time_constant = np.where(ordinary, self._usual_s, self._stuck_s)
-        self.usual.update(innovation, used, dt_s, time_constant)
 
     @property
     def factor(self) -> float:
-        return max(float(self.normalised.std.max()), 1.0)
+        return max(math.sqrt(float(self._normalised.max())), 1.0)
 
     @property
     def settled(self) -> bool:
-        limit = np.maximum(self.normalised.mean_square, SETTLED_NORMALISED_RMS**2)
-        return bool(np.all(self.recent_normalised.mean_square <= limit))
+        limit = np.maximum(self._normalised, SETTLED_NORMALISED_RMS**2)
+        return bool(np.all(self._recent_normalised <= limit))
 
     @property
     def excess(self) -> FloatArray:
-        beyond = self.recent.mean_square - EXCESS_MARGIN * self.usual.mean_square
+        beyond = self._recent - EXCESS_MARGIN * self._usual
         return np.sqrt(np.maximum(beyond, 0.0))
 
     @property
-    def state(self) -> tuple[FloatArray, ...]:
-        """For a snapshot: the mean squares and how long each channel has been seen
-        (rebound, never mutated, by updates)."""
+    def state(self) -> ConsistencyState:
+        """For a snapshot: the mean squares of the normalised innovations over ``T_c`` and
+        ``T_fast``, of the innovations over ``T_fast`` and ``T_long`` (what is usual), and how
+        long each channel has been seen (rebound, never mutated, by updates)."""
         return (
-            self.normalised.mean_square,
-            self.recent_normalised.mean_square,
-            self.recent.mean_square,
-            self.usual.mean_square,
+            self._normalised,
+            self._recent_normalised,
+            self._recent,
+            self._usual,
             self._seen_s,
         )
 
     @state.setter
-    def state(self, value: tuple[FloatArray, ...]) -> None:
+    def state(self, value: ConsistencyState) -> None:
         (
-            self.normalised.mean_square,
-            self.recent_normalised.mean_square,
-            self.recent.mean_square,
-            self.usual.mean_square,
+            self._normalised,
+            self._recent_normalised,
+            self._recent,
+            self._usual,
             self._seen_s,
         ) = value
+
+
+@compiled(types.UniTuple(VECTOR, 5), VECTOR, VECTOR, MASK, F8, types.UniTuple(F8, 4))
+def _consistency_step(
+    state: ConsistencyState,
+    innovation: FloatArray,
+    variance: FloatArray,
+    used: np.ndarray,
+    dt_s: float,
+    times_s: tuple[float, float, float, float],
+) -> ConsistencyState:
+    """:meth:`Consistency.update`'s new state, compiled (on a few channels NumPy's per-call
+    cost would be most of the work): each used channel's running means of ``(r / sqrt(S))^2``
+    over ``T_c`` and ``T_fast`` and of ``r^2`` over ``T_fast``, then of ``r^2`` over ``T_long``
+    while it is ordinary (seen for less than ``T_long``, or its recent mean square within
+    :data:`EXCESS_MARGIN` of its usual one), else over ``T_stuck``."""
+    normalised, recent_normalised = state[0].copy(), state[1].copy()
+    recent, usual, seen_s = state[2].copy(), state[3].copy(), state[4].copy()
+    rms_s, fast_s, usual_s, stuck_s = times_s
+    rms_weight = 1.0 - math.exp(-dt_s / rms_s)
+    fast_weight = 1.0 - math.exp(-dt_s / fast_s)
+    for i in range(innovation.size):
+        if not used[i]:
+            continue
+        z = innovation[i] / math.sqrt(variance[i])
+        square = innovation[i] * innovation[i]
+        normalised[i] += rms_weight * (z * z - normalised[i])
+        recent_normalised[i] += fast_weight * (z * z - recent_normalised[i])
+        recent[i] += fast_weight * (square - recent[i])
+        seen_s[i] += dt_s
+        ordinary = seen_s[i] < usual_s or recent[i] <= EXCESS_MARGIN * usual[i]
+        usual_weight = 1.0 - math.exp(-dt_s / (usual_s if ordinary else stuck_s))
+        usual[i] += usual_weight * (square - usual[i])
+    return normalised, recent_normalised, recent, usual, seen_s
 
 
 class FrictionConfidence:
@@ -257,18 +295,45 @@ class FrictionConfidence:
         self.observed_share = self.observed_share + weight * (seen - self.observed_share)
         self.mean_mu = self.mean_mu + weight * (mu - self.mean_mu)
 
+    @property
+    def stds(self) -> tuple[float, float, float]:
+        """``(sigma_prior, sigma_seen, epsilon_Fz)``, as :func:`friction_std` takes them."""
+        s = self._settings
+        return s.mu_prior_std, s.mu_seen_std, s.wheel_load_std_rel
+
     def std(self, mu: FloatArray, force_error_n: FloatArray, d_mu_n: FloatArray) -> FloatArray:
         """``force_error_n``: the creep force's error the speeds' innovations show, and
         ``d_mu_n`` its sensitivity to the friction, ``dFx/dmu0``, per contact."""
-        s = self._settings
-        information = 1.0 / s.mu_prior_std**2 + self.observed_share / s.mu_seen_std**2
-        shown = np.minimum(np.abs(force_error_n) / np.maximum(np.abs(d_mu_n), 1e-9), s.mu_prior_std)
-        return np.sqrt(
-            1.0 / information
-            + np.square(shown)
-            + np.square(mu - self.mean_mu)
-            + np.square(mu * s.wheel_load_std_rel)
+        return friction_std(
+            self.observed_share,
+            self.mean_mu,
+            np.asarray(mu, dtype=float),
+            np.asarray(force_error_n, dtype=float),
+            np.asarray(d_mu_n, dtype=float),
+            self.stds,
         )
+
+
+@compiled(VECTOR, VECTOR, VECTOR, VECTOR, VECTOR, types.UniTuple(F8, 3))
+def friction_std(
+    observed_share: FloatArray,
+    mean_mu: FloatArray,
+    mu: FloatArray,
+    force_error_n: FloatArray,
+    d_mu_n: FloatArray,
+    stds: tuple[float, float, float],
+) -> FloatArray:
+    """:class:`FrictionConfidence`'s ``sigma_mu`` per contact, compiled (the module's
+    equation); ``stds`` is :attr:`FrictionConfidence.stds`."""
+    prior, seen, load_rel = stds
+    sigma = np.empty(mu.size)
+    for i in range(mu.size):
+        information = 1.0 / (prior * prior) + observed_share[i] / (seen * seen)
+        shown = min(abs(force_error_n[i]) / max(abs(d_mu_n[i]), 1e-9), prior)
+        lag = mu[i] - mean_mu[i]
+        load = mu[i] * load_rel
+        sigma[i] = math.sqrt(1.0 / information + shown * shown + lag * lag + load * load)
+    return sigma
 
 
 class DriftBound:

@@ -31,12 +31,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from railobs.config import bounds
-from railobs.contact.polach import (
-    CreepForce,
-    FloatArray,
-    FullScaleContact,
-    creep_force_with_partials,
-)
+from railobs.contact.polach import CreepForce, FloatArray, FullScaleContact
+from railobs.contact.polach_kernel import contact_point
 from railobs.plants.base import MAX_FRICTION, row_by_row
 from railobs.plants.channels import PlantChannels
 
@@ -123,8 +119,11 @@ def creep_force(x: FloatArray, mu0: float, params: BrakedWheelsetParams) -> Cree
     """The wheelset's creep force (both wheels) and its partials."""
     w = params.wheel_radius_m * x[0] - params.roller_radius_m * x[1]
     v = params.roller_radius_m * x[1]
-    one = creep_force_with_partials(w, v, params.wheel_load_n, mu0, params.contact.at(mu0))
-    return CreepForce(*(2.0 * np.atleast_1d(part) for part in one))
+    constants = params.contact.at(mu0).point_constants
+    fx, d_w, d_v, d_mu0 = contact_point(w, v, params.wheel_load_n, mu0, constants)
+    return CreepForce(
+        np.array([2.0 * fx]), np.array([2.0 * d_w]), np.array([2.0 * d_v]), np.array([2.0 * d_mu0])
+    )
 
 
 def derivative(

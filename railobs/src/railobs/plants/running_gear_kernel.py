@@ -19,15 +19,11 @@ import numpy as np
 from numba import types
 
 from railobs.compiled import compiled
-from railobs.contact.polach import FloatArray, creep_force_point
+from railobs.contact.polach import FloatArray
+from railobs.contact.polach_kernel import contact_point
 
 VECTOR = types.float64[:]
 """A float array of any layout (a row of a series is one)."""
-
-contact_point = compiled(
-    types.float64, types.float64, types.float64, types.float64, types.UniTuple(types.float64, 6)
-)(creep_force_point)
-"""One wheel's ``(Fx, dFx/dw, dFx/dv, dFx/dmu0)``, compiled."""
 
 
 @compiled(VECTOR, VECTOR, VECTOR, VECTOR)
