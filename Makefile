@@ -76,6 +76,7 @@ bench: $(STAMP)
 	$(BIN)/python bench/rig_timing.py
 	$(BIN)/python bench/gateway_loop.py
 	$(BIN)/python bench/gateway_processes.py
+	$(BIN)/python bench/gateway_ingest.py
 
 ## report: every observer on every shipped scenario, beside the papers' numbers (docs/results.md)
 report: $(STAMP)

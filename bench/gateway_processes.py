@@ -9,14 +9,19 @@ processes there for correctness):
   same rig, in a process of its own with nothing to do;
 - **gateway**: ekf-pe on paper 1's rig (``railobs-sim rig`` in its own process), with a receive
   thread or receiving in its loop (the default), under load also at ``SCHED_FIFO``; the
-  loop's lateness and overruns, each tick's work (µs, the loop's own cost per tick);
-- **causal latency**: the gateway process stamps each wheel frame as its receiver takes it and
-  each tick as it starts and ends (``CLOCK_MONOTONIC``); a frame's latency runs from its arrival
-  to the end of the first tick that started after it, the tick whose estimate it is in.
+  loop's lateness and overruns, each tick's work (µs, the loop's own cost per tick) and its
+  share of the period (the tick budget);
+- **causal latency**: from each wheel frame's arrival in the gateway's socket (the kernel's
+  receive stamp) to the end of the first tick whose observers began after the receiver took it,
+  the tick whose estimate it is in (``CLOCK_MONOTONIC``): receiving in the loop, a frame waits
+  in the socket for the next tick, and that wait counts;
+- **several observers**: ekf-pe and ekf-mu in one gateway at 1 kHz; then the three plants at
+  once, a rig and a gateway each, every gateway with all of its plant's observers at its own
+  rate, each beside a bare loop of its own.
 
 Each pair runs idle and then beside a CPU hog on every core (the host's load stated); the
 figures that matter are the gateway's against the bare loop's in the same conditions, as
-ratios.
+ratios. ``bench/gateway_ingest.py`` floods the gateway with twice a saturated bus.
 """
 
 from __future__ import annotations
@@ -32,7 +37,9 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -41,16 +48,45 @@ import numpy as np
 SECONDS = 8.0
 WARM_UP_TICKS = 50
 GROUP = "239.74.163.{}"
-WHEEL_FRAME = "RigWheelSpeed12"
 FIFO_PRIORITY = 50
+TUNED = Path(__file__).resolve().parents[1] / "docs" / "tuned"
 KINDS = {
     "thread": "receive thread",
     "loop": "receiving in the loop",
     "fifo": "receiving in the loop, SCHED_FIFO",
 }
+WHEEL_FRAME = "RigWheelSpeed12"
+"""Slot 1 of it is a wheel's speed on each plant."""
+PORT = 43113
+"""python-can's ``udp_multicast`` port. Its sockets bind to it on every address, so each group
+sharing a port reaches every socket on it: runs at once take a port each."""
+PLANTS = (
+    ("paper1-case1", ("ekf-pe", "ekf-mu"), 1000.0),
+    ("paper2-dry-120", ("disturbance-kf", "pe-pi"), 500.0),
+    ("paper3-case1", ("mass-ekf", "robust-lmi"), 500.0),
+)
+"""The three plants at once: a scenario, its paper's observer and ours, the loop's rate."""
 
 
-def _lateness_figures(lateness_s: list[float], overruns: int, ticks: int) -> dict[str, float]:
+@dataclass(frozen=True)
+class Run:
+    """One loop in a process of its own."""
+
+    kind: str
+    """``bare`` (the baseline) or a gateway: ``thread``, ``loop``, ``fifo`` (:data:`KINDS`)."""
+    rate_hz: float
+    group: str
+    scenario: str = "paper1-case1"
+    observers: tuple[str, ...] = ("ekf-pe",)
+    port: int = PORT
+
+
+def bus_environment(port: int) -> dict[str, str]:
+    """The environment in which python-can opens ``udp_multicast`` on ``port``."""
+    return {**os.environ, "CAN_CONFIG": json.dumps({"port": port})}
+
+
+def lateness_figures(lateness_s: list[float], overruns: int, ticks: int) -> dict[str, float]:
     late = np.array(lateness_s[WARM_UP_TICKS:]) * 1e6
     return {
         "p50_us": float(np.percentile(late, 50)),
@@ -70,105 +106,180 @@ def bare_loop(rate_hz: float, seconds: float) -> dict[str, float]:
     while keeper.tick * keeper.period_s < seconds:
         keeper.wait()
         lateness.append(keeper.last_lateness_s)
-    return _lateness_figures(lateness, keeper.overruns, keeper.tick)
+    return lateness_figures(lateness, keeper.overruns, keeper.tick)
 
 
-def gateway_loop(
-    rate_hz: float, seconds: float, group: str, in_loop: bool, fifo: bool = False
-) -> dict[str, float]:
-    """The gateway on ``group``, its loop, its ticks' work and the causal latency stamped;
-    ``in_loop``: receiving on the loop's thread (``loop.receive_in_loop``); ``fifo``: at
-    ``SCHED_FIFO`` priority :data:`FIFO_PRIORITY` (``[realtime] priority``)."""
-    import can
-
-    import railobs_gateway.gateway as gateway_module
-    from railobs.canbus.database import load_database
-    from railobs_gateway import realtime
+def gateway_config(run: Run) -> Any:
+    """The gateway's config for ``run``: its plant, its observers (each with its tuned file
+    where ``docs/tuned`` has one, and the scenario's beliefs), no Zenoh."""
     from railobs_gateway.config import (
         GatewayConfig,
         LoopSettings,
         ObserverEntry,
-        RealtimeSettings,
+        PlantSettings,
         ZenohSettings,
     )
+    from railobs_sim.scenario import load_scenario
+
+    scenario = load_scenario(run.scenario)
+    entries = []
+    for name in run.observers:
+        tuned = TUNED / f"{name}.toml"
+        entries.append(
+            ObserverEntry(
+                name,
+                tuning=str(tuned) if tuned.exists() else None,
+                initial_speed_mps=scenario.observer_initial_speed_mps(),
+                initial_mu0=scenario.observer_initial_mu0(),
+            )
+        )
+    return GatewayConfig(
+        plant=PlantSettings(name=scenario.plant.name),
+        loop=LoopSettings(rate_hz=run.rate_hz, receive_in_loop=run.kind != "thread"),
+        observers=tuple(entries),
+        zenoh=ZenohSettings(enabled=False),
+    )
+
+
+@contextmanager
+def stamped_gateway(wheel_frame: str) -> Iterator[dict[str, list[Any]]]:
+    """The gateway's classes stamping, while inside (``CLOCK_MONOTONIC``): each tick's
+    lateness; when each tick woke, began its observers' work and ended; when each
+    ``wheel_frame`` reached the socket (the kernel's receive stamp) and when the receiver took
+    it."""
+    import can
+
+    import railobs_gateway.gateway as gateway_module
+    from railobs.canbus.database import load_database
     from railobs_gateway.gateway import Gateway
     from railobs_gateway.ratekeeper import RateKeeper
     from railobs_gateway.receiver import Receiver
 
-    wheel_id = load_database().get_message_by_name(WHEEL_FRAME).frame_id
-    lateness: list[float] = []
-    arrivals: list[float] = []
-    ticks: list[tuple[float, float]] = []
+    wheel_id = load_database().get_message_by_name(wheel_frame).frame_id
+    stamps: dict[str, list[Any]] = {"lateness": [], "woke": [], "arrivals": [], "ticks": []}
 
     class StampingKeeper(RateKeeper):
         def wait(self) -> float:
             deadline = super().wait()
-            lateness.append(self.last_lateness_s)
+            stamps["woke"].append(time.monotonic())
+            stamps["lateness"].append(self.last_lateness_s)
             return deadline
 
     handle, tick = Receiver.handle, Gateway._tick
 
     def stamped_handle(self: Receiver, message: can.Message, arrival_s: float) -> None:
         if message.arbitration_id == wheel_id:
-            arrivals.append(time.monotonic())
+            taken = time.monotonic()
+            in_socket_s = max(time.time() - message.timestamp, 0.0)
+            stamps["arrivals"].append((taken - in_socket_s, taken))
         handle(self, message, arrival_s)
 
     def stamped_tick(self: Gateway, *args: Any) -> None:
         started = time.monotonic()
         tick(self, *args)
-        ticks.append((started, time.monotonic()))
+        stamps["ticks"].append((stamps["woke"][-1], started, time.monotonic()))
 
+    keeper = gateway_module.RateKeeper
     gateway_module.RateKeeper = StampingKeeper  # type: ignore[misc]
     Receiver.handle = stamped_handle  # type: ignore[method-assign]
     Gateway._tick = stamped_tick  # type: ignore[method-assign]
-    config = GatewayConfig(
-        loop=LoopSettings(rate_hz=rate_hz, receive_in_loop=in_loop),
-        observers=(ObserverEntry("ekf-pe", initial_speed_mps=0.1, initial_mu0=0.3),),
-        zenoh=ZenohSettings(enabled=False),
-    )
-    with can.Bus(interface="udp_multicast", channel=group) as bus:  # the rig's port, the default
+    try:
+        yield stamps
+    finally:
+        gateway_module.RateKeeper = keeper  # type: ignore[misc]
+        Receiver.handle = handle  # type: ignore[method-assign]
+        Gateway._tick = tick  # type: ignore[method-assign]
+
+
+def tick_figures(stamps: dict[str, list[Any]], rate_hz: float) -> dict[str, float]:
+    """From ``stamps``: each tick's work from its wake-up to its end (µs: receiving in the
+    loop, the observers, the frames; p50, p99, max, and p99 as a share of the period) and
+    each wheel frame's causal latency (ms), from its arrival in the socket to the end of the
+    first tick whose observers began after the receiver took it."""
+    ticks = np.array(stamps["ticks"])
+    woke, starts, ends = ticks[:, 0], ticks[:, 1], ticks[:, 2]
+    work = (ends - woke)[WARM_UP_TICKS:] * 1e6
+    arrivals = np.array(stamps["arrivals"])
+    used_by = np.searchsorted(starts, arrivals[:, 1], side="left")
+    inside = used_by < len(ticks)
+    latency = (ends[used_by[inside]] - arrivals[inside, 0]) * 1e3
+    return {
+        "work_p50_us": float(np.percentile(work, 50)),
+        "work_p99_us": float(np.percentile(work, 99)),
+        "work_max_us": float(work.max()),
+        "budget_p99": float(np.percentile(work, 99) * 1e-6 * rate_hz),
+        "latency_p50_ms": float(np.percentile(latency, 50)),
+        "latency_p99_ms": float(np.percentile(latency, 99)),
+        "latency_max_ms": float(latency.max()),
+        "wheel_frames": float(len(arrivals)),
+    }
+
+
+def gateway_loop(run: Run, seconds: float) -> dict[str, float]:
+    """The gateway on ``run.group``: its loop, its ticks' work and the causal latency
+    stamped; ``fifo``: at ``SCHED_FIFO`` priority :data:`FIFO_PRIORITY` (``[realtime]
+    priority``)."""
+    import can
+
+    from railobs_gateway import realtime
+    from railobs_gateway.config import RealtimeSettings
+    from railobs_gateway.gateway import Gateway
+
+    config = gateway_config(run)
+    with (
+        stamped_gateway(WHEEL_FRAME) as stamps,
+        can.Bus(interface="udp_multicast", channel=run.group) as bus,  # the rig's default port
+    ):
         gateway = Gateway(config, bus)
         stop = threading.Event()
         threading.Timer(seconds, stop.set).start()
-        realtime.apply(RealtimeSettings(priority=FIFO_PRIORITY if fifo else 0))
+        realtime.apply(RealtimeSettings(priority=FIFO_PRIORITY if run.kind == "fifo" else 0))
         gateway.run(stop)
-    figures = _lateness_figures(lateness, gateway.counters.overruns, gateway.counters.ticks)
-    work = np.array([end - start for start, end in ticks[WARM_UP_TICKS:]]) * 1e6
-    starts = np.array([start for start, _ in ticks])
-    ends = np.array([end for _, end in ticks])
-    taken = np.searchsorted(starts, np.array(arrivals), side="left")
-    inside = taken < len(ticks)
-    latency = (ends[taken[inside]] - np.array(arrivals)[inside]) * 1e3
-    figures.update(
-        work_p99_us=float(np.percentile(work, 99)),
-        work_max_us=float(work.max()),
-        latency_p50_ms=float(np.percentile(latency, 50)),
-        latency_p99_ms=float(np.percentile(latency, 99)),
-        latency_max_ms=float(latency.max()),
-        wheel_frames=float(len(arrivals)),
-        received=float(gateway.counters.received),
+    figures = lateness_figures(
+        stamps["lateness"], gateway.counters.overruns, gateway.counters.ticks
     )
+    figures.update(tick_figures(stamps, run.rate_hz), received=float(gateway.counters.received))
     return figures
 
 
-def _child(kind: str, rate_hz: float, group: str) -> dict[str, float]:
-    """Run one loop (``bare``, ``thread``: the gateway with its receive thread, ``loop``: the
-    gateway receiving in its loop) in a fresh interpreter (its own GIL), its figures as JSON."""
-    with tempfile.NamedTemporaryFile("r", suffix=".json") as out:
-        command = [sys.executable, __file__, kind, str(rate_hz), group, out.name]
-        subprocess.run(command, check=True)
-        return json.loads(Path(out.name).read_text())  # type: ignore[no-any-return]
+def start_child(run: Run, out: Path) -> subprocess.Popen[bytes]:
+    """``run`` in a fresh interpreter (its own GIL), writing its figures to ``out`` as JSON."""
+    command = [sys.executable, __file__, json.dumps(asdict(run)), str(out)]
+    return subprocess.Popen(command, env=bus_environment(run.port))
 
 
-def _rig(group: str) -> subprocess.Popen[bytes]:
+def children(runs: Sequence[Run]) -> list[dict[str, float]]:
+    """Every run at once, each in a process of its own; their figures, in order."""
+    with tempfile.TemporaryDirectory() as folder:
+        outs = [Path(folder) / f"{k}.json" for k in range(len(runs))]
+        started = [start_child(run, out) for run, out in zip(runs, outs, strict=True)]
+        for child in started:
+            if child.wait() != 0:
+                raise RuntimeError(f"a benchmark child failed: {child.args}")
+        return [json.loads(out.read_text()) for out in outs]
+
+
+def start_rig(scenario: str, group: str, port: int = PORT) -> subprocess.Popen[bytes]:
     rig = Path(sys.executable).parent / "railobs-sim"
     return subprocess.Popen(
-        [str(rig), "rig", "paper1-case1", "-i", "udp_multicast", "-c", group],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        [str(rig), "rig", scenario, "-i", "udp_multicast", "-c", group],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=bus_environment(port),
     )  # fmt: skip
 
 
-def _fifo_allowed() -> bool:
+@contextmanager
+def rigs(placed: Sequence[tuple[str, str, int]]) -> Iterator[None]:
+    """A rig process for each ``(scenario, group, port)`` while inside."""
+    started = [start_rig(*where) for where in placed]
+    try:
+        yield
+    finally:
+        for rig in started:
+            rig.terminate()
+            rig.wait(timeout=30)
+
+
+def fifo_allowed() -> bool:
     try:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(FIFO_PRIORITY))
     except PermissionError:
@@ -182,77 +293,128 @@ def _hog() -> None:
         pass
 
 
-def _beside_a_rig(kind: str, rate_hz: float, group: str) -> dict[str, float]:
-    """``kind``'s figures while paper 1's rig runs in its own process on ``group``."""
-    rig = _rig(group)
+@contextmanager
+def hogs(count: int) -> Iterator[None]:
+    """``count`` busy loops at normal priority while inside."""
+    started = [multiprocessing.Process(target=_hog, daemon=True) for _ in range(count)]
+    for hog in started:
+        hog.start()
     try:
-        return _child(kind, rate_hz, group)
+        yield
     finally:
-        rig.terminate()
-        rig.wait(timeout=30)
+        for hog in started:
+            hog.kill()
 
 
 def measure(rate_hz: float, group: str, kinds: Sequence[str]) -> dict[str, dict[str, float]]:
-    """The bare loop and each gateway ``kinds`` (``thread``, ``loop``), each beside a rig of
+    """The bare loop and each gateway ``kinds``, one after the other, each beside a rig of
     its own."""
-    return {kind: _beside_a_rig(kind, rate_hz, group) for kind in ("bare", *kinds)}
+    figures = {}
+    for kind in ("bare", *kinds):
+        with rigs([("paper1-case1", group, PORT)]):
+            (figures[kind],) = children([Run(kind, rate_hz, group)])
+    return figures
+
+
+def describe_gateway(gw: dict[str, float], bare: dict[str, float], rate_hz: float) -> str:
+    period_ms = 1e3 / rate_hz
+    return (
+        f"lateness p99 {gw['p99_us']:.0f} us ({gw['p99_us'] / max(bare['p99_us'], 1.0):.2f}x "
+        f"the bare loop's; max {gw['max_us']:.0f}), overruns {gw['overruns']:.0f} of "
+        f"{gw['ticks']:.0f} ({100 * gw['overruns'] / gw['ticks']:.2f} %, bare "
+        f"{100 * bare['overruns'] / bare['ticks']:.2f} %); tick work p50 "
+        f"{gw['work_p50_us']:.0f} us, p99 {gw['work_p99_us']:.0f} ({100 * gw['budget_p99']:.0f}"
+        f" % of the period), max {gw['work_max_us']:.0f}; wheel frame to the end of the tick "
+        f"that used it p50 {gw['latency_p50_ms']:.2f} ms, p99 {gw['latency_p99_ms']:.2f} ms "
+        f"({gw['latency_p99_ms'] / (period_ms + 0.5):.2f}x a period + 0.5 ms), max "
+        f"{gw['latency_max_ms']:.2f} ms"
+    )
+
+
+def describe_bare(bare: dict[str, float]) -> str:
+    return (
+        f"lateness p99 {bare['p99_us']:.0f} us (max {bare['max_us']:.0f}), overruns "
+        f"{bare['overruns']:.0f} of {bare['ticks']:.0f}"
+    )
 
 
 def _report(rate_hz: float, load: str, figures: dict[str, dict[str, float]]) -> None:
-    period_ms = 1e3 / rate_hz
     bare = figures["bare"]
-    print(
-        f"  {rate_hz:5.0f} Hz, {load}: bare loop beside the rig: lateness p99 "
-        f"{bare['p99_us']:.0f} us (max {bare['max_us']:.0f}), overruns {bare['overruns']:.0f} of "
-        f"{bare['ticks']:.0f}"
-    )
+    print(f"  {rate_hz:5.0f} Hz, {load}: bare loop beside the rig: {describe_bare(bare)}")
     for kind, gw in figures.items():
-        if kind == "bare":
-            continue
-        where = KINDS[kind]
-        print(
-            f"    gateway, {where}: lateness p99 {gw['p99_us']:.0f} us "
-            f"({gw['p99_us'] / max(bare['p99_us'], 1.0):.2f}x the bare loop's; max "
-            f"{gw['max_us']:.0f}), overruns {gw['overruns']:.0f} of {gw['ticks']:.0f} "
-            f"({100 * gw['overruns'] / gw['ticks']:.2f} %); tick work p99 {gw['work_p99_us']:.0f}"
-            f" us, max {gw['work_max_us']:.0f}; wheel frame to the end of the tick that used it "
-            f"p50 {gw['latency_p50_ms']:.2f} ms, p99 {gw['latency_p99_ms']:.2f} ms "
-            f"({gw['latency_p99_ms'] / (period_ms + 0.5):.2f}x a period + 0.5 ms), max "
-            f"{gw['latency_max_ms']:.2f} ms"
-        )
+        if kind != "bare":
+            print(f"    gateway, {KINDS[kind]}: {describe_gateway(gw, bare, rate_hz)}")
 
 
-def main() -> None:
+def several_observers(group: str) -> None:
+    """ekf-pe and ekf-mu in one gateway at 1 kHz beside paper 1's rig, against a bare loop."""
+    rate = 1000.0
+    figures = {}
+    for run in (Run("bare", rate, group), Run("loop", rate, group, observers=PLANTS[0][1][:2])):
+        with rigs([("paper1-case1", group, PORT)]):
+            (figures[run.kind],) = children([run])
+    print(f"  ekf-pe and ekf-mu at once, {rate:.0f} Hz, idle host: bare loop beside the rig: "
+          f"{describe_bare(figures['bare'])}")  # fmt: skip
+    print(f"    gateway: {describe_gateway(figures['loop'], figures['bare'], rate)}")
+
+
+def three_plants(group_base: int) -> None:
+    """The three plants at once: a rig and a gateway each, with all of its observers at its
+    own rate; then a bare loop at each rate beside the same three rigs."""
+    gateways = [
+        Run("loop", rate, GROUP.format(group_base + k), scenario, observers, PORT + 1 + k)
+        for k, (scenario, observers, rate) in enumerate(PLANTS)
+    ]
+    placed = [(run.scenario, run.group, run.port) for run in gateways]
+    with rigs(placed):
+        gateway_figures = children(gateways)
+    with rigs(placed):
+        bare_figures = children([replace(run, kind="bare") for run in gateways])
+    print("  the three plants at once, three rigs and three gateways on the host:")
+    for run, gw, bare in zip(gateways, gateway_figures, bare_figures, strict=True):
+        where = f"{run.scenario} at {run.rate_hz:.0f} Hz, {', '.join(run.observers)}"
+        print(f"    {where}: {describe_gateway(gw, bare, run.rate_hz)}")
+        print(f"      its bare loop: {describe_bare(bare)}")
+
+
+SECTIONS = ("ekf-pe", "observers")
+"""What ``main`` measures (the command line may name some): ekf-pe alone at 500 Hz and 1 kHz,
+idle and loaded; several observers in one gateway and the three plants at once."""
+
+
+def main(sections: Sequence[str]) -> None:
     cores = os.cpu_count() or 1
     print(
-        f"gateway and rig as separate processes over udp_multicast on loopback, ekf-pe, "
+        f"gateway and rig as separate processes over udp_multicast on loopback, "
         f"{SECONDS:.0f} s each, {cores} cores; the baseline is a bare loop on the same deadlines "
         "beside the same rig"
     )
-    fifo = ("fifo",) if _fifo_allowed() else ()
-    if not fifo:
-        print("  (SCHED_FIFO is not allowed here: its figures are left out)")
-    for k, rate in enumerate((500.0, 1000.0)):
-        _report(rate, "idle host", measure(rate, GROUP.format(10 + k), ("thread", "loop")))
-        hogs = [multiprocessing.Process(target=_hog, daemon=True) for _ in range(cores)]
-        for hog in hogs:
-            hog.start()
-        try:
-            loaded = measure(rate, GROUP.format(20 + k), ("thread", "loop", *fifo))
-        finally:
-            for hog in hogs:
-                hog.kill()
-        _report(rate, f"{cores} CPU hogs", loaded)
+    if "ekf-pe" in sections:
+        fifo = ("fifo",) if fifo_allowed() else ()
+        if not fifo:
+            print("  (SCHED_FIFO is not allowed here: its figures are left out)")
+        print(" ekf-pe on paper 1's rig:")
+        for k, rate in enumerate((500.0, 1000.0)):
+            _report(rate, "idle host", measure(rate, GROUP.format(10 + k), ("thread", "loop")))
+            with hogs(cores):
+                loaded = measure(rate, GROUP.format(20 + k), ("thread", "loop", *fifo))
+            _report(rate, f"{cores} CPU hogs", loaded)
+    if "observers" in sections:
+        print(" several observers:")
+        several_observers(GROUP.format(30))
+        three_plants(40)
 
 
 if __name__ == "__main__":
-    if len(sys.argv) == 5:
-        kind, rate, group, out = sys.argv[1:]
+    if len(sys.argv) == 3 and sys.argv[1].startswith("{"):
+        spec, out = sys.argv[1:]
+        run = Run(**{**json.loads(spec), "observers": tuple(json.loads(spec)["observers"])})
         figures = (
-            bare_loop(float(rate), SECONDS)
-            if kind == "bare"
-            else gateway_loop(float(rate), SECONDS, group, kind != "thread", kind == "fifo")
+            bare_loop(run.rate_hz, SECONDS) if run.kind == "bare" else gateway_loop(run, SECONDS)
         )
         Path(out).write_text(json.dumps(figures))
     else:
-        main()
+        unknown = set(sys.argv[1:]) - set(SECTIONS)
+        if unknown:
+            sys.exit(f"usage: {sys.argv[0]} [{' '.join(SECTIONS)}]: not {', '.join(unknown)}")
+        main(sys.argv[1:] or SECTIONS)

@@ -72,10 +72,12 @@ was 5 sigma off when valid at once, ~4 sigma after its 0.25 s settling time."""
 FRESH_AGAIN_CYCLES = 5
 """A stale frame is fresh again once it has kept its deadline this many cycles in a row
 (**assumed**): without it the flag flapped 254 times in 26 s under ordinary jitter."""
-DRAIN_BUS_SHARE = 2.0
+DRAIN_BUS_SHARE = 4.0
 DRAIN_MIN_FRAMES = 16
-"""Receiving in the loop, a tick takes at most twice what a saturated bus carries in a period
-(and at least 16 frames); the rest waits in the kernel for the next tick."""
+"""Receiving in the loop, a tick takes at most four times what a saturated bus carries in a
+period (and at least 16 frames); the rest waits in the kernel for the next tick. Twice a
+saturated bus left a tick no room to catch up after a late one: fed twice a saturated bus at
+1 kHz, the socket dropped 6 % of the frames; at four times, none (``bench/gateway_ingest.py``)."""
 LATE_PERIODS = 5
 """A tick's frames that cannot leave within this many loop periods are not sent."""
 UNITS = (("_radps", "rad/s"), ("_mps", "m/s"), ("_n", "N"), ("_nm", "N m"), ("_bar", "bar"))
