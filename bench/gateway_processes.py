@@ -195,13 +195,16 @@ def tick_figures(stamps: dict[str, list[Any]], rate_hz: float) -> dict[str, floa
     """From ``stamps``: each tick's work from its wake-up to its end (µs: receiving in the
     loop, the observers, the frames; p50, p99, max, and p99 as a share of the period) and
     each wheel frame's causal latency (ms), from its arrival in the socket to the end of the
-    first tick whose observers began after the receiver took it."""
+    first tick whose observers began after the receiver took it (frames that arrived after
+    the warm-up's ticks)."""
     ticks = np.array(stamps["ticks"])
     woke, starts, ends = ticks[:, 0], ticks[:, 1], ticks[:, 2]
     work = (ends - woke)[WARM_UP_TICKS:] * 1e6
     arrivals = np.array(stamps["arrivals"])
     used_by = np.searchsorted(starts, arrivals[:, 1], side="left")
-    inside = used_by < len(ticks)
+    # Frames that came while the gateway was still building wait in its socket for the first
+    # tick: a start-up backlog, not the loop's latency.
+    inside = (used_by < len(ticks)) & (arrivals[:, 0] >= woke[WARM_UP_TICKS])
     latency = (ends[used_by[inside]] - arrivals[inside, 0]) * 1e3
     return {
         "work_p50_us": float(np.percentile(work, 50)),
@@ -359,22 +362,34 @@ def several_observers(group: str) -> None:
 
 
 def three_plants(group_base: int) -> None:
-    """The three plants at once: a rig and a gateway each, with all of its observers at its
-    own rate; then a bare loop at each rate beside the same three rigs."""
+    """Each plant with its observers at its own rate beside its rig, first alone (each beside
+    a bare loop of its own), then the three at once: three rigs and three gateways, and then
+    three bare loops beside the same three rigs."""
     gateways = [
         Run("loop", rate, GROUP.format(group_base + k), scenario, observers, PORT + 1 + k)
         for k, (scenario, observers, rate) in enumerate(PLANTS)
     ]
     placed = [(run.scenario, run.group, run.port) for run in gateways]
+    print("  each plant alone, beside its rig:")
+    for run, where in zip(gateways, placed, strict=True):
+        figures = []
+        for kind in ("bare", "loop"):
+            with rigs([where]):
+                figures += children([replace(run, kind=kind)])
+        _report_plant(run, figures[1], figures[0])
+    print("  the three plants at once, three rigs and three gateways on the host:")
     with rigs(placed):
         gateway_figures = children(gateways)
     with rigs(placed):
         bare_figures = children([replace(run, kind="bare") for run in gateways])
-    print("  the three plants at once, three rigs and three gateways on the host:")
     for run, gw, bare in zip(gateways, gateway_figures, bare_figures, strict=True):
-        where = f"{run.scenario} at {run.rate_hz:.0f} Hz, {', '.join(run.observers)}"
-        print(f"    {where}: {describe_gateway(gw, bare, run.rate_hz)}")
-        print(f"      its bare loop: {describe_bare(bare)}")
+        _report_plant(run, gw, bare)
+
+
+def _report_plant(run: Run, gw: dict[str, float], bare: dict[str, float]) -> None:
+    where = f"{run.scenario} at {run.rate_hz:.0f} Hz, {', '.join(run.observers)}"
+    print(f"    {where}: {describe_gateway(gw, bare, run.rate_hz)}")
+    print(f"      its bare loop: {describe_bare(bare)}")
 
 
 SECTIONS = ("ekf-pe", "observers")

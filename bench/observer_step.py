@@ -6,7 +6,7 @@
   ekf-pe's own step runs compiled by Numba (``railobs.observers.ekf_pe_kernel``), loaded from
   its cache before timing starts. Targets: ekf-pe at least 3x faster, under 50 us a step.
 - ``robust-lmi``: target under 10 us a step.
-- ``open-loop`` on each plant.
+- ``open-loop`` on each plant, and every other observer on its plant, for the tick budget.
 
 Each observer is stepped over recorded measurements of its shipped scenario; the figure is
 the best of several repeats (microseconds per step). Run with ``make bench``.
@@ -32,6 +32,14 @@ from railobs_sim.scenario import load_scenario
 
 STEPS = 3000
 REPEATS = 5
+OTHERS = (
+    ("ekf-mu", "paper1-case1"),
+    ("disturbance-kf", "paper2-wet-80"),
+    ("pe-pi", "paper2-wet-80"),
+    ("mass-ekf", "paper3-case2"),
+    ("wheel-speed", "paper3-case2"),
+)
+"""Every other observer, timed on its plant's scenario for the tick budget."""
 
 
 def _recorded(scenario_name: str, names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
@@ -134,6 +142,10 @@ def main() -> None:
     ):
         cost = time_observer("open-loop", scenario)
         print(f"  open-loop on {plant:22s} {cost:7.1f} us   {baseline / cost:4.1f}x")
+    print("  the others, each on its plant (a tick's budget: 1000 us at 1 kHz, 2000 at 500 Hz):")
+    for name, scenario in OTHERS:
+        cost = time_observer(name, scenario)
+        print(f"  {name:35s} {cost:7.1f} us   {baseline / cost:4.1f}x")
 
 
 if __name__ == "__main__":

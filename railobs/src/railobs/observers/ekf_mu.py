@@ -39,7 +39,9 @@ import numpy as np
 
 from railobs.config import bounds
 from railobs.contact.polach import FloatArray
+from railobs.observers import ekf_mu_kernel as kernel
 from railobs.observers.base import Observer, ObserverSettings
+from railobs.observers.ekf_mu_kernel import SPEEDS
 from railobs.observers.ekf_pe import EkfPe
 from railobs.observers.uncertainty import Consistency
 from railobs.plants.base import Plant
@@ -50,9 +52,6 @@ from railobs.plants.running_gear import (
     RunningGearPlant,
 )
 from railobs.plants.running_gear_kernel import rates_and_jacobian
-
-SPEEDS = 5
-STATES = 9
 
 
 @dataclass(frozen=True)
@@ -115,52 +114,42 @@ class EkfMu(Observer):
         self._rates = np.zeros(SPEEDS)
         self._consistency = Consistency(SPEEDS, settings.uncertainty)
         self._dt_s = settings.period_s
-
-    def _clipped(self, x: FloatArray) -> FloatArray:
-        """``x`` (a new array) with its frictions within their bounds."""
-        x[SPEEDS:] = np.clip(x[SPEEDS:], self.tuning.mu_min, self.tuning.mu_max)
-        return x
+        self._mu_bounds = (tuning.mu_min, tuning.mu_max)
+        load_rel = settings.uncertainty.wheel_load_std_rel
+        self._std_geometry = (plant.wheel_radius_m, plant.roller_radius_m, load_rel)
 
     def _contacts_at(self, x: FloatArray) -> FloatArray:
         return rates_and_jacobian(x[:SPEEDS], np.zeros(4), x[SPEEDS:], self._constants)[2]
 
     def _predict(self, dt_s: float, inputs: FloatArray) -> None:
-        speeds, mu = self.x[:SPEEDS], self.x[SPEEDS:]
-        rate, speed_jacobian, contacts = rates_and_jacobian(speeds, inputs, mu, self._constants)
-        r_wheel, r_roller, j_wheel, j_roller = self._constants[:4]
-        jac = np.zeros((STATES, STATES))
-        jac[:SPEEDS, :SPEEDS] = speed_jacobian
-        d_mu = contacts[:, 3]
-        jac[np.arange(4), SPEEDS + np.arange(4)] = -r_wheel * d_mu / j_wheel
-        jac[4, SPEEDS:] = r_roller * d_mu / j_roller
-        phi = np.linalg.inv(np.eye(STATES) - dt_s * jac)
-        step = dt_s * (phi[:, :SPEEDS] @ rate)  # the frictions' own rate is zero
-        self.x = self._clipped(self.x + step)
-        self.p = phi @ (self.p + self._q_rate * dt_s) @ phi.T
-        self._rates = step[:SPEEDS] / dt_s
+        """Compiled: :func:`~railobs.observers.ekf_mu_kernel.predict`."""
+        self.x, self.p, self._rates, self._contacts = kernel.predict(
+            self.x, self.p, inputs, self._constants, self._q_rate, dt_s, self._mu_bounds
+        )
         self._dt_s = dt_s
-        self._contacts = contacts
 
     def _correct(self, measurements: FloatArray, usable: np.ndarray) -> tuple[FloatArray, float]:
+        """Compiled: :func:`~railobs.observers.ekf_mu_kernel.update`."""
         used = np.flatnonzero(usable)
         lag = self.settings.measurement_lag_s * self._rates
-        innovation = measurements[used] - self.x[used]
-        s = self.p[np.ix_(used, used)] + np.diag(self._z[used] + lag[used] ** 2)
-        factor = np.linalg.cholesky(s)
-        p_h = self.p[:, used]  # P H^T
-        gain = np.linalg.solve(factor.T, np.linalg.solve(factor, p_h.T)).T
-        whitened = np.linalg.solve(factor, innovation)
-        if self.plant.roller_radius_m * abs(self.x[4]) < self.tuning.friction_min_speed_mps:
-            gain[SPEEDS:] = 0.0  # the Joseph form below holds for any gain
-        self.x = self._clipped(self.x + gain @ innovation)
-        i_kh = np.eye(STATES)
-        i_kh[:, used] -= gain
-        self.p = i_kh @ self.p @ i_kh.T + gain @ np.diag(self._z[used]) @ gain.T
-        self._contacts = self._contacts_at(self.x)
+        frictions_move = (
+            self.plant.roller_radius_m * abs(self.x[4]) >= self.tuning.friction_min_speed_mps
+        )
+        self.x, self.p, self._contacts, innovation, variances, nis = kernel.update(
+            self.x,
+            self.p,
+            measurements,
+            used,
+            self._z,
+            lag * lag,
+            self._constants,
+            self._mu_bounds,
+            frictions_move,
+        )
         full_innovation, variance = np.zeros(SPEEDS), np.ones(SPEEDS)
-        full_innovation[used], variance[used] = innovation, np.diag(s)
+        full_innovation[used], variance[used] = innovation, variances
         self._consistency.update(full_innovation, variance, usable, self._dt_s)
-        return innovation, float(whitened @ whitened)
+        return innovation, nis
 
     def _estimates(self) -> FloatArray:
         return np.concatenate(
@@ -173,22 +162,17 @@ class EkfMu(Observer):
     def _std(self) -> FloatArray:
         """From ``P`` scaled by the consistency, the speeds' with the output error that is
         not noise (:class:`~railobs.observers.uncertainty.Consistency`); each creep force's
-        along its partials ``g = dFx/d(omega_ij, omega_R, mu_ij)``: ``sigma_F^2 = g P g^T``."""
-        p = self.p * self._consistency.factor**2
-        excess = self._consistency.excess
-        r_wheel, r_roller = self.plant.wheel_radius_m, self.plant.roller_radius_m
-        d_w, d_v, d_mu = self._contacts[:, 1], self._contacts[:, 2], self._contacts[:, 3]
-        forces = np.empty(4)
-        for i in range(4):
-            g = np.zeros(STATES)
-            g[i], g[4], g[SPEEDS + i] = r_wheel * d_w[i], r_roller * (d_v[i] - d_w[i]), d_mu[i]
-            shown = np.hypot(g[i] * excess[i], g[4] * excess[4])
-            forces[i] = np.sqrt(g @ p @ g + shown**2)
-        variance = np.diag(p)
-        speeds = np.sqrt(variance[:SPEEDS] + excess**2)
-        load = self.settings.uncertainty.wheel_load_std_rel * self.x[SPEEDS:]
-        mu = np.sqrt(variance[SPEEDS:] + load**2)
-        return np.concatenate((speeds, mu, forces, (r_roller * speeds[4],)))
+        along its partials ``g = dFx/d(omega_ij, omega_R, mu_ij)``: ``sigma_F^2 = g P g^T``; each
+        friction's with the wheel load's uncertainty, ``(mu epsilon_Fz)^2``. Compiled:
+        :func:`~railobs.observers.ekf_mu_kernel.estimate_std`."""
+        return kernel.estimate_std(
+            self.p,
+            self._consistency.factor,
+            self._consistency.excess,
+            self._contacts,
+            self.x,
+            self._std_geometry,
+        )
 
     def _start_from(self, measurements: FloatArray, usable: np.ndarray) -> None:
         """The five speeds are measured directly: take them (the frictions start again

@@ -27,6 +27,13 @@ from numba import types
 
 from railobs.compiled import compiled
 from railobs.contact.polach import FloatArray
+from railobs.observers.linalg_kernel import (
+    cholesky,
+    cholesky_solve,
+    inverse,
+    sandwich,
+    times_vector,
+)
 from railobs.observers.uncertainty import friction_std
 from railobs.plants.running_gear_kernel import VECTOR, rates_and_jacobian
 
@@ -52,22 +59,22 @@ def _kalman_update(
         for b in range(n):
             s[a, b] = p_prior[used[a], used[b]]
         s[a, a] += z_diagonal[used[a]]
-    factor = _cholesky(s)
+    factor = cholesky(s)
     if factor.size == 0:
         return x_prior, p_prior, innovation, math.nan, False
     p_rows = np.empty((n, 5))  # H P = (P H^T)^T
     for a in range(n):
         p_rows[a] = p_prior[used[a]]
-    gain = np.ascontiguousarray(_cholesky_solve(factor, p_rows).T)  # P H^T S^-1 (S symmetric)
-    whitened = _cholesky_solve(factor, innovation.reshape(n, 1))
+    gain = np.ascontiguousarray(cholesky_solve(factor, p_rows).T)  # P H^T S^-1 (S symmetric)
+    whitened = cholesky_solve(factor, innovation.reshape(n, 1))
     nis = 0.0
     for a in range(n):
         nis += innovation[a] * whitened[a, 0]
-    x_post = x_prior + _times_vector(gain, innovation)
+    x_post = x_prior + times_vector(gain, innovation)
     i_kh = np.eye(5)
     for a in range(n):
         i_kh[:, used[a]] -= gain[:, a]
-    p_post = _sandwich(i_kh, p_prior)
+    p_post = sandwich(i_kh, p_prior)
     for a in range(n):  # + K Z_used K^T, Z diagonal
         for i in range(5):
             for j in range(5):
@@ -123,109 +130,6 @@ def _estimate_friction(
     return mu, new_integrals
 
 
-@compiled()
-def _times_vector(matrix: FloatArray, vector: FloatArray) -> FloatArray:
-    """``matrix @ vector``."""
-    rows, columns = matrix.shape
-    product = np.zeros(rows)
-    for i in range(rows):
-        for k in range(columns):
-            product[i] += matrix[i, k] * vector[k]
-    return product
-
-
-@compiled()
-def _sandwich(outer: FloatArray, inner: FloatArray) -> FloatArray:
-    """``outer @ inner @ outer.T`` (square)."""
-    n = outer.shape[0]
-    left = np.zeros((n, n))
-    for i in range(n):
-        for k in range(n):
-            for j in range(n):
-                left[i, j] += outer[i, k] * inner[k, j]
-    product = np.zeros((n, n))
-    for i in range(n):
-        for j in range(n):
-            for k in range(n):
-                product[i, j] += left[i, k] * outer[j, k]
-    return product
-
-
-@compiled()
-def _inverse(matrix: FloatArray) -> FloatArray:
-    """``matrix^-1`` by Gauss-Jordan elimination with partial pivoting.
-
-    ``I - h J`` is nonsingular for the plant's Jacobian (its eigenvalues have
-    non-positive real parts); a zero pivot still gives non-finite values,
-    which the observer base rejects.
-    """
-    n = matrix.shape[0]
-    work = matrix.copy()
-    inverse = np.eye(n)
-    for column in range(n):
-        pivot_row = column
-        for row in range(column + 1, n):
-            if abs(work[row, column]) > abs(work[pivot_row, column]):
-                pivot_row = row
-        if pivot_row != column:
-            for k in range(n):
-                work[column, k], work[pivot_row, k] = work[pivot_row, k], work[column, k]
-                inverse[column, k], inverse[pivot_row, k] = (
-                    inverse[pivot_row, k],
-                    inverse[column, k],
-                )
-        pivot = work[column, column]
-        for k in range(n):
-            work[column, k] /= pivot
-            inverse[column, k] /= pivot
-        for row in range(n):
-            if row != column:
-                factor = work[row, column]
-                for k in range(n):
-                    work[row, k] -= factor * work[column, k]
-                    inverse[row, k] -= factor * inverse[column, k]
-    return inverse
-
-
-@compiled()
-def _cholesky(s: FloatArray) -> FloatArray:
-    """The lower Cholesky factor of ``s``; empty if ``s`` is not positive definite."""
-    n = s.shape[0]
-    factor = np.zeros((n, n))
-    for j in range(n):
-        pivot = s[j, j]
-        for k in range(j):
-            pivot -= factor[j, k] * factor[j, k]
-        if not pivot > 0.0:
-            return np.empty((0, 0))
-        factor[j, j] = math.sqrt(pivot)
-        for i in range(j + 1, n):
-            value = s[i, j]
-            for k in range(j):
-                value -= factor[i, k] * factor[j, k]
-            factor[i, j] = value / factor[j, j]
-    return factor
-
-
-@compiled()
-def _cholesky_solve(factor: FloatArray, rhs: FloatArray) -> FloatArray:
-    """``S^-1 rhs`` for ``S = L L^T``: forward then back substitution, column by column."""
-    n, m = rhs.shape
-    solution = rhs.copy()
-    for c in range(m):
-        for i in range(n):
-            value = solution[i, c]
-            for k in range(i):
-                value -= factor[i, k] * solution[k, c]
-            solution[i, c] = value / factor[i, i]
-        for i in range(n - 1, -1, -1):
-            value = solution[i, c]
-            for k in range(i + 1, n):
-                value -= factor[k, i] * solution[k, c]
-            solution[i, c] = value / factor[i, i]
-    return solution
-
-
 @compiled(VECTOR, MATRIX, VECTOR, VECTOR, VECTOR, MATRIX, F8)
 def predict(
     x: FloatArray,
@@ -242,9 +146,9 @@ def predict(
     (a row a wheel: ``Fx, dFx/dw, dFx/dv, dFx/dmu0``).
     """
     rate, jac, contacts = rates_and_jacobian(x, torques_nm, mu, constants)
-    phi = _inverse(np.eye(5) - h_s * jac)
-    x_prior = x + h_s * _times_vector(phi, rate)
-    p_prior = _sandwich(phi, p + q_step)
+    phi = inverse(np.eye(5) - h_s * jac)
+    x_prior = x + h_s * times_vector(phi, rate)
+    p_prior = sandwich(phi, p + q_step)
     return x_prior, p_prior, contacts
 
 
