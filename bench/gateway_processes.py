@@ -392,9 +392,35 @@ def _report_plant(run: Run, gw: dict[str, float], bare: dict[str, float]) -> Non
     print(f"      its bare loop: {describe_bare(bare)}")
 
 
-SECTIONS = ("ekf-pe", "observers")
-"""What ``main`` measures (the command line may name some): ekf-pe alone at 500 Hz and 1 kHz,
-idle and loaded; several observers in one gateway and the three plants at once."""
+TARGET_PAIRS = 5
+"""How many times the target's pair (the default gateway and the bare loop, 1 kHz, idle) runs:
+one bare loop's p99 moves 110-630 us from run to run on this host, so one ratio says little."""
+
+
+def target_pairs(group: str) -> None:
+    """The issue's figures: ekf-pe at 1 kHz receiving in the loop on an idle host, against
+    the bare loop, :data:`TARGET_PAIRS` pairs one after the other; each pair's ratios and
+    their median."""
+    rate, ratios, overruns, latencies = 1000.0, [], [], []
+    for _ in range(TARGET_PAIRS):
+        figures = measure(rate, group, ("loop",))
+        bare, gw = figures["bare"], figures["loop"]
+        ratios.append(gw["p99_us"] / max(bare["p99_us"], 1.0))
+        overruns.append(100 * gw["overruns"] / gw["ticks"])
+        latencies.append(gw["latency_p99_ms"])
+        print(f"    bare p99 {bare['p99_us']:.0f} us; gateway {describe_gateway(gw, bare, rate)}")
+    print(
+        f"  over {TARGET_PAIRS} pairs: lateness p99 ratio median {np.median(ratios):.2f} (range "
+        f"{min(ratios):.2f}-{max(ratios):.2f}; target <= 1.5), overruns median "
+        f"{np.median(overruns):.2f} % (worst {max(overruns):.2f}; target < 0.5 %), latency p99 "
+        f"median {np.median(latencies):.2f} ms (worst {max(latencies):.2f}; target <= 1.5 ms)"
+    )
+
+
+SECTIONS = ("target", "ekf-pe", "observers")
+"""What ``main`` measures (the command line may name some): the issue's target pairs; ekf-pe
+alone at 500 Hz and 1 kHz, idle and loaded, with a receive thread too; several observers in
+one gateway and the three plants alone and at once."""
 
 
 def main(sections: Sequence[str]) -> None:
@@ -404,6 +430,10 @@ def main(sections: Sequence[str]) -> None:
         f"{SECONDS:.0f} s each, {cores} cores; the baseline is a bare loop on the same deadlines "
         "beside the same rig"
     )
+    if "target" in sections:
+        print(f" the default gateway (ekf-pe, receiving in its loop) at 1 kHz, idle host, "
+              f"{TARGET_PAIRS} pairs:")  # fmt: skip
+        target_pairs(GROUP.format(5))
     if "ekf-pe" in sections:
         fifo = ("fifo",) if fifo_allowed() else ()
         if not fifo:

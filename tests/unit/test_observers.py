@@ -176,11 +176,13 @@ def test_absurd_measurements_never_give_a_non_finite_estimate() -> None:
         assert np.isfinite(estimate.values).all()
 
 
-def test_a_covariance_gone_non_finite_is_a_rejected_step_not_a_crash() -> None:
-    observer, _ = _observer("ekf-pe", "running-gear")
-    good = observer.step(0.002, np.ones(4), np.zeros(4), observer.x.copy(), np.zeros(5))
-    observer.p = np.full((5, 5), np.nan)  # S = P + Z is then not positive definite
-    estimate = observer.step(0.004, np.ones(4), np.zeros(4), observer.x.copy(), np.zeros(5))
+@pytest.mark.parametrize("name", ["ekf-pe", "ekf-mu"])
+def test_a_covariance_gone_non_finite_is_a_rejected_step_not_a_crash(name: str) -> None:
+    observer, _ = _observer(name, "running-gear")
+    speeds = observer.x[:5].copy()
+    good = observer.step(0.002, np.ones(4), np.zeros(4), speeds, np.zeros(5))
+    observer.p = np.full(observer.p.shape, np.nan)  # S = P + Z is then not positive definite
+    estimate = observer.step(0.004, np.ones(4), np.zeros(4), speeds, np.zeros(5))
     assert estimate.health & Health.REJECTED
     np.testing.assert_array_equal(estimate.values, good.values)  # the last good step, held
 

@@ -56,6 +56,26 @@ def signal_range(signal: Signal) -> tuple[float, float]:
     )
 
 
+def encodable_range(signal: Signal) -> tuple[float, float]:
+    """What ``signal`` can carry: its DBC range, widened as cantools' own check widens it
+    (by a millionth of a step: ``255 * 0.005`` is 1.2750000000000001), within what its raw
+    bits can hold (``raw * scale + offset`` over the raw values of its length and sign,
+    widened by a quarter of a step, which still rounds to the end's raw value; a float
+    signal's bits hold any float)."""
+    low, high = signal_range(signal)
+    scale, offset = float(signal.scale), float(signal.offset)
+    low, high = low - abs(scale) * 1e-6, high + abs(scale) * 1e-6
+    if signal.is_float:
+        return low, high
+    bits = signal.length
+    raw_low, raw_high = (
+        (-(2 ** (bits - 1)), 2 ** (bits - 1) - 1) if signal.is_signed else (0, 2**bits - 1)
+    )
+    ends = (raw_low * scale + offset, raw_high * scale + offset)
+    quarter_step = abs(scale) / 4.0
+    return max(low, min(ends) - quarter_step), min(high, max(ends) + quarter_step)
+
+
 def _decoded_range(signal: Signal) -> tuple[float, float]:
     """The range a decoded value (``raw * scale + offset`` in floating point) must lie in: the
     DBC's, widened by half a scale step, so that a raw value at the DBC's limit passes
@@ -249,16 +269,33 @@ class FrameEncoder:
         self._database = database
         self._protections = protections or {}
         self._counters: dict[str, int] = {}
+        self._ranges: dict[str, tuple[dict[str, tuple[float, float]], bool]] = {}
+        """Per frame: each signal's :func:`encodable_range`, and whether they are checked here."""
 
     def message(self, name: str) -> Message:
         return self._database.get_message_by_name(name)
 
     def encode(self, name: str, values: Mapping[str, float]) -> tuple[int, bytes]:
-        """``(frame id, data)`` of frame ``name`` carrying ``values`` (every payload signal)."""
+        """``(frame id, data)`` of frame ``name`` carrying ``values`` (every payload signal).
+
+        Each value is checked against what its signal can carry (:func:`encodable_range`)
+        here, before cantools packs it unchecked: its own checks (``strict``) took 70 % of a
+        frame's encoding, and the gateway encodes a dozen frames in one tick. A frame with a
+        value table is left to cantools' checks."""
         message = self.message(name)
+        known = self._ranges.get(name)
+        if known is None:
+            known = self._ranges[name] = (
+                {s.name: encodable_range(s) for s in message.signals},
+                not any(s.conversion.choices for s in message.signals),
+            )
+        ranges, checked_here = known
         for signal, value in values.items():
             if not math.isfinite(value):
                 raise EncodeError(f"{name}.{signal}: {value} is not a number the bus can carry")
+            low, high = ranges.get(signal, (math.nan, math.nan))
+            if checked_here and not low <= value <= high:
+                raise EncodeError(f"{name}.{signal}: {value} is outside [{low}, {high}]")
         protection = self._protections.get(name, RAILOBS)
         counter = self._counters.get(name, 0)
         owned = {protection.counter: counter, protection.checksum: 0}
@@ -267,7 +304,7 @@ class FrameEncoder:
                 message.encode(
                     {**values, **{k: v for k, v in owned.items() if k is not None}},
                     scaling=True,
-                    strict=True,
+                    strict=not checked_here,  # a value table's codes may lie outside the range
                 )
             )
         except Exception as error:  # cantools raises EncodeError, KeyError and others
