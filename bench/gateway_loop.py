@@ -26,6 +26,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import threading
 import time
 import tomllib
+from collections.abc import Callable
 from typing import ClassVar
 
 import can
@@ -48,8 +49,8 @@ DATABASE = load_database()
 class RecordingKeeper(RateKeeper):
     lateness_s: ClassVar[list[float]] = []
 
-    def wait(self) -> float:
-        deadline = super().wait()
+    def wait(self, idle: Callable[[float], object] | None = None) -> float:
+        deadline = super().wait(idle)
         RecordingKeeper.lateness_s.append(self.last_lateness_s)
         return deadline
 

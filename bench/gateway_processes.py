@@ -37,7 +37,7 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -159,8 +159,8 @@ def stamped_gateway(wheel_frame: str) -> Iterator[dict[str, list[Any]]]:
     stamps: dict[str, list[Any]] = {"lateness": [], "woke": [], "arrivals": [], "ticks": []}
 
     class StampingKeeper(RateKeeper):
-        def wait(self) -> float:
-            deadline = super().wait()
+        def wait(self, idle: Callable[[float], object] | None = None) -> float:
+            deadline = super().wait(idle)
             stamps["woke"].append(time.monotonic())
             stamps["lateness"].append(self.last_lateness_s)
             return deadline

@@ -110,10 +110,12 @@ class LoopSettings:
     measurement_lag_s: float = field(default=0.002, metadata=bounds(ge=0, le=0.1))
     """Half the encoders' counting window: how much older a speed is than its frame."""
     receive_in_loop: bool = True
-    """Receive on the loop's own thread, at the start of each tick, instead of a receive
-    thread: no second thread contends for the interpreter's lock with the loop. At 1 kHz
-    beside the rig it brought the loop's overruns from 1.06 % to 0.20 % and a wheel frame's
-    p99 latency to its estimate from 2.3 to 1.1 ms (``bench/gateway_processes.py``)."""
+    """Receive on the loop's own thread, while it waits for a tick and at the tick's start,
+    instead of a receive thread: no second thread contends for the interpreter's lock with
+    the loop, and a frame is decoded as it comes, not in the tick's critical path. At 1 kHz
+    beside the rig (``bench/gateway_processes.py``, five pairs): overruns 0.06 % against
+    0.24-0.48 % with the thread, a wheel frame's p99 latency to its estimate 1.41 ms against
+    2.8-3.1 ms."""
     time_scale: float = field(default=1.0, metadata=bounds(gt=0, le=1))
     """Plant seconds per wall second: 1 on a real rig; an emulated rig run slower
     (``railobs-sim rig --speed``) needs the same here. The observers then run at

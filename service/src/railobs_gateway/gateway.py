@@ -268,6 +268,11 @@ class Gateway:
         )
         if not in_loop:
             receiver.start()
+
+        def receive_while_waiting(until_s: float) -> None:
+            receiver.receive_until(until_s, most)
+
+        idle = receive_while_waiting if in_loop else None
         can_out.start()
         if zenoh_out is not None:
             zenoh_out.start()
@@ -281,8 +286,8 @@ class Gateway:
         fed_s = keeper.start_s
         try:
             while not stop.is_set():
-                now = keeper.wait()
-                if in_loop:
+                now = keeper.wait(idle)
+                if in_loop:  # what came in the last moments of the wait
                     receiver.drain(most)
                 self._tick(keeper.tick, now, can_out, zenoh_out)
                 if self._watchdog_s is not None and now - fed_s >= self._watchdog_s:

@@ -28,16 +28,24 @@ class RateKeeper:
     def deadline_s(self, tick: int) -> float:
         return self.start_s + tick * self.period_s
 
-    def wait(self) -> float:
-        """Wait for the next tick; return its scheduled time (monotonic seconds)."""
+    def wait(self, idle: Callable[[float], object] | None = None) -> float:
+        """Wait for the next tick; return its scheduled time (monotonic seconds).
+
+        ``idle(until_s)``, if given, is what the wait does instead of sleeping: it must
+        return by ``until_s`` (this clock's), :data:`SPIN_S` before the deadline; the gateway
+        receives frames there as they come."""
         self.tick += 1
         deadline = self.deadline_s(self.tick)
         while True:
             remaining = deadline - self._clock()
             if remaining <= 0:
                 break
-            # the last SPIN_S spun, yielding the interpreter to the receive and publish threads
-            time.sleep(remaining - SPIN_S if remaining > SPIN_S else 0)
+            if remaining <= SPIN_S:
+                time.sleep(0)  # spun, yielding the interpreter to the publish threads
+            elif idle is not None:
+                idle(deadline - SPIN_S)
+            else:
+                time.sleep(remaining - SPIN_S)
         lateness = self._clock() - deadline
         if lateness > self.period_s:
             missed = int(lateness / self.period_s)

@@ -91,6 +91,17 @@ class Receiver(threading.Thread):
             taken += 1
         return taken
 
+    def receive_until(self, until_s: float, most: int) -> int:
+        """Take frames as they come until ``until_s`` (this receiver's clock), up to ``most``
+        (the rest waits in the kernel): how the loop receives while it waits for a tick."""
+        taken = 0
+        while taken < most:
+            remaining_s = until_s - self._clock()
+            if remaining_s <= 0 or not self._receive(remaining_s):
+                break
+            taken += 1
+        return taken
+
     def _receive(self, timeout_s: float) -> bool:
         """Take one frame, waiting up to ``timeout_s``; False if none came."""
         try:

@@ -1,0 +1,82 @@
+"""The fixed-rate loop's clock and the loop's receiving: deadlines on the grid, the wait's
+idle time handed to the receiver, and the receiver taking frames as they come up to its cap."""
+
+import threading
+
+import can
+import pytest
+
+from railobs_gateway.config import GatewayConfig, ZenohSettings
+from railobs_gateway.gateway import Gateway
+from railobs_gateway.ratekeeper import SPIN_S, RateKeeper
+from railobs_gateway.receiver import Receiver
+from railobs_sim.rig import RigEmulator
+from railobs_sim.scenario import load_scenario
+
+
+class SteppingClock:
+    """A clock that moves on by ``step_s`` each time it is read."""
+
+    def __init__(self, start_s: float = 100.0, step_s: float = 1e-5) -> None:
+        self.t_s, self.step_s = start_s, step_s
+
+    def __call__(self) -> float:
+        self.t_s += self.step_s
+        return self.t_s
+
+
+def test_the_wait_hands_its_idle_time_to_idle_and_keeps_the_grid() -> None:
+    clock = SteppingClock()
+    keeper = RateKeeper(1000.0, clock)
+    asked: list[float] = []
+
+    def idle(until_s: float) -> None:
+        asked.append(until_s)
+        clock.t_s = max(clock.t_s, until_s)  # busy until then, as a receiver would be
+
+    first = keeper.wait(idle)
+    assert first == pytest.approx(keeper.start_s + 0.001)
+    assert asked == [pytest.approx(first - SPIN_S)]  # never past the spin before the deadline
+    assert clock.t_s >= first
+    clock.t_s += 0.0035  # a tick of 3.5 periods: an overrun, the missed ticks skipped
+    late = keeper.wait(idle)
+    assert keeper.overruns == 1
+    assert (late - keeper.start_s) / keeper.period_s == pytest.approx(keeper.tick)
+    assert late == pytest.approx(first + 0.003)  # tick 4: ticks 2 and 3 were missed
+
+
+def rig_frames(count: int) -> list[can.Message]:
+    frames: list[can.Message] = []
+
+    class Keep(can.Listener):
+        def on_message_received(self, msg: can.Message) -> None:
+            if len(frames) < count:
+                frames.append(msg)
+
+    with can.Bus(interface="virtual", channel="ratekeeper-rig") as bus:
+        rig = RigEmulator(load_scenario("paper1-case1"), bus, speed=1e6, listener=Keep())
+        stop = threading.Event()
+        threading.Timer(0.2, stop.set).start()
+        rig.run(stop)
+    return frames
+
+
+def test_receiving_while_waiting_takes_frames_as_they_come_up_to_its_cap() -> None:
+    config = GatewayConfig(zenoh=ZenohSettings(enabled=False))
+    with (
+        can.Bus(interface="virtual", channel="ratekeeper") as bus,
+        can.Bus(interface="virtual", channel="ratekeeper") as rig,
+    ):
+        gateway = Gateway(config, bus)
+        receiver = Receiver(
+            bus, gateway._decoder, gateway._store, gateway.counters, gateway._command,
+            gateway._clock, threading.Event(),
+        )  # fmt: skip
+        for frame in rig_frames(3):
+            rig.send(frame)
+        soon = gateway._clock() + 0.5
+        assert receiver.receive_until(soon, most=2) == 2  # the third waits for the next call
+        assert receiver.receive_until(soon, most=2) == 1
+        assert receiver.receive_until(gateway._clock() + 0.01, most=2) == 0  # none came
+        counters = gateway.counters
+        assert counters.received == 3 and counters.used == 3 and counters.received_add_up()
