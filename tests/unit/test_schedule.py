@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from railobs.canbus.database import load_database
 from railobs_gateway.schedule import OutputSchedule
 
@@ -25,3 +27,15 @@ def test_a_cycle_shorter_than_a_tick_or_an_event_frame_goes_every_tick() -> None
         DATABASE, ["GwSpeed12", "GwCommand"], rate_hz=50.0, estimates_hz=500.0, status_hz=2.0
     )
     assert slow.frame_ticks == {"GwSpeed12": 1, "GwCommand": 1} and slow.estimate_ticks == 1
+
+
+def test_frames_that_share_a_cycle_are_spread_over_it() -> None:
+    frames = ["GwSpeed12", "GwSpeed34", "GwFriction", "GwVehicleSpeed"]
+    schedule = OutputSchedule.build(DATABASE, frames, rate_hz=1000.0, estimates_hz=50.0,
+                                    status_hz=2.0)  # fmt: skip
+    assert set(schedule.frame_ticks.values()) == {10}
+    on_ticks = {name: [t for t in range(40) if schedule.frame_due(t, name)] for name in frames}
+    for ticks in on_ticks.values():
+        assert len(ticks) == 4 and set(np.diff(ticks)) == {10}
+    per_tick = [len(schedule.due(t, frames)) for t in range(40)]
+    assert max(per_tick) == 1 and sum(per_tick) == 16  # one a tick at most, none left out

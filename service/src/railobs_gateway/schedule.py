@@ -3,7 +3,10 @@
 Each output frame at its DBC cycle time in whole loop ticks (at least one, an event frame's
 too); the Zenoh estimates at ``zenoh.publish_rate_hz`` and the status at
 ``zenoh.status_rate_hz``, in whole ticks as well. Something due every ``n`` ticks goes on the
-ticks that are multiples of ``n``.
+ticks ``k`` with ``k = phase (mod n)``. The frames that share a cycle are spread over it, the
+``j``-th of ``m`` at phase ``j n // m``: a tick encodes one or two frames instead of one tick
+in ten encoding a dozen (at 1 kHz that tick took twice the others' work). Each frame carries
+the estimate of the tick it goes on.
 """
 
 from __future__ import annotations
@@ -25,6 +28,8 @@ def every_ticks(period_s: float, rate_hz: float) -> int:
 class OutputSchedule:
     frame_ticks: Mapping[str, int]
     """Each output frame's cycle, in loop ticks."""
+    frame_phases: Mapping[str, int]
+    """Each output frame's phase within its cycle, in loop ticks."""
     estimate_ticks: int
     """The Zenoh estimates' period, in loop ticks."""
     status_ticks: int
@@ -39,18 +44,29 @@ class OutputSchedule:
         estimates_hz: float,
         status_hz: float,
     ) -> OutputSchedule:
+        """``frames`` in the order they are spread over a shared cycle."""
+        ticks = {name: every_ticks(cycle_time_s(database, name) or 0.0, rate_hz) for name in frames}
+        sharing: dict[int, list[str]] = {}
+        for name, cycle in ticks.items():
+            sharing.setdefault(cycle, []).append(name)
+        phases = {
+            name: j * cycle // len(names)
+            for cycle, names in sharing.items()
+            for j, name in enumerate(names)
+        }
         return cls(
-            {name: every_ticks(cycle_time_s(database, name) or 0.0, rate_hz) for name in frames},
+            ticks,
+            phases,
             every_ticks(1.0 / estimates_hz, rate_hz),
             every_ticks(1.0 / status_hz, rate_hz),
         )
 
     def frame_due(self, tick: int, name: str) -> bool:
-        return tick % self.frame_ticks[name] == 0
+        return (tick - self.frame_phases[name]) % self.frame_ticks[name] == 0
 
     def due(self, tick: int, frames: Iterable[str]) -> list[str]:
         """Those of ``frames`` due on ``tick``."""
-        return [name for name in frames if tick % self.frame_ticks[name] == 0]
+        return [name for name in frames if self.frame_due(tick, name)]
 
     def estimates_due(self, tick: int) -> bool:
         return tick % self.estimate_ticks == 0
