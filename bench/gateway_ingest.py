@@ -216,13 +216,14 @@ def main() -> None:
     bare, _ = beside_a_flood(frames, bare_receiver)
     print(f"  bare loop at {RATE_HZ:.0f} Hz beside the flood: {describe_bare(bare)}")
     gw, flood = beside_a_flood(frames, gateway_receiver)
-    unaccounted = flood["sent"] - gw["received"] - gw["dropped"]
+    lost = flood["sent"] - gw["received"]  # every frame received is the flood's
     gw_us = 1e6 * gw["cpu_s"] / max(gw["drained"], 1)
     print(
         f"  gateway, ekf-pe at {RATE_HZ:.0f} Hz receiving in its loop: {flood['sent']} sent "
         f"({flood['sent'] / flood['wall_s']:,.0f} frames/s achieved), {gw['received']} received"
         f" (used {gw['used']}, ignored {gw['ignored']}, rejected {gw['rejected'] or 0}; adds up:"
-        f" {gw['added_up']}), {gw['dropped']} dropped by the socket, {unaccounted} unaccounted"
+        f" {gw['added_up']}), {lost} lost, within the {gw['dropped']} the socket dropped (the "
+        f"gateway's own frames, which multicast echoes back, among them)"
     )
     print(
         f"    receiving (socket, checks, store): {gw_us:.1f} us CPU a frame, "
