@@ -20,7 +20,13 @@ from numba import types
 
 from railobs.compiled import compiled
 from railobs.contact.polach import FloatArray
-from railobs.observers.linalg_kernel import cholesky, cholesky_solve, inverse, sandwich
+from railobs.observers.linalg_kernel import (
+    cholesky,
+    innovation_and_covariance,
+    inverse,
+    kalman_gain,
+    sandwich,
+)
 from railobs.plants.running_gear_kernel import VECTOR, rates_and_jacobian
 
 F8 = types.float64
@@ -95,13 +101,8 @@ def update(
     used speeds, in their order) and the NIS; if ``S`` is not positive definite (only from a
     covariance gone non-finite) the state comes back NaN, for the base to reject."""
     n = used.size
-    innovation = np.empty(n)
-    s = np.empty((n, n))
-    for a in range(n):
-        innovation[a] = measurements[used[a]] - x_prior[used[a]]
-        for b in range(n):
-            s[a, b] = p_prior[used[a], used[b]]
-        s[a, a] += z_diagonal[used[a]] + lag_variance[used[a]]
+    noise = z_diagonal + lag_variance
+    innovation, s = innovation_and_covariance(x_prior, p_prior, measurements, used, noise)
     variances = np.empty(n)
     for a in range(n):
         variances[a] = s[a, a]
@@ -109,10 +110,7 @@ def update(
     if factor.size == 0:
         undefined = np.full(STATES, math.nan)
         return undefined, p_prior, np.full((4, 4), math.nan), innovation, variances, math.nan
-    p_rows = np.empty((n, STATES))  # H P
-    for a in range(n):
-        p_rows[a] = p_prior[used[a]]
-    gain = np.ascontiguousarray(cholesky_solve(factor, p_rows).T)  # P H^T S^-1
+    gain = kalman_gain(factor, p_prior, used)
     if not frictions_move:
         gain[SPEEDS:] = 0.0
     nis = 0.0

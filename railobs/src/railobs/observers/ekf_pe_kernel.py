@@ -30,7 +30,9 @@ from railobs.contact.polach import FloatArray
 from railobs.observers.linalg_kernel import (
     cholesky,
     cholesky_solve,
+    innovation_and_covariance,
     inverse,
+    kalman_gain,
     sandwich,
     times_vector,
 )
@@ -52,20 +54,11 @@ def _kalman_update(
 ) -> tuple[FloatArray, FloatArray, FloatArray, float, bool]:
     """Posterior state and covariance, innovation, NIS, whether ``S`` was positive definite."""
     n = used.size
-    innovation = np.empty(n)
-    s = np.empty((n, n))
-    for a in range(n):
-        innovation[a] = measurements[used[a]] - x_prior[used[a]]
-        for b in range(n):
-            s[a, b] = p_prior[used[a], used[b]]
-        s[a, a] += z_diagonal[used[a]]
+    innovation, s = innovation_and_covariance(x_prior, p_prior, measurements, used, z_diagonal)
     factor = cholesky(s)
     if factor.size == 0:
         return x_prior, p_prior, innovation, math.nan, False
-    p_rows = np.empty((n, 5))  # H P = (P H^T)^T
-    for a in range(n):
-        p_rows[a] = p_prior[used[a]]
-    gain = np.ascontiguousarray(cholesky_solve(factor, p_rows).T)  # P H^T S^-1 (S symmetric)
+    gain = kalman_gain(factor, p_prior, used)
     whitened = cholesky_solve(factor, innovation.reshape(n, 1))
     nis = 0.0
     for a in range(n):

@@ -114,3 +114,33 @@ def cholesky_solve(factor: FloatArray, rhs: FloatArray) -> FloatArray:
                 value -= factor[k, i] * solution[k, c]
             solution[i, c] = value / factor[i, i]
     return solution
+
+
+@compiled()
+def innovation_and_covariance(
+    x_prior: FloatArray,
+    p_prior: FloatArray,
+    measurements: FloatArray,
+    used: np.ndarray,
+    noise_diagonal: FloatArray,
+) -> tuple[FloatArray, FloatArray]:
+    """For states measured directly (``H`` selects the ``used`` ones): the innovation
+    ``r = y - H x`` and its covariance ``S = H P H^T + diag(noise)`` over the used rows."""
+    n = used.size
+    innovation = np.empty(n)
+    s = np.empty((n, n))
+    for a in range(n):
+        innovation[a] = measurements[used[a]] - x_prior[used[a]]
+        for b in range(n):
+            s[a, b] = p_prior[used[a], used[b]]
+        s[a, a] += noise_diagonal[used[a]]
+    return innovation, s
+
+
+@compiled()
+def kalman_gain(factor: FloatArray, p_prior: FloatArray, used: np.ndarray) -> FloatArray:
+    """``K = P H^T S^-1`` from ``S``'s Cholesky factor (``S`` symmetric: ``(S^-1 H P)^T``)."""
+    p_rows = np.empty((used.size, p_prior.shape[0]))  # H P
+    for a in range(used.size):
+        p_rows[a] = p_prior[used[a]]
+    return np.ascontiguousarray(cholesky_solve(factor, p_rows).T)
