@@ -5,6 +5,7 @@ The bounds are the issue's targets (and paper 2's own figures where it names the
 
 import functools
 import math
+import tomllib
 from pathlib import Path
 
 import pytest
@@ -14,7 +15,7 @@ from railobs.observers import load_tuned_file
 from railobs.observers.ekf_pe import EkfPeTuning, EstimatorLaw
 from railobs_sim.eval_command import build_for, score
 from railobs_sim.runner import simulate
-from railobs_sim.scenario import bundled_scenarios, load_scenario
+from railobs_sim.scenario import bundled_scenarios, load_scenario, parse_scenario, resolve
 
 TUNED = Path(__file__).resolve().parents[2] / "docs" / "tuned"
 PAPER2 = sorted(name for name in bundled_scenarios() if name.startswith("paper2-"))
@@ -93,3 +94,32 @@ def test_paper3_vehicle_speed_within_the_bound_where_the_naive_one_fails(case: i
     assert robust.vehicle_speed_max_err_pct is not None
     assert naive.vehicle_speed_max_err_pct is not None
     assert robust.vehicle_speed_max_err_pct <= 3.0 < naive.vehicle_speed_max_err_pct
+
+
+def _heavier_locomotive(told: bool):  # type: ignore[no-untyped-def]
+    """Paper 3's braking case on a train 15 % heavier than the bundled parameters, the
+    observers told so or told the bundled mass (``[observer.model]``)."""
+    document = tomllib.loads(resolve("paper3-case2").read_text(encoding="utf-8"))
+    document["plant"] = {**document.get("plant", {}), "mass_kg": 1.15 * 72000.0}
+    observer = document.setdefault("observer", {})
+    observer["model"] = {**observer.get("model", {}), "mass_kg": 72000.0}
+    if told:
+        del observer["model"]["mass_kg"]  # told nothing apart: told the plant's own
+    scenario = parse_scenario(document, source="paper3-case2, 15 % heavier")
+    recorded = simulate(scenario)
+    return build_for("robust-lmi", scenario, recorded), recorded
+
+
+def test_robust_lmi_told_another_mass_is_synthesised_anew_for_it() -> None:
+    """Issue 11: a nominal mass from the scenario, not only the bundled file's."""
+    told, recorded = _heavier_locomotive(told=True)
+    untold, _ = _heavier_locomotive(told=False)
+    assert told.synthesised_anew and not untold.synthesised_anew
+    told_metrics, untold_metrics = score(told, recorded)[0], score(untold, recorded)[0]
+    told_error, untold_error = (
+        told_metrics.vehicle_speed_max_err_pct,
+        untold_metrics.vehicle_speed_max_err_pct,
+    )
+    assert told_error is not None and untold_error is not None
+    assert told_metrics.speed_rms_rel_err_pct <= 3.0 < untold_metrics.speed_rms_rel_err_pct
+    assert told_error <= untold_error / 10.0  # the untold mass: its worst error is ~100 %

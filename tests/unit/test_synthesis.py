@@ -85,7 +85,7 @@ def test_an_infeasible_problem_says_so() -> None:
 
 
 def test_exact_discretisation() -> None:
-    estimator = load_estimator(BUNDLED)
+    estimator, _ = load_estimator(BUNDLED)
     phi, g_y, _ = discretise(estimator, 0.002)
     np.testing.assert_allclose(phi, expm(estimator.a_e * 0.002), rtol=1e-9, atol=1e-12)
     assert np.max(np.abs(np.linalg.eigvals(phi))) < 1.0  # stable at the service rate
@@ -97,7 +97,7 @@ def test_exact_discretisation() -> None:
 
 
 def test_the_bundled_estimator_is_still_verified() -> None:
-    estimator = load_estimator(BUNDLED)
+    estimator, _ = load_estimator(BUNDLED)
     bundled_range = replace(MODEL, delta_max=50.0)
     assert verify(bundled_range, estimator, points=201).passed
     a_cl, _, _ = closed_loop(bundled_range, estimator, 25.0)

@@ -109,5 +109,13 @@ def render(
             f"b_ew = {matrix(estimator.b_ew)}",
             f"c_e = {matrix(estimator.c_e)}",
             "",
+            "# The model it was synthesised for: robust-lmi synthesises anew for another.",
+            "[synthesised_for]",
+            f"delta_max = {model.delta_max!r}",
+            f"variable_bound = {float(args.variable_bound)!r}",
+            f"a0 = {matrix(model.a0)}",
+            f"a1 = {matrix(model.a1)}",
+            f"b = {matrix(model.b)}",
+            "",
         ]
     )

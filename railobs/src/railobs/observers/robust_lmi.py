@@ -36,7 +36,15 @@ from railobs.observers.base import Observer, ObserverSettings
 from railobs.observers.uncertainty import DriftBound, Spread
 from railobs.plants.base import Plant
 from railobs.plants.locomotive import GRAVITY_MPS2, LocomotiveParams, LocomotivePlant
-from railobs.synthesis import Estimator, discretise
+from railobs.synthesis import (
+    Estimator,
+    SynthesisError,
+    UncertainModel,
+    discretise,
+    synthesise,
+    uncertain_model,
+    verify,
+)
 
 BUNDLED = Path(__file__).resolve().parent.parent / "params" / "robust_lmi.toml"
 
@@ -48,8 +56,53 @@ class RobustLmiTuning:
     estimator_file: str = str(BUNDLED)
 
 
-def load_estimator(path: Path) -> Estimator:
-    """A synthesised estimator file; a missing or malformed one is a :class:`ConfigError`."""
+@dataclass(frozen=True)
+class SynthesisedFor:
+    """The model an estimator file was synthesised for (its ``[synthesised_for]`` table)."""
+
+    delta_max: float
+    variable_bound: float
+    a0: FloatArray
+    a1: FloatArray
+    b: FloatArray
+
+    def fits(self, model: UncertainModel) -> bool:
+        return all(
+            mine.shape == theirs.shape and np.allclose(mine, theirs, rtol=1e-12, atol=0.0)
+            for mine, theirs in ((self.a0, model.a0), (self.a1, model.a1), (self.b, model.b))
+        )
+
+
+def estimator_for(plant: LocomotiveParams, path: Path) -> tuple[Estimator, bool]:
+    """The estimator in ``path`` if it was synthesised for what the observer is told of the
+    plant (``plant``: a scenario's ``[observer.model]`` may tell another mass or load), else
+    one synthesised anew for it with the file's ``delta`` range, ``rho`` and variable bound,
+    and verified (:mod:`railobs.synthesis`, ~2 s); and whether it was synthesised anew. A file
+    without ``[synthesised_for]`` is taken as it is."""
+    estimator, made_for = load_estimator(path)
+    if made_for is None:
+        return estimator, False
+    model = uncertain_model(
+        plant, rolling_resistance=estimator.rolling_resistance, delta_max=made_for.delta_max
+    )
+    if made_for.fits(model):
+        return estimator, False
+    try:
+        fresh = synthesise(model, variable_bound=made_for.variable_bound)
+    except (SynthesisError, ImportError) as error:
+        raise ConfigError(
+            str(path), "synthesised_for", f"synthesised for another plant; anew: {error}"
+        ) from None
+    if not verify(model, fresh).passed:
+        raise ConfigError(
+            str(path), "synthesised_for", "synthesised anew for this plant, it fails its check"
+        )
+    return fresh, True
+
+
+def load_estimator(path: Path) -> tuple[Estimator, SynthesisedFor | None]:
+    """A synthesised estimator file and the model it was made for (None if it does not say);
+    a missing or malformed one is a :class:`ConfigError`."""
     document = load_toml(path)
     try:
         table = document["estimator"]
@@ -65,7 +118,19 @@ def load_estimator(path: Path) -> Estimator:
         raise ConfigError(str(path), "estimator", "matrix shapes do not fit together")
     if matrices["b_ew"].shape != (n[0], 2):
         raise ConfigError(str(path), "estimator", "b_ew must have two columns: torque, resistance")
-    return Estimator(gamma=gamma, rolling_resistance=rolling_resistance, **matrices)
+    estimator = Estimator(gamma=gamma, rolling_resistance=rolling_resistance, **matrices)
+    if "synthesised_for" not in document:
+        return estimator, None
+    try:
+        table = document["synthesised_for"]
+        made_for = SynthesisedFor(
+            delta_max=float(table["delta_max"]),
+            variable_bound=float(table["variable_bound"]),
+            **{k: np.array(table[k], dtype=float) for k in ("a0", "a1", "b")},
+        )
+    except (KeyError, TypeError, ValueError) as error:
+        raise ConfigError(str(path), "synthesised_for", f"malformed ({error})") from None
+    return estimator, made_for
 
 
 class RobustLmi(Observer):
@@ -81,6 +146,8 @@ class RobustLmi(Observer):
         "reference_speed_mps",
     )
     snapshot_attributes = ("x_e", "_drift.bound", "_spread.mean_square", "_speed_before")
+    synthesised_anew = False
+    """Whether its estimator was synthesised at build for a plant its file was not made for."""
 
     def __init__(
         self,
@@ -181,5 +248,7 @@ def build(
     del initial_mu0  # the estimator is robust to friction: it has no friction belief
     if not isinstance(plant, LocomotivePlant):
         raise TypeError("robust-lmi observes the locomotive (plant C) only")
-    estimator = load_estimator(Path(tuning.estimator_file))
-    return RobustLmi(settings, estimator, plant.params, initial_speed_mps)
+    estimator, anew = estimator_for(plant.params, Path(tuning.estimator_file))
+    observer = RobustLmi(settings, estimator, plant.params, initial_speed_mps)
+    observer.synthesised_anew = anew
+    return observer
