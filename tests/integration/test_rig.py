@@ -54,7 +54,9 @@ def run_rig(scenario: object, *, speed: float, listener: can.Listener | None = N
         notifier = can.Notifier(peer, [capture], timeout=0.01)
         emulator = RigEmulator(scenario, rig_bus, speed=speed, listener=listener, **kw)  # type: ignore[arg-type]
         report = emulator.run(threading.Event())
-        time.sleep(0.05)
+        guard_s = time.monotonic() + 60.0  # only against a hang: the notifier's pace is the host's
+        while len(capture.messages) < report.sent.total() and time.monotonic() < guard_s:
+            time.sleep(0.01)
         notifier.stop()
     return emulator, report, capture
 
@@ -173,12 +175,26 @@ def test_without_commands_a_closed_loop_rig_drives_nothing() -> None:
     assert np.all(emulator.plant.x <= initial + 1e-9)  # no torque: nothing spun up
 
 
+class StopAfter(can.Listener):
+    """Sets ``stop`` once the rig has sent ``frames`` frames: a stop at a known plant time,
+    however fast or slow the host runs the rig."""
+
+    def __init__(self, stop: threading.Event, frames: int) -> None:
+        self.stop, self.left = stop, frames
+
+    def on_message_received(self, msg: can.Message) -> None:
+        self.left -= 1
+        if self.left <= 0:
+            self.stop.set()
+
+
 def test_a_stop_request_ends_the_run_promptly() -> None:
     stop = threading.Event()
     with can.Bus(interface="virtual", channel="stop-test") as bus:
-        emulator = RigEmulator(load_scenario("paper1-case1"), bus, speed=1.0)
-        threading.Timer(0.3, stop.set).start()
+        listener = StopAfter(stop, frames=300)  # ~0.1 s of paper 1's rig (2,900 frames/s)
+        emulator = RigEmulator(load_scenario("paper1-case1"), bus, speed=1.0, listener=listener)
         report = emulator.run(stop)
     assert report.ended_by == "stopped by a signal"
-    # in plant time, a stop a third of a second in leaves the rest of the 18 s unsimulated
-    assert report.simulated_s < 0.5 * load_scenario("paper1-case1").settings.scenario.duration_s
+    # the run ends at the burst after the stop: nothing of the 18 s beyond a frame cycle more
+    assert report.simulated_s <= 0.1 + 0.02
+    assert report.sent.total() <= 300 + 9
