@@ -15,6 +15,7 @@ estimates at ``zenoh.publish_rate_hz``, the status at ``zenoh.status_rate_hz``.
 
 from __future__ import annotations
 
+import functools
 import gc
 import math
 import threading
@@ -268,11 +269,7 @@ class Gateway:
         )
         if not in_loop:
             receiver.start()
-
-        def receive_while_waiting(until_s: float) -> None:
-            receiver.receive_until(until_s, most)
-
-        idle = receive_while_waiting if in_loop else None
+        idle = functools.partial(receiver.receive_until, most=most) if in_loop else None
         can_out.start()
         if zenoh_out is not None:
             zenoh_out.start()

@@ -24,6 +24,7 @@ from railobs.observers.linalg_kernel import (
     cholesky,
     innovation_and_covariance,
     inverse,
+    joseph_covariance,
     kalman_gain,
     sandwich,
 )
@@ -125,15 +126,7 @@ def update(
         for a in range(n):
             x[i] += gain[i, a] * innovation[a]
     _clip_frictions(x, mu_bounds[0], mu_bounds[1])
-    i_kh = np.eye(STATES)
-    for a in range(n):
-        for i in range(STATES):
-            i_kh[i, used[a]] -= gain[i, a]
-    p = sandwich(i_kh, p_prior)
-    for i in range(STATES):
-        for j in range(STATES):
-            for a in range(n):
-                p[i, j] += gain[i, a] * z_diagonal[used[a]] * gain[j, a]
+    p = joseph_covariance(p_prior, gain, used, z_diagonal)
     contacts = rates_and_jacobian(x[:SPEEDS], np.zeros(4), x[SPEEDS:], constants)[2]
     return x, p, contacts, innovation, variances, nis
 

@@ -32,6 +32,7 @@ from railobs.observers.linalg_kernel import (
     cholesky_solve,
     innovation_and_covariance,
     inverse,
+    joseph_covariance,
     kalman_gain,
     sandwich,
     times_vector,
@@ -64,14 +65,7 @@ def _kalman_update(
     for a in range(n):
         nis += innovation[a] * whitened[a, 0]
     x_post = x_prior + times_vector(gain, innovation)
-    i_kh = np.eye(5)
-    for a in range(n):
-        i_kh[:, used[a]] -= gain[:, a]
-    p_post = sandwich(i_kh, p_prior)
-    for a in range(n):  # + K Z_used K^T, Z diagonal
-        for i in range(5):
-            for j in range(5):
-                p_post[i, j] += gain[i, a] * z_diagonal[used[a]] * gain[j, a]
+    p_post = joseph_covariance(p_prior, gain, used, z_diagonal)
     return x_post, p_post, innovation, nis, True
 
 

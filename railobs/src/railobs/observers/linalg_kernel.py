@@ -144,3 +144,22 @@ def kalman_gain(factor: FloatArray, p_prior: FloatArray, used: np.ndarray) -> Fl
     for a in range(used.size):
         p_rows[a] = p_prior[used[a]]
     return np.ascontiguousarray(cholesky_solve(factor, p_rows).T)
+
+
+@compiled()
+def joseph_covariance(
+    p_prior: FloatArray, gain: FloatArray, used: np.ndarray, noise_diagonal: FloatArray
+) -> FloatArray:
+    """``P^+ = (I - K H) P (I - K H)^T + K Z K^T`` for states measured directly (``H``
+    selects the ``used`` ones, ``Z`` diagonal): positive semi-definite for any gain."""
+    n = p_prior.shape[0]
+    i_kh = np.eye(n)
+    for a in range(used.size):
+        for i in range(n):
+            i_kh[i, used[a]] -= gain[i, a]
+    p_post = sandwich(i_kh, p_prior)
+    for a in range(used.size):
+        for i in range(n):
+            for j in range(n):
+                p_post[i, j] += gain[i, a] * noise_diagonal[used[a]] * gain[j, a]
+    return p_post

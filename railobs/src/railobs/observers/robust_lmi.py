@@ -146,8 +146,6 @@ class RobustLmi(Observer):
         "reference_speed_mps",
     )
     snapshot_attributes = ("x_e", "_drift.bound", "_spread.mean_square", "_speed_before")
-    synthesised_anew = False
-    """Whether its estimator was synthesised at build for a plant its file was not made for."""
 
     def __init__(
         self,
@@ -155,8 +153,12 @@ class RobustLmi(Observer):
         estimator: Estimator,
         plant: LocomotiveParams,
         initial_speed_mps: float,
+        *,
+        synthesised_anew: bool = False,
     ) -> None:
         super().__init__(settings)
+        self.synthesised_anew = synthesised_anew
+        """Whether ``estimator`` was synthesised at build for a plant its file was not made for."""
         self._resistance = plant.resistance()
         self._linear_resistance_per_mps = (
             plant.mass_kg * estimator.rolling_resistance * GRAVITY_MPS2
@@ -249,6 +251,4 @@ def build(
     if not isinstance(plant, LocomotivePlant):
         raise TypeError("robust-lmi observes the locomotive (plant C) only")
     estimator, anew = estimator_for(plant.params, Path(tuning.estimator_file))
-    observer = RobustLmi(settings, estimator, plant.params, initial_speed_mps)
-    observer.synthesised_anew = anew
-    return observer
+    return RobustLmi(settings, estimator, plant.params, initial_speed_mps, synthesised_anew=anew)
