@@ -36,6 +36,23 @@ def test_a_bias_appearing_in_one_channel_shows_as_excess_within_50_ms() -> None:
     assert consistency.excess[0] > 0.5 * 1.5
 
 
+def test_an_offset_hidden_in_larger_noise_shows_as_excess_once_its_mean_stands_out() -> None:
+    """A braked wheel the filter thinks grips better than it does: its innovations are off by
+    0.35 rad/s in encoder noise of 0.55 rad/s, so their mean squares hardly move (0.42
+    against 0.30), but their mean over ``T_c`` does."""
+    rng = np.random.default_rng(4)
+    consistency = Consistency(1, SETTINGS)
+    used = np.ones(1, bool)
+    quiet = []
+    for _ in range(10000):
+        consistency.update(rng.normal(0.0, 0.55, 1), np.array([0.9]), used, DT_S)
+        quiet.append(consistency.excess[0])
+    assert np.mean(np.array(quiet[5000:]) > 0) < 0.02  # noise alone, once usual: hardly ever
+    for _ in range(1000):  # 2 s, four times T_c
+        consistency.update(-0.35 + rng.normal(0.0, 0.55, 1), np.array([0.9]), used, DT_S)
+    assert 0.25 < consistency.excess[0] < 0.45
+
+
 def test_too_small_a_covariance_is_scaled_up() -> None:
     rng = np.random.default_rng(3)
     consistency = Consistency(1, SETTINGS)

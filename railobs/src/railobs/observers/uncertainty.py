@@ -142,13 +142,18 @@ class Spread:
         return np.sqrt(self.mean_square)
 
 
-ConsistencyState = tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]
+ConsistencyState = tuple[
+    FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray
+]
 """What a :class:`Consistency` holds, as a snapshot takes it."""
 SETTLED_NORMALISED_RMS = 2.0
 """A converging filter has settled once its recent normalised innovations' RMS is at most
 this (1 for a consistent filter; over 25 samples its scatter is +-30 %, **assumed**)."""
 EXCESS_MARGIN = 2.0
 """How many times its usual mean square a channel's recent one must exceed to count."""
+BIAS_MARGIN = 3.0
+"""How many standard deviations of its scatter on noise alone the innovations' running mean
+must be off 0 to count (**assumed**; on pure noise a channel passes it 0.3 % of the time)."""
 
 
 class Consistency:
@@ -158,15 +163,28 @@ class Consistency:
     - :attr:`factor`, ``c >= 1``, scales the covariance's standard deviations: the RMS of
       ``r_i / sqrt(S_ii)`` over ``T_c``, the largest over the channels (the states are
       coupled: one channel's error spreads to the others); 1 for a consistent filter.
-    - :attr:`excess` is, per channel, how far the recent innovations stand out from the
-      channel's usual ones, ``sqrt(max(0, <r^2>_fast - k <r^2>_long))`` over ``T_fast``
-      and ``T_long``: the part of the output error that is not noise. ``k`` =
-      :data:`EXCESS_MARGIN` keeps the recent mean's own scatter out (over 25 samples of
-      noise it is +-30 %). A filter whose noise
-      model is looser than its sensors (paper 1's ``Z`` is ~20x the wheel encoders'
-      variance) keeps its ``S`` large and trusts its model while a wheel's slip takes
-      off, but the wheel's innovations jump against their own history within
-      milliseconds; the observer adds ``excess`` to the measured quantity's ``sigma``.
+    - :attr:`excess` is, per channel, the part of the output error that is not noise,
+      the larger of two signs of it:
+
+      .. math::
+
+          e^2 = \\max\\big(0,\\; \\langle r^2\\rangle_{fast} - k \\langle r^2\\rangle_{long},\\;
+                \\langle r\\rangle_c^2 - z^2 v \\langle r^2\\rangle_{long}\\big)
+
+      The first: the recent innovations stand out from the channel's usual ones (over
+      ``T_fast`` and ``T_long``; ``k`` = :data:`EXCESS_MARGIN` keeps the recent mean's own
+      scatter out: over 25 samples of noise it is +-30 %). A filter whose noise model is
+      looser than its sensors (paper 1's ``Z`` is ~20x the wheel encoders' variance) keeps
+      its ``S`` large and trusts its model while a wheel's slip takes off, but the wheel's
+      innovations jump against their own history within milliseconds. The second: the
+      innovations' running mean over ``T_c`` is further from 0 than noise puts it (``v``
+      that mean's variance per unit of the noise's, ``v <- (1 - w)^2 v + w^2`` with ``w``
+      each sample's weight, ``w / (2 - w)`` at a steady rate; ``z`` =
+      :data:`BIAS_MARGIN`). A model the vehicle has left (a friction or a load the filter
+      does not know) offsets the estimate by about as much, steadily, even where that
+      offset hides in larger noise (a braked wheel near its friction's limit, encoders
+      3x noisier than usual: the mean squares hardly move). The observer adds ``excess``
+      to the measured quantity's ``sigma``.
     - :attr:`settled`: on every channel the RMS of ``r_i / sqrt(S_ii)`` over ``T_fast``
       is at most :data:`SETTLED_NORMALISED_RMS`, or at most its own RMS over ``T_c`` (a
       filter whose innovations are steadily larger than its ``S`` has ``c`` for them):
@@ -182,7 +200,7 @@ class Consistency:
             settings.lasting_excess_time_s,
         )
         ones, zeros = np.ones(channels), np.zeros(channels)
-        self.state = (ones, ones.copy(), zeros, zeros.copy(), zeros.copy())
+        self.state = (ones, ones.copy(), zeros, zeros.copy(), zeros.copy(), zeros.copy(), zeros)
 
     def update(
         self, innovation: FloatArray, variance: FloatArray, used: np.ndarray, dt_s: float
@@ -210,19 +228,23 @@ class Consistency:
     @property
     def excess(self) -> FloatArray:
         beyond = self._recent - EXCESS_MARGIN * self._usual
-        return np.sqrt(np.maximum(beyond, 0.0))
+        offset = np.square(self._mean) - BIAS_MARGIN**2 * self._mean_noise_share * self._usual
+        return np.sqrt(np.maximum(np.maximum(beyond, offset), 0.0))
 
     @property
     def state(self) -> ConsistencyState:
         """For a snapshot: the mean squares of the normalised innovations over ``T_c`` and
-        ``T_fast``, of the innovations over ``T_fast`` and ``T_long`` (what is usual), and how
-        long each channel has been seen (rebound, never mutated, by updates)."""
+        ``T_fast``, of the innovations over ``T_fast`` and ``T_long`` (what is usual), how
+        long each channel has been seen, the innovations' mean over ``T_c`` and that mean's
+        variance per unit of the noise's (rebound, never mutated, by updates)."""
         return (
             self._normalised,
             self._recent_normalised,
             self._recent,
             self._usual,
             self._seen_s,
+            self._mean,
+            self._mean_noise_share,
         )
 
     @state.setter
@@ -233,10 +255,12 @@ class Consistency:
             self._recent,
             self._usual,
             self._seen_s,
+            self._mean,
+            self._mean_noise_share,
         ) = value
 
 
-@compiled(types.UniTuple(VECTOR, 5), VECTOR, VECTOR, MASK, F8, types.UniTuple(F8, 4))
+@compiled(types.UniTuple(VECTOR, 7), VECTOR, VECTOR, MASK, F8, types.UniTuple(F8, 4))
 def _consistency_step(
     state: ConsistencyState,
     innovation: FloatArray,
@@ -249,9 +273,11 @@ def _consistency_step(
     cost would be most of the work): each used channel's running means of ``(r / sqrt(S))^2``
     over ``T_c`` and ``T_fast`` and of ``r^2`` over ``T_fast``, then of ``r^2`` over ``T_long``
     while it is ordinary (seen for less than ``T_long``, or its recent mean square within
-    :data:`EXCESS_MARGIN` of its usual one), else over ``T_stuck``."""
+    :data:`EXCESS_MARGIN` of its usual one), else over ``T_stuck``; of ``r`` over ``T_c``, and
+    that mean's variance per unit of the noise's."""
     normalised, recent_normalised = state[0].copy(), state[1].copy()
     recent, usual, seen_s = state[2].copy(), state[3].copy(), state[4].copy()
+    mean, mean_noise_share = state[5].copy(), state[6].copy()
     rms_s, fast_s, usual_s, stuck_s = times_s
     rms_weight = 1.0 - math.exp(-dt_s / rms_s)
     fast_weight = 1.0 - math.exp(-dt_s / fast_s)
@@ -261,13 +287,15 @@ def _consistency_step(
         z = innovation[i] / math.sqrt(variance[i])
         square = innovation[i] * innovation[i]
         normalised[i] += rms_weight * (z * z - normalised[i])
+        mean[i] += rms_weight * (innovation[i] - mean[i])
+        mean_noise_share[i] = (1.0 - rms_weight) ** 2 * mean_noise_share[i] + rms_weight**2
         recent_normalised[i] += fast_weight * (z * z - recent_normalised[i])
         recent[i] += fast_weight * (square - recent[i])
         seen_s[i] += dt_s
         ordinary = seen_s[i] < usual_s or recent[i] <= EXCESS_MARGIN * usual[i]
         usual_weight = 1.0 - math.exp(-dt_s / (usual_s if ordinary else stuck_s))
         usual[i] += usual_weight * (square - usual[i])
-    return normalised, recent_normalised, recent, usual, seen_s
+    return normalised, recent_normalised, recent, usual, seen_s, mean, mean_noise_share
 
 
 class FrictionConfidence:
