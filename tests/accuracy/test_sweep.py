@@ -19,9 +19,10 @@ SEED = 2026
 SUBSET = {"running-gear": 4, "locomotive": 2}
 BASELINES = ("open-loop", "wheel-speed")
 HELD_TO_THEIR_SIGMA = ("ekf-mu", "robust-lmi", "mass-ekf")
-"""The observers whose valid estimates are held to their sigma here. Over the full sweep
-ekf-pe's wheel speeds (paper 1's loose Z) and disturbance-kf's friction (in 2 of 12 wheelset
-cases) are more than 3 sigma off on up to 20 % of their valid ticks: ``docs/sweep.md``."""
+"""The observers whose valid estimates are held to 5 % beyond 3 sigma here. ekf-pe's wheel
+speeds (paper 1's loose Z) are held to 10 %: over the full sweep they are up to 5.3 % (37 %
+before their sigma counted the innovations' mean); ``docs/sweep.md``."""
+LOOSELY_HELD = {"ekf-pe": 0.1}
 
 
 @functools.cache
@@ -59,10 +60,14 @@ def test_no_valid_estimate_is_often_far_off_its_published_uncertainty(
     result = _case(plant, case)
     for observer, metrics in result.metrics.items():
         assert metrics["finite"], observer
-        if observer not in HELD_TO_THEIR_SIGMA:
+        if observer in HELD_TO_THEIR_SIGMA:
+            bound = 0.05
+        elif observer in LOOSELY_HELD:
+            bound = LOOSELY_HELD[observer]
+        else:
             continue
         for name, share in metrics["valid_beyond_3sigma"].items():
-            assert share is None or share <= 0.05, (observer, name, share, result.variation)
+            assert share is None or share <= bound, (observer, name, share, result.variation)
 
 
 def test_the_wheelset_observers_on_a_stop_braking_off_the_papers_cases() -> None:
@@ -78,8 +83,9 @@ def test_the_wheelset_observers_on_a_stop_braking_off_the_papers_cases() -> None
 def test_a_friction_said_observable_is_within_the_issues_target() -> None:
     """Wherever a friction estimate is flagged valid (observable now) its mean error is at most
     0.02 (issue 11's target; ``max_mu_std`` is 0.02). On this subset only ekf-pe says so, in
-    two cases (0.006, 0.015). Over the full sweep ekf-pe (0.025) and disturbance-kf (0.027)
-    miss it in a case, and ekf-mu never says its friction is observable (``docs/sweep.md``)."""
+    two cases (0.004, 0.009). Over the full sweep ekf-pe meets it (0.018), disturbance-kf
+    (0.027) misses it in a case, and ekf-mu never says its friction is observable
+    (``docs/sweep.md``)."""
     observed = 0
     for result in _all():
         for observer, metrics in result.metrics.items():
@@ -119,14 +125,24 @@ def test_mass_ekf_learns_a_mass_it_is_not_told_and_holds_the_speed_through_a_sli
 
 def test_speeds_are_covered_by_their_published_two_sigma() -> None:
     """The issue's target is 90 %; over the full sweep the worst case is 82-89 % (robust-lmi's
-    wheel speed, ekf-mu's wheels and roller), ekf-pe's wheels 78 % (not held here)."""
+    wheel speed, ekf-mu's wheels and roller, ekf-pe's wheels 86 %)."""
     for result in _all():
         for observer, metrics in result.metrics.items():
-            if observer in (*BASELINES, "ekf-pe"):
+            if observer in BASELINES:
                 continue
             for name, coverage in metrics["coverage"].items():
                 if name.endswith(("_radps", "_mps")):
                     assert coverage >= 0.8, (observer, name, coverage, result.variation)
+
+
+def test_ekf_pes_friction_is_covered_by_its_published_two_sigma() -> None:
+    """The issue's target, 90 %, met over the full sweep (worst 0.918). Before its sigma knew
+    that the estimate returns to its belief, a belief 0.15 off was covered 34 % of a run."""
+    for case in range(SUBSET["running-gear"]):
+        coverage = _case("running-gear", case).metrics["ekf-pe"]["coverage"]
+        for name, share in coverage.items():
+            if name.startswith("mu_"):
+                assert share >= 0.9, (name, share, case)
 
 
 @pytest.mark.parametrize(("plant", "case"), [("running-gear", 0), ("running-gear", 1)])

@@ -9,7 +9,9 @@ from railobs_sim.eval_command import build_for
 from railobs_sim.runner import simulate
 from railobs_sim.scenario import load_scenario
 
-FORGED_FROM_S = 2.0
+FORGED_FROM_S = 14.0
+"""Braking, where the wheel's speed is vouched for: in traction the leading wheels work at
+their friction's limit, and their speed's sigma carries the friction's uncertainty."""
 OFFSET_RADPS = 1.5
 """A wheel 1.5 rad/s (15 cm/s) faster than it turns: within the encoder's range, seven
 times its noise."""
@@ -25,7 +27,7 @@ def test_a_forged_wheel_channel_clears_that_wheels_valid_flag_at_once() -> None:
     observer = build_for("ekf-pe", scenario, run)
     estimates = run_observer(observer, channels, 0.0, float(run.time_s[-1]))
     wheel = estimates.names.index("omega_lr_radps")
-    before = (estimates.time_s > 1.6) & (estimates.time_s < FORGED_FROM_S)
+    before = (estimates.time_s > FORGED_FROM_S - 1.0) & (estimates.time_s < FORGED_FROM_S)
     after = estimates.time_s >= FORGED_FROM_S + 0.01
     assert estimates.valid[before, wheel].mean() > 0.8  # vouched for before
     assert not estimates.valid[after, wheel].any()

@@ -1,6 +1,7 @@
 """The pieces every published standard deviation is built from, on signals whose answer is known."""
 
 import numpy as np
+import pytest
 
 from railobs.integrate import ros2_controlled_step, ros2_step
 from railobs.observers.uncertainty import (
@@ -61,8 +62,9 @@ def test_too_small_a_covariance_is_scaled_up() -> None:
     assert 2.5 < consistency.factor < 3.5
 
 
-def test_friction_is_observed_only_while_the_contact_uses_it() -> None:
-    confidence = FrictionConfidence(np.array([0.3]), SETTINGS)
+@pytest.mark.parametrize("returns_to_belief", [False, True])
+def test_friction_is_observed_only_while_the_contact_uses_it(returns_to_belief: bool) -> None:
+    confidence = FrictionConfidence(np.array([0.3]), SETTINGS, returns_to_belief=returns_to_belief)
     mu, none, partial = np.array([0.3]), np.zeros(1), np.array([85.0])
     at_start = confidence.std(mu, none, partial)[0]
     for _ in range(2500):  # 5 s in full slide: the force is the friction's
@@ -77,8 +79,24 @@ def test_friction_is_observed_only_while_the_contact_uses_it() -> None:
     assert coasting > 2 * SETTINGS.max_mu_std  # not observable now
 
 
+def test_an_estimate_returning_to_its_belief_is_known_only_in_the_share_it_is_held_off() -> None:
+    """A contact used half the time over ``T_mu``: an integral that holds what it saw knows
+    the friction to within the observed limit, an estimate halfway back to its belief only
+    to half the belief's uncertainty."""
+    holding, returning = (
+        FrictionConfidence(np.array([0.1]), SETTINGS, returns_to_belief=r) for r in (False, True)
+    )
+    mu, none, partial = np.array([0.1]), np.zeros(1), np.array([85.0])
+    for k in range(5000):  # 10 s, in full slide every other 10 ms
+        used = np.ones(1) * ((k // 5) % 2)
+        holding.update(used, mu, DT_S)
+        returning.update(used, mu, DT_S)
+    assert holding.std(mu, none, partial)[0] < SETTINGS.max_mu_std
+    assert returning.std(mu, none, partial)[0] > 0.5 * SETTINGS.mu_prior_std
+
+
 def test_a_friction_estimate_on_its_way_is_uncertain_by_how_far_it_moves() -> None:
-    confidence = FrictionConfidence(np.array([0.3]), SETTINGS)
+    confidence = FrictionConfidence(np.array([0.3]), SETTINGS, returns_to_belief=False)
     for k in range(500):  # falling from 0.3 to 0.2 over one second, fully used
         confidence.update(np.ones(1), np.array([0.3 - 0.1 * k / 500]), DT_S)
     moving = confidence.std(np.array([0.2]), np.zeros(1), np.array([85.0]))[0]

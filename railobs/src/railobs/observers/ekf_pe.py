@@ -55,6 +55,7 @@ extrapolation.
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass, field
 from typing import ClassVar
 
@@ -168,14 +169,14 @@ class EkfPe(Observer):
         self._contacts = rates_and_jacobian(self.x, np.zeros(4), self.mu, self._constants)[2]
         self._forces = self._contacts[:, 0].copy()
         self.wheel_load_n = plant.normal_force_n
-        self._friction_confidence = FrictionConfidence(self.mu, settings.uncertainty)
+        holds = self._integral_law and math.isinf(tuning.belief_return_s)
+        self._friction_confidence = FrictionConfidence(
+            self.mu, settings.uncertainty, returns_to_belief=not holds
+        )
         self._consistency = Consistency(5, settings.uncertainty)
         self._rates = np.zeros(5)
-        self._std_geometry = (
-            plant.wheel_radius_m,
-            plant.roller_radius_m,
-            settings.measurement_lag_s,
-        )
+        self._radii = (plant.wheel_radius_m, plant.roller_radius_m)
+        self._std_geometry = (*self._radii, settings.measurement_lag_s)
 
     def _predict(self, dt_s: float, inputs: FloatArray) -> None:
         q = self._q_step if dt_s == self.settings.period_s else self._q_rate * dt_s
@@ -214,9 +215,15 @@ class EkfPe(Observer):
         innovation = np.zeros(5)
         innovation[used] = result.innovation
         self._consistency.update(innovation, prior_variance, usable, self._dt_s)
-        self._friction_confidence.update(
-            self._contacts[:, 3] / self.wheel_load_n, self.mu, self._dt_s
+        sensitivity = kernel.observed_sensitivity(
+            self.x,
+            self.p,
+            self._consistency.factor,
+            self._contacts,
+            self.wheel_load_n,
+            self._radii,
         )
+        self._friction_confidence.update(sensitivity, self.mu, self._dt_s)
         return result.innovation, result.nis
 
     def _estimates(self) -> FloatArray:
@@ -229,18 +236,24 @@ class EkfPe(Observer):
 
     def _std(self) -> FloatArray:
         """The speeds' variance is ``P``'s scaled by the filter's consistency ``c`` (its least
-        consistent channel's),
+        consistent channel's), plus the output error that is not noise (its ``excess``),
         plus what the measurement lag hides, ``(T_lag domega/dt)^2``, plus for a wheel what
         the friction's uncertainty does to its slip at the force it transmits,
         ``(dFx/dmu0 sigma_mu / (r_W dFx/dw))^2``, at most the wheel encoder's own ``Z``.
-        The friction's is :class:`~railobs.observers.uncertainty.FrictionConfidence`'s;
-        each creep force's follows from both along its partials:
+        The friction's is :class:`~railobs.observers.uncertainty.FrictionConfidence`'s, an
+        estimate that returns to its belief unless it holds none (the integral law with
+        ``belief_return_s = inf``); a contact whose slip's sign the speeds cannot tell
+        (within two deviations of 0: near standstill) adds nothing to the friction observed.
+        Each creep force's follows from both along its partials:
         ``sigma_F^2 = g P g^T + (dFx/dmu0 sigma_mu)^2`` with
-        ``g = dFx/d(omega_ij, omega_R) = (r_W dFx/dw, r_R (dFx/dv - dFx/dw))``.
+        ``g = dFx/d(omega_ij, omega_R) = (r_W dFx/dw, r_R (dFx/dv - dFx/dw))``, plus
+        ``Fx^2`` where the slip's sign is not known (Polach's force, saturated at a slip
+        ratio of noise over ``v_min``, flips between ``+-mu F_z`` at standstill).
         Compiled: :func:`~railobs.observers.ekf_pe_kernel.estimate_std`.
         """
         confidence = self._friction_confidence
         return kernel.estimate_std(
+            self.x,
             self.p,
             self._consistency.factor,
             self._consistency.excess,
@@ -251,6 +264,7 @@ class EkfPe(Observer):
             self._rates,
             self._z_diagonal,
             confidence.stds,
+            confidence.returns_to_belief,
             self._std_geometry,
         )
 

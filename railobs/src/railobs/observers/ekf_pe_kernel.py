@@ -43,6 +43,27 @@ from railobs.plants.running_gear_kernel import VECTOR, rates_and_jacobian
 F8 = types.float64
 MATRIX = types.float64[:, ::1]
 """A C-ordered matrix: the observer's own covariances, gains and contacts."""
+SLIP_SIGN_MARGIN = 2.0
+"""A contact's slip velocity has a known sign while it is more than this many of its standard
+deviations from 0."""
+
+
+@compiled()
+def _slip_sign_known(
+    x: FloatArray, p: FloatArray, scale: float, i: int, radii: tuple[float, float]
+) -> bool:
+    """Whether wheel ``i``'s slip velocity ``w = r_W omega_i - r_R omega_R`` is further from 0
+    than :data:`SLIP_SIGN_MARGIN` of its deviation from ``P c^2`` (``radii`` is ``(r_W,
+    r_R)``). Not from the speeds' excess: a wheel driven at its friction's limit whose
+    estimate lags its encoder still slips the way its torque drives it.
+    Near standstill the speeds' noise straddles 0 and Polach's force, saturated at a slip
+    ratio of noise over ``v_min``, flips between ``+-mu F_z``: neither its sign nor the
+    friction it would show are known."""
+    r_wheel, r_roller = radii
+    slip = r_wheel * x[i] - r_roller * x[4]
+    wheel, roller = r_wheel * r_wheel * p[i, i], r_roller * r_roller * p[4, 4]
+    variance = scale * (wheel - 2.0 * r_wheel * r_roller * p[i, 4] + roller)
+    return abs(slip) > SLIP_SIGN_MARGIN * math.sqrt(max(variance, 0.0))
 
 
 @compiled()
@@ -203,11 +224,33 @@ def update(
     return x, p, innovation, nis, forces, mu, new_integrals
 
 
+@compiled(VECTOR, MATRIX, F8, MATRIX, F8, types.UniTuple(F8, 2))
+def observed_sensitivity(
+    x: FloatArray,
+    p: FloatArray,
+    consistency_factor: float,
+    contacts: FloatArray,
+    normal_force_n: float,
+    radii: tuple[float, float],
+) -> FloatArray:
+    """Each contact's ``s = (dFx/dmu0) / F_z`` as
+    :class:`~railobs.observers.uncertainty.FrictionConfidence` takes it: 0 where the sign of
+    its slip is not known (:func:`_slip_sign_known`), whose saturated force says nothing of
+    the friction."""
+    scale = consistency_factor * consistency_factor
+    sensitivity = np.zeros(4)
+    for i in range(4):
+        if _slip_sign_known(x, p, scale, i, radii):
+            sensitivity[i] = contacts[i, 3] / normal_force_n
+    return sensitivity
+
+
 @compiled(
-    *(MATRIX, F8, VECTOR, MATRIX, VECTOR, VECTOR, VECTOR, VECTOR, VECTOR),
-    *(types.UniTuple(F8, 3), types.UniTuple(F8, 3)),
+    *(VECTOR, MATRIX, F8, VECTOR, MATRIX, VECTOR, VECTOR, VECTOR, VECTOR, VECTOR),
+    *(types.UniTuple(F8, 3), types.boolean, types.UniTuple(F8, 3)),
 )
 def estimate_std(
+    x: FloatArray,
     p: FloatArray,
     consistency_factor: float,
     excess: FloatArray,
@@ -218,12 +261,16 @@ def estimate_std(
     rates: FloatArray,
     z_diagonal: FloatArray,
     friction_stds: tuple[float, float, float],
+    returns_to_belief: bool,
     geometry: tuple[float, float, float],
 ) -> FloatArray:
     """``sigma`` of every estimate (the equations: :meth:`railobs.observers.ekf_pe.EkfPe._std`):
     the five speeds, the four frictions, the four creep forces, the roller's surface speed.
-    ``friction_stds`` is :attr:`~railobs.observers.uncertainty.FrictionConfidence.stds`,
-    ``geometry`` ``(r_W, r_R, T_lag)``."""
+    ``friction_stds`` and ``returns_to_belief`` are
+    :class:`~railobs.observers.uncertainty.FrictionConfidence`'s, ``geometry``
+    ``(r_W, r_R, T_lag)``. A creep force whose slip's sign is not known
+    (:func:`_slip_sign_known`) may be anything within ``+-|Fx|``: its variance gains
+    ``Fx^2``."""
     r_wheel, r_roller, lag_s = geometry
     scale = consistency_factor * consistency_factor
     g_wheel, g_roller, shown, d_mu = np.empty(4), np.empty(4), np.empty(4), np.empty(4)
@@ -232,7 +279,9 @@ def estimate_std(
         g_roller[i] = r_roller * (contacts[i, 2] - contacts[i, 1])
         shown[i] = math.hypot(g_wheel[i] * excess[i], g_roller[i] * excess[4])
         d_mu[i] = contacts[i, 3]
-    mu_std = friction_std(observed_share, mean_mu, mu, shown, d_mu, friction_stds)
+    mu_std = friction_std(
+        observed_share, mean_mu, mu, shown, d_mu, friction_stds, returns_to_belief
+    )
     sigma = np.empty(14)
     for i in range(5):
         lag = lag_s * rates[i]
@@ -250,6 +299,8 @@ def estimate_std(
             + shown[i] * shown[i]
             + (d_mu[i] * mu_std[i]) ** 2
         )
+        if not _slip_sign_known(x, p, scale, i, (r_wheel, r_roller)):
+            force_variance += contacts[i, 0] * contacts[i, 0]
         sigma[9 + i] = math.sqrt(force_variance)
     sigma[13] = r_roller * sigma[4]
     return sigma

@@ -21,8 +21,7 @@ The pieces the observers build their ``sigma`` from:
 
   .. math::
 
-      \\sigma_\\mu^2 = \\Big(\\frac{1}{\\sigma_{prior}^2}
-          + \\frac{W}{\\sigma_{seen}^2}\\Big)^{-1}
+      \\sigma_\\mu^2 = \\sigma_W^2
           + \\min\\Big(\\frac{|\\delta F|}{|\\partial F_x / \\partial\\mu_0|},
                   \\sigma_{prior}\\Big)^2
           + (\\hat\\mu - \\bar\\mu)^2 + (\\hat\\mu\\,\\epsilon_{F_z})^2
@@ -35,7 +34,16 @@ The pieces the observers build their ``sigma`` from:
   lags it by about as much as it has moved lately) and ``epsilon_Fz`` the
   wheel load's relative uncertainty (a load the model does not know reads as
   friction). The mean ``W`` is the share of friction used over ``T_mu``: a
-  stretch of coasting makes the friction not observable now.
+  stretch of coasting makes the friction not observable now. ``sigma_W`` is what
+  that share leaves of the belief's uncertainty. An estimator that holds what it
+  has seen (pe-pi's integral; disturbance-kf's regression back to the belief
+  takes 5 s, and its covariance grows meanwhile) keeps the information it
+  gathered, ``sigma_W^-2 = sigma_prior^-2 + W sigma_seen^-2``. One that returns
+  to its belief within about ``T_mu`` where the output error does not hold it off
+  (ekf-pe's ``belief_return_s``, 1 s) is, over ``T_mu``, the belief in the share
+  ``1 - W`` and what it has seen in ``W``: ``sigma_W = (1 - W) sigma_prior + W
+  sigma_seen``; a contact used half the time is not known to better than half the
+  belief's uncertainty.
 - :class:`DriftBound`: an estimate that follows its model, not its
   measurements, drifts as far as the model is wrong. With the model's
   acceleration off by at most ``epsilon_a |a| + epsilon_0`` (a mass not told:
@@ -301,8 +309,13 @@ def _consistency_step(
 class FrictionConfidence:
     """``sigma_mu`` per contact from the share of friction each has used lately."""
 
-    def __init__(self, mu: FloatArray, settings: UncertaintySettings) -> None:
+    def __init__(
+        self, mu: FloatArray, settings: UncertaintySettings, *, returns_to_belief: bool
+    ) -> None:
         self._settings = settings
+        self.returns_to_belief = returns_to_belief
+        """Whether the estimate returns to its belief where it is not held off (the module's
+        ``sigma_W``)."""
         self.observed_share = np.zeros(len(mu))
         self.mean_mu = np.array(mu, dtype=float)
 
@@ -339,10 +352,11 @@ class FrictionConfidence:
             np.asarray(force_error_n, dtype=float),
             np.asarray(d_mu_n, dtype=float),
             self.stds,
+            self.returns_to_belief,
         )
 
 
-@compiled(VECTOR, VECTOR, VECTOR, VECTOR, VECTOR, types.UniTuple(F8, 3))
+@compiled(VECTOR, VECTOR, VECTOR, VECTOR, VECTOR, types.UniTuple(F8, 3), types.boolean)
 def friction_std(
     observed_share: FloatArray,
     mean_mu: FloatArray,
@@ -350,17 +364,23 @@ def friction_std(
     force_error_n: FloatArray,
     d_mu_n: FloatArray,
     stds: tuple[float, float, float],
+    returns_to_belief: bool,
 ) -> FloatArray:
     """:class:`FrictionConfidence`'s ``sigma_mu`` per contact, compiled (the module's
     equation); ``stds`` is :attr:`FrictionConfidence.stds`."""
     prior, seen, load_rel = stds
     sigma = np.empty(mu.size)
     for i in range(mu.size):
-        information = 1.0 / (prior * prior) + observed_share[i] / (seen * seen)
+        share = observed_share[i]
+        if returns_to_belief:
+            seen_so_far = (1.0 - share) * prior + share * seen
+            from_share = seen_so_far * seen_so_far
+        else:
+            from_share = 1.0 / (1.0 / (prior * prior) + share / (seen * seen))
         shown = min(abs(force_error_n[i]) / max(abs(d_mu_n[i]), 1e-9), prior)
         lag = mu[i] - mean_mu[i]
         load = mu[i] * load_rel
-        sigma[i] = math.sqrt(1.0 / information + shown * shown + lag * lag + load * load)
+        sigma[i] = math.sqrt(from_share + shown * shown + lag * lag + load * load)
     return sigma
 
 

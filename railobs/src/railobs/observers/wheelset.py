@@ -245,7 +245,9 @@ class PePi(Observer):
         self._spread = Spread(
             np.full(2, uncertainty.speed_std_floor_mps), uncertainty.running_rms_time_s
         )
-        self._friction_confidence = FrictionConfidence(np.array([initial_mu0]), uncertainty)
+        self._friction_confidence = FrictionConfidence(
+            np.array([initial_mu0]), uncertainty, returns_to_belief=False
+        )
 
     def _predict(self, dt_s: float, inputs: FloatArray) -> None:
         before = self.x
@@ -355,7 +357,7 @@ class DisturbanceKf(Observer):
         self.wheel_load_n = params.wheel_load_n
         self._consistency = Consistency(2, settings.uncertainty)
         self._friction_confidence = FrictionConfidence(
-            np.array([initial_mu0]), settings.uncertainty
+            np.array([initial_mu0]), settings.uncertainty, returns_to_belief=False
         )
         self._dt_s = settings.period_s
 
