@@ -82,9 +82,10 @@ bench: $(STAMP)
 report: $(STAMP)
 	$(BIN)/railobs report -o docs/results.md
 
-## sweep: every observer on 24 seeded variations per plant, both cores (docs/sweep.md)
+## sweep: every observer on 24 seeded variations per plant, each truth against Radau, both
+##        cores (docs/sweep.md)
 sweep: $(STAMP)
-	$(BIN)/railobs sweep --cases 24 --markdown docs/sweep.md --figures docs/figures
+	$(BIN)/railobs sweep --cases 24 --radau --markdown docs/sweep.md --figures docs/figures
 
 ## figures: regenerate the committed figures and the parameter table under docs/
 FIGURES := paper1-case1 paper2-wet-120 paper3-case1 paper3-case2

@@ -152,5 +152,4 @@ def test_the_simulators_truth_is_within_its_stated_bound_of_radau(plant: str, ca
     variation = variations(plant, case + 1, SEED)[case]
     scenario = parse_scenario(variation.document, source=variation.document["scenario"]["name"])
     error = integration_error(scenario, simulate(scenario))
-    assert error.speed_rms <= 0.01
-    assert error.force_rms_share <= 0.005
+    assert error.within_bound, error

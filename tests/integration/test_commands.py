@@ -1,5 +1,6 @@
 """The commands as a user runs them: real processes, exit codes, files and messages."""
 
+import json
 import re
 import shutil
 import subprocess
@@ -11,6 +12,7 @@ import pytest
 
 from railobs.parameters import bundled_path
 from railobs.runfile import load_run
+from railobs_sim.reference import FORCE_RMS_SHARE_BOUND, SPEED_RMS_BOUND
 from railobs_sim.scenario import bundled_scenarios
 
 BIN = Path(sys.executable).parent
@@ -167,3 +169,23 @@ def test_synth_prints_gamma_and_its_verification(tmp_path: Path) -> None:
         "--json",
     )
     assert evaluated.returncode == 0, evaluated.stderr
+
+
+def test_the_sweep_checks_each_cases_truth_against_radau(tmp_path: Path) -> None:
+    """One variation of the running gear, its observers scored and its simulated truth held to
+    Radau's: the figures reach the JSON and the page, beside the stated bound."""
+    cases, page = tmp_path / "cases.json", tmp_path / "sweep.md"
+    done = _command(
+        "railobs", "sweep", "--plant", "running-gear", "--cases", "1", "--jobs", "1",
+        "--radau", "--json", str(cases), "--markdown", str(page),
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    (case,) = json.loads(cases.read_text(encoding="utf-8"))
+    integration = case["integration"]
+    assert 0 < integration["speed_rms"] <= SPEED_RMS_BOUND
+    assert 0 < integration["force_rms_share"] <= FORCE_RMS_SHARE_BOUND
+    assert integration["speed_max"] >= integration["speed_rms"]
+    text = page.read_text(encoding="utf-8")
+    assert "within the stated bound in 1 of 1 cases" in text
+    assert f"| speeds, RMS (rad/s, m/s) | {integration['speed_rms']:.3g} |" in text
+    assert set(case["metrics"]) == {"ekf-pe", "ekf-mu", "open-loop"}

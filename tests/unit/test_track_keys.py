@@ -53,8 +53,7 @@ def test_friction_over_distance_is_integrated_as_accurately_as_over_time() -> No
     track = {"distance_m": [0.0, DROP_AT_M, DROP_AT_M + 0.5], "mu0": [0.3, 0.3, 0.15]}
     scenario = _parsed(_paper1(track=track))
     error = integration_error(scenario, simulate(scenario))
-    assert error.speed_rms <= 0.01  # docs/sweep.md's bound
-    assert error.force_rms_share <= 0.005
+    assert error.within_bound  # docs/sweep.md's bound
 
 
 def test_an_offset_changes_the_friction_under_its_contacts_only() -> None:

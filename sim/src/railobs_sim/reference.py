@@ -24,6 +24,12 @@ from railobs_sim.scenario import Scenario
 
 FloatArray = NDArray[np.float64]
 Commands = Callable[[float, FloatArray], FloatArray]
+SPEED_RMS_BOUND = 0.01
+"""The stated bound on the truth's speeds: within this RMS of Radau (rad/s, m/s) ..."""
+FORCE_RMS_SHARE_BOUND = 0.005
+"""... and its creep forces within this RMS share of the normal force. Both hold over the
+robustness sweep (``railobs sweep --radau``, ``docs/sweep.md``); the largest differences,
+at an input's step, are reported beside them and not bounded."""
 
 
 def replay(run: Run) -> Commands:
@@ -85,6 +91,12 @@ class IntegrationError:
     """Largest creep-force difference, as a share of the contact's normal force ..."""
     force_rms_share: float
     """... and its RMS."""
+
+    @property
+    def within_bound(self) -> bool:
+        """Whether the run is within the stated bound of Radau (:data:`SPEED_RMS_BOUND`,
+        :data:`FORCE_RMS_SHARE_BOUND`)."""
+        return self.speed_rms <= SPEED_RMS_BOUND and self.force_rms_share <= FORCE_RMS_SHARE_BOUND
 
 
 def integration_error(scenario: Scenario, run: Run) -> IntegrationError:

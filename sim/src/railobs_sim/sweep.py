@@ -18,12 +18,15 @@ and what its observers are not told (the issue's list):
 
 The sweep runs each variation through the simulator and every observer of its
 plant (:func:`run_case`), on as many processes as asked, and summarises each
-metric per observer over the cases (:func:`summarise`).
+metric per observer over the cases (:func:`spread`). Asked, it also checks each
+variation's truth, the fixed-step simulator's run, against SciPy's Radau on the same
+inputs (:func:`railobs_sim.reference.integration_error`).
 """
 
 from __future__ import annotations
 
 import copy
+import functools
 import math
 import tomllib
 from collections.abc import Callable, Iterable, Mapping
@@ -36,6 +39,7 @@ import numpy as np
 from railobs.metrics import Metrics
 from railobs.observers import OBSERVERS
 from railobs_sim.eval_command import build_for, score
+from railobs_sim.reference import IntegrationError, integration_error
 from railobs_sim.runner import simulate
 from railobs_sim.scenario import parse_scenario, resolve
 
@@ -201,30 +205,37 @@ class CaseResult:
     variation: Variation
     metrics: dict[str, dict[str, Any]]
     """Per observer, :meth:`railobs.metrics.Metrics.as_dict`."""
+    integration: IntegrationError | None = None
+    """The truth against Radau, when asked for."""
 
 
 def observers_of(plant: str) -> list[str]:
     return [name for name, kind in OBSERVERS.items() if plant in kind.plants]
 
 
-def run_case(variation: Variation) -> CaseResult:
-    """Simulate one variation and score every observer of its plant on it."""
+def run_case(variation: Variation, *, against_radau: bool = False) -> CaseResult:
+    """Simulate one variation and score every observer of its plant on it; with
+    ``against_radau``, check the simulated truth against Radau too."""
     scenario = parse_scenario(variation.document, source=variation.document["scenario"]["name"])
     run = simulate(scenario)
     results: dict[str, dict[str, Any]] = {}
     for observer in observers_of(variation.plant):
         metrics: Metrics = score(build_for(observer, scenario, run), run)[0]
         results[observer] = metrics.as_dict()
-    return CaseResult(variation, results)
+    integration = integration_error(scenario, run) if against_radau else None
+    return CaseResult(variation, results, integration)
 
 
-def run_sweep(variations_to_run: Iterable[Variation], jobs: int) -> list[CaseResult]:
+def run_sweep(
+    variations_to_run: Iterable[Variation], jobs: int, *, against_radau: bool = False
+) -> list[CaseResult]:
     """Every variation, on ``jobs`` processes (1: in this one), in the given order."""
     cases = list(variations_to_run)
+    one = functools.partial(run_case, against_radau=against_radau)
     if jobs <= 1:
-        return [run_case(v) for v in cases]
+        return [one(v) for v in cases]
     with ProcessPoolExecutor(max_workers=jobs) as pool:
-        return list(pool.map(run_case, cases))
+        return list(pool.map(one, cases))
 
 
 @dataclass(frozen=True)

@@ -1,14 +1,16 @@
 """Run every observer over seeded variations of the shipped cases and summarise the errors.
 
-    railobs sweep [--plant P ...] [--cases N] [--seed S] [--jobs J] [--markdown FILE]
-                  [--json FILE] [--figures DIR]
+    railobs sweep [--plant P ...] [--cases N] [--seed S] [--jobs J] [--radau]
+                  [--markdown FILE] [--json FILE] [--figures DIR]
 
 The variations are :mod:`railobs_sim.sweep`'s. For each observer and metric
 the summary gives the worst case, the 95th percentile and the median (for a
 coverage, the smallest, the 5th percentile and the median); ``--markdown``
 writes it as the page ``docs/sweep.md`` is, ``--json`` every case's metrics,
 ``--figures`` one figure per plant: each observer's main error against the
-varied parameters.
+varied parameters. ``--radau`` checks every variation's simulated truth against
+SciPy's Radau on the same inputs and reports how far it is, beside the stated bound
+(:mod:`railobs_sim.reference`); the command then fails (1) where a case is beyond it.
 """
 
 from __future__ import annotations
@@ -18,8 +20,10 @@ import json
 import os
 import sys
 import time
+from dataclasses import asdict
 from pathlib import Path
 
+from railobs_sim.reference import FORCE_RMS_SHARE_BOUND, SPEED_RMS_BOUND
 from railobs_sim.sweep import (
     VARY,
     CaseResult,
@@ -54,6 +58,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--jobs", type=int, default=os.cpu_count() or 1, help="processes (default: every core)"
     )
+    parser.add_argument(
+        "--radau",
+        action="store_true",
+        help="check each case's simulated truth against SciPy's Radau (slower)",
+    )
     parser.add_argument("--markdown", type=Path, help="write the summary as Markdown here")
     parser.add_argument("--json", type=Path, help="write every case's metrics here")
     parser.add_argument("--figures", type=Path, help="write a figure per plant into this folder")
@@ -66,7 +75,10 @@ def run(args: argparse.Namespace) -> int:
     plants = args.plant or sorted(VARY)
     started = time.perf_counter()
     results = {
-        plant: run_sweep(variations(plant, args.cases, args.seed), args.jobs) for plant in plants
+        plant: run_sweep(
+            variations(plant, args.cases, args.seed), args.jobs, against_radau=args.radau
+        )
+        for plant in plants
     }
     elapsed = time.perf_counter() - started
     text = markdown(results, args)
@@ -85,6 +97,16 @@ def run(args: argparse.Namespace) -> int:
         args.figures.mkdir(parents=True, exist_ok=True)
         for plant, cases in results.items():
             plot_sweep(cases, MAIN_ERROR[plant], args.figures / f"sweep-{plant}.png")
+    beyond = [
+        f"{plant} case {r.variation.case}"
+        for plant, cases in results.items()
+        for r in cases
+        if r.integration is not None and not r.integration.within_bound
+    ]
+    if beyond:
+        named = ", ".join(beyond)
+        print(f"railobs sweep: truth beyond its bound of Radau: {named}", file=sys.stderr)
+        return 1
     return 0
 
 
@@ -96,6 +118,7 @@ def _as_json(results: dict[str, list[CaseResult]]) -> list[dict[str, object]]:
             "base": r.variation.base,
             "parameters": r.variation.parameters,
             "metrics": r.metrics,
+            "integration": None if r.integration is None else asdict(r.integration),
         }
         for plant, cases in results.items()
         for r in cases
@@ -168,4 +191,33 @@ def markdown(results: dict[str, list[CaseResult]], args: argparse.Namespace) -> 
                     f"{_cell(worst_pct.worst if worst_pct else None)} | "
                     f"{_cell(beyond.worst if beyond else None)} |"
                 )
+        lines += _radau_table(cases)
     return "\n".join(lines)
+
+
+RADAU_ROWS = (
+    ("speed_rms", "speeds, RMS (rad/s, m/s)", SPEED_RMS_BOUND),
+    ("speed_max", "speeds, largest (rad/s, m/s)", None),
+    ("force_rms_share", "creep forces, RMS (share of the normal force)", FORCE_RMS_SHARE_BOUND),
+    ("force_max_share", "creep forces, largest (share of the normal force)", None),
+)
+
+
+def _radau_table(cases: list[CaseResult]) -> list[str]:
+    """The truth against Radau (rtol 1e-7) over the cases, if it was checked."""
+    checked = [r.integration for r in cases if r.integration is not None]
+    if not checked:
+        return []
+    within = sum(e.within_bound for e in checked)
+    lines = [
+        "",
+        "The simulator's truth against SciPy's Radau (rtol 1e-7, atol 1e-9) on the same "
+        f"inputs: within the stated bound in {within} of {len(checked)} cases.",
+        "",
+        "| difference | worst | p95 | median | bound |",
+        "|---|---|---|---|---|",
+    ]
+    for key, label, bound in RADAU_ROWS:
+        values: list[float | None] = [getattr(e, key) for e in checked]
+        lines.append(f"| {label} | " + " | ".join(_spread_cells(values)) + f" | {_cell(bound)} |")
+    return lines
