@@ -9,6 +9,7 @@ from railobs.observers.uncertainty import (
     DriftBound,
     FrictionConfidence,
     UncertaintySettings,
+    passed_noise,
     std_limits,
 )
 
@@ -52,6 +53,25 @@ def test_an_offset_hidden_in_larger_noise_shows_as_excess_once_its_mean_stands_o
     for _ in range(1000):  # 2 s, four times T_c
         consistency.update(-0.35 + rng.normal(0.0, 0.55, 1), np.array([0.9]), used, DT_S)
     assert 0.25 < consistency.excess[0] < 0.45
+
+
+def test_a_sensor_noisier_than_its_z_passes_its_noise_on_as_far_as_the_filter_follows_it() -> None:
+    """A roller encoder with 0.03 rad/s of noise against a ``Z`` of 0.003: a filter following
+    it (``K`` ~0.9) passes most of it on; one that hardly follows it (``K`` ~0.01) hardly any;
+    a sensor as noisy as its ``Z`` says, none."""
+    rng = np.random.default_rng(5)
+    consistency = Consistency(2, SETTINGS)
+    z = np.array([1e-5, 1e-5])
+    prior = np.array([9e-5, 1e-7])
+    for _ in range(10_000):
+        consistency.update(rng.normal(0.0, 0.03, 2), prior + z, np.ones(2, bool), DT_S)
+    following, ignoring = np.sqrt(
+        passed_noise(prior, z, np.zeros(2), consistency.usual_mean_square)
+    )
+    assert 0.8 * 0.9 * 0.03 < following < 1.1 * 0.9 * 0.03
+    assert ignoring < 0.001
+    honest = passed_noise(prior, np.full(2, 0.03**2), np.zeros(2), np.full(2, 0.03**2) + prior)
+    assert np.all(honest == 0.0)
 
 
 def test_too_small_a_covariance_is_scaled_up() -> None:

@@ -43,7 +43,7 @@ from railobs.observers import ekf_mu_kernel as kernel
 from railobs.observers.base import Observer, ObserverSettings
 from railobs.observers.ekf_mu_kernel import SPEEDS
 from railobs.observers.ekf_pe import EkfPe
-from railobs.observers.uncertainty import Consistency
+from railobs.observers.uncertainty import Consistency, passed_noise
 from railobs.plants.base import Plant
 from railobs.plants.running_gear import (
     INPUT_NAMES,
@@ -84,7 +84,9 @@ class EkfMu(Observer):
     input_names = INPUT_NAMES
     measurement_names = STATE_NAMES
     estimate_names = EkfPe.estimate_names
-    snapshot_attributes = ("x", "p", "_contacts", "_rates", "_consistency.state")
+    snapshot_attributes = (
+        *("x", "p", "_contacts", "_rates", "_consistency.state", "_passed_noise"),
+    )
 
     def __init__(
         self,
@@ -113,6 +115,9 @@ class EkfMu(Observer):
         self._contacts = self._contacts_at(self.x)
         self._rates = np.zeros(SPEEDS)
         self._consistency = Consistency(SPEEDS, settings.uncertainty)
+        self._passed_noise = np.zeros(SPEEDS)
+        """The sensor noise beyond ``Z`` each speed's estimate passes on
+        (:func:`~railobs.observers.uncertainty.passed_noise`)."""
         self._dt_s = settings.period_s
         self._mu_bounds = (tuning.mu_min, tuning.mu_max)
         load_rel = settings.uncertainty.wheel_load_std_rel
@@ -132,6 +137,7 @@ class EkfMu(Observer):
         """Compiled: :func:`~railobs.observers.ekf_mu_kernel.update`."""
         used = np.flatnonzero(usable)
         lag = self.settings.measurement_lag_s * self._rates
+        prior = np.diag(self.p)[:SPEEDS].copy()
         frictions_move = (
             self.plant.roller_radius_m * abs(self.x[4]) >= self.tuning.friction_min_speed_mps
         )
@@ -149,6 +155,9 @@ class EkfMu(Observer):
         full_innovation, variance = np.zeros(SPEEDS), np.ones(SPEEDS)
         full_innovation[used], variance[used] = innovation, variances
         self._consistency.update(full_innovation, variance, usable, self._dt_s)
+        self._passed_noise = passed_noise(
+            prior, self._z, lag * lag, self._consistency.usual_mean_square
+        )
         return innovation, nis
 
     def _estimates(self) -> FloatArray:
@@ -161,14 +170,19 @@ class EkfMu(Observer):
 
     def _std(self) -> FloatArray:
         """From ``P`` scaled by the consistency, the speeds' with the output error that is
-        not noise (:class:`~railobs.observers.uncertainty.Consistency`); each creep force's
-        along its partials ``g = dFx/d(omega_ij, omega_R, mu_ij)``: ``sigma_F^2 = g P g^T``; each
-        friction's with the wheel load's uncertainty, ``(mu epsilon_Fz)^2``. Compiled:
+        not noise (:class:`~railobs.observers.uncertainty.Consistency`), the sensor noise
+        beyond ``Z`` they pass on (:func:`~railobs.observers.uncertainty.passed_noise`) and
+        what the measurement lag hides, ``(T_lag domega/dt)^2`` (the estimate follows a
+        measurement half a window late);
+        each creep force's along its partials ``g = dFx/d(omega_ij, omega_R, mu_ij)``:
+        ``sigma_F^2 = g P g^T``; each friction's with the wheel load's uncertainty,
+        ``(mu epsilon_Fz)^2``. Compiled:
         :func:`~railobs.observers.ekf_mu_kernel.estimate_std`."""
         return kernel.estimate_std(
             self.p,
             self._consistency.factor,
             self._consistency.excess,
+            self._passed_noise + (self.settings.measurement_lag_s * self._rates) ** 2,
             self._contacts,
             self.x,
             self._std_geometry,

@@ -131,23 +131,25 @@ def update(
     return x, p, contacts, innovation, variances, nis
 
 
-@compiled(MATRIX, F8, VECTOR, MATRIX, VECTOR, types.UniTuple(F8, 3))
+@compiled(MATRIX, F8, VECTOR, VECTOR, MATRIX, VECTOR, types.UniTuple(F8, 3))
 def estimate_std(
     p: FloatArray,
     consistency_factor: float,
     excess: FloatArray,
+    unheld_variance: FloatArray,
     contacts: FloatArray,
     x: FloatArray,
     geometry: tuple[float, float, float],
 ) -> FloatArray:
     """``sigma`` of every estimate (the equations: :meth:`railobs.observers.ekf_mu.EkfMu._std`):
     the five speeds, the four frictions, the four creep forces, the roller's surface speed;
+    ``unheld_variance`` is what each speed's variance holds beyond ``P``'s and the excess,
     ``geometry`` is ``(r_W, r_R, epsilon_Fz)``."""
     r_wheel, r_roller, load_rel = geometry
     scale = consistency_factor * consistency_factor
     sigma = np.empty(14)
     for i in range(SPEEDS):
-        sigma[i] = math.sqrt(p[i, i] * scale + excess[i] * excess[i])
+        sigma[i] = math.sqrt(p[i, i] * scale + excess[i] * excess[i] + unheld_variance[i])
     for i in range(4):
         load = load_rel * x[SPEEDS + i]
         sigma[5 + i] = math.sqrt(p[SPEEDS + i, SPEEDS + i] * scale + load * load)

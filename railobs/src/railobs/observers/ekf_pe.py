@@ -65,7 +65,7 @@ from railobs.config import bounds
 from railobs.contact.polach import FloatArray
 from railobs.observers import ekf_pe_kernel as kernel
 from railobs.observers.base import Observer, ObserverSettings
-from railobs.observers.uncertainty import Consistency, FrictionConfidence
+from railobs.observers.uncertainty import Consistency, FrictionConfidence, passed_noise
 from railobs.plants.base import Plant
 from railobs.plants.running_gear import (
     INPUT_NAMES,
@@ -132,7 +132,7 @@ class EkfPe(Observer):
     )
     snapshot_attributes = (
         *("x", "p", "mu", "_integral", "_forces", "_contacts", "_rates"),
-        *("_friction_confidence.state", "_consistency.state"),
+        *("_friction_confidence.state", "_consistency.state", "_passed_noise"),
     )
 
     def __init__(
@@ -174,6 +174,9 @@ class EkfPe(Observer):
             self.mu, settings.uncertainty, returns_to_belief=not holds
         )
         self._consistency = Consistency(5, settings.uncertainty)
+        self._passed_noise = np.zeros(5)
+        """The sensor noise beyond ``Z`` each speed's estimate passes on
+        (:func:`~railobs.observers.uncertainty.passed_noise`)."""
         self._rates = np.zeros(5)
         self._radii = (plant.wheel_radius_m, plant.roller_radius_m)
         self._std_geometry = (*self._radii, settings.measurement_lag_s)
@@ -191,7 +194,8 @@ class EkfPe(Observer):
     def _correct(self, measurements: FloatArray, usable: np.ndarray) -> tuple[FloatArray, float]:
         used = self._all_measurements if usable.all() else np.flatnonzero(usable)
         lag = self.settings.measurement_lag_s * self._rates
-        prior_variance = np.diag(self.p) + self._z_diagonal + lag**2  # what the lag hides too
+        prior = np.diag(self.p).copy()
+        prior_variance = prior + self._z_diagonal + lag**2  # what the lag hides too
         result = kernel.Update(
             *kernel.update(
                 self.x,
@@ -215,6 +219,9 @@ class EkfPe(Observer):
         innovation = np.zeros(5)
         innovation[used] = result.innovation
         self._consistency.update(innovation, prior_variance, usable, self._dt_s)
+        self._passed_noise = passed_noise(
+            prior, self._z_diagonal, lag**2, self._consistency.usual_mean_square
+        )
         sensitivity = kernel.observed_sensitivity(
             self.x,
             self.p,
@@ -237,6 +244,8 @@ class EkfPe(Observer):
     def _std(self) -> FloatArray:
         """The speeds' variance is ``P``'s scaled by the filter's consistency ``c`` (its least
         consistent channel's), plus the output error that is not noise (its ``excess``),
+        plus the sensor noise beyond ``Z`` the estimate passes on
+        (:func:`~railobs.observers.uncertainty.passed_noise`),
         plus what the measurement lag hides, ``(T_lag domega/dt)^2``, plus for a wheel what
         the friction's uncertainty does to its slip at the force it transmits,
         ``(dFx/dmu0 sigma_mu / (r_W dFx/dw))^2``, at most the wheel encoder's own ``Z``.
@@ -257,6 +266,7 @@ class EkfPe(Observer):
             self.p,
             self._consistency.factor,
             self._consistency.excess,
+            self._passed_noise,
             self._contacts,
             self.mu,
             confidence.observed_share,

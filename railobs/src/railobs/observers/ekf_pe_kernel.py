@@ -246,7 +246,7 @@ def observed_sensitivity(
 
 
 @compiled(
-    *(VECTOR, MATRIX, F8, VECTOR, MATRIX, VECTOR, VECTOR, VECTOR, VECTOR, VECTOR),
+    *(VECTOR, MATRIX, F8, VECTOR, VECTOR, MATRIX, VECTOR, VECTOR, VECTOR, VECTOR, VECTOR),
     *(types.UniTuple(F8, 3), types.boolean, types.UniTuple(F8, 3)),
 )
 def estimate_std(
@@ -254,6 +254,7 @@ def estimate_std(
     p: FloatArray,
     consistency_factor: float,
     excess: FloatArray,
+    passed_noise: FloatArray,
     contacts: FloatArray,
     mu: FloatArray,
     observed_share: FloatArray,
@@ -285,7 +286,7 @@ def estimate_std(
     sigma = np.empty(14)
     for i in range(5):
         lag = lag_s * rates[i]
-        variance = p[i, i] * scale + excess[i] * excess[i] + lag * lag
+        variance = p[i, i] * scale + excess[i] * excess[i] + lag * lag + passed_noise[i]
         if i < 4:
             slip = d_mu[i] * mu_std[i] / (r_wheel * max(abs(contacts[i, 1]), 1e-9))
             variance += min(slip * slip, z_diagonal[i])

@@ -72,7 +72,12 @@ from railobs.config import bounds
 from railobs.contact.polach import FloatArray
 from railobs.observers.base import Observer, ObserverSettings
 from railobs.observers.robust_lmi import RobustLmi
-from railobs.observers.uncertainty import Consistency, running_mean_weight, std_limits
+from railobs.observers.uncertainty import (
+    Consistency,
+    passed_noise,
+    running_mean_weight,
+    std_limits,
+)
 from railobs.plants.base import Plant
 from railobs.plants.locomotive import LocomotiveParams, LocomotivePlant
 
@@ -150,6 +155,7 @@ class MassEkf(Observer):
         "_window_start",
         "_window_end",
         "_consistency.state",
+        "_passed_noise",
         "_alpha_rate",
     )
 
@@ -196,6 +202,9 @@ class MassEkf(Observer):
         self._window_end: tuple[float, float, float] | None = None
         self._excitation_nm = tuning.excitation_share * plant.drive.max_torque_nm
         self._consistency = Consistency(1, uncertainty)
+        self._passed_noise = 0.0
+        """The encoder's noise beyond ``Z`` the wheel speed passes on
+        (:func:`~railobs.observers.uncertainty.passed_noise`)."""
         floor, share = std_limits(("vehicle_speed_mps",), uncertainty, self.wheel_load_n)
         self._speed_limit = float(floor[0]), float(share[0])
         self._dt_s = settings.period_s
@@ -277,6 +286,15 @@ class MassEkf(Observer):
         innovation, s = self._correct_wheel(float(measurements[0]))
         self._consistency.update(
             np.array([innovation]), np.array([s]), np.ones(1, dtype=bool), self._dt_s
+        )
+        lag = self.settings.measurement_lag_s * self._measured_rates()[0]
+        self._passed_noise = float(
+            passed_noise(
+                np.array([s - self._z_omega]),
+                np.array([self._z_omega]),
+                np.array([lag * lag]),
+                self._consistency.usual_mean_square,
+            )[0]
         )
         self._correct_vehicle()
         return np.array([innovation]), innovation * innovation / s
@@ -412,7 +430,9 @@ class MassEkf(Observer):
 
     def _std(self) -> FloatArray:
         """``sigma_omega`` and ``sigma_alpha`` from ``P_w`` scaled by the consistency, with
-        the output error that is not noise and what the measurement lag hides,
+        the output error that is not noise, the encoder's noise beyond ``Z`` the estimate
+        passes on (:func:`~railobs.observers.uncertainty.passed_noise`), what the
+        measurement lag hides,
         ``T_lag domega/dt``, and the filter's own lag behind a changing acceleration;
         ``sigma_F`` from ``sigma_alpha``, the torque's noise and its latest step;
         ``sigma_v`` from ``P_v``
@@ -420,7 +440,9 @@ class MassEkf(Observer):
         factor = self._consistency.factor
         excess = float(self._consistency.excess[0])
         lag = self.settings.measurement_lag_s * self._measured_rates()[0]
-        omega = math.sqrt(float(self._pw[0, 0]) * factor**2 + excess**2 + lag**2)
+        omega = math.sqrt(
+            float(self._pw[0, 0]) * factor**2 + excess**2 + lag**2 + self._passed_noise
+        )
         alpha = math.hypot(
             math.sqrt(float(self._pw[1, 1])) * factor, self._alpha_rate * WHEEL_FILTER_LAG_S
         )

@@ -14,6 +14,11 @@ The pieces the observers build their ``sigma`` from:
   the part of each output error that is not noise. A forged or faulty
   channel, a slip taking off, or a model the vehicle has left (a wheel load, a
   mass) raises them and with them ``sigma``.
+- :func:`passed_noise`: a filter that trusts a sensor more than the sensor deserves passes
+  the sensor's real noise on to its estimate, beyond what its covariance says:
+  ``K^2 max(0, <r^2>_long - P^- - (T_lag domega/dt)^2 - Z)`` per measured quantity,
+  with ``K = P^- / (P^- + Z)`` (the roller's encoder 3x noisier than its ``Z``, the
+  estimate following it at ``K`` ~1).
 - :class:`FrictionConfidence`: a friction coefficient is seen only through the
   force it limits. With ``s = (dFx/dmu0) / F_z`` the contact's sensitivity
   (0 while coasting or at small slip, 1 in full slide), the observed share
@@ -234,6 +239,11 @@ class Consistency:
         return bool(np.all(self._recent_normalised <= limit))
 
     @property
+    def usual_mean_square(self) -> FloatArray:
+        """``<r^2>_long`` per channel: what its innovations usually are (0 before any)."""
+        return self._usual
+
+    @property
     def excess(self) -> FloatArray:
         beyond = self._recent - EXCESS_MARGIN * self._usual
         offset = np.square(self._mean) - BIAS_MARGIN**2 * self._mean_noise_share * self._usual
@@ -304,6 +314,26 @@ def _consistency_step(
         usual_weight = 1.0 - math.exp(-dt_s / (usual_s if ordinary else stuck_s))
         usual[i] += usual_weight * (square - usual[i])
     return normalised, recent_normalised, recent, usual, seen_s, mean, mean_noise_share
+
+
+@compiled(VECTOR, VECTOR, VECTOR, VECTOR)
+def passed_noise(
+    prior_variance: FloatArray,
+    measurement_noise: FloatArray,
+    lag_variance: FloatArray,
+    usual_mean_square: FloatArray,
+) -> FloatArray:
+    """The variance of the sensor noise beyond ``Z`` that each measured quantity's estimate
+    passes on (the module's equation): ``P^-_ii``, ``Z_ii``, ``(T_lag domega/dt)^2`` and
+    :attr:`Consistency.usual_mean_square` per channel."""
+    passed = np.empty(prior_variance.size)
+    for i in range(prior_variance.size):
+        gain = prior_variance[i] / (prior_variance[i] + measurement_noise[i])
+        unexplained = (
+            usual_mean_square[i] - prior_variance[i] - lag_variance[i] - measurement_noise[i]
+        )
+        passed[i] = gain * gain * max(unexplained, 0.0)
+    return passed
 
 
 class FrictionConfidence:
