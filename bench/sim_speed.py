@@ -48,7 +48,7 @@ def main() -> None:
     started = time.perf_counter()
     radau(scenario, CommandSource(scenario))
     baseline_s = time.perf_counter() - started
-    reference = radau(scenario, replay(run))
+    reference = radau(scenario, replay(scenario, run))
     ours = run.state
     rows = min(len(ours), len(reference))
     wheel_error = np.max(np.abs(ours[:rows, :4] - reference[:rows, :4]))

@@ -5,8 +5,11 @@ observer is scored against, so it is checked against ``solve_ivp(Radau)`` at
 tight tolerances on the same inputs: the run's applied inputs are replayed
 through Radau, restarted at every controller period (the slip control would
 otherwise switch at slightly different instants and dominate the
-difference). :func:`integration_error` gives the largest differences in the
-speeds and creep forces.
+difference). The inputs replayed are the commands, asked again of a command
+source at each period with the run's own state then (:func:`replay`): the plant
+applies its actuators' limits to them continuously (a drive's power limit
+falls with its speed), as the simulator does. :func:`integration_error` gives
+the largest differences in the speeds and creep forces.
 """
 
 from __future__ import annotations
@@ -32,12 +35,17 @@ robustness sweep (``railobs sweep --radau``, ``docs/sweep.md``); the largest dif
 at an input's step, are reported beside them and not bounded."""
 
 
-def replay(run: Run) -> Commands:
-    """The inputs a run applied, as a command source (held on the output grid)."""
+def replay(scenario: Scenario, run: Run) -> Commands:
+    """The commands the simulator gave over ``run``: a fresh command source asked at each
+    controller period, in order, with the run's state then (so its slip control takes the
+    decisions the simulator's took). Held applied inputs would not do: the plant's
+    actuator limits depend on its state within a period."""
+    source = CommandSource(scenario)
+    rate = run.meta["output_rate_hz"]
 
     def command(t_s: float, _x: FloatArray) -> FloatArray:
-        index = min(round(t_s * run.meta["output_rate_hz"]), len(run.time_s) - 1)
-        return np.asarray(run.input[index], dtype=float)
+        index = min(round(t_s * rate), len(run.time_s) - 1)
+        return source(t_s, np.asarray(run.state[index], dtype=float))
 
     return command
 
@@ -101,7 +109,7 @@ class IntegrationError:
 
 def integration_error(scenario: Scenario, run: Run) -> IntegrationError:
     """How far ``run`` (simulated from ``scenario``) is from Radau on its own inputs."""
-    reference = radau(scenario, replay(run), float(run.time_s[-1]))
+    reference = radau(scenario, replay(scenario, run), float(run.time_s[-1]))
     rows = min(len(run.state), len(reference))
     plant = scenario.plant
     speeds = [i for i, n in enumerate(plant.state_names) if n.endswith(("_radps", "_mps"))]

@@ -57,10 +57,12 @@ class ScenarioHeader:
 @dataclass(frozen=True)
 class SimulationSettings:
     step_s: float = field(default=0.001, metadata=bounds(ge=1e-5, le=0.01))
-    speed_tolerance: float = field(default=1e-3, metadata=bounds(gt=0))
+    speed_tolerance: float = field(default=1e-4, metadata=bounds(gt=0))
     """A step is halved where ROS2's error estimate on a speed exceeds this (rad/s or m/s) ..."""
-    speed_tolerance_rel: float = field(default=1e-4, metadata=bounds(ge=0))
-    """... plus this share of the speed (**assumed**, both: a tenth of the encoders' noise)."""
+    speed_tolerance_rel: float = field(default=1e-5, metadata=bounds(ge=0))
+    """... plus this share of the speed (**assumed**, both: a hundredth of the encoders' noise;
+    a tenth let a wheel near its adhesion's limit take off or lock at other instants than
+    Radau's, seconds apart, under a friction of 0.08: ``railobs sweep --radau``)."""
     output_rate_hz: float = field(default=1000.0, metadata=bounds(gt=0, le=10000))
     stop_at_standstill: bool = False
     """End the run once the reference speed falls below ``standstill_speed_mps`` (stop brakings)."""
