@@ -2,13 +2,13 @@
 
 The fixed-step simulator (:mod:`railobs_sim.stepper`) is the truth every
 observer is scored against, so it is checked against ``solve_ivp(Radau)`` at
-tight tolerances on the same inputs: the run's applied inputs are replayed
-through Radau, restarted at every controller period (the slip control would
-otherwise switch at slightly different instants and dominate the
-difference). The inputs replayed are the commands, asked again of a command
-source at each period with the run's own state then (:func:`replay`): the plant
-applies its actuators' limits to them continuously (a drive's power limit
-falls with its speed), as the simulator does. :func:`integration_error` gives
+tight tolerances on the same inputs: the run's commands are replayed through
+Radau, restarted at every controller period (the slip control would otherwise
+switch at slightly different instants and dominate the difference). They are
+asked again of a command source at each period with the run's own state then
+(:func:`replay`), and the plant applies its actuators' limits to them
+continuously (a drive's power limit falls with its speed), as the simulator
+does. :func:`integration_error` gives
 the largest differences in the speeds and creep forces.
 """
 

@@ -81,12 +81,13 @@ class PlantStepper:
     def step(self) -> None:
         """Advance by one step, raising :class:`SimulationError` if the state goes non-finite."""
         t = self.t_s
-        if self._steps % self._steps_per_command == 0 and self._steps > 0:
-            # the first period's command is the one taken at construction: the slip control
-            # advances once per period
-            self.u = self._source(t, self.x) if self._external is None else self._external
-        elif self._steps == 0 and self._external is not None:
-            self.u = self._external
+        if self._steps % self._steps_per_command == 0:
+            if self._external is not None:
+                self.u = self._external
+            elif self._steps > 0:
+                # the first period's command was taken at construction: the slip control
+                # advances once per period
+                self.u = self._source(t, self.x)
         u = self.u
         self.last_step_input = self.plant.applied_input(self.x, u)
         mu0 = self.mu0_at(t + 0.5 * self.step_s)
