@@ -276,3 +276,39 @@ def test_ekf_pe_update_with_a_subset_is_filterpys(used: tuple[int, ...]) -> None
     np.testing.assert_allclose(observer.p, theirs.P, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(innovation, theirs.y, rtol=1e-12)
     assert nis == pytest.approx(float(theirs.y @ theirs.SI @ theirs.y), rel=1e-9)
+
+
+def test_ekf_mu_takes_again_a_wheel_it_has_lost_and_never_one_it_has_not() -> None:
+    """The lost wheels' rule on innovations whose answer is known: 10 s of innovations as the
+    filter predicts them take no wheel; a wheel whose innovations stand 1.5 sqrt(S) off 0 (a
+    start at a friction the track does not have: the wheel spins up unseen) is taken again
+    from its encoder within 30 ms, uncorrelated, its friction as uncertain as the belief."""
+    from railobs.observers import ekf_mu_kernel as kernel
+    from railobs.observers.ekf_mu import EkfMuTuning
+    from railobs.observers.uncertainty import running_mean_weight
+
+    tuning = EkfMuTuning()
+    weight = running_mean_weight(0.002, tuning.lost_wheel_time_s)
+    rng = np.random.default_rng(3)
+    x = np.array([10.0, 10.0, 10.0, 10.0, 5.5, 0.3, 0.3, 0.3, 0.3])
+    p = np.full((9, 9), 1e-4) + np.eye(9) * 1e-3
+    variance, usable = np.full(5, 0.05), np.ones(5, bool)
+    lost = (np.zeros(5), np.zeros(5))
+    args = (variance, usable, x + 2.0, np.full(5, 0.04), weight, tuning.lost_wheel_sigmas, 0.01)
+    for _ in range(5000):
+        innovation = rng.normal(0.0, np.sqrt(variance))
+        x_new, p_new, lost, taken = kernel.reacquire(x, p, lost, innovation, *args)
+        assert taken == 0
+    steps = 0
+    while True:
+        steps += 1
+        innovation = rng.normal(0.0, np.sqrt(variance))
+        innovation[1] += 1.5 * np.sqrt(variance[1])
+        x_new, p_new, lost, taken = kernel.reacquire(x, p, lost, innovation, *args)
+        if taken:
+            break
+    assert steps * 0.002 <= 0.03
+    assert x_new[1] == x[1] + 2.0 and p_new[1, 1] == 0.04
+    assert np.count_nonzero(p_new[1]) == 1 and np.count_nonzero(p_new[:, 6]) == 1
+    assert p_new[6, 6] == 0.01
+    assert np.array_equal(np.delete(x_new, 1), np.delete(x, 1))

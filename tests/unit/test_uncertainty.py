@@ -8,6 +8,7 @@ from railobs.observers.uncertainty import (
     Consistency,
     DriftBound,
     FrictionConfidence,
+    SensorNoise,
     UncertaintySettings,
     passed_noise,
     std_limits,
@@ -72,6 +73,47 @@ def test_a_sensor_noisier_than_its_z_passes_its_noise_on_as_far_as_the_filter_fo
     assert ignoring < 0.001
     honest = passed_noise(prior, np.full(2, 0.03**2), np.zeros(2), np.full(2, 0.03**2) + prior)
     assert np.all(honest == 0.0)
+
+
+def _encoder(rng: np.random.Generator, noise_radps: float, seconds: float) -> np.ndarray:
+    """500 Hz samples of a wheel spinning up and slowing in a slip control's cycles (no model
+    knows this truth): its acceleration jumps by 100 rad/s^2 eight times a second, on top of
+    a slower swing; with white noise."""
+    t = np.arange(0.0, seconds, DT_S)
+    cycles = 3.0 * (2.0 * np.abs(2.0 * ((4.0 * t) % 1.0) - 1.0) - 1.0)  # a triangle, +-48 rad/s^2
+    truth = 5.0 * t + 1.5 * np.sin(2 * np.pi * 1.5 * t) + cycles
+    return truth + rng.normal(0.0, noise_radps, t.size)
+
+
+@pytest.mark.parametrize("noise_radps", [0.1, 0.2, 0.6])
+def test_a_sensors_noise_is_learnt_from_its_samples_whatever_its_truth(noise_radps: float) -> None:
+    """Within 15 % of the variance after 5 s, at half, once and three times the encoders'
+    usual noise, on a truth that steps (a slip cut and restored) as well as curves."""
+    samples = _encoder(np.random.default_rng(7), noise_radps, 5.0)
+    noise = SensorNoise(np.array([1e-4]), SETTINGS.usual_innovation_time_s)
+    used = np.ones(1, bool)
+    for sample in samples:
+        noise.update(np.array([sample]), np.zeros(1), used, DT_S)
+    assert noise.variance[0] == pytest.approx(noise_radps**2, rel=0.15)
+
+
+def test_a_held_sample_is_not_counted_again_and_the_floor_holds() -> None:
+    """At twice the sensor's rate each sample is seen twice, the second time older by a step:
+    the variance learnt is the one learnt at the sensor's rate. A sensor quieter than the
+    floor gives the floor."""
+    samples = _encoder(np.random.default_rng(8), 0.3, 3.0)
+    at_rate = SensorNoise(np.array([1e-4]), SETTINGS.usual_innovation_time_s)
+    twice = SensorNoise(np.array([1e-4]), SETTINGS.usual_innovation_time_s)
+    used = np.ones(1, bool)
+    for sample in samples:
+        at_rate.update(np.array([sample]), np.zeros(1), used, DT_S)
+        twice.update(np.array([sample]), np.zeros(1), used, DT_S / 2)
+        twice.update(np.array([sample]), np.array([DT_S / 2]), used, DT_S / 2)
+    assert twice.variance[0] == pytest.approx(at_rate.variance[0], rel=1e-9)
+    floored = SensorNoise(np.array([0.04]), SETTINGS.usual_innovation_time_s)
+    for sample in _encoder(np.random.default_rng(9), 0.05, 2.0):
+        floored.update(np.array([sample]), np.zeros(1), used, DT_S)
+    assert floored.variance[0] == 0.04
 
 
 def test_too_small_a_covariance_is_scaled_up() -> None:

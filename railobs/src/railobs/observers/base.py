@@ -131,6 +131,9 @@ class Observer(abc.ABC):
         self._initial: object = None
         self._start_pending = False
         self._held_inputs = np.zeros(len(self.input_names))
+        self.measurement_ages_s = np.full(len(self.measurement_names), np.inf)
+        """This step's measurements' ages, for an observer that tells a new sample from a held
+        one (:class:`~railobs.observers.uncertainty.SensorNoise`)."""
         self._all_valid = np.ones(len(self.estimate_names), dtype=bool)
         self._none_valid = np.zeros(len(self.estimate_names), dtype=bool)
         self._every_input = np.ones(len(self.input_names), dtype=bool)
@@ -186,6 +189,7 @@ class Observer(abc.ABC):
         usable = _fresh_and_finite(
             measurements, measurement_ages_s, self.settings.max_measurement_age_s
         )
+        self.measurement_ages_s = measurement_ages_s
         nis = math.nan
         if usable is None:
             usable = self._every_measurement
@@ -252,6 +256,9 @@ class Observer(abc.ABC):
         self._first_measured_s = None
         self._converged = False
         self._held_inputs = np.zeros(len(self.input_names))
+        self.measurement_ages_s = np.full(len(self.measurement_names), np.inf)
+        """This step's measurements' ages, for an observer that tells a new sample from a held
+        one (:class:`~railobs.observers.uncertainty.SensorNoise`)."""
         self._start_pending = True
 
     def _time_step(self, time_s: float) -> float:

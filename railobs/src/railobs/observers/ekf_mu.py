@@ -11,7 +11,8 @@ random walk:
     x = [\\omega_{ij}, \\omega_R, \\mu_{ij}], \\qquad
     \\dot\\omega_{ij} = (T_{ij} - r_W F_x(w_{ij}, v, \\mu_{ij})) / J_W, \\quad
     \\dot\\omega_R = r_R \\textstyle\\sum F_{x,ij} / J_R, \\quad
-    \\dot\\mu_{ij} = \\nu_{ij}, \\; E[\\nu^2] = q_\\mu
+    \\dot\\mu_{ij} = \\nu_{ij}, \\; E[\\nu^2] = q_{seen} + (q_\\mu - q_{seen})(1 - s_{ij}),
+    \\quad s_{ij} = \\min(|\\partial F_{x,ij} / \\partial\\mu_{ij}| / F_z, 1)
 
 so the measurement update moves each friction coefficient exactly as far as
 its wheel's and the roller's innovations say, weighted by how much the force
@@ -19,8 +20,17 @@ depends on it (``dFx/dmu0`` in the Jacobian), above a roller speed where the
 slip ratio means something (``friction_min_speed_mps``): while a wheel coasts that
 partial vanishes, the friction holds its last observed value and its variance
 grows by ``q_mu`` per second, and the published ``sigma_mu`` says it is not
-observable now. No belief is returned to; the initial belief is only the
+observable now. While the contact uses all of its friction the random walk is
+``q_seen``, ten times slower: a friction followed at ``q_mu`` takes the encoders'
+noise into the wheels' modelled speeds (over the sweep, 0.76 % of speed RMS at
+worst against 0.6 %). No belief is returned to; the initial belief is only the
 start, with variance ``sigma_prior^2``.
+
+``Z`` is what the encoders' noise is, learnt from their own samples
+(:class:`~railobs.observers.uncertainty.SensorNoise`), at least ``measurement_noise``:
+a filter told 0.2 rad/s of an encoder giving 0.6 followed that noise into its
+frictions. A wheel whose innovations stand off 0 over ``T_lost`` is taken again
+from its encoder (:meth:`EkfMu._correct`).
 
 Prediction is the linearly implicit Euler step with the analytic Jacobian
 (as in ``ekf-pe``), ``Phi = (I - hJ)^-1``, ``x^- = x + h Phi f``,
@@ -43,7 +53,12 @@ from railobs.observers import ekf_mu_kernel as kernel
 from railobs.observers.base import Observer, ObserverSettings
 from railobs.observers.ekf_mu_kernel import SPEEDS
 from railobs.observers.ekf_pe import EkfPe
-from railobs.observers.uncertainty import Consistency, passed_noise
+from railobs.observers.uncertainty import (
+    Consistency,
+    SensorNoise,
+    passed_noise,
+    running_mean_weight,
+)
 from railobs.plants.base import Plant
 from railobs.plants.running_gear import (
     INPUT_NAMES,
@@ -61,9 +76,18 @@ class EkfMuTuning:
     process_noise: tuple[float, ...] = (0.1, 0.1, 0.1, 0.1, 0.001)
     """The speeds' ``Q`` diagonal, (rad/s)^2 per second: the model's torque and inertia errors."""
     measurement_noise: tuple[float, ...] = (0.04, 0.04, 0.04, 0.04, 2e-4)
-    """``Z`` diagonal, (rad/s)^2: the encoders' noise and resolution."""
+    """``Z`` diagonal, (rad/s)^2: the least the encoders' noise and resolution may be; the
+    filter learns what they are (:class:`~railobs.observers.uncertainty.SensorNoise`)."""
     friction_noise_per_s: float = field(default=0.01, metadata=bounds(gt=0))
-    """``q_mu``, 1/s: how fast the track's friction may move unseen (0.1 in one second)."""
+    """``q_mu``, 1/s: how fast the track's friction may move unseen (0.1 in one second) ..."""
+    seen_friction_noise_per_s: float = field(default=0.001, metadata=bounds(gt=0))
+    """... and while its contact uses all of it (0.03 in a second: a ramp of 0.15 over a run
+    is 0.01 a second; a sudden drop is the lost wheel's rule)."""
+    lost_wheel_time_s: float = field(default=0.02, metadata=bounds(gt=0))
+    """``T_lost``: over how long a wheel's innovations must stand off 0 ..."""
+    lost_wheel_sigmas: float = field(default=5.0, metadata=bounds(gt=0))
+    """... by more than this many of their noise-only deviations for the filter to take the
+    wheel again from its encoder (on noise alone: once in ~10^6 windows)."""
     initial_speed_variance: float = field(default=0.1, metadata=bounds(gt=0))
     initial_friction_std: float = field(default=0.1, metadata=bounds(gt=0))
     """``sigma_prior``: how far the belief may be off (issue 11's +-0.1)."""
@@ -86,6 +110,7 @@ class EkfMu(Observer):
     estimate_names = EkfPe.estimate_names
     snapshot_attributes = (
         *("x", "p", "_contacts", "_rates", "_consistency.state", "_passed_noise"),
+        *("_sensor_noise.state", "_lost"),
     )
 
     def __init__(
@@ -103,8 +128,13 @@ class EkfMu(Observer):
         self.tuning = tuning
         self.wheel_load_n = plant.normal_force_n
         self._constants = plant.kernel_constants
-        self._q_rate = np.diag([*tuning.process_noise, *[tuning.friction_noise_per_s] * 4])
-        self._z = np.array(tuning.measurement_noise)
+        self._speed_noise = np.array(tuning.process_noise, dtype=float)
+        self._friction_noise = (tuning.seen_friction_noise_per_s, tuning.friction_noise_per_s)
+        self._sensor_noise = SensorNoise(
+            np.array(tuning.measurement_noise), settings.uncertainty.usual_innovation_time_s
+        )
+        self._z = self._sensor_noise.variance
+        self._lost = (np.zeros(SPEEDS), np.zeros(SPEEDS))
         wheel = initial_speed_mps / plant.wheel_radius_m
         self.x = np.array(
             [wheel] * 4 + [initial_speed_mps / plant.roller_radius_m] + [initial_mu0] * 4
@@ -129,12 +159,29 @@ class EkfMu(Observer):
     def _predict(self, dt_s: float, inputs: FloatArray) -> None:
         """Compiled: :func:`~railobs.observers.ekf_mu_kernel.predict`."""
         self.x, self.p, self._rates, self._contacts = kernel.predict(
-            self.x, self.p, inputs, self._constants, self._q_rate, dt_s, self._mu_bounds
+            self.x,
+            self.p,
+            inputs,
+            self._constants,
+            self._speed_noise,
+            self._friction_noise,
+            dt_s,
+            self._mu_bounds,
         )
         self._dt_s = dt_s
 
     def _correct(self, measurements: FloatArray, usable: np.ndarray) -> tuple[FloatArray, float]:
-        """Compiled: :func:`~railobs.observers.ekf_mu_kernel.update`."""
+        """The update (compiled: :func:`~railobs.observers.ekf_mu_kernel.update`) with ``Z`` the
+        encoders' noise as learnt from their samples, then the lost wheels' rule
+        (:func:`~railobs.observers.ekf_mu_kernel.reacquire`): a wheel whose innovations stand
+        off 0 over ``T_lost`` is taken again from its encoder, its friction's variance back to
+        at least the belief's. Where the model has the wheel rolling at a friction it does
+        not have (a start at a belief above the track's), the contact's stiffness holds the
+        wheel's covariance to nothing and with it the gain: the wheel spins up unseen by the
+        filter until its slip saturates the model's contact too (half a second at a belief
+        0.12 over the track, 2.5 rad/s off)."""
+        self._sensor_noise.update(measurements, self.measurement_ages_s, usable, self._dt_s)
+        self._z = self._sensor_noise.variance
         used = np.flatnonzero(usable)
         lag = self.settings.measurement_lag_s * self._rates
         prior = np.diag(self.p)[:SPEEDS].copy()
@@ -154,6 +201,21 @@ class EkfMu(Observer):
         )
         full_innovation, variance = np.zeros(SPEEDS), np.ones(SPEEDS)
         full_innovation[used], variance[used] = innovation, variances
+        self.x, self.p, self._lost, taken = kernel.reacquire(
+            self.x,
+            self.p,
+            self._lost,
+            full_innovation,
+            variance,
+            usable,
+            measurements,
+            self._z + lag * lag,
+            running_mean_weight(self._dt_s, self.tuning.lost_wheel_time_s),
+            self.tuning.lost_wheel_sigmas,
+            self.tuning.initial_friction_std**2,
+        )
+        if taken:
+            self._contacts = self._contacts_at(self.x)
         self._consistency.update(full_innovation, variance, usable, self._dt_s)
         self._passed_noise = passed_noise(
             prior, self._z, lag * lag, self._consistency.usual_mean_square
@@ -176,7 +238,11 @@ class EkfMu(Observer):
         measurement half a window late);
         each creep force's along its partials ``g = dFx/d(omega_ij, omega_R, mu_ij)``:
         ``sigma_F^2 = g P g^T``; each friction's with the wheel load's uncertainty,
-        ``(mu epsilon_Fz)^2``. Compiled:
+        ``(mu epsilon_Fz)^2``, and with how far the friction could be off at a slip two
+        deviations nearer 0 (:func:`~railobs.observers.ekf_mu_kernel._edge_std`): at the
+        edge of adhesion a filter settles on the least friction that carries the force,
+        sure of it, while the wheel may be rolling well inside it (braking at 0.36, a
+        friction of 0.19 said to 0.01). Compiled:
         :func:`~railobs.observers.ekf_mu_kernel.estimate_std`."""
         return kernel.estimate_std(
             self.p,
@@ -185,6 +251,7 @@ class EkfMu(Observer):
             self._passed_noise + (self.settings.measurement_lag_s * self._rates) ** 2,
             self._contacts,
             self.x,
+            self._constants,
             self._std_geometry,
         )
 

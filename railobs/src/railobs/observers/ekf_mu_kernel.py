@@ -20,6 +20,7 @@ from numba import types
 
 from railobs.compiled import compiled
 from railobs.contact.polach import FloatArray
+from railobs.contact.polach_kernel import contact_point
 from railobs.observers.linalg_kernel import (
     cholesky,
     innovation_and_covariance,
@@ -32,6 +33,7 @@ from railobs.plants.running_gear_kernel import VECTOR, rates_and_jacobian
 
 F8 = types.float64
 MATRIX = types.float64[:, ::1]
+MASK = types.Array(types.boolean, 1, "A", readonly=True)
 SPEEDS = 5
 STATES = 9
 
@@ -42,23 +44,35 @@ def _clip_frictions(x: FloatArray, mu_min: float, mu_max: float) -> None:
         x[i] = min(max(x[i], mu_min), mu_max)
 
 
-@compiled(VECTOR, MATRIX, VECTOR, VECTOR, MATRIX, F8, types.UniTuple(F8, 2))
+@compiled(VECTOR, MATRIX, VECTOR, VECTOR, VECTOR, types.UniTuple(F8, 2), F8, types.UniTuple(F8, 2))
 def predict(
     x: FloatArray,
     p: FloatArray,
     torques_nm: FloatArray,
     constants: FloatArray,
-    q_rate: FloatArray,
+    speed_noise: FloatArray,
+    friction_noise: tuple[float, float],
     dt_s: float,
     mu_bounds: tuple[float, float],
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """``x^- = x + h Phi f``, ``P^- = Phi (P + Q h) Phi^T`` with ``Phi = (I - h J)^-1`` (the
     frictions' own rate is zero); returns the prior state, its covariance, the speeds' rates
-    and the contacts at ``x`` (a row a wheel: ``Fx, dFx/dw, dFx/dv, dFx/dmu0``)."""
+    and the contacts at ``x`` (a row a wheel: ``Fx, dFx/dw, dFx/dv, dFx/dmu0``).
+
+    ``Q`` is ``speed_noise`` on the speeds and, on each friction, ``friction_noise``
+    ``(q_seen, q_unseen)`` blended by its contact's sensitivity ``s = |dFx/dmu0| / F_z``
+    (at most 1): ``q_seen + (q_unseen - q_seen)(1 - s)``."""
     rate, speed_jacobian, contacts = rates_and_jacobian(
         x[:SPEEDS], torques_nm, x[SPEEDS:], constants
     )
     r_wheel, r_roller, j_wheel, j_roller = constants[0], constants[1], constants[2], constants[3]
+    q_seen, q_unseen = friction_noise
+    noise = p.copy()
+    for i in range(SPEEDS):
+        noise[i, i] += speed_noise[i] * dt_s
+    for i in range(4):
+        sensitivity = min(abs(contacts[i, 3]) / constants[4], 1.0)
+        noise[SPEEDS + i, SPEEDS + i] += (q_seen + (q_unseen - q_seen) * (1.0 - sensitivity)) * dt_s
     step_matrix = np.eye(STATES)
     for i in range(SPEEDS):
         for j in range(SPEEDS):
@@ -77,7 +91,7 @@ def predict(
         if i < SPEEDS:
             rates[i] = step
     _clip_frictions(x_prior, mu_bounds[0], mu_bounds[1])
-    p_prior = sandwich(phi, p + q_rate * dt_s)
+    p_prior = sandwich(phi, noise)
     return x_prior, p_prior, rates, contacts
 
 
@@ -131,7 +145,85 @@ def update(
     return x, p, contacts, innovation, variances, nis
 
 
-@compiled(MATRIX, F8, VECTOR, VECTOR, MATRIX, VECTOR, types.UniTuple(F8, 3))
+LostState = tuple[FloatArray, FloatArray]
+"""Per speed: the normalised innovations' running mean over ``T_lost`` and that mean's
+variance per unit of the noise's."""
+
+
+@compiled(
+    *(VECTOR, MATRIX, types.UniTuple(VECTOR, 2), VECTOR, VECTOR, MASK, VECTOR, VECTOR),
+    *(F8, F8, F8),
+)
+def reacquire(
+    x: FloatArray,
+    p: FloatArray,
+    lost: LostState,
+    innovation: FloatArray,
+    variance: FloatArray,
+    usable: np.ndarray,
+    measurements: FloatArray,
+    measurement_variance: FloatArray,
+    weight: float,
+    sigmas: float,
+    friction_variance: float,
+) -> tuple[FloatArray, FloatArray, LostState, int]:
+    """Take again the wheels the filter has lost (:meth:`railobs.observers.ekf_mu.EkfMu._correct`):
+    per used speed, the running mean ``m`` of ``r / sqrt(S)`` with ``weight`` and its
+    variance per unit of the noise's, ``v <- (1 - w)^2 v + w^2``; a wheel whose
+    ``m^2 > sigmas^2 v`` starts again from its measurement, with the measurement's variance
+    and no correlation, and its friction's variance at least ``friction_variance``.
+    Returns the state, the covariance, the new running means and how many wheels were taken."""
+    mean, share = lost[0].copy(), lost[1].copy()
+    x_new, p_new = x.copy(), p.copy()
+    taken = 0
+    for i in range(SPEEDS):
+        if not usable[i]:
+            continue
+        mean[i] += weight * (innovation[i] / math.sqrt(variance[i]) - mean[i])
+        share[i] = (1.0 - weight) ** 2 * share[i] + weight * weight
+        if i == SPEEDS - 1 or mean[i] * mean[i] <= sigmas * sigmas * share[i]:
+            continue
+        friction = SPEEDS + i
+        kept = p_new[friction, friction]
+        for k in range(STATES):
+            p_new[i, k] = p_new[k, i] = 0.0
+            p_new[friction, k] = p_new[k, friction] = 0.0
+        x_new[i] = measurements[i]
+        p_new[i, i] = measurement_variance[i]
+        p_new[friction, friction] = max(kept, friction_variance)
+        mean[i] = 0.0
+        taken += 1
+    return x_new, p_new, (mean, share), taken
+
+
+@compiled()
+def _edge_std(
+    x: FloatArray, p: FloatArray, scale: float, contacts: FloatArray, constants: FloatArray, i: int
+) -> float:
+    """The friction's deviation from where contact ``i`` works: the friction the force would
+    need at a slip ``2 sigma_w`` nearer 0, ``mu + (|Fx| - |Fx(w')|) / |dFx/dmu0(w')|``, off
+    the estimate by twice this (at most 1; 0 where that slip gives the force already)."""
+    r_wheel, r_roller, fz = constants[0], constants[1], constants[4]
+    polach = (constants[5], constants[6], constants[7], constants[8], constants[9], constants[10])
+    v = r_roller * x[4]
+    w = r_wheel * x[i] - v
+    slip_variance = scale * (
+        r_wheel * r_wheel * p[i, i]
+        - 2.0 * r_wheel * r_roller * p[i, 4]
+        + r_roller * r_roller * p[4, 4]
+    )
+    shift = 2.0 * math.sqrt(max(slip_variance, 0.0))
+    if abs(w) <= shift:  # the slip's sign is not known: nothing tells the friction
+        return 1.0
+    nearer = w - shift if w > 0.0 else w + shift
+    force, _, _, d_mu = contact_point(nearer, v, fz, x[SPEEDS + i], polach)
+    missing = abs(contacts[i, 0]) - abs(force)
+    if missing <= 0.0:
+        return 0.0
+    return min(missing / max(abs(d_mu), 1e-9), 1.0) / 2.0
+
+
+@compiled(MATRIX, F8, VECTOR, VECTOR, MATRIX, VECTOR, VECTOR, types.UniTuple(F8, 3))
 def estimate_std(
     p: FloatArray,
     consistency_factor: float,
@@ -139,6 +231,7 @@ def estimate_std(
     unheld_variance: FloatArray,
     contacts: FloatArray,
     x: FloatArray,
+    constants: FloatArray,
     geometry: tuple[float, float, float],
 ) -> FloatArray:
     """``sigma`` of every estimate (the equations: :meth:`railobs.observers.ekf_mu.EkfMu._std`):
@@ -152,7 +245,8 @@ def estimate_std(
         sigma[i] = math.sqrt(p[i, i] * scale + excess[i] * excess[i] + unheld_variance[i])
     for i in range(4):
         load = load_rel * x[SPEEDS + i]
-        sigma[5 + i] = math.sqrt(p[SPEEDS + i, SPEEDS + i] * scale + load * load)
+        edge = _edge_std(x, p, scale, contacts, constants, i)
+        sigma[5 + i] = math.sqrt(p[SPEEDS + i, SPEEDS + i] * scale + load * load + edge * edge)
         index = (i, 4, SPEEDS + i)
         g = (
             r_wheel * contacts[i, 1],

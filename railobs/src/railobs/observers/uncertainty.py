@@ -19,6 +19,14 @@ The pieces the observers build their ``sigma`` from:
   ``K^2 max(0, <r^2>_long - P^- - (T_lag domega/dt)^2 - Z)`` per measured quantity,
   with ``K = P^- / (P^- + Z)`` (the roller's encoder 3x noisier than its ``Z``, the
   estimate following it at ``K`` ~1).
+- :class:`SensorNoise`: what a sensor's noise is, learnt from its own samples rather than
+  told (an encoder 3x noisier than its ``Z`` makes a filter follow the noise, and its
+  friction states with it): a sample's second difference against the two before it,
+  ``d = y_k - 2 y_{k-1} + y_{k-2}``, has variance ``6 sigma^2`` for white noise
+  ``sigma``, whatever the model; the truth's own share, ``h^2 (d^2y/dt^2) h^2``, is a
+  hundredth of it at an encoder's 2 ms except where a slip jumps. The variance is the
+  running mean of ``d^2 / 6`` over ``T_long``, a plain mean over the first samples, each
+  term at most ``3^2`` times the variance so far (a jump of the truth counts as 3 sigma).
 - :class:`FrictionConfidence`: a friction coefficient is seen only through the
   force it limits. With ``s = (dFx/dmu0) / F_z`` the contact's sensitivity
   (0 while coasting or at small slip, 1 in full slide), the observed share
@@ -108,10 +116,12 @@ class UncertaintySettings:
     """``sigma_seen``: the friction estimate's deviation while the contact uses all of it."""
     mu_memory_s: float = field(default=1.0, metadata=bounds(gt=0))
     """``T_mu``: how long a stretch of force keeps the friction observed (**assumed**)."""
-    wheel_load_std_rel: float = field(default=0.075, metadata=bounds(ge=0, le=0.5))
-    """``epsilon_Fz``: the wheel load's relative uncertainty (**assumed**: +-15 % with the
-    vehicle's load, as ``2 sigma``; a load the model does not know reads as friction, so
-    above ``mu`` ~0.27 the friction is never known to 0.02)."""
+    wheel_load_std_rel: float = field(default=0.088, metadata=bounds(ge=0, le=0.5))
+    """``epsilon_Fz``: the relative uncertainty a wheel load the model does not know gives a
+    friction estimate (**assumed**: the load +-15 % with the vehicle's, as ``2 sigma``; a load
+    ``(1 + delta) F_z`` reads as the friction ``(1 + delta) mu``, the estimate off by up to
+    ``0.15 / 0.85`` of itself: ``2 sigma = 17.6 %``; so above ``mu`` ~0.23 the friction is
+    never known to 0.02)."""
     mass_std_rel: float = field(default=0.1, metadata=bounds(ge=0, le=0.5))
     """``sigma_M / M``: the vehicle mass's relative uncertainty (**assumed**: +-20 % with its
     load, as ``2 sigma``)."""
@@ -334,6 +344,87 @@ def passed_noise(
         )
         passed[i] = gain * gain * max(unexplained, 0.0)
     return passed
+
+
+SensorNoiseState = tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]
+"""What a :class:`SensorNoise` holds, as a snapshot takes it."""
+NOISE_CLIP = 3.0
+"""A sample's share of :class:`SensorNoise`'s variance is at most this many deviations."""
+
+
+class SensorNoise:
+    """Each channel's white-noise variance, from its samples' second differences (the
+    module's equation), never below ``floor``."""
+
+    def __init__(self, floor: FloatArray, time_constant_s: float) -> None:
+        self._floor = np.array(floor, dtype=float)
+        self._time_constant_s = time_constant_s
+        nan = np.full(self._floor.size, np.nan)
+        self.state = (self._floor.copy(), nan, nan.copy(), nan.copy(), np.zeros(self._floor.size))
+
+    def update(
+        self, samples: FloatArray, ages_s: FloatArray, used: np.ndarray, dt_s: float
+    ) -> None:
+        """``samples`` and their ``ages_s`` per channel at a step of ``dt_s``; a sample is
+        new where it is younger than the last one would be now (a held sample ages by
+        ``dt_s``)."""
+        self.state = _sensor_noise_step(
+            self.state,
+            np.asarray(samples, dtype=float),
+            np.asarray(ages_s, dtype=float),
+            np.asarray(used, dtype=np.bool_),
+            dt_s,
+            self._time_constant_s,
+        )
+
+    @property
+    def variance(self) -> FloatArray:
+        """Per channel: the learnt variance, at least the floor."""
+        return np.maximum(self._variance, self._floor)
+
+    @property
+    def state(self) -> SensorNoiseState:
+        """For a snapshot: the variance, the last two samples, the last one's age and the
+        samples counted (rebound, never mutated, by updates)."""
+        return self._variance, self._last, self._before, self._last_age_s, self._count
+
+    @state.setter
+    def state(self, value: SensorNoiseState) -> None:
+        self._variance, self._last, self._before, self._last_age_s, self._count = value
+
+
+@compiled(types.UniTuple(VECTOR, 5), VECTOR, VECTOR, MASK, F8, F8)
+def _sensor_noise_step(
+    state: SensorNoiseState,
+    samples: FloatArray,
+    ages_s: FloatArray,
+    used: np.ndarray,
+    dt_s: float,
+    time_constant_s: float,
+) -> SensorNoiseState:
+    """:meth:`SensorNoise.update`'s new state, compiled: per new sample of a used channel,
+    ``d^2 / 6`` (at most :data:`NOISE_CLIP` squared times the variance) into the running
+    mean, whose weight is ``1 / n`` over the first ``n`` samples, then
+    ``1 - exp(-gap / T)`` with ``gap`` the time since the sample before."""
+    variance, last, before = state[0].copy(), state[1].copy(), state[2].copy()
+    last_age_s, count = state[3].copy(), state[4].copy()
+    for i in range(samples.size):
+        if not used[i]:
+            last_age_s[i] += dt_s
+            continue
+        held_age_s = last_age_s[i] + dt_s  # NaN before the first sample: that one is new
+        last_age_s[i] = ages_s[i]
+        if ages_s[i] >= held_age_s - 0.5 * dt_s:
+            continue
+        if not math.isnan(before[i]):
+            curvature = samples[i] - 2.0 * last[i] + before[i]
+            square = min(curvature * curvature / 6.0, NOISE_CLIP * NOISE_CLIP * variance[i])
+            count[i] += 1.0
+            gap_weight = 1.0 - math.exp(-max(held_age_s - ages_s[i], 0.0) / time_constant_s)
+            weight = max(gap_weight, 1.0 / count[i])
+            variance[i] += weight * (square - variance[i])
+        before[i], last[i] = last[i], samples[i]
+    return variance, last, before, last_age_s, count
 
 
 class FrictionConfidence:
