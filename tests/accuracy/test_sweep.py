@@ -13,12 +13,12 @@ import pytest
 from railobs_sim.reference import integration_error
 from railobs_sim.runner import simulate
 from railobs_sim.scenario import parse_scenario
-from railobs_sim.sweep import CaseResult, Variation, run_case, variations
+from railobs_sim.sweep import UNEQUIPPED, CaseResult, Variation, run_case, variations
 
 SEED = 2026
 SUBSET = {"running-gear": 4, "locomotive": 2}
 BASELINES = ("open-loop", "wheel-speed")
-HELD_TO_THEIR_SIGMA = ("ekf-mu", "robust-lmi", "mass-ekf")
+HELD_TO_THEIR_SIGMA = ("ekf-mu", f"ekf-mu{UNEQUIPPED}", "robust-lmi", "mass-ekf")
 """The observers whose valid estimates are held to 5 % beyond 3 sigma here. ekf-pe's wheel
 speeds (paper 1's loose Z) are held to 10 %: over the full sweep they are up to 5.3 % (37 %
 before their sigma counted the innovations' mean); ``docs/sweep.md``."""

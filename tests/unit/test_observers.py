@@ -180,9 +180,10 @@ def test_absurd_measurements_never_give_a_non_finite_estimate() -> None:
 def test_a_covariance_gone_non_finite_is_a_rejected_step_not_a_crash(name: str) -> None:
     observer, _ = _observer(name, "running-gear")
     speeds = observer.x[:5].copy()
-    good = observer.step(0.002, np.ones(4), np.zeros(4), speeds, np.zeros(5))
+    inputs = np.ones(len(observer.input_names))
+    good = observer.step(0.002, inputs, 0.0 * inputs, speeds, np.zeros(5))
     observer.p = np.full(observer.p.shape, np.nan)  # S = P + Z is then not positive definite
-    estimate = observer.step(0.004, np.ones(4), np.zeros(4), speeds, np.zeros(5))
+    estimate = observer.step(0.004, inputs, 0.0 * inputs, speeds, np.zeros(5))
     assert estimate.health & Health.REJECTED
     np.testing.assert_array_equal(estimate.values, good.values)  # the last good step, held
 
@@ -312,3 +313,32 @@ def test_ekf_mu_takes_again_a_wheel_it_has_lost_and_never_one_it_has_not() -> No
     assert np.count_nonzero(p_new[1]) == 1 and np.count_nonzero(p_new[:, 6]) == 1
     assert p_new[6, 6] == 0.01
     assert np.array_equal(np.delete(x_new, 1), np.delete(x, 1))
+
+
+def test_ekf_mu_publishes_its_friction_for_the_load_its_wheel_modules_measure() -> None:
+    """The creep force depends on friction and load only as their product: told by its load
+    cells that a wheel carries 0.9 of the nominal load, ekf-mu publishes that wheel's
+    friction over 0.9, and nothing else changes. Without the cells (a vehicle lacks them) it
+    publishes for the nominal load, and no step is flagged for an input missing."""
+    from railobs.observers.ekf_mu import LOAD_NAMES
+
+    run = _run("paper1-case1")
+    results = []
+    for loads_n in (None, 0.9 * 85.0):
+        observer, _ = _observer("ekf-mu", "running-gear")
+        ticks = 0.002 * np.arange(1, 1001)
+        u, u_age = latest_values(run.measurements, observer.input_names, ticks)
+        y, y_age = latest_values(run.measurements, observer.measurement_names, ticks)
+        loads = [observer.input_names.index(name) for name in LOAD_NAMES]
+        u[:, loads] = np.nan if loads_n is None else loads_n
+        u_age[:, loads] = np.inf if loads_n is None else 0.0
+        estimates = [
+            observer.step(float(t), u[k], u_age[k], y[k], y_age[k]) for k, t in enumerate(ticks)
+        ]
+        assert not any(e.health & Health.INPUT_STALE for e in estimates)
+        results.append(np.array([e.values for e in estimates]))
+    without, with_cells = results
+    mu = [observer.estimate_names.index(f"mu_{w}") for w in ("lr", "ll", "tr", "tl")]
+    others = [i for i in range(len(observer.estimate_names)) if i not in mu]
+    np.testing.assert_array_equal(with_cells[:, others], without[:, others])
+    np.testing.assert_allclose(with_cells[:, mu], without[:, mu] / 0.9, rtol=1e-12)

@@ -128,7 +128,7 @@ def _contact_truth(run: Run, series: np.ndarray, name: str) -> np.ndarray:
 
 def plot_sweep(cases: list[CaseResult], metric: str, path: Path) -> None:
     """Each observer's ``metric`` against every numeric parameter the sweep varied."""
-    from railobs_sim.sweep import metric_values, observers_of
+    from railobs_sim.sweep import labels_of, metric_values
 
     plant = cases[0].variation.plant
     parameters = sorted(
@@ -143,7 +143,7 @@ def plot_sweep(cases: list[CaseResult], metric: str, path: Path) -> None:
         constrained_layout=True,
     )
     fig.suptitle(f"{plant}: {metric} over {len(cases)} sweep cases", fontsize=10)
-    for observer in observers_of(plant):
+    for observer in labels_of(cases):
         errors = metric_values(cases, observer, metric)
         if all(e is None for e in errors):
             continue

@@ -26,6 +26,7 @@ inputs (:func:`railobs_sim.reference.integration_error`).
 from __future__ import annotations
 
 import copy
+import dataclasses
 import functools
 import math
 import tomllib
@@ -213,15 +214,37 @@ def observers_of(plant: str) -> list[str]:
     return [name for name, kind in OBSERVERS.items() if plant in kind.plants]
 
 
+UNEQUIPPED = " (no load cells)"
+"""The label of an observer scored a second time on a case without its optional inputs
+(:attr:`railobs.observers.base.Observer.optional_input_names`: ekf-mu's wheel loads), as a
+vehicle without those sensors would run it."""
+
+
+def labels_of(results: Iterable[CaseResult]) -> list[str]:
+    """Every observer label the results score, in their order."""
+    labels: dict[str, None] = {}
+    for result in results:
+        labels.update(dict.fromkeys(result.metrics))
+    return list(labels)
+
+
 def run_case(variation: Variation, *, against_radau: bool = False) -> CaseResult:
-    """Simulate one variation and score every observer of its plant on it; with
-    ``against_radau``, check the simulated truth against Radau too."""
+    """Simulate one variation and score every observer of its plant on it (one with optional
+    inputs also without them, as :data:`UNEQUIPPED`); with ``against_radau``, check the
+    simulated truth against Radau too."""
     scenario = parse_scenario(variation.document, source=variation.document["scenario"]["name"])
     run = simulate(scenario)
     results: dict[str, dict[str, Any]] = {}
     for observer in observers_of(variation.plant):
-        metrics: Metrics = score(build_for(observer, scenario, run), run)[0]
+        built = build_for(observer, scenario, run)
+        metrics: Metrics = score(built, run)[0]
         results[observer] = metrics.as_dict()
+        optional = built.optional_input_names
+        if optional:
+            kept = {k: v for k, v in run.measurements.items() if k not in optional}
+            unequipped = dataclasses.replace(run, measurements=kept)
+            metrics = score(build_for(observer, scenario, unequipped), unequipped)[0]
+            results[observer + UNEQUIPPED] = metrics.as_dict()
     integration = integration_error(scenario, run) if against_radau else None
     return CaseResult(variation, results, integration)
 

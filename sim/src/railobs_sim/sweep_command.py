@@ -27,8 +27,8 @@ from railobs_sim.reference import FORCE_RMS_SHARE_BOUND, SPEED_RMS_BOUND
 from railobs_sim.sweep import (
     VARY,
     CaseResult,
+    labels_of,
     metric_values,
-    observers_of,
     run_sweep,
     spread,
     variations,
@@ -157,7 +157,7 @@ def markdown(results: dict[str, list[CaseResult]], args: argparse.Namespace) -> 
     for plant, cases in results.items():
         lines += ["", f"## {plant} ({len(cases)} cases)", ""]
         lines += ["| observer | metric | worst | p95 | median |", "|---|---|---|---|---|"]
-        for observer in observers_of(plant):
+        for observer in labels_of(cases):
             for metric in SUMMARY_METRICS:
                 values = metric_values(cases, observer, metric)
                 if all(v is None for v in values):
@@ -175,7 +175,7 @@ def markdown(results: dict[str, list[CaseResult]], args: argparse.Namespace) -> 
             "| worst valid error | worst valid error % | valid beyond 3 sigma (worst) |",
             "|---|---|---|---|---|---|---|",
         ]
-        for observer in observers_of(plant):
+        for observer in labels_of(cases):
             for name in _per_estimate(cases, observer, "not_valid_share"):
                 coverage = _spread_cells(
                     metric_values(cases, observer, f"coverage:{name}"), smaller_is_worse=True

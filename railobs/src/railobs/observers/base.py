@@ -115,6 +115,10 @@ class Observer(abc.ABC):
 
     name: str = ""
     input_names: tuple[str, ...] = ()
+    optional_input_names: tuple[str, ...] = ()
+    """Those of :attr:`input_names` from a sensor a vehicle may lack (a wheel module's load
+    cell): where one is missing or stale the observer is given NaN for it, not its last value,
+    and the step is not flagged ``INPUT_STALE`` for it."""
     measurement_names: tuple[str, ...] = ()
     estimate_names: tuple[str, ...] = ()
 
@@ -137,6 +141,9 @@ class Observer(abc.ABC):
         self._all_valid = np.ones(len(self.estimate_names), dtype=bool)
         self._none_valid = np.zeros(len(self.estimate_names), dtype=bool)
         self._every_input = np.ones(len(self.input_names), dtype=bool)
+        self._optional_inputs = np.array(
+            [name in self.optional_input_names for name in self.input_names], dtype=bool
+        )
         self._every_measurement = np.ones(len(self.measurement_names), dtype=bool)
         for shared in (
             self._all_valid,
@@ -168,8 +175,10 @@ class Observer(abc.ABC):
             self._held_inputs = inputs
             used_inputs = self._every_input
         else:
-            health |= Health.INPUT_STALE
-            self._held_inputs = np.where(good_inputs, inputs, self._held_inputs)
+            if not (good_inputs | self._optional_inputs).all():
+                health |= Health.INPUT_STALE
+            missing = np.where(self._optional_inputs, math.nan, self._held_inputs)
+            self._held_inputs = np.where(good_inputs, inputs, missing)
             used_inputs = good_inputs
 
         if self._start_pending:

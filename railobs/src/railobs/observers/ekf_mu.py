@@ -21,16 +21,19 @@ slip ratio means something (``friction_min_speed_mps``): while a wheel coasts th
 partial vanishes, the friction holds its last observed value and its variance
 grows by ``q_mu`` per second, and the published ``sigma_mu`` says it is not
 observable now. While the contact uses all of its friction the random walk is
-``q_seen``, ten times slower: a friction followed at ``q_mu`` takes the encoders'
+``q_seen``, fifty times slower: a friction followed at ``q_mu`` takes the encoders'
 noise into the wheels' modelled speeds (over the sweep, 0.76 % of speed RMS at
-worst against 0.6 %). No belief is returned to; the initial belief is only the
-start, with variance ``sigma_prior^2``.
+worst against 0.55 %; ``q_seen`` a quarter of that: 0.6 %). No belief is returned
+to; the initial belief is only the start, with variance ``sigma_prior^2``.
 
 ``Z`` is what the encoders' noise is, learnt from their own samples
 (:class:`~railobs.observers.uncertainty.SensorNoise`), at least ``measurement_noise``:
 a filter told 0.2 rad/s of an encoder giving 0.6 followed that noise into its
 frictions. A wheel whose innovations stand off 0 over ``T_lost`` is taken again
-from its encoder (:meth:`EkfMu._correct`).
+from its encoder (:meth:`EkfMu._correct`). The friction published is the one at the
+load the wheel module's load cell measures, where the rig has them
+(:meth:`EkfMu._publish_for_loads`): an untold load of 0.86 of the nominal one made a
+friction of 0.23 read as 0.2, and kept any friction above ~0.23 from being known to 0.02.
 
 Prediction is the linearly implicit Euler step with the analytic Jacobian
 (as in ``ekf-pe``), ``Phi = (I - hJ)^-1``, ``x^- = x + h Phi f``,
@@ -63,6 +66,7 @@ from railobs.plants.base import Plant
 from railobs.plants.running_gear import (
     INPUT_NAMES,
     STATE_NAMES,
+    WHEELS,
     RunningGearParams,
     RunningGearPlant,
 )
@@ -80,9 +84,9 @@ class EkfMuTuning:
     filter learns what they are (:class:`~railobs.observers.uncertainty.SensorNoise`)."""
     friction_noise_per_s: float = field(default=0.01, metadata=bounds(gt=0))
     """``q_mu``, 1/s: how fast the track's friction may move unseen (0.1 in one second) ..."""
-    seen_friction_noise_per_s: float = field(default=0.001, metadata=bounds(gt=0))
-    """... and while its contact uses all of it (0.03 in a second: a ramp of 0.15 over a run
-    is 0.01 a second; a sudden drop is the lost wheel's rule)."""
+    seen_friction_noise_per_s: float = field(default=2e-4, metadata=bounds(gt=0))
+    """... and while its contact uses all of it (0.014 in a second: a ramp of 0.15 over a run
+    is 0.008 a second; a sudden drop is the lost wheels' rule's)."""
     lost_wheel_time_s: float = field(default=0.02, metadata=bounds(gt=0))
     """``T_lost``: over how long a wheel's innovations must stand off 0 ..."""
     lost_wheel_sigmas: float = field(default=5.0, metadata=bounds(gt=0))
@@ -101,16 +105,21 @@ class EkfMuTuning:
     true 0.18 look observed."""
 
 
+LOAD_NAMES = tuple(f"normal_force_{wheel}_n" for wheel in WHEELS)
+"""The wheel modules' load cells, where the rig has them."""
+
+
 class EkfMu(Observer):
     """The joint EKF on plant A: speeds and friction coefficients."""
 
     name = "ekf-mu"
-    input_names = INPUT_NAMES
+    input_names = (*INPUT_NAMES, *LOAD_NAMES)
+    optional_input_names = LOAD_NAMES
     measurement_names = STATE_NAMES
     estimate_names = EkfPe.estimate_names
     snapshot_attributes = (
         *("x", "p", "_contacts", "_rates", "_consistency.state", "_passed_noise"),
-        *("_sensor_noise.state", "_lost"),
+        *("_sensor_noise.state", "_lost", "_load_ratio", "_load_std_rel"),
     )
 
     def __init__(
@@ -150,18 +159,20 @@ class EkfMu(Observer):
         (:func:`~railobs.observers.uncertainty.passed_noise`)."""
         self._dt_s = settings.period_s
         self._mu_bounds = (tuning.mu_min, tuning.mu_max)
-        load_rel = settings.uncertainty.wheel_load_std_rel
-        self._std_geometry = (plant.wheel_radius_m, plant.roller_radius_m, load_rel)
+        self._radii = (plant.wheel_radius_m, plant.roller_radius_m)
+        self._load_ratio = np.ones(4)
+        self._load_std_rel = np.full(4, settings.uncertainty.wheel_load_std_rel)
 
     def _contacts_at(self, x: FloatArray) -> FloatArray:
         return rates_and_jacobian(x[:SPEEDS], np.zeros(4), x[SPEEDS:], self._constants)[2]
 
     def _predict(self, dt_s: float, inputs: FloatArray) -> None:
         """Compiled: :func:`~railobs.observers.ekf_mu_kernel.predict`."""
+        self._publish_for_loads(inputs[4:])
         self.x, self.p, self._rates, self._contacts = kernel.predict(
             self.x,
             self.p,
-            inputs,
+            inputs[:4],
             self._constants,
             self._speed_noise,
             self._friction_noise,
@@ -222,9 +233,31 @@ class EkfMu(Observer):
         )
         return innovation, nis
 
+    def _publish_for_loads(self, loads_n: FloatArray) -> None:
+        """The friction published per wheel is the state's for the load its wheel module
+        measures, where that is at hand (the wheel load's relative uncertainty then the load
+        cell's), else for the nominal load (with ``epsilon_Fz``). The creep force depends on
+        friction and load only as their product (:mod:`railobs.contact.polach`: ``F_x = mu F_z
+        f(eps)``, ``eps ~ s / (mu F_z)``), so the filter's friction at the nominal load is the
+        true friction times ``F_z / F_z,nominal``, exactly, and its speeds and forces do not
+        depend on which load it is published for. A reading outside
+        ``[1/2, 2]`` times the nominal load is not taken for the load (**assumed**)."""
+        nominal = self.wheel_load_n
+        measured = np.isfinite(loads_n) & (loads_n >= 0.5 * nominal) & (loads_n <= 2.0 * nominal)
+        uncertainty = self.settings.uncertainty
+        self._load_ratio = np.where(measured, nominal / np.where(measured, loads_n, 1.0), 1.0)
+        self._load_std_rel = np.where(
+            measured, uncertainty.measured_load_std_rel, uncertainty.wheel_load_std_rel
+        )
+
     def _estimates(self) -> FloatArray:
         return np.concatenate(
-            (self.x, self._contacts[:, 0], (self.plant.roller_radius_m * self.x[4],))
+            (
+                self.x[:SPEEDS],
+                self._load_ratio * self.x[SPEEDS:],
+                self._contacts[:, 0],
+                (self.plant.roller_radius_m * self.x[4],),
+            )
         )
 
     def _settled(self) -> bool:
@@ -252,7 +285,9 @@ class EkfMu(Observer):
             self._contacts,
             self.x,
             self._constants,
-            self._std_geometry,
+            self._load_ratio,
+            self._load_std_rel,
+            self._radii,
         )
 
     def _start_from(self, measurements: FloatArray, usable: np.ndarray) -> None:

@@ -223,7 +223,7 @@ def _edge_std(
     return min(missing / max(abs(d_mu), 1e-9), 1.0) / 2.0
 
 
-@compiled(MATRIX, F8, VECTOR, VECTOR, MATRIX, VECTOR, VECTOR, types.UniTuple(F8, 3))
+@compiled(MATRIX, F8, VECTOR, VECTOR, MATRIX, VECTOR, VECTOR, VECTOR, VECTOR, types.UniTuple(F8, 2))
 def estimate_std(
     p: FloatArray,
     consistency_factor: float,
@@ -232,21 +232,26 @@ def estimate_std(
     contacts: FloatArray,
     x: FloatArray,
     constants: FloatArray,
-    geometry: tuple[float, float, float],
+    load_ratio: FloatArray,
+    load_std_rel: FloatArray,
+    radii: tuple[float, float],
 ) -> FloatArray:
     """``sigma`` of every estimate (the equations: :meth:`railobs.observers.ekf_mu.EkfMu._std`):
     the five speeds, the four frictions, the four creep forces, the roller's surface speed;
-    ``unheld_variance`` is what each speed's variance holds beyond ``P``'s and the excess,
-    ``geometry`` is ``(r_W, r_R, epsilon_Fz)``."""
-    r_wheel, r_roller, load_rel = geometry
+    ``unheld_variance`` is what each speed's variance holds beyond ``P``'s and the excess;
+    per wheel, ``load_ratio`` is ``F_z`` nominal over the load the friction is published for
+    and ``load_std_rel`` that load's relative uncertainty; ``radii`` ``(r_W, r_R)``."""
+    r_wheel, r_roller = radii
     scale = consistency_factor * consistency_factor
     sigma = np.empty(14)
     for i in range(SPEEDS):
         sigma[i] = math.sqrt(p[i, i] * scale + excess[i] * excess[i] + unheld_variance[i])
     for i in range(4):
-        load = load_rel * x[SPEEDS + i]
+        published = load_ratio[i] * x[SPEEDS + i]
+        load = load_std_rel[i] * published
         edge = _edge_std(x, p, scale, contacts, constants, i)
-        sigma[5 + i] = math.sqrt(p[SPEEDS + i, SPEEDS + i] * scale + load * load + edge * edge)
+        seen = load_ratio[i] * load_ratio[i] * (p[SPEEDS + i, SPEEDS + i] * scale + edge * edge)
+        sigma[5 + i] = math.sqrt(seen + load * load)
         index = (i, 4, SPEEDS + i)
         g = (
             r_wheel * contacts[i, 1],

@@ -122,6 +122,9 @@ class UncertaintySettings:
     ``(1 + delta) F_z`` reads as the friction ``(1 + delta) mu``, the estimate off by up to
     ``0.15 / 0.85`` of itself: ``2 sigma = 17.6 %``; so above ``mu`` ~0.23 the friction is
     never known to 0.02)."""
+    measured_load_std_rel: float = field(default=0.01, metadata=bounds(ge=0, le=0.5))
+    """... and a wheel load its wheel module's load cell measures (**assumed**: calibrated to
+    1 % of its load)."""
     mass_std_rel: float = field(default=0.1, metadata=bounds(ge=0, le=0.5))
     """``sigma_M / M``: the vehicle mass's relative uncertainty (**assumed**: +-20 % with its
     load, as ``2 sigma``)."""
