@@ -21,6 +21,7 @@ from numba import types
 from railobs.compiled import compiled
 from railobs.contact.polach import FloatArray
 from railobs.contact.polach_kernel import contact_point
+from railobs.observers.ekf_pe_kernel import SLIP_SIGN_MARGIN
 from railobs.observers.linalg_kernel import (
     cholesky,
     innovation_and_covariance,
@@ -29,7 +30,7 @@ from railobs.observers.linalg_kernel import (
     kalman_gain,
     sandwich,
 )
-from railobs.plants.running_gear_kernel import VECTOR, rates_and_jacobian
+from railobs.plants.running_gear_kernel import VECTOR, rates_and_jacobian, slip_and_std
 
 F8 = types.float64
 MATRIX = types.float64[:, ::1]
@@ -198,25 +199,24 @@ def reacquire(
 
 @compiled()
 def _edge_std(
-    x: FloatArray, p: FloatArray, scale: float, contacts: FloatArray, constants: FloatArray, i: int
+    x: FloatArray,
+    contacts: FloatArray,
+    constants: FloatArray,
+    i: int,
+    slip: float,
+    slip_std: float,
 ) -> float:
     """The friction's deviation from where contact ``i`` works: the friction the force would
     need at a slip ``2 sigma_w`` nearer 0, ``mu + (|Fx| - |Fx(w')|) / |dFx/dmu0(w')|``, off
-    the estimate by twice this (at most 1; 0 where that slip gives the force already)."""
-    r_wheel, r_roller, fz = constants[0], constants[1], constants[4]
-    polach = (constants[5], constants[6], constants[7], constants[8], constants[9], constants[10])
-    v = r_roller * x[4]
-    w = r_wheel * x[i] - v
-    slip_variance = scale * (
-        r_wheel * r_wheel * p[i, i]
-        - 2.0 * r_wheel * r_roller * p[i, 4]
-        + r_roller * r_roller * p[4, 4]
-    )
-    shift = 2.0 * math.sqrt(max(slip_variance, 0.0))
-    if abs(w) <= shift:  # the slip's sign is not known: nothing tells the friction
+    the estimate by twice this (at most 1; 0 where that slip gives the force already;
+    1 where the slip's sign is not known, :data:`SLIP_SIGN_MARGIN`)."""
+    shift = SLIP_SIGN_MARGIN * slip_std
+    if abs(slip) <= shift:
         return 1.0
-    nearer = w - shift if w > 0.0 else w + shift
-    force, _, _, d_mu = contact_point(nearer, v, fz, x[SPEEDS + i], polach)
+    polach = (constants[5], constants[6], constants[7], constants[8], constants[9], constants[10])
+    nearer = slip - shift if slip > 0.0 else slip + shift
+    v = constants[1] * x[4]
+    force, _, _, d_mu = contact_point(nearer, v, constants[4], x[SPEEDS + i], polach)
     missing = abs(contacts[i, 0]) - abs(force)
     if missing <= 0.0:
         return 0.0
@@ -249,7 +249,8 @@ def estimate_std(
     for i in range(4):
         published = load_ratio[i] * x[SPEEDS + i]
         load = load_std_rel[i] * published
-        edge = _edge_std(x, p, scale, contacts, constants, i)
+        slip, slip_std = slip_and_std(x, p, scale, i, radii)
+        edge = _edge_std(x, contacts, constants, i, slip, slip_std)
         seen = load_ratio[i] * load_ratio[i] * (p[SPEEDS + i, SPEEDS + i] * scale + edge * edge)
         sigma[5 + i] = math.sqrt(seen + load * load)
         index = (i, 4, SPEEDS + i)
@@ -263,6 +264,8 @@ def estimate_std(
             for b in range(3):
                 variance += g[a] * p[index[a], index[b]] * scale * g[b]
         shown = math.hypot(g[0] * excess[i], g[1] * excess[4])
+        if abs(slip) <= SLIP_SIGN_MARGIN * slip_std:  # near standstill: any force within +-|Fx|
+            shown = math.hypot(shown, contacts[i, 0])
         sigma[9 + i] = math.sqrt(variance + shown * shown)
     sigma[13] = r_roller * sigma[4]
     return sigma

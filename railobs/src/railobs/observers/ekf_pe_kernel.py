@@ -38,7 +38,7 @@ from railobs.observers.linalg_kernel import (
     times_vector,
 )
 from railobs.observers.uncertainty import friction_std
-from railobs.plants.running_gear_kernel import VECTOR, rates_and_jacobian
+from railobs.plants.running_gear_kernel import VECTOR, rates_and_jacobian, slip_and_std
 
 F8 = types.float64
 MATRIX = types.float64[:, ::1]
@@ -59,11 +59,8 @@ def _slip_sign_known(
     Near standstill the speeds' noise straddles 0 and Polach's force, saturated at a slip
     ratio of noise over ``v_min``, flips between ``+-mu F_z``: neither its sign nor the
     friction it would show are known."""
-    r_wheel, r_roller = radii
-    slip = r_wheel * x[i] - r_roller * x[4]
-    wheel, roller = r_wheel * r_wheel * p[i, i], r_roller * r_roller * p[4, 4]
-    variance = scale * (wheel - 2.0 * r_wheel * r_roller * p[i, 4] + roller)
-    return abs(slip) > SLIP_SIGN_MARGIN * math.sqrt(max(variance, 0.0))
+    slip, deviation = slip_and_std(x, p, scale, i, radii)
+    return abs(slip) > SLIP_SIGN_MARGIN * deviation
 
 
 @compiled()

@@ -15,6 +15,8 @@ roller, with ``dFx/domega_ij = r_W dFx/dw`` and
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import types
 
@@ -57,3 +59,17 @@ def rates_and_jacobian(
     rate[4] = rR * roller_force / JR
     jac[4, 4] = rR * roller_slope / JR
     return rate, jac, contacts
+
+
+@compiled()
+def slip_and_std(
+    x: FloatArray, p: FloatArray, scale: float, i: int, radii: tuple[float, float]
+) -> tuple[float, float]:
+    """Wheel ``i``'s slip velocity ``w = r_W omega_i - r_R omega_R`` at the speeds ``x`` and its
+    deviation from their covariance ``P`` (scaled by ``scale``), ``sqrt(c P c^T)`` with
+    ``c = (r_W, -r_R)`` on ``(omega_i, omega_R)``; ``radii`` is ``(r_W, r_R)``."""
+    r_wheel, r_roller = radii
+    slip = r_wheel * x[i] - r_roller * x[4]
+    wheel, roller = r_wheel * r_wheel * p[i, i], r_roller * r_roller * p[4, 4]
+    variance = scale * (wheel - 2.0 * r_wheel * r_roller * p[i, 4] + roller)
+    return slip, math.sqrt(max(variance, 0.0))
