@@ -192,9 +192,9 @@ class Observer(abc.ABC):
         self._predict(dt, self._held_inputs)
         rates = self._measured_rates()
         if rates is not None:  # bring each measured value forward to now along the model
-            measurements = (
-                measurements + (measurement_ages_s + self.settings.measurement_lag_s) * rates
-            )
+            # (over at most the age limit: a value older, or never seen, is not used anyway)
+            age_s = np.minimum(measurement_ages_s, self.settings.max_measurement_age_s)
+            measurements = measurements + (age_s + self.settings.measurement_lag_s) * rates
         usable = _fresh_and_finite(
             measurements, measurement_ages_s, self.settings.max_measurement_age_s
         )
