@@ -82,10 +82,10 @@ def test_the_wheelset_observers_on_a_stop_braking_off_the_papers_cases() -> None
 
 def test_a_friction_said_observable_is_within_the_issues_target() -> None:
     """Wherever a friction estimate is flagged valid (observable now) its mean error is at most
-    0.02 (issue 11's target; ``max_mu_std`` is 0.02). On this subset only ekf-pe says so, in
-    two cases (0.004, 0.009). Over the full sweep ekf-pe meets it (0.018), disturbance-kf
-    (0.027) misses it in a case, and ekf-mu never says its friction is observable
-    (``docs/sweep.md``)."""
+    0.02 (issue 11's target; ``max_mu_std`` is 0.02). Over the full sweep ekf-mu with the
+    rig's load cells 0.004, ekf-pe 0.012, disturbance-kf 0.016, pe-pi 0.015; ekf-mu without
+    load cells misses it (0.035: a wheel load it is not told reads as friction) in cases
+    this subset does not hold (``docs/sweep.md``)."""
     observed = 0
     for result in _all():
         for observer, metrics in result.metrics.items():
@@ -124,8 +124,8 @@ def test_mass_ekf_learns_a_mass_it_is_not_told_and_holds_the_speed_through_a_sli
 
 
 def test_speeds_are_covered_by_their_published_two_sigma() -> None:
-    """The issue's target is 90 %; over the full sweep the worst case is 82-89 % (robust-lmi's
-    wheel speed, ekf-mu's wheels and roller, ekf-pe's wheels 86 %)."""
+    """The issue's target is 90 %; over the full sweep the worst cases are robust-lmi's wheel
+    speed (81 %), mass-ekf's (86 %) and ekf-pe's wheels (86 %); ekf-mu's speeds 98 %."""
     for result in _all():
         for observer, metrics in result.metrics.items():
             if observer in BASELINES:
@@ -133,6 +133,20 @@ def test_speeds_are_covered_by_their_published_two_sigma() -> None:
             for name, coverage in metrics["coverage"].items():
                 if name.endswith(("_radps", "_mps")):
                     assert coverage >= 0.8, (observer, name, coverage, result.variation)
+
+
+@pytest.mark.parametrize("label", ["ekf-mu", f"ekf-mu{UNEQUIPPED}"])
+def test_the_running_gears_default_meets_the_issues_speed_and_coverage_targets(label: str) -> None:
+    """ekf-mu, the gateway's default for the running gear, with and without the rig's load
+    cells: speed RMS within 0.5 % and every estimate with a truth covered by its +-2 sigma
+    90 % of the time (over the full sweep: speed RMS 0.54 % at worst, in a case with 3x the
+    encoders' noise and one side's friction at 0.05; coverage >= 0.98 speeds, 0.94 frictions
+    without load cells, 0.99 with)."""
+    for case in range(SUBSET["running-gear"]):
+        metrics = _case("running-gear", case).metrics[label]
+        assert metrics["speed_rms_rel_err_pct"] <= 0.5, (case, metrics["speed_rms_rel_err_pct"])
+        for name, share in metrics["coverage"].items():
+            assert share >= 0.9, (name, share, case)
 
 
 def test_ekf_pes_friction_is_covered_by_its_published_two_sigma() -> None:

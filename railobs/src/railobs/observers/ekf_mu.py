@@ -121,7 +121,7 @@ class EkfMu(Observer):
     estimate_names = EkfPe.estimate_names
     snapshot_attributes = (
         *("x", "p", "_contacts", "_rates", "_consistency.state", "_passed_noise"),
-        *("_sensor_noise.state", "_lost", "_load_ratio", "_load_std_rel"),
+        *("_sensor_noise.state", "_lost", "_load_ratio", "_load_std_rel", "_mean_mu"),
     )
 
     def __init__(
@@ -146,6 +146,8 @@ class EkfMu(Observer):
         )
         self._z = self._sensor_noise.variance
         self._lost = (np.zeros(SPEEDS), np.zeros(SPEEDS))
+        self._mean_mu = np.full(4, initial_mu0)
+        """Each friction's running mean over ``T_mu``: how far it has moved lately."""
         wheel = initial_speed_mps / plant.wheel_radius_m
         self.x = np.array(
             [wheel] * 4 + [initial_speed_mps / plant.roller_radius_m] + [initial_mu0] * 4
@@ -230,6 +232,8 @@ class EkfMu(Observer):
         if taken:
             self._contacts = self._contacts_at(self.x)
         self._consistency.update(full_innovation, variance, usable, self._dt_s)
+        memory = running_mean_weight(self._dt_s, self.settings.uncertainty.mu_memory_s)
+        self._mean_mu = self._mean_mu + memory * (self.x[SPEEDS:] - self._mean_mu)
         self._passed_noise = passed_noise(
             prior, self._z, lag * lag, self._consistency.usual_mean_square
         )
@@ -281,8 +285,9 @@ class EkfMu(Observer):
         ``Fx^2`` where the slip's sign is not known (near standstill Polach's force,
         saturated at a slip ratio of noise over ``v_min``, flips between ``+-mu F_z`` while
         the true force is small); each friction's with the wheel load's uncertainty,
-        ``(mu epsilon_Fz)^2`` (or the load cell's), and with how far the friction could be
-        off at a slip two deviations nearer 0
+        ``(mu epsilon_Fz)^2`` (or the load cell's), with how far it has moved from its own
+        running mean over ``T_mu`` (one on its way to a new friction lags it by about as much),
+        and with how far it could be off at a slip two deviations nearer 0
         (:func:`~railobs.observers.ekf_mu_kernel._edge_std`): at the edge of adhesion a
         filter settles on the least friction that carries the force, sure of it, while the
         wheel may be rolling well inside it (braking at 0.36, a friction of 0.19 said to
@@ -294,6 +299,7 @@ class EkfMu(Observer):
             self._passed_noise + (self.settings.measurement_lag_s * self._rates) ** 2,
             self._contacts,
             self.x,
+            self._mean_mu,
             self._constants,
             self._load_ratio,
             self._load_std_rel,

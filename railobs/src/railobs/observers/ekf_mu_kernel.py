@@ -223,7 +223,10 @@ def _edge_std(
     return min(missing / max(abs(d_mu), 1e-9), 1.0) / 2.0
 
 
-@compiled(MATRIX, F8, VECTOR, VECTOR, MATRIX, VECTOR, VECTOR, VECTOR, VECTOR, types.UniTuple(F8, 2))
+@compiled(
+    *(MATRIX, F8, VECTOR, VECTOR, MATRIX, VECTOR, VECTOR, VECTOR, VECTOR, VECTOR),
+    types.UniTuple(F8, 2),
+)
 def estimate_std(
     p: FloatArray,
     consistency_factor: float,
@@ -231,6 +234,7 @@ def estimate_std(
     unheld_variance: FloatArray,
     contacts: FloatArray,
     x: FloatArray,
+    mean_mu: FloatArray,
     constants: FloatArray,
     load_ratio: FloatArray,
     load_std_rel: FloatArray,
@@ -238,9 +242,10 @@ def estimate_std(
 ) -> FloatArray:
     """``sigma`` of every estimate (the equations: :meth:`railobs.observers.ekf_mu.EkfMu._std`):
     the five speeds, the four frictions, the four creep forces, the roller's surface speed;
-    ``unheld_variance`` is what each speed's variance holds beyond ``P``'s and the excess;
-    per wheel, ``load_ratio`` is ``F_z`` nominal over the load the friction is published for
-    and ``load_std_rel`` that load's relative uncertainty; ``radii`` ``(r_W, r_R)``."""
+    ``unheld_variance`` is what each speed's variance holds beyond ``P``'s and the excess,
+    ``mean_mu`` each friction's running mean over ``T_mu``; per wheel, ``load_ratio`` is
+    ``F_z`` nominal over the load the friction is published for and ``load_std_rel`` that
+    load's relative uncertainty; ``radii`` is ``(r_W, r_R)``."""
     r_wheel, r_roller = radii
     scale = consistency_factor * consistency_factor
     sigma = np.empty(14)
@@ -251,7 +256,9 @@ def estimate_std(
         load = load_std_rel[i] * published
         slip, slip_std = slip_and_std(x, p, scale, i, radii)
         edge = _edge_std(x, contacts, constants, i, slip, slip_std)
-        seen = load_ratio[i] * load_ratio[i] * (p[SPEEDS + i, SPEEDS + i] * scale + edge * edge)
+        moved = x[SPEEDS + i] - mean_mu[i]
+        filtered = p[SPEEDS + i, SPEEDS + i] * scale + edge * edge + moved * moved
+        seen = load_ratio[i] * load_ratio[i] * filtered
         sigma[5 + i] = math.sqrt(seen + load * load)
         index = (i, 4, SPEEDS + i)
         g = (
