@@ -48,6 +48,7 @@ age and that lag (:meth:`EkfMu._measured_rates`), and the lag's variance,
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -166,6 +167,12 @@ class EkfMu(Observer):
         self._radii = (plant.wheel_radius_m, plant.roller_radius_m)
         self._load_ratio = np.ones(4)
         self._load_std_rel = np.full(4, settings.uncertainty.wheel_load_std_rel)
+        self._load_stds = (
+            settings.uncertainty.measured_load_std_rel,
+            settings.uncertainty.wheel_load_std_rel,
+        )
+        self._weights_dt_s = math.nan
+        self._weights_at_dt = (0.0, 0.0)
 
     def _contacts_at(self, x: FloatArray) -> FloatArray:
         return rates_and_jacobian(x[:SPEEDS], np.zeros(4), x[SPEEDS:], self._constants)[2]
@@ -199,6 +206,7 @@ class EkfMu(Observer):
         self._z = self._sensor_noise.variance
         used = np.flatnonzero(usable)
         lag = self.settings.measurement_lag_s * self._rates
+        lag_variance = lag * lag
         prior = np.diag(self.p)[:SPEEDS].copy()
         frictions_move = (
             self.plant.roller_radius_m * abs(self.x[4]) >= self.tuning.friction_min_speed_mps
@@ -209,11 +217,12 @@ class EkfMu(Observer):
             measurements,
             used,
             self._z,
-            lag * lag,
+            lag_variance,
             self._constants,
             self._mu_bounds,
             frictions_move,
         )
+        lost_weight, memory_weight = self._weights(self._dt_s)
         full_innovation, variance = np.zeros(SPEEDS), np.ones(SPEEDS)
         full_innovation[used], variance[used] = innovation, variances
         self.x, self.p, self._lost, taken = kernel.reacquire(
@@ -224,20 +233,30 @@ class EkfMu(Observer):
             variance,
             usable,
             measurements,
-            self._z + lag * lag,
-            running_mean_weight(self._dt_s, self.tuning.lost_wheel_time_s),
+            self._z + lag_variance,
+            lost_weight,
             self.tuning.lost_wheel_sigmas,
             self.tuning.initial_friction_std**2,
         )
         if taken:
             self._contacts = self._contacts_at(self.x)
         self._consistency.update(full_innovation, variance, usable, self._dt_s)
-        memory = running_mean_weight(self._dt_s, self.settings.uncertainty.mu_memory_s)
-        self._mean_mu = self._mean_mu + memory * (self.x[SPEEDS:] - self._mean_mu)
+        self._mean_mu = self._mean_mu + memory_weight * (self.x[SPEEDS:] - self._mean_mu)
         self._passed_noise = passed_noise(
-            prior, self._z, lag * lag, self._consistency.usual_mean_square
+            prior, self._z, lag_variance, self._consistency.usual_mean_square
         )
         return innovation, nis
+
+    def _weights(self, dt_s: float) -> tuple[float, float]:
+        """A sample's weight in the running means over ``T_lost`` and ``T_mu`` at a step of
+        ``dt_s`` (the service period's, computed once)."""
+        if dt_s != self._weights_dt_s:
+            self._weights_dt_s = dt_s
+            self._weights_at_dt = (
+                running_mean_weight(dt_s, self.tuning.lost_wheel_time_s),
+                running_mean_weight(dt_s, self.settings.uncertainty.mu_memory_s),
+            )
+        return self._weights_at_dt
 
     def _measured_rates(self) -> FloatArray:
         """The speeds' rates over the last prediction: a wheel's encoder is half its window
@@ -255,12 +274,8 @@ class EkfMu(Observer):
         true friction times ``F_z / F_z,nominal``, exactly, and its speeds and forces do not
         depend on which load it is published for. A reading outside
         ``[1/2, 2]`` times the nominal load is not taken for the load (**assumed**)."""
-        nominal = self.wheel_load_n
-        measured = np.isfinite(loads_n) & (loads_n >= 0.5 * nominal) & (loads_n <= 2.0 * nominal)
-        uncertainty = self.settings.uncertainty
-        self._load_ratio = np.where(measured, nominal / np.where(measured, loads_n, 1.0), 1.0)
-        self._load_std_rel = np.where(
-            measured, uncertainty.measured_load_std_rel, uncertainty.wheel_load_std_rel
+        self._load_ratio, self._load_std_rel = kernel.published_loads(
+            loads_n, self.wheel_load_n, self._load_stds
         )
 
     def _estimates(self) -> FloatArray:

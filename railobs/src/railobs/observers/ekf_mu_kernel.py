@@ -146,6 +146,23 @@ def update(
     return x, p, contacts, innovation, variances, nis
 
 
+@compiled(VECTOR, F8, types.UniTuple(F8, 2))
+def published_loads(
+    loads_n: FloatArray, nominal_n: float, stds: tuple[float, float]
+) -> tuple[FloatArray, FloatArray]:
+    """Per wheel, ``F_z`` nominal over the load its friction is published for, and that
+    load's relative uncertainty (:meth:`railobs.observers.ekf_mu.EkfMu._publish_for_loads`):
+    the measured load where it is finite and within ``[1/2, 2]`` times the nominal one, with
+    ``stds[0]``, else the nominal load with ``stds[1]``."""
+    ratio, std_rel = np.ones(4), np.full(4, stds[1])
+    for i in range(4):
+        load = loads_n[i]
+        if 0.5 * nominal_n <= load <= 2.0 * nominal_n:  # False for NaN
+            ratio[i] = nominal_n / load
+            std_rel[i] = stds[0]
+    return ratio, std_rel
+
+
 LostState = tuple[FloatArray, FloatArray]
 """Per speed: the normalised innovations' running mean over ``T_lost`` and that mean's
 variance per unit of the noise's."""

@@ -372,18 +372,8 @@ class SensorNoise:
         new where it is younger than the last one would be now (a held sample ages by
         ``dt_s``)."""
         self.state = _sensor_noise_step(
-            self.state,
-            np.asarray(samples, dtype=float),
-            np.asarray(ages_s, dtype=float),
-            np.asarray(used, dtype=np.bool_),
-            dt_s,
-            self._time_constant_s,
+            self.state, samples, ages_s, used, dt_s, self._time_constant_s
         )
-
-    @property
-    def variance(self) -> FloatArray:
-        """Per channel: the learnt variance, at least the floor."""
-        return np.maximum(self._variance, self._floor)
 
     @property
     def state(self) -> SensorNoiseState:
@@ -394,6 +384,8 @@ class SensorNoise:
     @state.setter
     def state(self, value: SensorNoiseState) -> None:
         self._variance, self._last, self._before, self._last_age_s, self._count = value
+        self.variance = np.maximum(self._variance, self._floor)
+        """Per channel: the learnt variance, at least the floor."""
 
 
 @compiled(types.UniTuple(VECTOR, 5), VECTOR, VECTOR, MASK, F8, F8)
