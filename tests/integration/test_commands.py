@@ -188,4 +188,4 @@ def test_the_sweep_checks_each_cases_truth_against_radau(tmp_path: Path) -> None
     text = page.read_text(encoding="utf-8")
     assert "within the stated bound in 1 of 1 cases" in text
     assert f"| speeds, RMS (rad/s, m/s) | {integration['speed_rms']:.3g} |" in text
-    assert set(case["metrics"]) == {"ekf-pe", "ekf-mu", "open-loop"}
+    assert set(case["metrics"]) == {"ekf-pe", "ekf-mu", "ekf-mu (no load cells)", "open-loop"}

@@ -20,6 +20,7 @@ from railobs.canbus.mapping import BusMapping, load_mapping, shipped_mapping, sh
 from railobs.canbus.multiplex import pages_of
 from railobs.config import ConfigError
 from railobs.observers.base import Health
+from railobs.observers.ekf_mu import EkfMu
 from railobs_gateway.config import BusSettings, GatewayConfig, ObserverEntry, ZenohSettings
 from railobs_gateway.gateway import Gateway
 from railobs_sim.rig import RigEmulator
@@ -177,14 +178,21 @@ def test_the_gateway_estimates_through_another_mapping_what_it_does_through_the_
     tmp_path: Path, bus: str
 ) -> None:
     """Paper 1's rig replayed through the shipped mapping and, frame for frame at the same
-    instants, through another bus's: the estimates agree to 1e-9."""
+    instants, through another bus's: the estimates agree to 1e-9. The example vehicle has no
+    load cells: its frictions are published for the nominal load, the shipped rig's for the
+    load its cells measure (the nominal one here, read to +-0.2 N of 85 N), so those agree
+    to 1 %."""
     path = _mirrored_bus(tmp_path) if bus == "mirrored" else VEHICLE
     ours = _rig_frames(shipped_mapping(), 2.0)
     theirs = _transcoded(ours, shipped_mapping(), load_mapping(path))
     shipped_rows, other_rows = _replayed(ours, None), _replayed(theirs, path)
     assert shipped_rows.keys() == other_rows.keys() and len(shipped_rows) > 900
+    frictions = np.array([name.startswith("mu_") for name in EkfMu.estimate_names])
+    has_cells = "normal_force_lr_n" in load_mapping(path).plants["running-gear"].inputs.values()
+    exact = ~frictions if not has_cells else np.ones_like(frictions)
     for t, values in shipped_rows.items():
-        np.testing.assert_allclose(other_rows[t], values, atol=1e-9, rtol=0)
+        np.testing.assert_allclose(other_rows[t][exact], values[exact], atol=1e-9, rtol=0)
+        np.testing.assert_allclose(other_rows[t][frictions], values[frictions], rtol=0.01)
 
 
 def test_the_vehicle_rigs_own_frames_are_all_used_and_a_lost_page_is_seen_stale() -> None:
