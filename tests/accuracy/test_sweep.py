@@ -84,7 +84,7 @@ def test_a_friction_said_observable_is_within_the_issues_target() -> None:
     """Wherever a friction estimate is flagged valid (observable now) its mean error is at most
     0.02 (issue 11's target; ``max_mu_std`` is 0.02). Over the full sweep ekf-mu with the
     rig's load cells 0.004, ekf-pe 0.012, disturbance-kf 0.016, pe-pi 0.015; ekf-mu without
-    load cells misses it (0.035: a wheel load it is not told reads as friction) in cases
+    load cells misses it (0.033: a wheel load it is not told reads as friction) in cases
     this subset does not hold (``docs/sweep.md``)."""
     observed = 0
     for result in _all():
@@ -140,8 +140,8 @@ def test_the_running_gears_default_meets_the_issues_speed_and_coverage_targets(l
     """ekf-mu, the gateway's default for the running gear, with and without the rig's load
     cells: speed RMS within 0.5 % and every estimate with a truth covered by its +-2 sigma
     90 % of the time (over the full sweep: speed RMS 0.54 % at worst, in a case with 3x the
-    encoders' noise and one side's friction at 0.05; coverage >= 0.98 speeds, 0.94 frictions
-    without load cells, 0.99 with)."""
+    encoders' noise and one side's friction at 0.05; coverage >= 0.98 speeds, 0.99
+    frictions and creep forces)."""
     for case in range(SUBSET["running-gear"]):
         metrics = _case("running-gear", case).metrics[label]
         assert metrics["speed_rms_rel_err_pct"] <= 0.5, (case, metrics["speed_rms_rel_err_pct"])
