@@ -294,7 +294,7 @@ def test_ekf_mu_takes_again_a_wheel_it_has_lost_and_never_one_it_has_not() -> No
     x = np.array([10.0, 10.0, 10.0, 10.0, 5.5, 0.3, 0.3, 0.3, 0.3])
     p = np.full((9, 9), 1e-4) + np.eye(9) * 1e-3
     variance, usable = np.full(5, 0.05), np.ones(5, bool)
-    lost = (np.zeros(5), np.zeros(5))
+    lost = (np.zeros(4), np.zeros(4))
     args = (variance, usable, x + 2.0, np.full(5, 0.04), weight, tuning.lost_wheel_sigmas, 0.01)
     for _ in range(5000):
         innovation = rng.normal(0.0, np.sqrt(variance))

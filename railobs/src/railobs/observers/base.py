@@ -266,8 +266,6 @@ class Observer(abc.ABC):
         self._converged = False
         self._held_inputs = np.zeros(len(self.input_names))
         self.measurement_ages_s = np.full(len(self.measurement_names), np.inf)
-        """This step's measurements' ages, for an observer that tells a new sample from a held
-        one (:class:`~railobs.observers.uncertainty.SensorNoise`)."""
         self._start_pending = True
 
     def _time_step(self, time_s: float) -> float:

@@ -146,7 +146,7 @@ class EkfMu(Observer):
             np.array(tuning.measurement_noise), settings.uncertainty.usual_innovation_time_s
         )
         self._z = self._sensor_noise.variance
-        self._lost = (np.zeros(SPEEDS), np.zeros(SPEEDS))
+        self._lost = (np.zeros(4), np.zeros(4))
         self._mean_mu = np.full(4, initial_mu0)
         """Each friction's running mean over ``T_mu``: how far it has moved lately."""
         wheel = initial_speed_mps / plant.wheel_radius_m

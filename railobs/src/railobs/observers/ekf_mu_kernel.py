@@ -164,7 +164,7 @@ def published_loads(
 
 
 LostState = tuple[FloatArray, FloatArray]
-"""Per speed: the normalised innovations' running mean over ``T_lost`` and that mean's
+"""Per wheel: the normalised innovations' running mean over ``T_lost`` and that mean's
 variance per unit of the noise's."""
 
 
@@ -186,20 +186,20 @@ def reacquire(
     friction_variance: float,
 ) -> tuple[FloatArray, FloatArray, LostState, int]:
     """Take again the wheels the filter has lost (:meth:`railobs.observers.ekf_mu.EkfMu._correct`):
-    per used speed, the running mean ``m`` of ``r / sqrt(S)`` with ``weight`` and its
-    variance per unit of the noise's, ``v <- (1 - w)^2 v + w^2``; a wheel whose
+    per used wheel speed (the first four), the running mean ``m`` of ``r / sqrt(S)`` with
+    ``weight`` and its variance per unit of the noise's, ``v <- (1 - w)^2 v + w^2``; a wheel whose
     ``m^2 > sigmas^2 v`` starts again from its measurement, with the measurement's variance
     and no correlation, and its friction's variance at least ``friction_variance``.
     Returns the state, the covariance, the new running means and how many wheels were taken."""
     mean, share = lost[0].copy(), lost[1].copy()
     x_new, p_new = x.copy(), p.copy()
     taken = 0
-    for i in range(SPEEDS):
+    for i in range(4):
         if not usable[i]:
             continue
         mean[i] += weight * (innovation[i] / math.sqrt(variance[i]) - mean[i])
         share[i] = (1.0 - weight) ** 2 * share[i] + weight * weight
-        if i == SPEEDS - 1 or mean[i] * mean[i] <= sigmas * sigmas * share[i]:
+        if mean[i] * mean[i] <= sigmas * sigmas * share[i]:
             continue
         friction = SPEEDS + i
         kept = p_new[friction, friction]
@@ -221,15 +221,12 @@ def _edge_std(
     constants: FloatArray,
     i: int,
     slip: float,
-    slip_std: float,
+    shift: float,
 ) -> float:
     """The friction's deviation from where contact ``i`` works: the friction the force would
-    need at a slip ``2 sigma_w`` nearer 0, ``mu + (|Fx| - |Fx(w')|) / |dFx/dmu0(w')|``, off
-    the estimate by twice this (at most 1; 0 where that slip gives the force already;
-    1 where the slip's sign is not known, :data:`SLIP_SIGN_MARGIN`)."""
-    shift = SLIP_SIGN_MARGIN * slip_std
-    if abs(slip) <= shift:
-        return 1.0
+    need at a slip ``shift`` (``2 sigma_w``, :data:`SLIP_SIGN_MARGIN`) nearer 0, whose sign
+    is known, ``mu + (|Fx| - |Fx(w')|) / |dFx/dmu0(w')|``, off the estimate by twice this
+    (at most 1; 0 where that slip gives the force already)."""
     polach = (constants[5], constants[6], constants[7], constants[8], constants[9], constants[10])
     nearer = slip - shift if slip > 0.0 else slip + shift
     v = constants[1] * x[4]
@@ -272,7 +269,9 @@ def estimate_std(
         published = load_ratio[i] * x[SPEEDS + i]
         load = load_std_rel[i] * published
         slip, slip_std = slip_and_std(x, p, scale, i, radii)
-        edge = _edge_std(x, contacts, constants, i, slip, slip_std)
+        shift = SLIP_SIGN_MARGIN * slip_std
+        sign_known = abs(slip) > shift
+        edge = _edge_std(x, contacts, constants, i, slip, shift) if sign_known else 1.0
         moved = x[SPEEDS + i] - mean_mu[i]
         filtered = p[SPEEDS + i, SPEEDS + i] * scale + edge * edge + moved * moved
         seen = load_ratio[i] * load_ratio[i] * filtered
@@ -288,7 +287,7 @@ def estimate_std(
             for b in range(3):
                 variance += g[a] * p[index[a], index[b]] * scale * g[b]
         shown = math.hypot(g[0] * excess[i], g[1] * excess[4])
-        if abs(slip) <= SLIP_SIGN_MARGIN * slip_std:  # near standstill: any force within +-|Fx|
+        if not sign_known:  # near standstill: any force within +-|Fx|
             shown = math.hypot(shown, contacts[i, 0])
         sigma[9 + i] = math.sqrt(variance + shown * shown)
     sigma[13] = r_roller * sigma[4]
