@@ -124,15 +124,17 @@ def test_mass_ekf_learns_a_mass_it_is_not_told_and_holds_the_speed_through_a_sli
 
 
 def test_speeds_are_covered_by_their_published_two_sigma() -> None:
-    """The issue's target is 90 %; over the full sweep the worst cases are robust-lmi's wheel
-    speed (81 %), mass-ekf's (86 %) and ekf-pe's wheels (86 %); ekf-mu's speeds 98 %."""
+    """The issue's target, 90 %. Over the full sweep the worst are mass-ekf's wheel speed
+    (91 %) and ekf-pe's wheels (92 %); 81 %, 86 % and 86 % before their sigmas looked only at
+    new encoder samples (robust-lmi's, mass-ekf's consistency) and counted every offset of
+    ekf-pe's innovations."""
     for result in _all():
         for observer, metrics in result.metrics.items():
             if observer in BASELINES:
                 continue
             for name, coverage in metrics["coverage"].items():
                 if name.endswith(("_radps", "_mps")):
-                    assert coverage >= 0.8, (observer, name, coverage, result.variation)
+                    assert coverage >= 0.9, (observer, name, coverage, result.variation)
 
 
 @pytest.mark.parametrize("label", ["ekf-mu", f"ekf-mu{UNEQUIPPED}"])

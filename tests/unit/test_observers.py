@@ -166,6 +166,46 @@ def test_missing_and_stale_measurements_are_masked() -> None:
     assert not estimate.used_measurements[4] and estimate.used_measurements[:4].all()
 
 
+def test_a_held_sample_is_not_new_and_a_sample_after_a_gap_is() -> None:
+    observer, _ = _observer("wheel-speed", "locomotive")
+    speed = np.array([10.0])
+    ages_and_new = [(0.001, True), (0.003, False), (0.005, False), (0.001, True), (np.inf, False)]
+    ages_and_new += [(np.nan, False), (0.001, True)]  # missing, then a sample again
+    for k, (age, new) in enumerate(ages_and_new):
+        observer.step(0.002 * (k + 1), np.empty(0), np.empty(0), speed, np.array([age]))
+        is_new, gaps_s = observer.new_samples()
+        assert bool(is_new[0]) is new, (k, age)
+        assert np.isnan(gaps_s[0]) is not new
+        if k == 0:
+            assert gaps_s[0] == observer.settings.period_s  # the first: no sample before
+    observer.step(0.016, np.empty(0), np.empty(0), speed, np.array([0.0005]))
+    assert observer.new_samples()[1][0] == pytest.approx(0.001 + 0.002 - 0.0005)
+
+
+@pytest.mark.parametrize("name", ["wheel-speed", "robust-lmi"])
+def test_a_wheel_speed_followed_sample_by_sample_is_covered_on_a_slower_encoder(name: str) -> None:
+    """500 Hz ticks on a 100 Hz encoder whose error is white, 0.05 rad/s: the published sigma
+    comes from new samples only, each held one no look at the error (counted, they made it
+    sqrt(5) too small, and the truth was outside +-2 sigma 19 % of the time on the sweep)."""
+    observer, _ = _observer(name, "locomotive")
+    rng = np.random.default_rng(3)
+    omega, noise = observer.estimate_names.index("omega_wheel_radps"), 0.05
+    truth = observer._estimates()[omega]
+    no_torque = np.zeros(len(observer.input_names))
+    errors, sigmas = [], []
+    sample = truth
+    for k in range(2500):  # 5 s, at a steady speed with no torque
+        if k % 5 == 0:
+            sample = truth + rng.normal(0.0, noise)
+        age = np.array([0.002 * (k % 5)])
+        estimate = observer.step(0.002 * (k + 1), no_torque, no_torque, np.array([sample]), age)
+        if k >= 500:
+            errors.append(estimate.values[omega] - truth)
+            sigmas.append(estimate.std[omega])
+    assert np.mean(np.abs(errors) <= 2.0 * np.array(sigmas)) >= 0.9
+    assert np.median(sigmas) >= noise
+
+
 def test_absurd_measurements_never_give_a_non_finite_estimate() -> None:
     observer, _ = _observer("ekf-pe", "running-gear")
     for k, value in enumerate([1e300, -1e300, 1e308]):

@@ -169,7 +169,8 @@ def test_a_model_following_speed_drifts_as_far_as_its_mass_may_be_off() -> None:
     bound = DriftBound(0.02, SETTINGS)
     for _ in range(10_000):  # 20 s braking at 1 m/s^2
         bound.update(-1.0, DT_S)
-    drift_2sigma = 2 * SETTINGS.mass_std_rel * 1.0 + SETTINGS.resistance_std_mps2
+    lightest = 1.0 - 2 * SETTINGS.mass_std_rel  # 2 sigma light: it brakes 1 / 0.8 times harder
+    drift_2sigma = (1.0 / lightest - 1.0) * 1.0 + SETTINGS.resistance_std_mps2
     expected = drift_2sigma * (1 - np.exp(-0.02 * 20.0)) / 0.02
     assert abs(bound.bound - expected) < 0.01 * expected
     assert bound.std == bound.bound / 2

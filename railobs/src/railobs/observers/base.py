@@ -138,6 +138,8 @@ class Observer(abc.ABC):
         self.measurement_ages_s = np.full(len(self.measurement_names), np.inf)
         """This step's measurements' ages, for an observer that tells a new sample from a held
         one (:class:`~railobs.observers.uncertainty.SensorNoise`)."""
+        self._held_ages_s = self.measurement_ages_s
+        """The last step's ages, plus this step: what a held sample's age is now."""
         self._all_valid = np.ones(len(self.estimate_names), dtype=bool)
         self._none_valid = np.zeros(len(self.estimate_names), dtype=bool)
         self._every_input = np.ones(len(self.input_names), dtype=bool)
@@ -198,6 +200,7 @@ class Observer(abc.ABC):
         usable = _fresh_and_finite(
             measurements, measurement_ages_s, self.settings.max_measurement_age_s
         )
+        self._held_ages_s = self.measurement_ages_s + dt
         self.measurement_ages_s = measurement_ages_s
         nis = math.nan
         if usable is None:
@@ -265,8 +268,18 @@ class Observer(abc.ABC):
         self._first_measured_s = None
         self._converged = False
         self._held_inputs = np.zeros(len(self.input_names))
-        self.measurement_ages_s = np.full(len(self.measurement_names), np.inf)
+        self.measurement_ages_s = self._held_ages_s = np.full(len(self.measurement_names), np.inf)
         self._start_pending = True
+
+    def new_samples(self) -> tuple[np.ndarray, FloatArray]:
+        """This step's new measurements and, per new one, the time since the sample before
+        (NaN where held; the period for the first). A sample is new where it is younger than
+        the last step's would be now, less half a period (a held sample ages by the step)."""
+        period_s = self.settings.period_s
+        held_s = np.where(np.isnan(self._held_ages_s), np.inf, self._held_ages_s)
+        new = self.measurement_ages_s < held_s - 0.5 * period_s
+        gaps_s = np.where(np.isfinite(held_s), held_s - self.measurement_ages_s, period_s)
+        return new, np.where(new, gaps_s, np.nan)
 
     def _time_step(self, time_s: float) -> float:
         if self._last_time_s is None:

@@ -173,7 +173,11 @@ class EkfPe(Observer):
         self._friction_confidence = FrictionConfidence(
             self.mu, settings.uncertainty, returns_to_belief=not holds
         )
-        self._consistency = Consistency(5, settings.uncertainty)
+        # The paper's Q keeps P ~1e-5 (rad/s)^2 against a Z of 0.04: the filter follows its
+        # model, and what that model misses (a friction it has wrong, under braking) shows only
+        # in the innovations' mean, hidden in noise 7x larger. Every offset counts: gated at
+        # 3 deviations, a wheel 0.06 rad/s off was said within 0.03 (sweep case 2).
+        self._consistency = Consistency(5, settings.uncertainty, bias_margin=1.0)
         self._passed_noise = np.zeros(5)
         """The sensor noise beyond ``Z`` each speed's estimate passes on
         (:func:`~railobs.observers.uncertainty.passed_noise`)."""

@@ -74,6 +74,7 @@ from railobs.observers.base import Observer, ObserverSettings
 from railobs.observers.robust_lmi import RobustLmi
 from railobs.observers.uncertainty import (
     Consistency,
+    mass_ratio_std,
     passed_noise,
     running_mean_weight,
     std_limits,
@@ -123,13 +124,6 @@ class MassEkfTuning:
     """``theta``'s random walk per sqrt(s): a train's mass changes only at stops."""
     resistance_memory_s: float = field(default=60.0, metadata=bounds(gt=0))
     """How long the resistance's unmodelled part ``a_u`` keeps its value."""
-
-
-def mass_ratio_std(mass_std_rel: float) -> float:
-    """``sigma_theta`` for ``theta = M_0 / M`` with ``M`` within ``+-2 sigma_M``: the band
-    ``[1 / (1 + 2 sigma_M), 1 / (1 - 2 sigma_M)]`` reaches ``2 sigma_M / (1 - 2 sigma_M)``
-    above 1 (a train 20 % lighter accelerates 25 % faster)."""
-    return mass_std_rel / max(1.0 - 2.0 * mass_std_rel, 0.05)
 
 
 class MassEkf(Observer):
@@ -284,9 +278,11 @@ class MassEkf(Observer):
 
     def _correct(self, measurements: FloatArray, usable: np.ndarray) -> tuple[FloatArray, float]:
         innovation, s = self._correct_wheel(float(measurements[0]))
-        self._consistency.update(
-            np.array([innovation]), np.array([s]), np.ones(1, dtype=bool), self._dt_s
-        )
+        new, gaps_s = self.new_samples()
+        if new[0]:  # a held sample shows no more of the encoder's error than its first tick
+            self._consistency.update(
+                np.array([innovation]), np.array([s]), np.ones(1, dtype=bool), float(gaps_s[0])
+            )
         lag = self.settings.measurement_lag_s * self._measured_rates()[0]
         self._passed_noise = float(
             passed_noise(

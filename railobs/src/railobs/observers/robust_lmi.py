@@ -18,7 +18,7 @@ wheel speed hardly corrects it and a mass or resistance the model does not
 know makes it drift. Its standard deviation says so
 (:class:`~railobs.observers.uncertainty.DriftBound` with that ``lambda``, on the
 estimated acceleration), beside the wheel speed's own (the running RMS of the
-innovation): the valid flag clears once the drift the model may have made is
+innovation, over new samples only): the valid flag clears once the drift the model may have made is
 beyond the limit, rather than publishing a confident wrong speed.
 """
 
@@ -182,7 +182,6 @@ class RobustLmi(Observer):
             uncertainty.running_rms_time_s,
         )
         self._speed_before = initial_speed_mps
-        self._dt_s = settings.period_s
 
     def _rolling_without_slip(self, speed_mps: float) -> list[float]:
         """The least-norm ``x_e`` with ``C_e x_e = [v, v / R]``."""
@@ -209,7 +208,7 @@ class RobustLmi(Observer):
         resistance = self._resistance.force_n(speed) - self._linear_resistance_per_mps * speed
         torque = float(inputs[0])
         self._drift.update((speed - self._speed_before) / dt_s, dt_s)
-        self._speed_before, self._dt_s = speed, dt_s
+        self._speed_before = speed
         self.x_e = [
             self._dot(row, x) + gy * omega + gt * torque + gr * resistance
             for row, gy, gt, gr in zip(
@@ -222,7 +221,9 @@ class RobustLmi(Observer):
         innovation = float(measurements[0]) - self._omega_before
         self.x_e = [v + gy * innovation for v, gy in zip(self.x_e, self._g_y, strict=True)]
         innovations = np.array([innovation])
-        self._spread.update(innovations, usable, self._dt_s)
+        new, gaps_s = self.new_samples()
+        if new[0]:  # a held sample's innovation is not another look at the encoder's error
+            self._spread.update(innovations, usable, float(gaps_s[0]))
         return innovations, float("nan")
 
     def _std(self) -> FloatArray:

@@ -179,7 +179,8 @@ EXCESS_MARGIN = 2.0
 """How many times its usual mean square a channel's recent one must exceed to count."""
 BIAS_MARGIN = 3.0
 """How many standard deviations of its scatter on noise alone the innovations' running mean
-must be off 0 to count (**assumed**; on pure noise a channel passes it 0.3 % of the time)."""
+must be off 0 to count, by default (**assumed**; on pure noise a channel passes it 0.3 % of
+the time)."""
 
 
 class Consistency:
@@ -205,8 +206,8 @@ class Consistency:
       innovations jump against their own history within milliseconds. The second: the
       innovations' running mean over ``T_c`` is further from 0 than noise puts it (``v``
       that mean's variance per unit of the noise's, ``v <- (1 - w)^2 v + w^2`` with ``w``
-      each sample's weight, ``w / (2 - w)`` at a steady rate; ``z`` =
-      :data:`BIAS_MARGIN`). A model the vehicle has left (a friction or a load the filter
+      each sample's weight, ``w / (2 - w)`` at a steady rate; ``z`` the ``bias_margin``,
+      :data:`BIAS_MARGIN` by default). A model the vehicle has left (a friction or a load the filter
       does not know) offsets the estimate by about as much, steadily, even where that
       offset hides in larger noise (a braked wheel near its friction's limit, encoders
       3x noisier than usual: the mean squares hardly move). The observer adds ``excess``
@@ -218,7 +219,10 @@ class Consistency:
       covers. The observer waits for it (``Health.CONVERGING``) beside ``settle_s``.
     """
 
-    def __init__(self, channels: int, settings: UncertaintySettings) -> None:
+    def __init__(
+        self, channels: int, settings: UncertaintySettings, bias_margin: float = BIAS_MARGIN
+    ) -> None:
+        self._bias_margin = bias_margin
         self._times_s = (
             settings.running_rms_time_s,
             settings.sudden_change_time_s,
@@ -259,7 +263,7 @@ class Consistency:
     @property
     def excess(self) -> FloatArray:
         beyond = self._recent - EXCESS_MARGIN * self._usual
-        offset = np.square(self._mean) - BIAS_MARGIN**2 * self._mean_noise_share * self._usual
+        offset = np.square(self._mean) - self._bias_margin**2 * self._mean_noise_share * self._usual
         return np.sqrt(np.maximum(np.maximum(beyond, offset), 0.0))
 
     @property
@@ -500,12 +504,21 @@ def friction_std(
     return sigma
 
 
+def mass_ratio_std(mass_std_rel: float) -> float:
+    """``sigma_theta`` for ``theta = M_0 / M`` with ``M`` within ``+-2 sigma_M``: the band
+    ``[1 / (1 + 2 sigma_M), 1 / (1 - 2 sigma_M)]`` reaches ``2 sigma_M / (1 - 2 sigma_M)``
+    above 1 (a train 20 % lighter accelerates 25 % faster)."""
+    return mass_std_rel / max(1.0 - 2.0 * mass_std_rel, 0.05)
+
+
 class DriftBound:
-    """The ``2 sigma`` bound ``b`` of a model-following estimate's drift."""
+    """The ``2 sigma`` bound ``b`` of a model-following estimate's drift: a model whose mass
+    is ``M_0`` gets the acceleration ``M_0 / M`` times wrong, by up to
+    ``2 sigma_theta`` (:func:`mass_ratio_std`) of it."""
 
     def __init__(self, decay_per_s: float, settings: UncertaintySettings) -> None:
         self._decay_per_s = decay_per_s
-        self._per_acceleration = 2.0 * settings.mass_std_rel
+        self._per_acceleration = 2.0 * mass_ratio_std(settings.mass_std_rel)
         self._floor_mps2 = settings.resistance_std_mps2
         self.bound = 0.0
 

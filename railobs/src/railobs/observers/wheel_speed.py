@@ -4,7 +4,9 @@ Paper 3's point of comparison: right while the wheels roll, wrong by the
 whole slip velocity while they slip or slide. It holds its last value
 while the wheel speed is missing. It cannot tell rolling from sliding, so
 its vehicle speed's standard deviation is ``inf`` (never valid); the wheel
-speed's is the running RMS of its change from one sample to the next.
+speed's is the running RMS of its change from one sample to the next (a held
+sample is no change: counted, it would hide most of the encoder's error when the
+observer runs faster than the encoder samples).
 """
 
 from __future__ import annotations
@@ -36,16 +38,16 @@ class WheelSpeed(Observer):
             np.array([uncertainty.speed_std_floor_mps / wheel_radius_m]),
             uncertainty.running_rms_time_s,
         )
-        self._dt_s = settings.period_s
 
     def _predict(self, dt_s: float, inputs: FloatArray) -> None:
         """Nothing to predict: the last wheel speed stands."""
-        self._dt_s = dt_s
 
     def _correct(self, measurements: FloatArray, usable: np.ndarray) -> tuple[FloatArray, float]:
         innovation = np.array([float(measurements[0]) - self.omega])
         self.omega = float(measurements[0])
-        self._spread.update(innovation, usable, self._dt_s)
+        new, gaps_s = self.new_samples()
+        if new[0]:
+            self._spread.update(innovation, usable, float(gaps_s[0]))
         return innovation, float("nan")
 
     def _std(self) -> FloatArray:
