@@ -228,6 +228,15 @@ def test_a_covariance_gone_non_finite_is_a_rejected_step_not_a_crash(name: str) 
     np.testing.assert_array_equal(estimate.values, good.values)  # the last good step, held
 
 
+def test_vectors_of_the_wrong_length_are_a_clear_error() -> None:
+    observer, _ = _observer("ekf-mu", "running-gear")  # 8 inputs: 4 torques, 4 wheel loads
+    speeds = observer.x[:5].copy()
+    with pytest.raises(ValueError, match=r"ekf-mu: 4 inputs, expected motor_torque_lr_nm, "):
+        observer.step(0.002, np.ones(4), np.zeros(4), speeds, np.zeros(5))
+    with pytest.raises(ValueError, match="ekf-mu: 4 measurement ages, expected omega_lr_radps"):
+        observer.step(0.002, np.ones(8), np.zeros(8), speeds, np.zeros(4))
+
+
 def test_time_must_advance() -> None:
     observer, _ = _observer("ekf-pe", "running-gear")
     observer.step(0.002, np.ones(4), np.zeros(4), observer.x.copy(), np.zeros(5))

@@ -36,6 +36,7 @@ from railobs.config import bounds
 from railobs.contact.polach import FloatArray
 from railobs.observers.uncertainty import UncertaintySettings, std_limits
 
+_VECTOR_KINDS = ("inputs", "input ages", "measurements", "measurement ages")
 DT_TOLERANCE = 0.25
 """A step may differ from the nominal period by this fraction before it is flagged."""
 
@@ -164,6 +165,7 @@ class Observer(abc.ABC):
         measurement_ages_s: FloatArray,
     ) -> Estimate:
         """Advance to ``time_s`` with the latest inputs and measurements and their ages."""
+        self._check_lengths(inputs, input_ages_s, measurements, measurement_ages_s)
         health = Health.OK
         if self._initial is None:
             self._initial = self._snapshot()
@@ -280,6 +282,16 @@ class Observer(abc.ABC):
         new = self.measurement_ages_s < held_s - 0.5 * period_s
         gaps_s = np.where(np.isfinite(held_s), held_s - self.measurement_ages_s, period_s)
         return new, np.where(new, gaps_s, np.nan)
+
+    def _check_lengths(self, *vectors: FloatArray) -> None:
+        """Each vector as long as the names it is given in the order of (a caller mapping the
+        channels wrongly gets this, not NumPy's broadcast error, or none, from deep inside)."""
+        inputs, measurements = self.input_names, self.measurement_names
+        expected = (inputs, inputs, measurements, measurements)
+        for vector, names, what in zip(vectors, expected, _VECTOR_KINDS, strict=True):
+            if len(vector) != len(names):
+                listed = ", ".join(names) or "none"
+                raise ValueError(f"{self.name}: {len(vector)} {what}, expected {listed}")
 
     def _time_step(self, time_s: float) -> float:
         if self._last_time_s is None:
