@@ -228,6 +228,24 @@ def test_a_covariance_gone_non_finite_is_a_rejected_step_not_a_crash(name: str) 
     np.testing.assert_array_equal(estimate.values, good.values)  # the last good step, held
 
 
+def test_the_wheelsets_friction_is_known_in_full_slide_and_not_at_a_slip_that_may_be_0() -> None:
+    """disturbance-kf's friction at the edge of adhesion: what friction the force would need
+    at a slip 2 sigma nearer 0. Braking at the least friction that carries the force, it was
+    said within 0.03 while the track's was 0.13 higher (coverage 0.895 over the sweep)."""
+    observer, _ = _observer("disturbance-kf", "braked-wheelset")
+    model, prior = observer.model, observer.settings.uncertainty.mu_prior_std
+    p = model.params
+    roller_radps = 20.0 / p.roller_radius_m
+
+    def at_slip(slip_mps: float) -> np.ndarray:
+        return np.array([(20.0 + slip_mps) / p.wheel_radius_m, roller_radps])
+
+    sliding = model.edge_std(at_slip(-2.0), 0.0, 0.02, prior)  # far past adhesion's peak
+    creeping = model.edge_std(at_slip(-0.002), 0.0, 0.02, prior)  # within 2 sigma of rolling
+    assert sliding == 0.0
+    assert creeping == prior
+
+
 def test_vectors_of_the_wrong_length_are_a_clear_error() -> None:
     observer, _ = _observer("ekf-mu", "running-gear")  # 8 inputs: 4 torques, 4 wheel loads
     speeds = observer.x[:5].copy()

@@ -154,6 +154,26 @@ class _WheelsetModel:
             ]
         )
 
+    def edge_std(
+        self, x: FloatArray, wheel_rail_correction: float, shift_mps: float, most: float
+    ) -> float:
+        """The friction's deviation from where the contact works (as ekf-mu's): the friction
+        the force would need at a slip ``shift_mps`` nearer 0,
+        ``mu + (|Fx| - |Fx(w')|) / |dFx/dmu0(w')|``, off the estimate by twice this (at most
+        ``most``: a slip that may be 0 says nothing of the friction; 0 where that slip gives
+        the force already). At the edge of adhesion a filter settles on the least friction
+        that carries the force, while the wheel may be rolling well inside a higher one."""
+        p = self.params
+        mu = self.mu(wheel_rail_correction)
+        slip = p.wheel_radius_m * float(x[0]) - p.roller_radius_m * float(x[1])
+        nearer = math.copysign(max(abs(slip) - shift_mps, 0.0), slip)
+        shifted = np.array([float(x[0]) + (nearer - slip) / p.wheel_radius_m, float(x[1])])
+        there = creep_force(shifted, mu, p)
+        missing = abs(self.creep_force(x, wheel_rail_correction)) - abs(float(there.force_n[0]))
+        if missing <= 0.0:
+            return 0.0
+        return min(missing / max(abs(float(there.d_mu0[0])), 1e-9) / 2.0, most)
+
     def force_partials(
         self, x: FloatArray, wheel_rail_correction: float
     ) -> tuple[FloatArray, float]:
@@ -170,9 +190,12 @@ class _WheelsetModel:
         corrections: tuple[float, float],
         speed_covariance: FloatArray,
         correction_std: tuple[float, float],
+        edge_std: float = 0.0,
     ) -> FloatArray:
         """Each estimate's standard deviation, in :data:`ESTIMATE_NAMES` order:
-        ``sigma_F^2 = g P g^T + (dFx/dmu0 sigma_mu)^2``."""
+        ``sigma_F^2 = g P g^T + (dFx/dmu0 sigma_mu)^2``; the friction's with ``edge_std``
+        (:meth:`edge_std`), which the force's leaves out: there the force is what the wheel's
+        dynamics say it is, whichever friction carries it."""
         g, d_mu = self.force_partials(x, corrections[0])
         mu_std, pad_std = correction_std
         force_std = math.sqrt(float(g @ speed_covariance @ g) + (d_mu * mu_std) ** 2)
@@ -182,7 +205,7 @@ class _WheelsetModel:
                 speeds[0],
                 speeds[1],
                 force_std,
-                mu_std,
+                math.hypot(mu_std, edge_std),
                 pad_std,
                 self.params.roller_radius_m * speeds[1],
             ]
@@ -413,7 +436,14 @@ class DisturbanceKf(Observer):
         )
         mu_std = max(math.sqrt(float(p[2, 2])), float(seen[0]))
         speeds = p[:2, :2] + np.diag(excess**2)
-        return self.model.std(x[:2], corrections, speeds, (mu_std, math.sqrt(float(p[3, 3]))))
+        slip_std_mps = math.hypot(
+            self.model.params.wheel_radius_m * math.sqrt(float(speeds[0, 0])),
+            self.model.params.roller_radius_m * math.sqrt(float(speeds[1, 1])),
+        )
+        prior = self.settings.uncertainty.mu_prior_std
+        edge = self.model.edge_std(x[:2], corrections[0], 2.0 * slip_std_mps, prior)
+        pad_std = math.sqrt(float(p[3, 3]))
+        return self.model.std(x[:2], corrections, speeds, (mu_std, pad_std), edge)
 
     def _snapshot(self) -> object:
         extra = (self._consistency.state, self._friction_confidence.state)
