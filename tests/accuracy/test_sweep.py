@@ -20,8 +20,9 @@ SUBSET = {"running-gear": 4, "locomotive": 2}
 BASELINES = ("open-loop", "wheel-speed")
 HELD_TO_THEIR_SIGMA = ("ekf-mu", f"ekf-mu{UNEQUIPPED}", "robust-lmi", "mass-ekf")
 """The observers whose valid estimates are held to 5 % beyond 3 sigma here. ekf-pe's wheel
-speeds (paper 1's loose Z) are held to 10 %: over the full sweep they are up to 5.3 % (37 %
-before their sigma counted the innovations' mean); ``docs/sweep.md``."""
+speeds (paper 1's loose Z) are held to 10 %: over the full sweep they are up to 3 % (37 %
+before their sigma counted the innovations' mean, 5.3 % while it counted only offsets beyond
+3 deviations); ``docs/sweep.md``."""
 LOOSELY_HELD = {"ekf-pe": 0.1}
 
 

@@ -139,8 +139,10 @@ class Observer(abc.ABC):
         self.measurement_ages_s = np.full(len(self.measurement_names), np.inf)
         """This step's measurements' ages, for an observer that tells a new sample from a held
         one (:class:`~railobs.observers.uncertainty.SensorNoise`)."""
-        self._held_ages_s = self.measurement_ages_s
-        """The last step's ages, plus this step: what a held sample's age is now."""
+        self._lengths = (len(self.input_names),) * 2 + (len(self.measurement_names),) * 2
+        self._last_ages_s = self.measurement_ages_s
+        self._ages_step_s = self.settings.period_s
+        """The last step's ages and the step since: a held sample's age is their sum now."""
         self._all_valid = np.ones(len(self.estimate_names), dtype=bool)
         self._none_valid = np.zeros(len(self.estimate_names), dtype=bool)
         self._every_input = np.ones(len(self.input_names), dtype=bool)
@@ -165,7 +167,10 @@ class Observer(abc.ABC):
         measurement_ages_s: FloatArray,
     ) -> Estimate:
         """Advance to ``time_s`` with the latest inputs and measurements and their ages."""
-        self._check_lengths(inputs, input_ages_s, measurements, measurement_ages_s)
+        if (len(inputs), len(input_ages_s), len(measurements), len(measurement_ages_s)) != (
+            self._lengths
+        ):
+            self._refuse_lengths(inputs, input_ages_s, measurements, measurement_ages_s)
         health = Health.OK
         if self._initial is None:
             self._initial = self._snapshot()
@@ -202,7 +207,7 @@ class Observer(abc.ABC):
         usable = _fresh_and_finite(
             measurements, measurement_ages_s, self.settings.max_measurement_age_s
         )
-        self._held_ages_s = self.measurement_ages_s + dt
+        self._last_ages_s, self._ages_step_s = self.measurement_ages_s, dt
         self.measurement_ages_s = measurement_ages_s
         nis = math.nan
         if usable is None:
@@ -270,7 +275,7 @@ class Observer(abc.ABC):
         self._first_measured_s = None
         self._converged = False
         self._held_inputs = np.zeros(len(self.input_names))
-        self.measurement_ages_s = self._held_ages_s = np.full(len(self.measurement_names), np.inf)
+        self.measurement_ages_s = self._last_ages_s = np.full(len(self.measurement_names), np.inf)
         self._start_pending = True
 
     def new_samples(self) -> tuple[np.ndarray, FloatArray]:
@@ -278,14 +283,23 @@ class Observer(abc.ABC):
         (NaN where held; the period for the first). A sample is new where it is younger than
         the last step's would be now, less half a period (a held sample ages by the step)."""
         period_s = self.settings.period_s
-        held_s = np.where(np.isnan(self._held_ages_s), np.inf, self._held_ages_s)
-        new = self.measurement_ages_s < held_s - 0.5 * period_s
-        gaps_s = np.where(np.isfinite(held_s), held_s - self.measurement_ages_s, period_s)
-        return new, np.where(new, gaps_s, np.nan)
+        new, gaps_s = [], []
+        for last_s, age_s in zip(
+            self._last_ages_s.tolist(), self.measurement_ages_s.tolist(), strict=True
+        ):
+            held_s = last_s + self._ages_step_s if math.isfinite(last_s) else math.inf
+            is_new = age_s < held_s - 0.5 * period_s  # False for a NaN or infinite age
+            new.append(is_new)
+            if not is_new:
+                gaps_s.append(math.nan)
+            else:
+                gaps_s.append(held_s - age_s if math.isfinite(held_s) else period_s)
+        return np.array(new, dtype=bool), np.array(gaps_s)
 
-    def _check_lengths(self, *vectors: FloatArray) -> None:
-        """Each vector as long as the names it is given in the order of (a caller mapping the
-        channels wrongly gets this, not NumPy's broadcast error, or none, from deep inside)."""
+    def _refuse_lengths(self, *vectors: FloatArray) -> None:
+        """Name the vector not as long as the names it is given in the order of (a caller
+        mapping the channels wrongly gets this, not NumPy's broadcast error, or none, from
+        deep inside)."""
         inputs, measurements = self.input_names, self.measurement_names
         expected = (inputs, inputs, measurements, measurements)
         for vector, names, what in zip(vectors, expected, _VECTOR_KINDS, strict=True):
