@@ -755,6 +755,10 @@ def test_a_wheel_speed_that_jumps_faster_than_the_plant_can_is_left_out_and_flag
         stop = threading.Event()
         runner = threading.Thread(target=lambda: gateway.run(stop))
         runner.start()
+        # Its loop first: frames queued while it starts are drained together into the latest
+        # values, the jump overwritten before a tick could judge it (seen once, with two test
+        # workers compiling the kernels from a cold cache).
+        running = until(lambda: bool(implausible))
         for k in range(400):
             wheel = 200.0 if k == 200 else 40.0
             frames = {"RigWheelSpeed12": {"Wheel1Speed": wheel, "Wheel2Speed": 40.0}, **steady}
@@ -766,6 +770,7 @@ def test_a_wheel_speed_that_jumps_faster_than_the_plant_can_is_left_out_and_flag
         stop.set()
         runner.join()
         notifier.stop()
+    assert running, "the gateway sent no GwInputHealth"
     assert 1 in implausible  # bit 0: RigWheelSpeed12
     assert cleared
     assert gateway.counters.implausible_samples == 1
