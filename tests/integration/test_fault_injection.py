@@ -129,10 +129,13 @@ def _valid_errors(report: dict) -> list[tuple[float, float, float]]:  # type: ig
     """``(plant s, error, sigma)`` of each valid wheel-1 estimate that went out with its sigma,
     against the offline truth. The estimate's plant time is that of the rig's latest wheel
     frame heard before it (frame ``k`` is due at ``k`` cycles); its error is the smallest over
-    the truth of the :data:`TRUTH_WINDOW_S` before, which the measurements it used lie in."""
+    the truth of the :data:`TRUTH_WINDOW_S` before, which the measurements it used lie in.
+    Estimates after the rig's last wheel frame are left out: the gateway predicts on past the
+    run's end, where the rig has no truth (judged against its last, three came out 3.1 sigma
+    off in one VM run, 1.4 rad/s after 0.1 s of torque)."""
     run = simulate(load_scenario(report["scenario"]))
     times, truth = np.asarray(run.time_s), np.asarray(run.state_of("omega_lr_radps"))
-    frame, pending, errors = -1, None, []
+    frame, pending, errors, frames = -1, None, [], []
     for frame_id, data in _gateways(report):
         if frame_id == WHEELS.frame_id:
             frame += 1
@@ -146,8 +149,9 @@ def _valid_errors(report: dict) -> list[tuple[float, float, float]]:  # type: ig
             near = truth[(times >= t_s - TRUTH_WINDOW_S) & (times <= t_s + WHEEL_CYCLE_S)]
             if near.size and isinstance(sigma, float):
                 errors.append((t_s, float(np.min(np.abs(near - value))), sigma))
+                frames.append(frame)
             pending = None
-    return errors
+    return [error for error, after in zip(errors, frames, strict=True) if after < frame]
 
 
 def _outcome_table(report: dict) -> str:  # type: ignore[type-arg]
