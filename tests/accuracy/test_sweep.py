@@ -142,7 +142,7 @@ def test_speeds_are_covered_by_their_published_two_sigma() -> None:
 def test_the_running_gears_default_meets_the_issues_speed_and_coverage_targets(label: str) -> None:
     """ekf-mu, the gateway's default for the running gear, with and without the rig's load
     cells: speed RMS within 0.5 % and every estimate with a truth covered by its +-2 sigma
-    90 % of the time (over the full sweep: speed RMS 0.54 % at worst, in a case with 3x the
+    90 % of the time (over the full sweep: speed RMS 0.49 % at worst, in a case with 3x the
     encoders' noise and one side's friction at 0.05; coverage >= 0.98 speeds, 0.99
     frictions and creep forces)."""
     for case in range(SUBSET["running-gear"]):

@@ -409,3 +409,34 @@ def test_ekf_mu_publishes_its_friction_for_the_load_its_wheel_modules_measure() 
     others = [i for i in range(len(observer.estimate_names)) if i not in mu]
     np.testing.assert_array_equal(with_cells[:, others], without[:, others])
     np.testing.assert_allclose(with_cells[:, mu], without[:, mu] / 0.9, rtol=1e-12)
+
+
+def test_ekf_mu_walks_a_friction_slowly_only_where_it_sets_the_force() -> None:
+    """The friction's random walk is ``q_seen`` where the friction sets the contact's whole
+    force (wheels sliding at 0.5 m/s: their force ``mu F_z`` times Polach's falling friction
+    and slowly rising ``arctan``, 0.94 of ``mu0 F_z``; weighted by that, as before, 6 % of
+    the walk counted unseen, 4 times ``q_seen``) and ``q_mu`` where it sets none of it
+    (wheels rolling without slip)."""
+    from railobs.observers import ekf_mu_kernel as kernel
+    from railobs.observers.ekf_mu import EkfMuTuning
+
+    tuning = EkfMuTuning()
+    params = load_plant("running-gear").params
+    roller_radps = 2.0 / params.roller_radius_m
+    sliding, rolling = (2.0 + 0.5) / params.wheel_radius_m, 2.0 / params.wheel_radius_m
+    x = np.array([sliding, rolling, sliding, rolling, roller_radps, 0.05, 0.05, 0.15, 0.15])
+    q_seen, q_mu = tuning.seen_friction_noise_per_s, tuning.friction_noise_per_s
+    _, p, _, contacts = kernel.predict(
+        x,
+        np.zeros((9, 9)),
+        np.zeros(4),
+        params.kernel_constants,
+        np.array(tuning.process_noise),
+        (q_seen, q_mu),
+        0.002,
+        (tuning.mu_min, tuning.mu_max),
+    )
+    assert np.all(abs(contacts[[0, 2], 3]) / params.normal_force_n < 0.95)
+    walk = np.diag(p)[5:] / 0.002
+    np.testing.assert_allclose(walk[[0, 2]], q_seen, rtol=0.15)
+    np.testing.assert_allclose(walk[[1, 3]], q_mu, rtol=1e-9)

@@ -12,7 +12,7 @@ random walk:
     \\dot\\omega_{ij} = (T_{ij} - r_W F_x(w_{ij}, v, \\mu_{ij})) / J_W, \\quad
     \\dot\\omega_R = r_R \\textstyle\\sum F_{x,ij} / J_R, \\quad
     \\dot\\mu_{ij} = \\nu_{ij}, \\; E[\\nu^2] = q_{seen} + (q_\\mu - q_{seen})(1 - s_{ij}),
-    \\quad s_{ij} = \\min(|\\partial F_{x,ij} / \\partial\\mu_{ij}| / F_z, 1)
+    \\quad s_{ij} = \\min(\\mu_{ij} |\\partial F_{x,ij} / \\partial\\mu_{ij}| / |F_{x,ij}|, 1)
 
 so the measurement update moves each friction coefficient exactly as far as
 its wheel's and the roller's innovations say, weighted by how much the force
@@ -20,11 +20,16 @@ depends on it (``dFx/dmu0`` in the Jacobian), above a roller speed where the
 slip ratio means something (``friction_min_speed_mps``): while a wheel coasts that
 partial vanishes, the friction holds its last observed value and its variance
 grows by ``q_mu`` per second, and the published ``sigma_mu`` says it is not
-observable now. While the contact uses all of its friction the random walk is
-``q_seen``, fifty times slower: a friction followed at ``q_mu`` takes the encoders'
-noise into the wheels' modelled speeds (over the sweep, 0.76 % of speed RMS at
-worst against 0.55 %; ``q_seen`` a quarter of that: 0.6 %). No belief is returned
-to; the initial belief is only the start, with variance ``sigma_prior^2``.
+observable now. Where the friction sets the whole force (``s = 1``: the contact
+uses all of it) the random walk is ``q_seen``, a hundred times slower: a friction
+followed at ``q_mu`` takes the encoders' noise into the wheels' modelled speeds
+(over the sweep, 0.76 % of speed RMS at worst against 0.55 %). ``s`` is the force's
+elasticity in the friction: 0 in the creep law's linear part, where the force does
+not depend on it. Taken as ``|dFx/dmu0| / F_z`` instead, a saturated wheel on
+Polach's slowly rising ``arctan`` branch counted 2.6 % unseen, and that share of
+``q_mu`` was 1.3 times the ``q_seen`` of then, 2e-4 (worst speed RMS 0.542 %; 0.514 % with
+this ``s``, 0.494 % with ``q_seen`` halved too). No belief is
+returned to; the initial belief is only the start, with variance ``sigma_prior^2``.
 
 ``Z`` is what the encoders' noise is, learnt from their own samples
 (:class:`~railobs.observers.uncertainty.SensorNoise`), at least ``measurement_noise``:
@@ -87,9 +92,9 @@ class EkfMuTuning:
     filter learns what they are (:class:`~railobs.observers.uncertainty.SensorNoise`)."""
     friction_noise_per_s: float = field(default=0.01, metadata=bounds(gt=0))
     """``q_mu``, 1/s: how fast the track's friction may move unseen (0.1 in one second) ..."""
-    seen_friction_noise_per_s: float = field(default=2e-4, metadata=bounds(gt=0))
-    """... and while its contact uses all of it (0.014 in a second: a ramp of 0.15 over a run
-    is 0.008 a second; a sudden drop is the lost wheels' rule's)."""
+    seen_friction_noise_per_s: float = field(default=1e-4, metadata=bounds(gt=0))
+    """... and while it sets the contact's whole force (0.01 in a second: a ramp of 0.15 over a
+    run is 0.008 a second; a sudden drop is the lost wheels' rule's)."""
     lost_wheel_time_s: float = field(default=0.02, metadata=bounds(gt=0))
     """``T_lost``: over how long a wheel's innovations must stand off 0 ..."""
     lost_wheel_sigmas: float = field(default=5.0, metadata=bounds(gt=0))

@@ -61,8 +61,9 @@ def predict(
     and the contacts at ``x`` (a row a wheel: ``Fx, dFx/dw, dFx/dv, dFx/dmu0``).
 
     ``Q`` is ``speed_noise`` on the speeds and, on each friction, ``friction_noise``
-    ``(q_seen, q_unseen)`` blended by its contact's sensitivity ``s = |dFx/dmu0| / F_z``
-    (at most 1): ``q_seen + (q_unseen - q_seen)(1 - s)``."""
+    ``(q_seen, q_unseen)`` blended by the share of its contact's force that the friction
+    sets, ``s = mu |dFx/dmu0| / |Fx|`` (at most 1; 0 where there is no force):
+    ``q_seen + (q_unseen - q_seen)(1 - s)``."""
     rate, speed_jacobian, contacts = rates_and_jacobian(
         x[:SPEEDS], torques_nm, x[SPEEDS:], constants
     )
@@ -72,8 +73,9 @@ def predict(
     for i in range(SPEEDS):
         noise[i, i] += speed_noise[i] * dt_s
     for i in range(4):
-        sensitivity = min(abs(contacts[i, 3]) / constants[4], 1.0)
-        noise[SPEEDS + i, SPEEDS + i] += (q_seen + (q_unseen - q_seen) * (1.0 - sensitivity)) * dt_s
+        force = abs(contacts[i, 0])
+        share = min(abs(contacts[i, 3]) * x[SPEEDS + i] / force, 1.0) if force > 0.0 else 0.0
+        noise[SPEEDS + i, SPEEDS + i] += (q_seen + (q_unseen - q_seen) * (1.0 - share)) * dt_s
     step_matrix = np.eye(STATES)
     for i in range(SPEEDS):
         for j in range(SPEEDS):
