@@ -440,3 +440,42 @@ def test_ekf_mu_walks_a_friction_slowly_only_where_it_sets_the_force() -> None:
     walk = np.diag(p)[5:] / 0.002
     np.testing.assert_allclose(walk[[0, 2]], q_seen, rtol=0.15)
     np.testing.assert_allclose(walk[[1, 3]], q_mu, rtol=1e-9)
+
+
+def test_ekf_mu_does_not_know_a_slips_sign_its_innovations_say_may_be_wrong() -> None:
+    """A wheel 0.03 m/s slower than the roller, braked at ``mu F_z``: with ``P`` alone the
+    slip's sign is known and the creep force said to within a few newtons; with that wheel's
+    innovations standing 0.7 rad/s off (its excess: the filter may have it on the wrong side
+    of the roller) the force's sigma is at least the force, and so not valid."""
+    from railobs.observers import ekf_mu_kernel as kernel
+
+    params = load_plant("running-gear").params
+    radii = (params.wheel_radius_m, params.roller_radius_m)
+    roller_radps = 0.07 / params.roller_radius_m
+    wheel_radps = (0.07 - 0.03) / params.wheel_radius_m
+    x = np.array([wheel_radps] * 4 + [roller_radps] + [0.4] * 4)
+    p = np.diag([1e-4] * 5 + [1e-4] * 4)
+    contacts = kernel.rates_and_jacobian(x[:5], np.zeros(4), x[5:], params.kernel_constants)[2]
+    sigmas = []
+    for wheel_excess in (0.0, 0.7):
+        excess = np.array([wheel_excess, 0.0, 0.0, 0.0, 0.0])
+        sigmas.append(
+            kernel.estimate_std(
+                p,
+                1.0,
+                excess,
+                np.zeros(5),
+                contacts,
+                x,
+                x[5:].copy(),
+                params.kernel_constants,
+                np.ones(4),
+                np.full(4, 0.01),
+                radii,
+            )
+        )
+    force = abs(contacts[0, 0])
+    assert force > 20.0
+    assert sigmas[0][9] < 0.25 * force
+    assert sigmas[1][9] >= force
+    np.testing.assert_allclose(sigmas[1][10:13], sigmas[0][10:13])

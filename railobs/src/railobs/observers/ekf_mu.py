@@ -302,9 +302,12 @@ class EkfMu(Observer):
         beyond ``Z`` they pass on (:func:`~railobs.observers.uncertainty.passed_noise`) and
         what the measurement lag hides, ``(T_lag domega/dt)^2``; each creep force's along its
         partials ``g = dFx/d(omega_ij, omega_R, mu_ij)``, ``sigma_F^2 = g P g^T``, plus
-        ``Fx^2`` where the slip's sign is not known (near standstill Polach's force,
-        saturated at a slip ratio of noise over ``v_min``, flips between ``+-mu F_z`` while
-        the true force is small); each friction's with the wheel load's uncertainty,
+        ``Fx^2`` where the slip's sign is not known within two of its deviations (near
+        standstill Polach's force, saturated at a slip ratio of noise over ``v_min``, flips
+        between ``+-mu F_z`` while the true force is small), the slip's deviation from ``P``
+        and the speeds' excess (a wheel taken again from its encoder 0.27 rad/s off, 0.07 m/s
+        before a stop, slid backwards in the model at 62 N against a true 3 N, said to 8 N:
+        its excess said 0.7 rad/s, ``P`` 0.014); each friction's with the wheel load's uncertainty,
         ``(mu epsilon_Fz)^2`` (or the load cell's), with how far it has moved from its own
         running mean over ``T_mu`` (one on its way to a new friction lags it by about as much),
         and with how far it could be off at a slip two deviations nearer 0

@@ -270,7 +270,9 @@ def estimate_std(
     for i in range(4):
         published = load_ratio[i] * x[SPEEDS + i]
         load = load_std_rel[i] * published
-        slip, slip_std = slip_and_std(x, p, scale, i, radii)
+        slip, filtered_slip_std = slip_and_std(x, p, scale, i, radii)
+        shown_slip = math.hypot(r_wheel * excess[i], r_roller * excess[4])
+        slip_std = math.hypot(filtered_slip_std, shown_slip)
         shift = SLIP_SIGN_MARGIN * slip_std
         sign_known = abs(slip) > shift
         edge = _edge_std(x, contacts, constants, i, slip, shift) if sign_known else 1.0
