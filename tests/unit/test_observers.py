@@ -153,6 +153,26 @@ def test_nothing_is_valid_until_settled_after_a_start_and_after_a_restart(
                 assert abs(first - truth) < run.normal_force_n[0, c], (name, first, truth)
 
 
+def test_a_restart_in_an_overrun_loop_waits_for_the_steps_and_keeps_the_inputs() -> None:
+    """A loop overrun to a step every 40 ms (the fault injection's under load): after a
+    Reset, ``settle_s`` passes in 7 steps, but nothing is valid before the steps ``settle_s``
+    holds at the rate; and with the torques stale from then on, the model is driven by the
+    last good ones, not by none (zeroed, the wheels' model coasted while the rig drove them)."""
+    observer, run = _observer("ekf-mu", "running-gear")
+    ticks, _ = _drive(observer, run, 1.0)
+    observer.restart()
+    late = ticks[-1] + 0.04 * np.arange(1, 41)
+    u, u_age = latest_values(run.measurements, observer.input_names, late)
+    y, y_age = latest_values(run.measurements, observer.measurement_names, late)
+    u_age[:, :4] = 1.0  # the torques stale: held
+    steps = [observer.step(float(t), u[k], u_age[k], y[k], y_age[k]) for k, t in enumerate(late)]
+    settle_steps = observer.settings.settle_s * observer.settings.rate_hz
+    assert len(steps) < settle_steps and not any(e.valid.any() for e in steps)
+    assert all(e.health & Health.CONVERGING for e in steps)
+    held = latest_values(run.measurements, observer.input_names, ticks[-1:])[0][0, :4]
+    np.testing.assert_array_equal(observer._held_inputs[:4], held)
+
+
 def test_missing_and_stale_measurements_are_masked() -> None:
     observer, _ = _observer("ekf-pe", "running-gear")
     u, y = np.full(4, 1.0), observer.x.copy()
