@@ -1,6 +1,7 @@
 """The CAN receive thread: kernel filters, the codec's checks, the latest-value store; on
 SocketCAN, the kernel's count of the frames it dropped (:mod:`.kernel_drops`) and the time
-it took each in: a value's age runs from then, not from when this thread got to it."""
+it took each in (on python-can's ``udp_multicast`` too, whose frames carry the kernel's
+receive time): a value's age runs from then, not from when this thread got to it."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ from collections import deque
 from collections.abc import Callable, Sequence
 
 import can
+from can.interfaces.udp_multicast import UdpMulticastBus
 from can.typechecking import CanFilter
 
 from railobs.canbus.codec import FrameDecoder, Reading, Reject
@@ -69,6 +71,10 @@ class Receiver(threading.Thread):
         self._bus, self._decoder, self._store = bus, decoder, store
         self._reader = DropCountingReader(bus) if DropCountingReader.suits(bus) else None
         counters.kernel_counted = self._reader is not None
+        self._kernel_stamped = self._reader is not None or isinstance(bus, UdpMulticastBus)
+        """Whether each frame's timestamp is when the kernel took it in, on ``time.time()``'s
+        clock (SO_TIMESTAMPNS): under load, read ~0.25 s late through UDP, frames made a
+        rising wheel speed's estimate 0.5 rad/s low, said to 0.13."""
         self._counters, self._on_command, self._clock, self._stop_event = (
             counters,
             on_command,
@@ -116,7 +122,7 @@ class Receiver(threading.Thread):
         if message is None:
             return False
         arrival_s = self._clock()
-        if self._reader is not None and message.timestamp > 0:
+        if self._kernel_stamped and message.timestamp > 0:
             # How long it waited in the socket since the kernel took it (SO_TIMESTAMPNS):
             # a receiver that falls behind must not make an old value look fresh.
             arrival_s -= max(time.time() - message.timestamp, 0.0)
