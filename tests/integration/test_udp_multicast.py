@@ -101,8 +101,12 @@ def test_the_gateway_saw_the_rig_fresh_while_it_sent_and_stale_after(pair: dict)
     ]
     assert any(started < t < ended and s["InputStale"] == 0 for t, s in statuses)
     assert any(t > ended and s["InputStale"] != 0 for t, s in statuses)
+    # Consecutive but for the status frames the gateway counted as too late to send (a
+    # starved publisher thread drops a frame, its counter taken): one CI run under load had a gap.
     counters = [s["Counter"] for _, s in statuses]
-    assert all((b - a) % 16 == 1 for a, b in itertools.pairwise(counters))
+    missing = sum((b - a - 1) % 16 for a, b in itertools.pairwise(counters))
+    gateway = _counters(pair)
+    assert missing <= gateway["can_late"] + gateway["can_dropped"], (missing, gateway)
 
 
 def test_the_gateways_speed_frames_decode_finite_and_some_valid(pair: dict) -> None:  # type: ignore[type-arg]

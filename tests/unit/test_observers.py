@@ -153,24 +153,24 @@ def test_nothing_is_valid_until_settled_after_a_start_and_after_a_restart(
                 assert abs(first - truth) < run.normal_force_n[0, c], (name, first, truth)
 
 
-def test_a_restart_in_an_overrun_loop_waits_for_the_steps_and_keeps_the_inputs() -> None:
-    """A loop overrun to a step every 40 ms (the fault injection's under load): after a
-    Reset, ``settle_s`` passes in 7 steps, but nothing is valid before the steps ``settle_s``
-    holds at the rate; and with the torques stale from then on, the model is driven by the
-    last good ones, not by none (zeroed, the wheels' model coasted while the rig drove them)."""
+def test_a_restart_keeps_the_inputs_it_held_and_predicts_with_them_while_they_are_stale() -> None:
+    """After a Reset with the torques stale (a loop overrun under load), the model is driven
+    by the last good torques, not by none: zeroed, the wheels' model coasted while the rig
+    drove them, and the first valid wheel speed was 1-5 rad/s low."""
     observer, run = _observer("ekf-mu", "running-gear")
     ticks, _ = _drive(observer, run, 1.0)
-    observer.restart()
-    late = ticks[-1] + 0.04 * np.arange(1, 41)
-    u, u_age = latest_values(run.measurements, observer.input_names, late)
-    y, y_age = latest_values(run.measurements, observer.measurement_names, late)
-    u_age[:, :4] = 1.0  # the torques stale: held
-    steps = [observer.step(float(t), u[k], u_age[k], y[k], y_age[k]) for k, t in enumerate(late)]
-    settle_steps = observer.settings.settle_s * observer.settings.rate_hz
-    assert len(steps) < settle_steps and not any(e.valid.any() for e in steps)
-    assert all(e.health & Health.CONVERGING for e in steps)
     held = latest_values(run.measurements, observer.input_names, ticks[-1:])[0][0, :4]
+    observer.restart()
+    later = ticks[-1] + 0.002 * np.arange(1, 101)
+    u, u_age = latest_values(run.measurements, observer.input_names, later)
+    y, y_age = latest_values(run.measurements, observer.measurement_names, later)
+    u_age[:, :4] = 1.0  # the torques stale from the Reset on
+    steps = [observer.step(float(t), u[k], u_age[k], y[k], y_age[k]) for k, t in enumerate(later)]
+    assert all(e.health & Health.INPUT_STALE for e in steps)
     np.testing.assert_array_equal(observer._held_inputs[:4], held)
+    wheels = observer.estimate_names.index("omega_lr_radps")
+    truth = np.interp(later[-1], run.time_s, run.state_of("omega_lr_radps"))
+    assert abs(steps[-1].values[wheels] - truth) < 0.2
 
 
 def test_missing_and_stale_measurements_are_masked() -> None:

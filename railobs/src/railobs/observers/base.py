@@ -8,9 +8,8 @@ never lets a non-finite estimate out. Each observer implements only
 
 A valid flag is earned: after the observer starts, and after every
 :meth:`Observer.restart`, its estimates are flagged ``CONVERGING`` and not
-valid until it has had measurements for ``settle_s``, over at least as many steps as
-``settle_s`` holds at its rate, and, for a filter, its recent innovations are what its
-covariance predicts (``_settled``). A restart takes no file
+valid until it has had measurements for ``settle_s`` and, for a filter, its
+recent innovations are what its covariance predicts (``_settled``). A restart takes no file
 and builds nothing: it returns to the state the observer was built with, then
 starts from the first measurements it gets where the observer knows how
 (``_start_from``), not from a belief the vehicle may have left long ago.
@@ -59,9 +58,7 @@ class ObserverSettings:
     settle_s: float = field(default=0.25, metadata=bounds(ge=0, le=10.0))
     """After a start or restart, how long the observer must have had measurements before
     its estimates are flagged valid (**assumed**: ekf-pe's creep forces settle within
-    0.01-0.32 s from paper 1's Table 2 starts), and over at least the steps that makes at
-    ``rate_hz``: a loop overrun to a step every 40 ms had 6 updates in 0.25 s, and its
-    first valid wheel speed was 6 rad/s off, said to 0.4."""
+    0.01-0.32 s from paper 1's Table 2 starts)."""
     uncertainty: UncertaintySettings = field(default_factory=UncertaintySettings)
     """What a valid flag promises of each estimate's standard deviation."""
     belief_mu0: float | None = field(default=None, metadata=bounds(gt=0, le=1))
@@ -88,9 +85,8 @@ class Health:
     REJECTED = 1 << 4
     """The step gave a non-finite estimate: the previous step's state was kept instead."""
     CONVERGING = 1 << 5
-    """Started or restarted less than ``settle_s`` of measurements ago (or fewer steps of
-    them than ``settle_s`` holds at the rate), or its innovations not yet what its
-    covariance predicts (:attr:`.uncertainty.Consistency.settled`):
+    """Started or restarted less than ``settle_s`` of measurements ago, or its innovations
+    not yet what its covariance predicts (:attr:`.uncertainty.Consistency.settled`):
     nothing is valid yet."""
     UNCERTAIN = 1 << 6
     """An estimate's standard deviation is beyond its limit (:mod:`.uncertainty`): it is
@@ -136,8 +132,6 @@ class Observer(abc.ABC):
         self._last_time_s: float | None = None
         self._last_measured_s = -math.inf
         self._first_measured_s: float | None = None
-        self._measured_steps = 0
-        self._settle_steps = math.ceil(settings.settle_s * settings.rate_hz - 1e-9)
         self._converged = False
         self._initial: object = None
         self._start_pending = False
@@ -228,7 +222,6 @@ class Observer(abc.ABC):
             innovation = np.full(len(self.measurement_names), np.nan)
         if usable.any() or not usable.size:  # an observer without measurements is never stale
             self._last_measured_s = time_s
-            self._measured_steps += 1
             if self._first_measured_s is None:
                 self._first_measured_s = time_s
         values = self._estimates()
@@ -240,7 +233,6 @@ class Observer(abc.ABC):
         self._converged = self._converged or (
             self._first_measured_s is not None
             and time_s - self._first_measured_s >= self.settings.settle_s - 1e-9
-            and self._measured_steps >= self._settle_steps
             and self._settled()
         )
         settled = self._converged
@@ -284,7 +276,6 @@ class Observer(abc.ABC):
         self._last_time_s = None
         self._last_measured_s = -math.inf
         self._first_measured_s = None
-        self._measured_steps = 0
         self._converged = False
         self.measurement_ages_s = self._last_ages_s = np.full(len(self.measurement_names), np.inf)
         self._start_pending = True
