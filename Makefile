@@ -24,16 +24,19 @@ demo: $(STAMP)
 
 ## test: lint, type-check, the unit, integration and accuracy tiers, then the system tests on
 ##       real vcan (natively where the kernel has vcan, else in a cached qemu VM: tests/system/vm/);
-##       each tier says how long it took. The unit, integration and accuracy tiers run on
-##       TEST_JOBS pytest-xdist workers (default: one per core), a file to a worker (a file's
-##       cached runs and its Zenoh ports stay together)
+##       each tier says how long it took. The unit and accuracy tiers run on TEST_JOBS
+##       pytest-xdist workers (default: one per core), a file to a worker (a file's cached
+##       runs and its Zenoh ports stay together); the integration tier runs one file at a
+##       time: its gateways, rigs and adversaries keep real-time loops, and beside another
+##       such file on a 2-core host they starved (the in-process gateway's wheel sigma
+##       2-5 rad/s, never valid; CI failed on it)
 TEST_JOBS ?= auto
 PARALLEL := -n $(TEST_JOBS) --dist loadfile
 test: $(STAMP)
 	@scripts/tier.sh lint $(MAKE) --no-print-directory lint
 	@scripts/tier.sh typecheck $(MAKE) --no-print-directory typecheck
 	@scripts/tier.sh unit $(BIN)/pytest $(PARALLEL) tests/unit
-	@scripts/tier.sh integration $(BIN)/pytest $(PARALLEL) tests/integration
+	@scripts/tier.sh integration $(BIN)/pytest tests/integration
 	@scripts/tier.sh accuracy $(BIN)/pytest $(PARALLEL) tests/accuracy
 	@scripts/tier.sh system $(MAKE) --no-print-directory system-test
 	@scripts/tier.sh mf4 $(MAKE) --no-print-directory mf4-test
