@@ -8,6 +8,7 @@ import math
 import tomllib
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from railobs.metrics import Metrics
@@ -83,6 +84,24 @@ def test_paper2_disturbance_observer_brake_distance_mean() -> None:
     errors = [_metrics(name, "disturbance-kf").brake_distance_err_m for name in PAPER2]
     assert all(e is not None for e in errors)
     assert sum(errors) / len(errors) <= 0.08  # type: ignore[arg-type]  # paper 2's mean
+
+
+def test_paper2_disturbance_observer_follows_the_pads_rise_towards_standstill() -> None:
+    """The observer is not told that the pads' friction rises 25 % towards standstill: its pad
+    correction must follow that rise, where a braking ends and its brake distance is made
+    (below 12 m/s, ``pad_friction_speed_scale_mps``). With the pads' walk at 1e-3/s it was off
+    by 0.062 on average there; at 1e-2/s (the default) by 0.030."""
+    scenario, recorded = _simulated("paper2-dry-160")
+    _, estimates = score(build_for("disturbance-kf", scenario, recorded), recorded)
+    true_brake, told_brake = scenario.plant.params.brake, scenario.observer_plant.params.brake
+    wheel_mps = np.interp(estimates.time_s, recorded.time_s, recorded.wheel_speed_mps[:, 0])
+    rise = np.array([true_brake.pad_friction(v) for v in wheel_mps])
+    correction = rise / told_brake.pad_friction_nominal - 1.0
+    braking = estimates.time_s > recorded.time_s[np.argmax(recorded.reference_speed_mps)]
+    ending = braking & (wheel_mps > 0.5) & (wheel_mps < true_brake.pad_friction_speed_scale_mps)
+    lag = estimates.column("pad_friction_correction")[ending] - correction[ending]
+    assert ending.sum() > 1000  # the braking's end is in the run
+    assert float(np.mean(np.abs(lag))) <= 0.045
 
 
 @pytest.mark.parametrize("case", [1, 2])

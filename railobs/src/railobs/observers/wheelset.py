@@ -81,8 +81,13 @@ class PePiTuning:
 class DisturbanceKfTuning:
     """``Q`` (4), ``R`` (2) and the two time constants of the disturbance regression."""
 
-    process_noise: tuple[float, ...] = (1.0, 0.01, 1e-3, 1e-3)
-    """Diagonal of ``Q``: (rad/s)^2/s for the speeds, 1/s for the two disturbances."""
+    process_noise: tuple[float, ...] = (1.0, 0.01, 3e-3, 1e-2)
+    """Diagonal of ``Q``: (rad/s)^2/s for the speeds, 1/s for the two disturbances
+    (**assumed**). The pads' is what their friction does in a braking: it rises ~25 % towards
+    standstill, at up to ``0.25 a / v_s`` ~ 0.025 per second (``a`` ~ 1.2 m/s^2, ``v_s`` =
+    12 m/s), so a walk of ``sqrt(q T)`` must reach ~0.25 within the ~10 s the rise takes
+    (``q`` ~ 6e-3/s; at 1e-3 the correction was 0.062 off the rise below 12 m/s, at 1e-2
+    0.030). The rail's lets its correction move 0.12 within its 5 s regression."""
     measurement_noise: tuple[float, ...] = (0.01, 0.001)
     """Diagonal of ``R``, (rad/s)^2."""
     wheel_rail_time_constant_s: float = field(default=5.0, metadata=bounds(gt=0))
@@ -422,7 +427,7 @@ class DisturbanceKf(Observer):
     def _std(self) -> FloatArray:
         """From ``P`` scaled by the consistency, the speeds' with the output error that is not
         noise; the friction's at least what the share of friction used lately allows (the
-        filter's ``Q`` lets its friction variance grow by 1e-3 per second where the friction
+        filter's ``Q`` lets its friction variance grow by 3e-3 per second where the friction
         is not observable, slower than a track's friction changes)."""
         x: FloatArray = self.ekf.x
         p = self.ekf.P * self._consistency.factor**2
