@@ -84,7 +84,7 @@ def test_the_wheelset_observers_on_a_stop_braking_off_the_papers_cases() -> None
 def test_a_friction_said_observable_is_within_the_issues_target() -> None:
     """Wherever a friction estimate is flagged valid (observable now) its mean error is at most
     0.02 (issue 11's target; ``max_mu_std`` is 0.02). Over the full sweep ekf-mu with the
-    rig's load cells 0.004, ekf-pe 0.012, disturbance-kf 0.016, pe-pi 0.015; ekf-mu without
+    rig's load cells 0.004, ekf-pe 0.012, disturbance-kf 0.015, pe-pi 0.015; ekf-mu without
     load cells misses it (0.033: a wheel load it is not told reads as friction) in cases
     this subset does not hold (``docs/sweep.md``)."""
     observed = 0
