@@ -84,9 +84,8 @@ def test_the_wheelset_observers_on_a_stop_braking_off_the_papers_cases() -> None
 def test_a_friction_said_observable_is_within_the_issues_target() -> None:
     """Wherever a friction estimate is flagged valid (observable now) its mean error is at most
     0.02 (issue 11's target; ``max_mu_std`` is 0.02). Over the full sweep ekf-mu with the
-    rig's load cells 0.004, ekf-pe 0.012, disturbance-kf 0.015, pe-pi 0.015; ekf-mu without
-    load cells misses it (0.033: a wheel load it is not told reads as friction) in cases
-    this subset does not hold (``docs/sweep.md``)."""
+    rig's load cells 0.004, without them 0.013, ekf-pe 0.012, disturbance-kf 0.015, pe-pi
+    0.015 (``docs/sweep.md``)."""
     observed = 0
     for result in _all():
         for observer, metrics in result.metrics.items():
@@ -94,6 +93,23 @@ def test_a_friction_said_observable_is_within_the_issues_target() -> None:
             observed += error is not None
             assert error is None or error <= 0.02, (observer, error, result.variation)
     assert observed  # somewhere a friction was said observable: the bound was put to the test
+
+
+def test_a_wheel_load_it_is_not_told_keeps_ekf_mus_friction_from_being_said_observable() -> None:
+    """The sweep's case 18: the wheels carry 0.86 of the load ekf-mu is told, on a friction
+    of 0.23-0.32. Without load cells the estimate reads the load as friction, 0.04 off over
+    the run, a bias no innovation shows; it must never be flagged observable. (With the load
+    taken as 2 sigma, 8.8 %, it was, and off by 0.034 there.) With the load cells it is
+    observable part of the run, and within the target there."""
+    variation = variations("running-gear", 19, SEED)[18]
+    assert variation.parameters["load_factor"] < 0.87
+    assert variation.parameters["mu_level"] + variation.parameters["left_side_offset"] > 0.2
+    result = run_case(variation)
+    unequipped = result.metrics[f"ekf-mu{UNEQUIPPED}"]
+    assert unequipped["mu_mae_whole_run"] > 0.03
+    assert unequipped["mu_mae_observable"] is None
+    equipped = result.metrics["ekf-mu"]["mu_mae_observable"]
+    assert equipped is not None and equipped <= 0.02
 
 
 @pytest.mark.parametrize("observer", ["robust-lmi", "mass-ekf"])

@@ -144,11 +144,12 @@ def test_friction_is_observed_only_while_the_contact_uses_it(returns_to_belief: 
 def test_an_estimate_returning_to_its_belief_is_known_only_in_the_share_it_is_held_off() -> None:
     """A contact used half the time over ``T_mu``: an integral that holds what it saw knows
     the friction to within the observed limit, an estimate halfway back to its belief only
-    to half the belief's uncertainty."""
+    to half the belief's uncertainty (on a friction of 0.05, low enough for a load it is not
+    told to leave it observable)."""
     holding, returning = (
-        FrictionConfidence(np.array([0.1]), SETTINGS, returns_to_belief=r) for r in (False, True)
+        FrictionConfidence(np.array([0.05]), SETTINGS, returns_to_belief=r) for r in (False, True)
     )
-    mu, none, partial = np.array([0.1]), np.zeros(1), np.array([85.0])
+    mu, none, partial = np.array([0.05]), np.zeros(1), np.array([85.0])
     for k in range(5000):  # 10 s, in full slide every other 10 ms
         used = np.ones(1) * ((k // 5) % 2)
         holding.update(used, mu, DT_S)

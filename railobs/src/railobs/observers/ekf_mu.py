@@ -38,7 +38,7 @@ frictions. A wheel whose innovations stand off 0 over ``T_lost`` is taken again
 from its encoder (:meth:`EkfMu._correct`). The friction published is the one at the
 load the wheel module's load cell measures, where the rig has them
 (:meth:`EkfMu._publish_for_loads`): an untold load of 0.86 of the nominal one made a
-friction of 0.23 read as 0.2, and kept any friction above ~0.23 from being known to 0.02.
+friction of 0.23 read as 0.2; without them no friction above ~0.11 is known to 0.02.
 
 Prediction is the linearly implicit Euler step with the analytic Jacobian
 (as in ``ekf-pe``), ``Phi = (I - hJ)^-1``, ``x^- = x + h Phi f``,

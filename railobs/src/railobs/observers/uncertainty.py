@@ -116,12 +116,16 @@ class UncertaintySettings:
     """``sigma_seen``: the friction estimate's deviation while the contact uses all of it."""
     mu_memory_s: float = field(default=1.0, metadata=bounds(gt=0))
     """``T_mu``: how long a stretch of force keeps the friction observed (**assumed**)."""
-    wheel_load_std_rel: float = field(default=0.088, metadata=bounds(ge=0, le=0.5))
+    wheel_load_std_rel: float = field(default=0.176, metadata=bounds(ge=0, le=0.5))
     """``epsilon_Fz``: the relative uncertainty a wheel load the model does not know gives a
-    friction estimate (**assumed**: the load +-15 % with the vehicle's, as ``2 sigma``; a load
+    friction estimate (**assumed**: the load within +-15 % with the vehicle's). A load
     ``(1 + delta) F_z`` reads as the friction ``(1 + delta) mu``, the estimate off by up to
-    ``0.15 / 0.85`` of itself: ``2 sigma = 17.6 %``; so above ``mu`` ~0.23 the friction is
-    never known to 0.02)."""
+    ``0.15 / 0.85 = 17.6 %`` of itself, and the whole bound is one ``sigma``: the error is a
+    bias for the whole run, not noise that averages out, so a mean error within 0.02 where
+    the friction is flagged observable (``sigma <= max_mu_std``) needs the bias itself
+    within it. So above ``mu`` ~0.11 the friction is never known to 0.02 from speeds alone.
+    Taken as ``2 sigma`` (8.8 %), it was flagged observable up to ~0.23 and off by up to
+    0.034 there over the sweep."""
     measured_load_std_rel: float = field(default=0.01, metadata=bounds(ge=0, le=0.5))
     """... and a wheel load its wheel module's load cell measures (**assumed**: calibrated to
     1 % of its load)."""
