@@ -93,12 +93,12 @@ def test_paper2_disturbance_observer_follows_the_pads_rise_towards_standstill() 
     by 0.062 on average there; at 1e-2/s (the default) by 0.030."""
     scenario, recorded = _simulated("paper2-dry-160")
     _, estimates = score(build_for("disturbance-kf", scenario, recorded), recorded)
-    true_brake, told_brake = scenario.plant.params.brake, scenario.observer_plant.params.brake
     wheel_mps = np.interp(estimates.time_s, recorded.time_s, recorded.wheel_speed_mps[:, 0])
-    rise = np.array([true_brake.pad_friction(v) for v in wheel_mps])
-    correction = rise / told_brake.pad_friction_nominal - 1.0
+    true_correction = recorded.true_corrections["pad_friction_correction"]
+    correction = np.interp(estimates.time_s, recorded.time_s, true_correction)
     braking = estimates.time_s > recorded.time_s[np.argmax(recorded.reference_speed_mps)]
-    ending = braking & (wheel_mps > 0.5) & (wheel_mps < true_brake.pad_friction_speed_scale_mps)
+    rise_below_mps = scenario.plant.params.brake.pad_friction_speed_scale_mps
+    ending = braking & (wheel_mps > 0.5) & (wheel_mps < rise_below_mps)
     lag = estimates.column("pad_friction_correction")[ending] - correction[ending]
     assert ending.sum() > 1000  # the braking's end is in the run
     assert float(np.mean(np.abs(lag))) <= 0.045

@@ -81,6 +81,16 @@ def test_the_wheelset_observers_on_a_stop_braking_off_the_papers_cases() -> None
         assert share is None or share <= 0.05, (name, share)
 
 
+def test_the_pads_correction_is_scored_against_its_truth_and_covered() -> None:
+    """The pads' friction rises 25 % towards standstill, untold: disturbance-kf's correction
+    must hold that truth within its +-2 sigma (over the full sweep 0.998 at worst, never
+    flagged valid: its sigma is about 0.08, above ``max_correction_std``)."""
+    metrics = _wheelset_case().metrics["disturbance-kf"]
+    assert metrics["coverage"]["pad_friction_correction"] >= 0.9
+    worst = metrics["valid_max_err"]["pad_friction_correction"]
+    assert worst is None or worst <= 0.1
+
+
 def test_a_friction_said_observable_is_within_the_issues_target() -> None:
     """Wherever a friction estimate is flagged valid (observable now) its mean error is at most
     0.02 (issue 11's target; ``max_mu_std`` is 0.02). Over the full sweep ekf-mu with the

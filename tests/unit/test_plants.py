@@ -119,6 +119,21 @@ def test_brake_torque_opposes_rotation_and_holds_at_standstill() -> None:
     assert slow > fast  # pad friction rises towards standstill
 
 
+def test_the_pads_true_correction_is_their_rise_the_observers_are_not_told() -> None:
+    """Told the pads' nominal friction without its 25 % rise towards standstill, the
+    observers' true ``Delta mu_BU`` is that rise: 0.25 at rest, next to nothing at speed."""
+    plant = load_plant("braked-wheelset")
+    told = load_plant("braked-wheelset", {"brake": {"pad_friction_standstill_gain": 0.0}})
+    rest, slow, fast = (plant.initial_state(v) for v in (0.0, 6.0, 60.0))
+    correction = plant.true_corrections(np.array([rest, slow, fast]), told)
+    rise = correction["pad_friction_correction"]
+    np.testing.assert_allclose(rise, 0.25 * np.exp(-np.array([0.0, 6.0, 60.0]) / 12.0))
+    assert plant.true_corrections(np.array([fast]), plant)["pad_friction_correction"] == [0.0]
+    for name in ("running-gear", "locomotive"):  # their observers publish no correction
+        other = load_plant(name)
+        assert other.true_corrections(np.array([other.initial_state(10.0)]), other) == {}
+
+
 def test_locomotive_drive_envelope_limits_torque_and_power() -> None:
     plant = load_plant("locomotive")
     params = plant.params  # type: ignore[attr-defined]

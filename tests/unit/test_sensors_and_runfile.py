@@ -1,5 +1,6 @@
 """Sensor models and the run-file format."""
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -72,6 +73,17 @@ def test_run_file_round_trip_and_contents(tmp_path: Path) -> None:
     channel = loaded.measurements["creep_force_lr_n"]
     assert channel.time_s.shape == channel.value.shape and np.all(np.diff(channel.time_s) > 0)
     assert np.load(path)["format"] == "railobs-run/1"  # readable without railobs
+    assert loaded.true_corrections == {}  # the running gear's observers estimate none
+
+
+def test_a_corrections_truth_survives_the_run_file(tmp_path: Path) -> None:
+    run = simulate(load_scenario("paper1-case2"))
+    rise = np.linspace(0.0, 0.25, run.time_s.size)
+    path = tmp_path / "run.npz"
+    save_run(replace(run, true_corrections={"pad_friction_correction": rise}), path)
+    loaded = load_run(path)
+    np.testing.assert_array_equal(loaded.true_corrections["pad_friction_correction"], rise)
+    assert sorted(loaded.measurements) == sorted(run.measurements)
 
 
 def test_bad_run_files_say_what_is_wrong(tmp_path: Path) -> None:

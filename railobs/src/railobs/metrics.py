@@ -21,7 +21,8 @@ sensors) leaves unknown series NaN, and the metrics that need them are None.
 - ``mu_mae_observable``: its mean error over the ticks each contact's estimate
   says the friction is observable now (flagged valid); None if it never does.
 - ``coverage``: per estimate with a truth, the share of ticks whose truth lies
-  within ``+-2 sigma`` of the estimate (``sigma`` its published standard deviation).
+  within ``+-2 sigma`` of the estimate (``sigma`` its published standard deviation);
+  a correction's truth is the run's (:attr:`railobs.runfile.Run.true_corrections`).
 - ``not_valid_share``: per estimate, the share of ticks it was flagged not valid.
 - ``valid_max_err``: per estimate with a truth, its largest error while flagged
   valid, in its unit (None: never valid); ``valid_max_err_pct`` the same for
@@ -144,6 +145,8 @@ def truth_of(run: Run, name: str) -> FloatArray | None:
         return run.state_of(name)
     if name == "reference_speed_mps":
         return run.reference_speed_mps
+    if name in run.true_corrections:
+        return np.asarray(run.true_corrections[name], dtype=float)
     if name == "slip_velocity_mps":
         return np.asarray(run.wheel_speed_mps[:, 0] - run.reference_speed_mps, dtype=float)
     for c, contact in enumerate(run.contact_names):

@@ -20,6 +20,7 @@ key                                content
 ``truth/normal_force_n``           ``(N, n_c)``
 ``truth/reference_speed_mps``      ``(N,)`` roller or vehicle speed
 ``truth/wheel_speed_mps``          ``(N, n_c)`` each contact's wheel circumference
+``truth/correction/<estimate>``    ``(N,)`` a correction's true value (optional)
 ``meas/<channel>/time_s``          ``(K,)`` the channel's own sample times
 ``meas/<channel>/value``           ``(K,)`` as its CAN signal carries it
 =================================  ===========================================
@@ -36,6 +37,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 FORMAT = "railobs-run/1"
+CORRECTION_PREFIX = "truth/correction/"
 FloatArray = NDArray[np.float64]
 
 
@@ -67,6 +69,9 @@ class Run:
     normal_force_n: FloatArray
     reference_speed_mps: FloatArray
     wheel_speed_mps: FloatArray
+    true_corrections: dict[str, FloatArray]
+    """The true value of each dimensionless correction the observers estimate, by estimate
+    name (:meth:`railobs.plants.base.Plant.true_corrections`); empty without a truth."""
     measurements: dict[str, Measurement]
 
     def state_of(self, name: str) -> FloatArray:
@@ -91,6 +96,8 @@ def save_run(run: Run, path: Path) -> None:
         "truth/reference_speed_mps": run.reference_speed_mps,
         "truth/wheel_speed_mps": run.wheel_speed_mps,
     }
+    for name, series in run.true_corrections.items():
+        arrays[f"{CORRECTION_PREFIX}{name}"] = series
     for name, channel in run.measurements.items():
         arrays[f"meas/{name}/time_s"] = channel.time_s
         arrays[f"meas/{name}/value"] = channel.value
@@ -126,6 +133,11 @@ def load_run(path: Path) -> Run:
                 normal_force_n=archive["truth/normal_force_n"],
                 reference_speed_mps=archive["truth/reference_speed_mps"],
                 wheel_speed_mps=archive["truth/wheel_speed_mps"],
+                true_corrections={
+                    key.removeprefix(CORRECTION_PREFIX): archive[key]
+                    for key in keys
+                    if key.startswith(CORRECTION_PREFIX)
+                },
                 measurements={
                     name: Measurement(archive[f"meas/{name}/time_s"], archive[f"meas/{name}/value"])
                     for name in channels

@@ -137,5 +137,6 @@ def reference_run(log: CanLog, scenario: Scenario, source: str) -> Run:
         normal_force_n=normal,
         reference_speed_mps=plant.reference_speed_mps(state),
         wheel_speed_mps=plant.wheel_speed_mps(state),
+        true_corrections={},
         measurements=log.measurements,
     )

@@ -134,5 +134,6 @@ def _to_run(scenario: Scenario, record: _StepRecord) -> Run:
         normal_force_n=normal,
         reference_speed_mps=plant.reference_speed_mps(state),
         wheel_speed_mps=plant.wheel_speed_mps(state),
+        true_corrections=plant.true_corrections(state, scenario.observer_plant),
         measurements=measurements,
     )

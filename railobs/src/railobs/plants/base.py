@@ -81,6 +81,12 @@ class Plant(Protocol):
         """The state rolling without slip at ``speed_mps``."""
         ...
 
+    def true_corrections(self, x: FloatArray, told: Plant) -> dict[str, FloatArray]:
+        """The true value, per state of the series ``x`` ``(N, n_x)``, of each dimensionless
+        correction an observer told ``told`` (the same plant with the parameters the observers
+        believe) estimates, by its estimate's name; none where the observers estimate none."""
+        ...
+
     def max_rates(self, x: FloatArray, u: FloatArray) -> FloatArray:
         """The largest ``|dx/dt|`` of each state at ``x`` with inputs ``u`` that any
         friction up to :data:`MAX_FRICTION` allows (``inf`` where nothing bounds it): a

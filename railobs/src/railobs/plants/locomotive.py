@@ -29,7 +29,7 @@ import numpy as np
 from railobs.config import bounds
 from railobs.contact.lugre import LuGreParams, slip_magnitude_mps
 from railobs.contact.polach import FloatArray, FullScaleContact, full_scale_coefficients
-from railobs.plants.base import MAX_FRICTION, row_by_row
+from railobs.plants.base import MAX_FRICTION, Plant, row_by_row
 from railobs.plants.channels import PlantChannels
 from railobs.resistance import DavisResistance
 
@@ -259,3 +259,7 @@ class LocomotivePlant:
 
     def initial_state(self, speed_mps: float) -> FloatArray:
         return np.array([speed_mps / self.params.wheel_radius_m, speed_mps, 0.0])
+
+    def true_corrections(self, x: FloatArray, told: Plant) -> dict[str, FloatArray]:
+        """None: the locomotive's observers publish no correction."""
+        return {}

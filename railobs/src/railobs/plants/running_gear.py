@@ -34,7 +34,7 @@ from railobs.contact.polach import (
     creep_force,
     creep_force_with_partials,
 )
-from railobs.plants.base import MAX_FRICTION
+from railobs.plants.base import MAX_FRICTION, Plant
 from railobs.plants.channels import PlantChannels
 from railobs.plants.running_gear_kernel import rates_and_jacobian
 
@@ -182,3 +182,7 @@ class RunningGearPlant:
     def initial_state(self, speed_mps: float) -> FloatArray:
         wheel = speed_mps / self.params.wheel_radius_m
         return np.array([wheel, wheel, wheel, wheel, speed_mps / self.params.roller_radius_m])
+
+    def true_corrections(self, x: FloatArray, told: Plant) -> dict[str, FloatArray]:
+        """None: the running gear's observers estimate frictions, not corrections."""
+        return {}
