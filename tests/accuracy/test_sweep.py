@@ -122,6 +122,21 @@ def test_a_wheel_load_it_is_not_told_keeps_ekf_mus_friction_from_being_said_obse
     assert equipped is not None and equipped <= 0.02
 
 
+def test_a_wheel_that_grips_again_after_a_friction_rise_keeps_its_friction_unobservable() -> None:
+    """Sweep seed 2, case 3: braking, the left wheels slide at a drop's friction, 0.075, that
+    rises to 0.137 within 50 ms. They grip again at the same force, and their speeds hardly
+    show it. Without load cells, the friction was flagged observable for 6-12 ms there,
+    0.044 off; a wheel that grips beyond its limit (``grip_sigmas``) now says it is not. With
+    load cells the friction stays observable elsewhere in the run, within the target."""
+    variation = variations("running-gear", 4, 2)[3]
+    assert variation.parameters["track"] == "drop"
+    result = run_case(variation)
+    unequipped = result.metrics[f"ekf-mu{UNEQUIPPED}"]["mu_mae_observable"]
+    assert unequipped is None or unequipped <= 0.02
+    equipped = result.metrics["ekf-mu"]["mu_mae_observable"]
+    assert equipped is not None and equipped <= 0.02
+
+
 @pytest.mark.parametrize("observer", ["robust-lmi", "mass-ekf"])
 def test_the_vehicle_speed_is_never_valid_and_more_than_3_percent_off(observer: str) -> None:
     for case in range(SUBSET["locomotive"]):

@@ -462,6 +462,27 @@ def test_ekf_mu_walks_a_friction_slowly_only_where_it_sets_the_force() -> None:
     np.testing.assert_allclose(walk[[1, 3]], q_mu, rtol=1e-9)
 
 
+def test_ekf_mu_says_a_wheel_grips_beyond_its_limit_only_at_it_and_towards_less_slip() -> None:
+    """Braking (slip < 0) at the limit of a friction of 0.2: innovations standing off 4
+    deviations towards a faster wheel (less slip) mean it grips beyond it; the same towards
+    more slip, or at a contact whose force the friction does not set, do not."""
+    from railobs.observers import ekf_mu_kernel as kernel
+
+    x = np.array([99.0, 99.0, 99.0, 99.0, 55.3, 0.2, 0.2, 0.2, 0.2])
+    at_limit = np.tile([-16.0, 0.0, 0.0, 80.0], (4, 1))  # Fx, dFx/dw, dFx/dv, dFx/dmu0
+    creeping = np.tile([-16.0, 2e4, -2e4, 0.0], (4, 1))
+    slip = -0.05
+
+    def grips(contacts: np.ndarray, standoff: float) -> bool:
+        lost = (np.full(4, standoff * 0.1), np.full(4, 0.01))  # mean / sqrt(variance)
+        return bool(kernel._grips_beyond_its_limit(contacts, x, lost, 0, slip, 3.0))
+
+    assert grips(at_limit, 4.0)
+    assert not grips(at_limit, -4.0)
+    assert not grips(at_limit, 2.0)
+    assert not grips(creeping, 4.0)
+
+
 def test_ekf_mu_does_not_know_a_slips_sign_its_innovations_say_may_be_wrong() -> None:
     """A wheel 0.03 m/s slower than the roller, braked at ``mu F_z``: with ``P`` alone the
     slip's sign is known and the creep force said to within a few newtons; with that wheel's
@@ -492,6 +513,8 @@ def test_ekf_mu_does_not_know_a_slips_sign_its_innovations_say_may_be_wrong() ->
                 np.ones(4),
                 np.full(4, 0.01),
                 radii,
+                (np.zeros(4), np.ones(4)),  # no wheel lost, none gripping
+                (3.0, 0.1),
             )
         )
     force = abs(contacts[0, 0])

@@ -100,6 +100,11 @@ class EkfMuTuning:
     lost_wheel_sigmas: float = field(default=5.0, metadata=bounds(gt=0))
     """... by more than this many of their noise-only deviations for the filter to take the
     wheel again from its encoder (on noise alone: once in ~10^6 windows)."""
+    grip_sigmas: float = field(default=3.0, metadata=bounds(gt=0))
+    """A wheel at its friction's limit whose innovations over ``T_lost`` stand off towards a
+    smaller slip than the limit lets it by more than this many deviations grips beyond it:
+    its friction is not observable now (one-sided, on noise alone 0.13 % of windows;
+    **assumed**). See :meth:`EkfMu._std`."""
     initial_speed_variance: float = field(default=0.1, metadata=bounds(gt=0))
     initial_friction_std: float = field(default=0.1, metadata=bounds(gt=0))
     """``sigma_prior``: how far the belief may be off (issue 11's +-0.1)."""
@@ -314,7 +319,12 @@ class EkfMu(Observer):
         (:func:`~railobs.observers.ekf_mu_kernel._edge_std`): at the edge of adhesion a
         filter settles on the least friction that carries the force, sure of it, while the
         wheel may be rolling well inside it (braking at 0.36, a friction of 0.19 said to
-        0.01). Compiled: :func:`~railobs.observers.ekf_mu_kernel.estimate_std`."""
+        0.01); and ``sigma_prior`` where the wheel grips beyond its friction's limit
+        (``grip_sigmas``): braking at a drop's friction, 0.19, when the track's rose to 0.36
+        within 50 ms the wheel gripped again at the same force, its speeds hardly showed it,
+        and the friction was said to 0.01-0.02 for 55 ms, up to 0.16 off; its innovations
+        stood off by 3.7 deviations over ``T_lost``, short of the lost wheels' rule's 5.
+        Compiled: :func:`~railobs.observers.ekf_mu_kernel.estimate_std`."""
         return kernel.estimate_std(
             self.p,
             self._consistency.factor,
@@ -327,6 +337,8 @@ class EkfMu(Observer):
             self._load_ratio,
             self._load_std_rel,
             self._radii,
+            self._lost,
+            (self.tuning.grip_sigmas, self.settings.uncertainty.mu_prior_std),
         )
 
     def _start_from(self, measurements: FloatArray, usable: np.ndarray) -> None:

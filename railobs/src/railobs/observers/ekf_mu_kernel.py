@@ -239,9 +239,29 @@ def _edge_std(
     return min(missing / max(abs(d_mu), 1e-9), 1.0) / 2.0
 
 
+AT_LIMIT_SHARE = 0.5
+"""A contact is at its friction's limit where the friction sets more than this share of its
+force (``s``, :func:`predict`; **assumed**)."""
+
+
+@compiled()
+def _grips_beyond_its_limit(
+    contacts: FloatArray, x: FloatArray, lost: LostState, i: int, slip: float, sigmas: float
+) -> bool:
+    """Whether wheel ``i``, at its friction's limit, slips less than the limit lets it: its
+    innovations' running mean over ``T_lost`` (:func:`reacquire`) stands off 0 by more than
+    ``sigmas`` of its noise-only deviation, on the side of a smaller slip."""
+    force = abs(contacts[i, 0])
+    if force <= 0.0 or abs(contacts[i, 3]) * x[SPEEDS + i] <= AT_LIMIT_SHARE * force:
+        return False
+    mean, variance = lost[0][i], lost[1][i]
+    standoff = mean / math.sqrt(max(variance, 1e-12))
+    return standoff * math.copysign(1.0, slip) < -sigmas
+
+
 @compiled(
     *(MATRIX, F8, VECTOR, VECTOR, MATRIX, VECTOR, VECTOR, VECTOR, VECTOR, VECTOR),
-    types.UniTuple(F8, 2),
+    *(types.UniTuple(F8, 2), types.UniTuple(VECTOR, 2), types.UniTuple(F8, 2)),
 )
 def estimate_std(
     p: FloatArray,
@@ -255,14 +275,20 @@ def estimate_std(
     load_ratio: FloatArray,
     load_std_rel: FloatArray,
     radii: tuple[float, float],
+    lost: LostState,
+    grip: tuple[float, float],
 ) -> FloatArray:
     """``sigma`` of every estimate (the equations: :meth:`railobs.observers.ekf_mu.EkfMu._std`):
     the five speeds, the four frictions, the four creep forces, the roller's surface speed;
     ``unheld_variance`` is what each speed's variance holds beyond ``P``'s and the excess,
     ``mean_mu`` each friction's running mean over ``T_mu``; per wheel, ``load_ratio`` is
     ``F_z`` nominal over the load the friction is published for and ``load_std_rel`` that
-    load's relative uncertainty; ``radii`` is ``(r_W, r_R)``."""
+    load's relative uncertainty; ``radii`` is ``(r_W, r_R)``; ``lost`` the lost wheels' rule's
+    running means (:func:`reacquire`) and ``grip`` ``(sigmas, sigma_prior)``: a friction
+    whose wheel grips beyond its limit (:func:`_grips_beyond_its_limit`) gains
+    ``sigma_prior``."""
     r_wheel, r_roller = radii
+    grip_sigmas, prior = grip
     scale = consistency_factor * consistency_factor
     sigma = np.empty(14)
     for i in range(SPEEDS):
@@ -278,6 +304,8 @@ def estimate_std(
         edge = _edge_std(x, contacts, constants, i, slip, shift) if sign_known else 1.0
         moved = x[SPEEDS + i] - mean_mu[i]
         filtered = p[SPEEDS + i, SPEEDS + i] * scale + edge * edge + moved * moved
+        if _grips_beyond_its_limit(contacts, x, lost, i, slip, grip_sigmas):
+            filtered += prior * prior
         seen = load_ratio[i] * load_ratio[i] * filtered
         sigma[5 + i] = math.sqrt(seen + load * load)
         index = (i, 4, SPEEDS + i)
