@@ -105,3 +105,18 @@ def test_a_wrong_start_is_corrected_once_a_torque_change_shows_the_wheel_rolls()
     late = slice(int(3.0 * RATE_HZ), None)
     assert valid[late].all()
     assert np.max(np.abs(estimate[late] - v[late]) / v[late]) < 0.01
+
+
+def test_a_slip_taking_off_while_the_mass_is_not_known_is_not_taken_for_speed() -> None:
+    """Full traction from 2.5 m/s with the mass not yet learnt; after 0.5 s the wheel's slip
+    takes off, 0.4 m/s in 0.1 s. Until the rolling test sees it the filter follows the
+    wheel, and a slip that grows by less than the model's drift over that test's window
+    looks like the train's acceleration: the speed is no surer than that drift (without
+    it: valid and 3.2 % off)."""
+    full = PARAMS.drive.max_torque_nm
+
+    def slip(t: float) -> float:
+        return 0.4 * min(max((t - 0.5) / 0.1, 0.0), 1.0) ** 2 + 4.0 * max(t - 0.6, 0.0)
+
+    v, estimate, _, valid = _drive(lambda t: full * min(t / 0.3, 1.0), slip, 1.5, 2.5)
+    assert not np.any(valid & (np.abs(estimate - v) / v > 0.03))

@@ -35,6 +35,10 @@ drifts. What a wheel and its motor can tell, whatever the mass:
   acceleration is off), and within ``3 sqrt(S)`` of the estimate, and not ahead of
   it (in the direction of the force) by more than the creep. The ticks a slip
   taking off got in before it was seen widen the speed's variance by what it moved.
+  A slip growing by less than the model's drift over that window, ``|a| sigma_theta
+  rolling_s / 2``, is not told from the train's acceleration: the published speed is
+  no surer than that drift (with the mass not yet learnt, full traction at 2.9 m/s
+  went out valid 3.9 % off, said to 0.037 m/s, against a drift of 0.045).
 - **The mass, over windows of rolling**: ``Delta(R omega) = theta I + a_u W`` over
   ``W = mass_window_s``, ``I = int (n_w F - F_R) / M_0 dt``, taken once the wheel has
   kept rolling for ``rolling_s`` after the window (a slip taking off is seen
@@ -317,13 +321,19 @@ class MassEkf(Observer):
         relative = self._radius * float(self._xw[0]) - self._model_speed_mps
         weight = running_mean_weight(self._dt_s, 0.5 * t.rolling_s)
         self._relative_mean_mps += weight * (relative - self._relative_mean_mps)
-        drift = (
-            abs(self._net_force_n(float(self._xv[0]))) / self._mass
-            * math.sqrt(float(self._pv[1, 1])) * 0.5 * t.rolling_s
-        )  # fmt: skip
+        drift = self._mass_drift_mps()
         wheel = self._wheel_speed_variance()
         bound = GATE_SIGMA * math.sqrt(wheel + drift * drift) + t.slip_slack_mps
         return abs(relative - self._relative_mean_mps), bound
+
+    def _mass_drift_mps(self) -> float:
+        """How far the model's speed may drift over the rolling test's window,
+        ``|n_w F - F_R| / M_0 sigma_theta rolling_s / 2``: a slip growing by less is not told
+        from the train's acceleration."""
+        return (
+            abs(self._net_force_n(float(self._xv[0]))) / self._mass
+            * math.sqrt(float(self._pv[1, 1])) * 0.5 * self._tuning.rolling_s
+        )  # fmt: skip
 
     def _wheel_speed_variance(self) -> float:
         """The circumferential speed's variance, ``R^2 P_omega c^2``, m^2/s^2."""
@@ -431,8 +441,9 @@ class MassEkf(Observer):
         measurement lag hides,
         ``T_lag domega/dt``, and the filter's own lag behind a changing acceleration;
         ``sigma_F`` from ``sigma_alpha``, the torque's noise and its latest step;
-        ``sigma_v`` from ``P_v``
-        and the creep; the slip's adds both."""
+        ``sigma_v`` from ``P_v``,
+        the creep and the model's drift over the rolling test's window; the slip's adds
+        both."""
         factor = self._consistency.factor
         excess = float(self._consistency.excess[0])
         lag = self.settings.measurement_lag_s * self._measured_rates()[0]
@@ -447,7 +458,9 @@ class MassEkf(Observer):
         torque = math.hypot(self._tuning.torque_noise_nm, self._torque_nm - self._torque_fast_nm)
         force = math.hypot(self._inertia / self._radius * alpha, self._gear * torque / self._radius)
         vehicle = math.hypot(
-            math.sqrt(float(self._pv[0, 0])), self._creep_std_mps(self._radius * float(self._xw[0]))
+            math.sqrt(float(self._pv[0, 0])),
+            self._creep_std_mps(self._radius * float(self._xw[0])),
+            self._mass_drift_mps(),
         )
         slip = math.hypot(vehicle, self._radius * omega)
         return np.array([omega, slip, vehicle, vehicle, force])
