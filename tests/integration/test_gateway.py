@@ -519,7 +519,7 @@ def test_under_systemd_the_gateway_says_ready_feeds_the_watchdog_and_says_stoppi
     address = str(tmp_path / "notify")
     with socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM) as listener:
         listener.bind(address)
-        listener.settimeout(10)
+        listener.settimeout(120)  # a guard against a hang: a loaded host imports slowly
         env = {**os.environ, "NOTIFY_SOCKET": address, "WATCHDOG_USEC": "400000",
                "RAILOBS_INTERFACE": "virtual", "RAILOBS_CHANNEL": "systemd-test"}  # fmt: skip
         started = time.monotonic()
