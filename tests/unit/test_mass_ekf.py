@@ -118,5 +118,7 @@ def test_a_slip_taking_off_while_the_mass_is_not_known_is_not_taken_for_speed() 
     def slip(t: float) -> float:
         return 0.4 * min(max((t - 0.5) / 0.1, 0.0), 1.0) ** 2 + 4.0 * max(t - 0.6, 0.0)
 
-    v, estimate, _, valid = _drive(lambda t: full * min(t / 0.3, 1.0), slip, 1.5, 2.5)
+    v, estimate, _, valid = _drive(
+        lambda t: full * min(t / 0.3, 1.0), slip, 1.5, start_speed_mps=2.5
+    )
     assert not np.any(valid & (np.abs(estimate - v) / v > 0.03))
