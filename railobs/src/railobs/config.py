@@ -24,28 +24,9 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, TypeVar
 
-T = TypeVar("T")
+from railobs.units import unit_words
 
-UNIT_SUFFIXES = {
-    "_s": "seconds",
-    "_hz": "hertz",
-    "_mps": "metres per second",
-    "_kmh": "kilometres per hour",
-    "_radps": "radians per second",
-    "_radps2": "radians per second squared",
-    "_mps2": "metres per second squared",
-    "_m": "metres",
-    "_m2": "square metres",
-    "_n": "newtons",
-    "_nm": "newton metres",
-    "_kg": "kilograms",
-    "_kgm2": "kilogram square metres",
-    "_bar": "bar",
-    "_pa": "pascals",
-    "_w": "watts",
-    "_per_m": "per metre",
-    "_s_per_m": "seconds per metre",
-}
+T = TypeVar("T")
 
 
 class ConfigError(ValueError):
@@ -84,14 +65,6 @@ def positive_seconds(text: str) -> float:
     if not (math.isfinite(value) and value > 0):
         raise ValueError(f"not a positive number of seconds: {text}")
     return value
-
-
-def unit_of(key: str) -> str | None:
-    """The unit a key's suffix names, longest suffix first (``_s_per_m`` before ``_m``)."""
-    for suffix in sorted(UNIT_SUFFIXES, key=len, reverse=True):
-        if key.endswith(suffix):
-            return UNIT_SUFFIXES[suffix]
-    return None
 
 
 MAX_TOML_BYTES = 1024 * 1024
@@ -175,7 +148,7 @@ def _unknown_key_message(key: str, fields: Mapping[str, dataclasses.Field[Any]])
     known = sorted(fields)
     close = difflib.get_close_matches(key, known, n=1, cutoff=0.6)
     hint = f"; did you mean '{close[0]}'?" if close else ""
-    unit = unit_of(close[0]) if close else None
+    unit = unit_words(close[0]) if close else None
     unit_hint = f" (in {unit})" if unit and close and close[0] != key else ""
     return f"unknown key{hint}{unit_hint} known keys: {', '.join(known)}"
 
@@ -190,7 +163,7 @@ def _describe(value: Any) -> str:
 
 def _expectation(hint: Any, name: str) -> str:
     origin = typing.get_origin(hint)
-    unit = unit_of(name)
+    unit = unit_words(name)
     unit_text = f" in {unit}" if unit else ""
     if hint is float:
         return f"a number{unit_text}"

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from railobs.contact.polach import FloatArray
+from railobs.arrays import FloatArray
 from railobs.observers.base import Observer
 from railobs.runfile import Measurement
 

@@ -27,7 +27,7 @@ from collections.abc import Callable
 import numpy as np
 from scipy.linalg import lapack
 
-from railobs.contact.polach import FloatArray
+from railobs.arrays import FloatArray
 
 GAMMA = 1.0 + 1.0 / np.sqrt(2.0)
 

@@ -39,14 +39,14 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from railobs.contact.polach import FloatArray
+from railobs.arrays import FloatArray
 from railobs.evaluation import EstimateSeries
 from railobs.runfile import Run
+from railobs.units import KMH_PER_MPS
 
 FORCE_SHARE = 0.2
 VEHICLE_SPEED_FLOOR_KMH = 10.0
 STOPPED_MPS = 0.1
-KMH_PER_MPS = 3.6
 
 AtTicks = Callable[[FloatArray], FloatArray]
 """A truth series, interpolated at the observer's ticks."""

@@ -17,7 +17,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-KMH_PER_MPS = 3.6
+from railobs.units import KMH_PER_MPS
+
 SIGN_SMOOTHING_MPS = 0.05
 
 

@@ -34,11 +34,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+
+from railobs.arrays import FloatArray
 
 FORMAT = "railobs-run/1"
 CORRECTION_PREFIX = "truth/correction/"
-FloatArray = NDArray[np.float64]
 
 
 class RunFileError(ValueError):

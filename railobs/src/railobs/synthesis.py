@@ -60,7 +60,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import expm
 
-from railobs.contact.polach import FloatArray
+from railobs.arrays import FloatArray
 from railobs.plants.locomotive import GRAVITY_MPS2, LocomotiveParams
 
 SOLVERS = ("CLARABEL", "SCS")

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 from scipy.optimize import minimize
 
-from railobs.contact.polach import FloatArray
+from railobs.arrays import FloatArray
 from railobs.evaluation import EstimateSeries, run_observer
 from railobs.observers import Observer
 from railobs.runfile import Run

@@ -3,12 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
 
+from railobs.arrays import FloatArray
 from railobs_sim.controllers import ReadhesionController
 from railobs_sim.scenario import Scenario
-
-FloatArray = NDArray[np.float64]
 
 
 class CommandSource:

@@ -20,11 +20,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from numpy.typing import NDArray
 
+from railobs.arrays import FloatArray
 from railobs.config import bounds
-
-FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)

@@ -22,6 +22,7 @@ from typing import Any
 from railobs.canbus.mapping import BusMapping, load_mapping
 from railobs.config import ConfigError, build
 from railobs.evaluation import EstimateSeries, run_observer
+from railobs.exit_status import EXIT_BAD_INPUT
 from railobs.metrics import Metrics, evaluate
 from railobs.observers import (
     OBSERVERS,
@@ -34,8 +35,6 @@ from railobs.runfile import Run, RunFileError, load_run
 from railobs_sim.canlog import is_log, read_log, reference_run
 from railobs_sim.runner import simulate
 from railobs_sim.scenario import Scenario, load_scenario, parse_scenario
-
-EXIT_BAD_INPUT = 2
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -18,9 +18,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from railobs.arrays import FloatArray
 from railobs.plants.channels import sensors_of
 from railobs_sim.scenario import Scenario
-from railobs_sim.sensors import EncoderSettings, FloatArray
+from railobs_sim.sensors import EncoderSettings
 from railobs_sim.stepper import PlantStepper
 
 

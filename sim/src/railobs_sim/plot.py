@@ -12,6 +12,8 @@ from typing import TYPE_CHECKING
 
 import matplotlib
 
+from railobs.units import KMH_PER_MPS
+
 matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt
@@ -23,8 +25,6 @@ from railobs.runfile import Run
 
 if TYPE_CHECKING:
     from railobs_sim.sweep import CaseResult
-
-KMH_PER_MPS = 3.6
 
 
 def plot_run(run: Run, path: Path) -> None:

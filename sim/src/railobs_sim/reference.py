@@ -18,14 +18,13 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 from scipy.integrate import solve_ivp
 
+from railobs.arrays import FloatArray
 from railobs.runfile import Run
 from railobs_sim.command import CommandSource
 from railobs_sim.scenario import Scenario
 
-FloatArray = NDArray[np.float64]
 Commands = Callable[[float, FloatArray], FloatArray]
 SPEED_RMS_BOUND = 0.01
 """The stated bound on the truth's speeds: within this RMS of Radau (rad/s, m/s) ..."""

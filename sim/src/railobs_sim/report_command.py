@@ -263,8 +263,8 @@ def _paper3(tuned: dict[str, Any], figures: Path) -> str:
         "",
         f"Bound: {SPEED_BOUND_PCT:g} % of the vehicle speed above 10 km/h. EN 15595 and "
         "UIC 541-05 set requirements on wheel slide protection's use of a reference speed "
-        "but no number that we could cite from their text here, so the issue's fallback of "
-        "3 % is used.",
+        "but no number that we could cite from their text here, so 3 % is "
+        "assumed.",
         "",
         _row(
             [

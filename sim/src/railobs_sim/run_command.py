@@ -10,11 +10,10 @@ import sys
 import time
 from pathlib import Path
 
+from railobs.exit_status import EXIT_BAD_INPUT
 from railobs_sim.runner import simulate
 from railobs_sim.scenario import load_scenario
 from railobs_sim.stepper import SimulationError
-
-EXIT_BAD_INPUT = 2
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -13,17 +13,16 @@ import sys
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 from tqdm import tqdm
 
 import railobs
+from railobs.arrays import FloatArray
 from railobs.plants.channels import sensors_of
 from railobs.runfile import Run
 from railobs_sim.scenario import Scenario
 from railobs_sim.sensors import Truth, measure
 from railobs_sim.stepper import PlantStepper
 
-FloatArray = NDArray[np.float64]
 PROGRESS_DELAY_S = 2.0
 PROGRESS_EVERY_STEPS = 1000
 PROGRESS_FORMAT = (

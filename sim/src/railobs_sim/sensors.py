@@ -15,13 +15,11 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from numpy.typing import NDArray
 
+from railobs.arrays import FloatArray
 from railobs.config import bounds
 from railobs.plants.channels import Sensor, SensorKind
 from railobs.runfile import Measurement
-
-FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)

@@ -16,13 +16,11 @@ demands and controllers, or, on a closed-loop rig, whatever was last set with
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
 
+from railobs.arrays import FloatArray
 from railobs.integrate import ros2_controlled_step
 from railobs_sim.command import CommandSource
 from railobs_sim.scenario import Scenario
-
-FloatArray = NDArray[np.float64]
 
 
 class SimulationError(RuntimeError):

@@ -1,7 +1,7 @@
 """The robustness sweep: every observer on seeded variations of the shipped cases.
 
 A variation starts from a shipped scenario and changes what a vehicle meets
-and what its observers are not told (the issue's list):
+and what its observers are not told (each a source of model error):
 
 - the track's friction level, 0.1-0.4 (the wheelset's wet set 0.1-0.3, dry 0.3-0.45),
   constant, with a drop to 0.1-0.25 (0.04-0.15 under the locomotive) lasting
@@ -39,12 +39,12 @@ import numpy as np
 
 from railobs.metrics import Metrics
 from railobs.observers import OBSERVERS
+from railobs.units import KMH_PER_MPS
 from railobs_sim.eval_command import build_for, score
 from railobs_sim.reference import IntegrationError, integration_error
 from railobs_sim.runner import simulate
 from railobs_sim.scenario import parse_scenario, resolve
 
-KMH_PER_MPS = 3.6
 Document = dict[str, Any]
 SIDE_MU_FLOOR = 0.05
 """The lowest friction a side's offset may make (``mu0`` must stay above 0)."""

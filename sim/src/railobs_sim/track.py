@@ -19,12 +19,10 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 
+from railobs.arrays import FloatArray
 from railobs.config import ConfigError
 from railobs_sim.profiles import PiecewiseLinear
-
-FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)

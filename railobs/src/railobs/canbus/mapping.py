@@ -57,6 +57,7 @@ from railobs.canbus.database import CHECKSUM, COUNTER, load_database
 from railobs.canbus.multiplex import MultiplexError, page_count, pages_of
 from railobs.canbus.protection import DATA_IDS, PROFILES, Protection
 from railobs.config import ConfigError, parse_toml, read_text_file
+from railobs.units import DIMENSIONLESS, unit_symbol
 
 MAPPING_NAME = "railobs.mapping.toml"
 CLASSIC_BYTES = 8
@@ -65,10 +66,6 @@ KINDS = ("inputs", "outputs", "commands")
 ENTRY_KEYS = {"frame", "signal", "scale", "offset"}
 FRAME_KEYS = {"e2e", "counter", "checksum", "data_ids", "timeout_ms"}
 
-CHANNEL_UNITS = (
-    ("_radps", "rad/s"), ("_mps", "m/s"), ("_nm", "N.m"), ("_n", "N"), ("_bar", "bar"),
-)  # fmt: skip
-"""A channel's unit, by its name's suffix (checked in this order); none: dimensionless."""
 UNIT_FACTORS: Mapping[str, Mapping[str, float]] = {
     "rad/s": {"rad/s": 1.0, "rpm": math.pi / 30.0, "1/min": math.pi / 30.0,
               "deg/s": math.pi / 180.0},
@@ -76,16 +73,9 @@ UNIT_FACTORS: Mapping[str, Mapping[str, float]] = {
     "N.m": {"N.m": 1.0, "Nm": 1.0, "N m": 1.0, "kN.m": 1000.0, "kNm": 1000.0},
     "N": {"N": 1.0, "kN": 1000.0},
     "bar": {"bar": 1.0, "kPa": 0.01, "MPa": 10.0, "Pa": 1e-5},
-    "": {"": 1.0, "-": 1.0, "1": 1.0},
+    DIMENSIONLESS: {"": 1.0, "-": 1.0, "1": 1.0},
 }  # fmt: skip
 """Signal unit to channel unit: the factor a signal's value is multiplied by."""
-
-
-def channel_unit(channel: str) -> str:
-    for suffix, unit in CHANNEL_UNITS:
-        if channel.endswith(suffix):
-            return unit
-    return ""
 
 
 @dataclass(frozen=True)
@@ -399,14 +389,15 @@ def _entry(
         numbers[name] = float(value)
     if numbers["scale"] == 0.0:
         raise ConfigError(source, f"{key}.scale", "must not be 0")
-    wanted = channel_unit(channel)
+    wanted = unit_symbol(channel)
     unit = (found.unit or "").strip()
     factor = UNIT_FACTORS[wanted].get(unit)
     if factor is None:
         raise ConfigError(
             source, f"{key}.signal",
             f"{frame}.{signal} is in {unit or 'no unit'!r}, which does not convert to "
-            f"{channel}'s {wanted or 'no unit'!r}; it converts from "
+            f"{channel}'s {'no unit' if wanted == DIMENSIONLESS else repr(wanted)}; it "
+            "converts from "
             f"{', '.join(repr(u) for u in UNIT_FACTORS[wanted])}",
         )  # fmt: skip
     return (frame, signal), Conversion(factor * numbers["scale"], numbers["offset"])
@@ -451,7 +442,7 @@ def resolved_table(mapping: BusMapping) -> list[str]:
             converted = (
                 "-"
                 if conversion == Conversion()
-                else f"x {conversion.factor:.6g} + {conversion.offset:g} {channel_unit(channel)}"
+                else f"x {conversion.factor:.6g} + {conversion.offset:g} {unit_symbol(channel)}"
             )
             lines.append(
                 f"  {kind:8} {channel:24} {frame:22} {message.frame_id:#10x} {cycle:>10} "

@@ -15,8 +15,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any, Protocol
 
 from railobs.config import ConfigError
-
-EXIT_BAD_INPUT = 2
+from railobs.exit_status import EXIT_BAD_INPUT
 
 
 class MissingDependencyError(RuntimeError):

@@ -29,11 +29,11 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.optimize import minimize
 
+from railobs.arrays import FloatArray
 from railobs.contact.lugre import LuGreParams, quasi_static_force
 from railobs.contact.polach import (
     POLACH_2005_DRY,
     POLACH_2005_WET,
-    FloatArray,
     FullScaleCondition,
     FullScaleContact,
     creep_force,

@@ -34,11 +34,10 @@ from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from railobs.arrays import FloatArray
 from railobs.config import bounds
-
-FloatArray = NDArray[np.float64]
 
 
 class GradientForm(enum.Enum):

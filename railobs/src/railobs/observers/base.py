@@ -32,8 +32,8 @@ from typing import cast
 
 import numpy as np
 
+from railobs.arrays import FloatArray
 from railobs.config import bounds
-from railobs.contact.polach import FloatArray
 from railobs.observers.uncertainty import UncertaintySettings, std_limits
 
 _VECTOR_KINDS = ("inputs", "input ages", "measurements", "measurement ages")

@@ -2,8 +2,8 @@
 
 Paper 1's ``ekf-pe`` holds the friction out of its filter: a parameter
 estimator moves it on the output error, with a return to the belief. Off the
-paper's cases that is what it estimates whenever the wheels do not hold it off
-(issue 11). Here the friction coefficients are states of the filter, each a
+paper's cases that is what it estimates whenever the wheels do not hold it off.
+Here the friction coefficients are states of the filter, each a
 random walk:
 
 .. math::
@@ -58,8 +58,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from railobs.arrays import FloatArray
 from railobs.config import bounds
-from railobs.contact.polach import FloatArray
 from railobs.observers import ekf_mu_kernel as kernel
 from railobs.observers.base import Observer, ObserverSettings
 from railobs.observers.ekf_mu_kernel import SPEEDS
@@ -107,7 +107,7 @@ class EkfMuTuning:
     **assumed**). See :meth:`EkfMu._std`."""
     initial_speed_variance: float = field(default=0.1, metadata=bounds(gt=0))
     initial_friction_std: float = field(default=0.1, metadata=bounds(gt=0))
-    """``sigma_prior``: how far the belief may be off (issue 11's +-0.1)."""
+    """``sigma_prior``: how far the belief may be off (**assumed**: +-0.1)."""
     mu_min: float = field(default=0.02, metadata=bounds(gt=0))
     mu_max: float = field(default=1.0, metadata=bounds(gt=0))
     friction_min_speed_mps: float = field(default=0.05, metadata=bounds(ge=0))

@@ -18,8 +18,8 @@ import math
 import numpy as np
 from numba import types
 
+from railobs.arrays import FloatArray
 from railobs.compiled import compiled
-from railobs.contact.polach import FloatArray
 from railobs.contact.polach_kernel import contact_point
 from railobs.observers.ekf_pe_kernel import SLIP_SIGN_MARGIN
 from railobs.observers.linalg_kernel import (

@@ -61,8 +61,8 @@ from typing import ClassVar
 
 import numpy as np
 
+from railobs.arrays import FloatArray
 from railobs.config import bounds
-from railobs.contact.polach import FloatArray
 from railobs.observers import ekf_pe_kernel as kernel
 from railobs.observers.base import Observer, ObserverSettings
 from railobs.observers.uncertainty import Consistency, FrictionConfidence, passed_noise

@@ -25,8 +25,8 @@ from typing import NamedTuple
 import numpy as np
 from numba import types
 
+from railobs.arrays import FloatArray
 from railobs.compiled import compiled
-from railobs.contact.polach import FloatArray
 from railobs.observers.linalg_kernel import (
     cholesky,
     cholesky_solve,

@@ -9,8 +9,8 @@ import math
 
 import numpy as np
 
+from railobs.arrays import FloatArray
 from railobs.compiled import compiled
-from railobs.contact.polach import FloatArray
 
 
 @compiled()

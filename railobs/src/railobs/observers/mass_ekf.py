@@ -72,8 +72,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from railobs.arrays import FloatArray
 from railobs.config import bounds
-from railobs.contact.polach import FloatArray
 from railobs.observers.base import Observer, ObserverSettings
 from railobs.observers.robust_lmi import RobustLmi
 from railobs.observers.uncertainty import (

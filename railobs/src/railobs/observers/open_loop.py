@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from railobs.contact.polach import FloatArray
+from railobs.arrays import FloatArray
 from railobs.integrate import ros2_step
 from railobs.observers.base import Observer, ObserverSettings
 from railobs.plants.base import Plant

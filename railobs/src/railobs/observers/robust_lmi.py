@@ -30,8 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
+from railobs.arrays import FloatArray
 from railobs.config import ConfigError, load_toml
-from railobs.contact.polach import FloatArray
 from railobs.observers.base import Observer, ObserverSettings
 from railobs.observers.uncertainty import DriftBound, Spread
 from railobs.plants.base import Plant

@@ -73,9 +73,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import types
 
+from railobs.arrays import FloatArray
 from railobs.compiled import compiled
 from railobs.config import bounds
-from railobs.contact.polach import FloatArray
 
 F8 = types.float64
 VECTOR = types.float64[:]
@@ -93,7 +93,7 @@ class UncertaintySettings:
     """... or at most this, m/s (rad/s for angular speeds), near standstill: 1.5 % of
     10 km/h, where the 3 % target starts, so a valid speed keeps it there too."""
     max_mu_std: float = field(default=0.02, metadata=bounds(gt=0, le=1.0))
-    """A friction coefficient is observable now while ``sigma`` is at most this: issue 11's
+    """A friction coefficient is observable now while ``sigma`` is at most this: the friction
     target, a mean error of at most 0.02 wherever it is observable (a calibrated estimate's
     mean error is 0.8 sigma)."""
     max_force_std_rel: float = field(default=0.25, metadata=bounds(gt=0))
@@ -111,7 +111,7 @@ class UncertaintySettings:
     lasting_excess_time_s: float = field(default=60.0, metadata=bounds(gt=0))
     """... which learns from innovations in excess only over ``T_stuck`` (**assumed**)."""
     mu_prior_std: float = field(default=0.1, metadata=bounds(gt=0))
-    """``sigma_prior``: how far the friction belief may be off (**assumed**: issue 11's +-0.1)."""
+    """``sigma_prior``: how far the friction belief may be off (**assumed**: +-0.1)."""
     mu_seen_std: float = field(default=0.01, metadata=bounds(gt=0))
     """``sigma_seen``: the friction estimate's deviation while the contact uses all of it."""
     mu_memory_s: float = field(default=1.0, metadata=bounds(gt=0))

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from railobs.contact.polach import FloatArray
+from railobs.arrays import FloatArray
 from railobs.observers.base import Observer, ObserverSettings
 from railobs.observers.uncertainty import Spread
 from railobs.plants.base import Plant

@@ -35,8 +35,8 @@ from typing import Any, ClassVar, cast
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
+from railobs.arrays import FloatArray
 from railobs.config import bounds
-from railobs.contact.polach import FloatArray
 from railobs.observers.base import Observer, ObserverSettings
 from railobs.observers.uncertainty import Consistency, FrictionConfidence, Spread
 from railobs.plants.base import Plant

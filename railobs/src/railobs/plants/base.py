@@ -7,7 +7,7 @@ from typing import Protocol
 
 import numpy as np
 
-from railobs.contact.polach import FloatArray
+from railobs.arrays import FloatArray
 from railobs.plants.channels import PlantChannels
 
 

@@ -30,8 +30,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from railobs.arrays import FloatArray
 from railobs.config import bounds
-from railobs.contact.polach import CreepForce, FloatArray, FullScaleContact
+from railobs.contact.polach import CreepForce, FullScaleContact
 from railobs.contact.polach_kernel import contact_point
 from railobs.plants.base import MAX_FRICTION, Plant, row_by_row
 from railobs.plants.channels import PlantChannels

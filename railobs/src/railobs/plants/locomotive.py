@@ -26,9 +26,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from railobs.arrays import FloatArray
 from railobs.config import bounds
 from railobs.contact.lugre import LuGreParams, slip_magnitude_mps
-from railobs.contact.polach import FloatArray, FullScaleContact, full_scale_coefficients
+from railobs.contact.polach import FullScaleContact, full_scale_coefficients
 from railobs.plants.base import MAX_FRICTION, Plant, row_by_row
 from railobs.plants.channels import PlantChannels
 from railobs.resistance import DavisResistance

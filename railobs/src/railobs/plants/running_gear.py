@@ -26,10 +26,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from railobs.arrays import FloatArray
 from railobs.config import bounds
 from railobs.contact.polach import (
     CreepForce,
-    FloatArray,
     PolachParams,
     creep_force,
     creep_force_with_partials,

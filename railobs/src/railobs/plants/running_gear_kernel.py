@@ -20,8 +20,8 @@ import math
 import numpy as np
 from numba import types
 
+from railobs.arrays import FloatArray
 from railobs.compiled import compiled
-from railobs.contact.polach import FloatArray
 from railobs.contact.polach_kernel import contact_point
 
 VECTOR = types.float64[:]
