@@ -21,11 +21,11 @@ from railobs import cli as railobs_cli
 from railobs.canbus.codec import FrameEncoder
 from railobs.canbus.database import load_database
 from railobs.config import MAX_TOML_BYTES, ConfigError, load_toml, positive_seconds
+from railobs.exit_status import EXIT_BAD_INPUT
 from railobs_gateway import cli as gateway_cli
 from railobs_gateway.config import load_config
 from railobs_sim.scenario import load_scenario, parse_scenario, resolve
 
-EXIT_BAD_INPUT = 2
 DATABASE = load_database()
 FUZZ_DIR = Path(tempfile.mkdtemp(prefix="railobs-fuzz-"))
 

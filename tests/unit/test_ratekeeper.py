@@ -2,12 +2,14 @@
 idle time handed to the receiver, and the receiver taking frames as they come up to its cap."""
 
 import threading
+import time
 
 import can
 import pytest
 
 from railobs_gateway.config import GatewayConfig, ZenohSettings
-from railobs_gateway.gateway import Gateway
+from railobs_gateway.counters import Counters
+from railobs_gateway.parts import build_parts
 from railobs_gateway.ratekeeper import SPIN_S, RateKeeper
 from railobs_gateway.receiver import Receiver
 from railobs_sim.rig import RigEmulator
@@ -67,16 +69,15 @@ def test_receiving_while_waiting_takes_frames_as_they_come_up_to_its_cap() -> No
         can.Bus(interface="virtual", channel="ratekeeper") as bus,
         can.Bus(interface="virtual", channel="ratekeeper") as rig,
     ):
-        gateway = Gateway(config, bus)
+        parts, counters = build_parts(config), Counters()
         receiver = Receiver(
-            bus, gateway._decoder, gateway._store, gateway.counters, gateway._command,
-            gateway._clock, threading.Event(),
+            bus, parts.decoder, parts.store, counters, lambda _: None, time.monotonic,
+            threading.Event(),
         )  # fmt: skip
         for frame in rig_frames(3):
             rig.send(frame)
-        soon = gateway._clock() + 0.5
+        soon = time.monotonic() + 0.5
         assert receiver.receive_until(soon, most=2) == 2  # the third waits for the next call
         assert receiver.receive_until(soon, most=2) == 1
-        assert receiver.receive_until(gateway._clock() + 0.01, most=2) == 0  # none came
-        counters = gateway.counters
+        assert receiver.receive_until(time.monotonic() + 0.01, most=2) == 0  # none came
         assert counters.received == 3 and counters.used == 3 and counters.received_add_up()

@@ -9,7 +9,8 @@ from pathlib import Path
 import pytest
 
 from railobs_gateway import realtime
-from railobs_gateway.config import RealtimeSettings, StartError, load_config
+from railobs_gateway.config import RealtimeSettings, load_config
+from railobs_gateway.errors import StartError
 
 
 def test_by_default_nothing_is_applied() -> None:

@@ -1,6 +1,6 @@
 """The railobs gateway daemon.
 
-Only the distribution's packaging exists so far: the daemon (CAN receive,
-fixed-rate observer loop, CAN and Zenoh publishing) arrives with the gateway
-issue. Nothing here is importable as a command yet, on purpose.
+It receives the rig's CAN frames, runs one observer at a fixed rate and
+publishes the estimates on CAN and Zenoh. ``railobs-gateway --help`` lists its
+commands; :mod:`railobs_gateway.core` is the tick without threads or I/O.
 """

@@ -14,8 +14,8 @@ import sys
 from pathlib import Path
 
 from railobs.config import ConfigError
+from railobs.exit_status import EXIT_BAD_INPUT
 from railobs_gateway.config import load_config
-from railobs_gateway.run_command import EXIT_BAD_CONFIG
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -33,7 +33,7 @@ def run(args: argparse.Namespace) -> int:
         mapping = load_mapping(path)
     except (ConfigError, ValueError, OSError) as error:
         print(f"railobs-gateway check-mapping: {error}", file=sys.stderr)
-        return EXIT_BAD_CONFIG
+        return EXIT_BAD_INPUT
     print("\n".join(resolved_table(mapping)))
     bitrate = config.bus.bitrate or DEFAULT_BITRATE_BPS
     over = []
@@ -46,5 +46,5 @@ def run(args: argparse.Namespace) -> int:
     if over:
         print(f"railobs-gateway check-mapping: {', '.join(over)} over the bus-load budget",
               file=sys.stderr)  # fmt: skip
-        return EXIT_BAD_CONFIG
+        return EXIT_BAD_INPUT
     return 0

@@ -134,11 +134,6 @@ class ObserverEntry:
     default: ``initial_mu0``."""
 
 
-class StartError(RuntimeError):
-    """A setting that passed its checks failed at start-up (a Zenoh endpoint in use, say):
-    a named error with exit status 2, like a bad setting."""
-
-
 @dataclass(frozen=True)
 class ZenohSettings:
     enabled: bool = True
@@ -166,7 +161,7 @@ class ZenohSettings:
 @dataclass(frozen=True)
 class CommandSettings:
     """``GwCommand`` (Reset, SelectObserver): off unless enabled, then authenticated
-    (``railobs_gateway.commands``, ``docs/commands.md``)."""
+    (``railobs_gateway.secoc``, ``docs/commands.md``)."""
 
     enabled: bool = False
     key_file: str | None = None
@@ -315,7 +310,7 @@ def _check_zenoh_file(zenoh: ZenohSettings, source: str) -> None:
         return
     import zenoh as zenoh_api
 
-    from railobs_gateway.zenoh_link import session_config, zenoh_reason
+    from railobs_gateway.zenoh_session import session_config, zenoh_reason
 
     try:
         session_config(

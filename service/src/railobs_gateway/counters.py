@@ -16,6 +16,10 @@ import threading
 from collections import Counter
 from dataclasses import dataclass, field
 
+import msgspec
+
+from railobs_gateway.payload import CountersPayload
+
 USED, COMMAND, IGNORED = "used", "command", "ignored"
 """The outcomes of a received frame that are not a rejection."""
 
@@ -72,28 +76,29 @@ class Counters:
         with self._lock:
             return self.received, sum(self.rejected.values()), self.can_published
 
-    def as_dict(self) -> dict[str, object]:
+    def payload(self) -> CountersPayload:
+        """A snapshot, as the Zenoh status carries it."""
         with self._lock:
-            return self._as_dict()
+            return CountersPayload(
+                received=self.received,
+                used=self.used,
+                commands=self.commands,
+                ignored=self.ignored,
+                rejected=dict(sorted(self.rejected.items())),
+                ticks=self.ticks,
+                overruns=self.overruns,
+                can_published=self.can_published,
+                can_send_failures=self.can_send_failures,
+                can_dropped=self.can_dropped,
+                can_late=self.can_late,
+                zenoh_published=self.zenoh_published,
+                zenoh_dropped=self.zenoh_dropped,
+                kernel_dropped=self.kernel_dropped if self.kernel_counted else None,
+                implausible_samples=self.implausible_samples,
+            )
 
-    def _as_dict(self) -> dict[str, object]:
-        return {
-            "received": self.received,
-            "used": self.used,
-            "commands": self.commands,
-            "ignored": self.ignored,
-            "rejected": dict(sorted(self.rejected.items())),
-            "ticks": self.ticks,
-            "overruns": self.overruns,
-            "can_published": self.can_published,
-            "can_send_failures": self.can_send_failures,
-            "can_dropped": self.can_dropped,
-            "can_late": self.can_late,
-            "zenoh_published": self.zenoh_published,
-            "zenoh_dropped": self.zenoh_dropped,
-            "kernel_dropped": self.kernel_dropped if self.kernel_counted else None,
-            "implausible_samples": self.implausible_samples,
-        }
+    def as_dict(self) -> dict[str, object]:
+        return dict(msgspec.structs.asdict(self.payload()))
 
     def summary(self) -> str:
         with self._lock:

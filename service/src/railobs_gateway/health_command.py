@@ -6,14 +6,14 @@ railobs-gateway health [--config gateway.toml] [--timeout S]
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
 from railobs.config import ConfigError
+from railobs.exit_status import EXIT_BAD_INPUT
 from railobs_gateway.config import load_config
 from railobs_gateway.keys import info_key
-from railobs_gateway.run_command import EXIT_BAD_CONFIG
+from railobs_gateway.payload import InfoPayload, PayloadError, decode
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -24,13 +24,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import zenoh
 
-    from railobs_gateway.zenoh_link import session_config, zenoh_reason
+    from railobs_gateway.zenoh_session import session_config, zenoh_reason
 
     try:
         config = load_config(args.config)
     except (ConfigError, OSError) as error:
         print(f"railobs-gateway health: {error}", file=sys.stderr)
-        return EXIT_BAD_CONFIG
+        return EXIT_BAD_INPUT
     endpoints = [*config.zenoh.listen, *config.zenoh.connect]
     key = info_key(config.zenoh.base_key)
     try:
@@ -48,7 +48,13 @@ def run(args: argparse.Namespace) -> int:
     if answer is None:
         print(f"railobs-gateway health: no answer on {key}", file=sys.stderr)
         return 1
-    status = json.loads(answer.payload.to_string())["status"]
-    ticks, primary = status["counters"]["ticks"], status["primary"]
-    print(f"railobs-gateway health: ok, {ticks} ticks, primary {primary}")
+    try:
+        info = decode(key, answer.payload.to_bytes())
+    except PayloadError as error:
+        print(f"railobs-gateway health: {key} answered what no gateway does: {error}",
+              file=sys.stderr)  # fmt: skip
+        return 1
+    assert isinstance(info, InfoPayload)  # decode's type for an info key
+    status = info.status
+    print(f"railobs-gateway health: ok, {status.counters.ticks} ticks, primary {status.primary}")
     return 0

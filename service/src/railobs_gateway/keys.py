@@ -36,6 +36,10 @@ def is_status(key: str) -> bool:
     return key.endswith(STATUS)
 
 
+def is_info(key: str) -> bool:
+    return key.endswith(INFO)
+
+
 def observer_of(key: str) -> str:
     """The observer an estimate key names."""
     return key.split(ESTIMATES, 1)[1]

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from railobs.arrays import FloatArray
 from railobs.cli.dispatch import MissingDependencyError
-from railobs.contact.polach import FloatArray
 
 
 class Mf4UnavailableError(MissingDependencyError):

@@ -7,9 +7,11 @@ frame counters) and each observer's latest speeds, friction coefficients and
 creep forces. ``--record`` writes every sample it takes as JSON lines, as it
 takes it; ``--plot`` draws the estimates of the last ``WINDOW_SAMPLES`` it took.
 
-A sample that is not what a gateway publishes (not JSON, not a table, a
-field of the wrong type) is skipped and counted as malformed, never shown and
-never recorded: any peer can publish on the key, and the view must survive it.
+A sample that is not what a gateway publishes (not JSON, a missing field, a
+field of the wrong type, another schema version: :func:`~.payload.decode`) is
+skipped and counted as malformed, never shown and never recorded: any peer can
+publish on the key, and the view must survive it. Samples on other keys under
+the expression are not drawn.
 A sample under a ``<prefix>/<vehicle>/<unit>`` that holds no liveliness token
 (no gateway runs there, or it has gone) is shown and recorded marked as such,
 and counted as foreign. Which peers may publish at all is the Zenoh access
@@ -19,66 +21,31 @@ control's to say (``--zenoh-config``, ``docs/zenoh-security.md``).
 from __future__ import annotations
 
 import argparse
-import json
-import math
 import sys
 import threading
 import time
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import IO, Any
 
+import msgspec
 import zenoh
 
 from railobs.config import ConfigError, positive_seconds
+from railobs.exit_status import EXIT_BAD_INPUT
 from railobs.stopping import stop_on_signals
 from railobs_gateway.keys import base_of, is_estimate, is_status, observer_of, status_key
-from railobs_gateway.zenoh_link import session_config, zenoh_reason
+from railobs_gateway.payload import EstimatePayload, PayloadError, StatusPayload, decode
+from railobs_gateway.zenoh_session import session_config, zenoh_reason
 
 REFRESH_S = 0.5
 TOKEN_QUERY_S = 2.0
 """How long the monitor waits at start for the liveliness tokens alive now."""
+Drawn = EstimatePayload | StatusPayload
+"""The payloads the view and the plot draw."""
 WINDOW_SAMPLES = 20_000
 """Samples kept for ``--plot``: memory stays bounded however long the monitor runs."""
-EXIT_BAD_ARGUMENT = 2
-
-
-def _is_number(value: Any) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
-
-
-def _table_of(value: Any, check: Any) -> bool:
-    return isinstance(value, dict) and all(check(v) for v in value.values())
-
-
-def well_formed(key: str, payload: Any) -> bool:
-    """Whether ``payload`` is what a gateway publishes on ``key`` (``docs/gateway.md``), in
-    every field the view and the plot read."""
-    if not isinstance(payload, dict):
-        return False
-    if is_status(key):
-        counters, loop, stale = (
-            payload.get("counters"),
-            payload.get("loop"),
-            payload.get("stale_inputs"),
-        )
-        return (
-            isinstance(payload.get("primary"), str)
-            and isinstance(stale, list)
-            and all(isinstance(name, str) for name in stale)
-            and isinstance(counters, dict)
-            and _table_of(counters.get("rejected", {}), _is_number)
-            and _table_of(loop, _is_number)
-        )
-    if is_estimate(key):
-        return (
-            _is_number(payload.get("t_s"))
-            and isinstance(payload.get("observer"), str)
-            and _table_of(payload.get("values"), lambda v: v is None or _is_number(v))
-            and _table_of(payload.get("std", {}), lambda v: v is None or _is_number(v))
-        )
-    return True  # another key under the expression (the queryable's): not drawn
 
 
 class Seen:
@@ -87,8 +54,8 @@ class Seen:
     those under no live gateway's token counted as foreign."""
 
     def __init__(self, record: IO[str] | None = None) -> None:
-        self.samples: deque[tuple[float, str, dict[str, Any]]] = deque(maxlen=WINDOW_SAMPLES)
-        self.latest: dict[str, dict[str, Any]] = {}
+        self.samples: deque[tuple[float, str, Drawn]] = deque(maxlen=WINDOW_SAMPLES)
+        self.latest: dict[str, Drawn] = {}
         self.alive: set[str] = set()
         self.taken = 0
         self.malformed = 0
@@ -107,13 +74,14 @@ class Seen:
     def take(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)
         try:
-            payload = json.loads(sample.payload.to_bytes().decode("utf-8"))
-        except (ValueError, UnicodeDecodeError, RecursionError):
-            payload = None
-        with self.lock:
-            if not well_formed(key, payload):
+            payload = decode(key, sample.payload.to_bytes())
+        except PayloadError:
+            with self.lock:
                 self.malformed += 1
-                return
+            return
+        if not isinstance(payload, EstimatePayload | StatusPayload):
+            return  # another key under the expression: not drawn
+        with self.lock:
             received_s = time.monotonic()
             live = base_of(key) in self.alive
             self.taken += 1
@@ -122,7 +90,7 @@ class Seen:
             self.latest[key] = payload
             if self._record is not None:
                 line = {"received_s": received_s, "key": key, "live": live, "payload": payload}
-                self._record.write(json.dumps(line) + "\n")
+                self._record.write(msgspec.json.encode(line).decode() + "\n")
 
 
 def _number(value: Any, digits: int = 3) -> str:
@@ -134,46 +102,54 @@ def _with_std(value: Any, std: Any, digits: int = 3) -> str:
     return f"{_number(value, digits)}±{_number(std, digits)}"
 
 
-def render(latest: dict[str, dict[str, Any]], alive: set[str] | None = None) -> str:
+def render(latest: Mapping[str, Drawn], alive: set[str] | None = None) -> str:
     """The view of the latest payloads; a base not in ``alive`` (when given) is marked."""
     lines = []
     bases = sorted({base_of(key) for key in latest if is_status(key) or is_estimate(key)})
     if not bases:
         return "waiting for a gateway ..."
     for base in bases:
-        status = latest.get(status_key(base), {})
-        counters = status.get("counters", {})
-        loop = status.get("loop", {})
-        stale = ",".join(status.get("stale_inputs", [])) or "none"
-        rejected = sum(counters.get("rejected", {}).values())
-        lateness = _number(loop.get("last_lateness_us"), 0)
-        mark = "" if alive is None or base in alive else "[NO LIVELINESS TOKEN: not a gateway]  "
-        lines.append(
-            f"{mark}{base}  primary {status.get('primary', '?')}  stale {stale}  "
-            f"overruns {loop.get('overruns', '-')}  lateness {lateness} us  "
-            f"rx {counters.get('received', '-')} rejected {rejected} "
-            f"tx CAN {counters.get('can_published', '-')} "
-            f"Zenoh {counters.get('zenoh_published', '-')}"
-        )
+        status = latest.get(status_key(base))
+        lines.append(_status_line(base, status if isinstance(status, StatusPayload) else None,
+                                  alive))  # fmt: skip
         for key in sorted(k for k in latest if is_estimate(k) and base_of(k) == base):
-            payload = latest[key]
-            values, std = payload.get("values", {}), payload.get("std", {})
-            speeds = [f"{n.removeprefix('omega_').removesuffix('_radps')} {_number(v, 2)}"
-                      for n, v in values.items() if n.endswith("_radps")]  # fmt: skip
-            mu = [_with_std(v, std.get(n)) for n, v in values.items() if n.startswith("mu_")]
-            forces = [_number(v, 1) for n, v in values.items() if n.startswith("creep_force_")]
-            speed = _with_std(values.get("reference_speed_mps"), std.get("reference_speed_mps"))
-            lines.append(
-                f"  {payload.get('observer', key)} t {_number(payload.get('t_s'), 2)} s  "
-                f"health {payload.get('health')}  v {speed} m/s"
-            )
-            lines.append(f"    speeds rad/s: {'  '.join(speeds)}")
-            if mu:
-                lines.append(f"    mu (- not observable): {'  '.join(mu)}")
-                lines.append(f"    creep force N: {'  '.join(forces)}")
-            elif forces:
-                lines.append(f"    creep force N: {'  '.join(forces)}")
+            estimate = latest[key]
+            if isinstance(estimate, EstimatePayload):
+                lines += _estimate_lines(estimate)
     return "\n".join(lines)
+
+
+def _status_line(base: str, status: StatusPayload | None, alive: set[str] | None) -> str:
+    mark = "" if alive is None or base in alive else "[NO LIVELINESS TOKEN: not a gateway]  "
+    if status is None:
+        return f"{mark}{base}  no status yet"
+    counters, loop = status.counters, status.loop
+    return (
+        f"{mark}{base}  primary {status.primary}  stale "
+        f"{','.join(status.stale_inputs) or 'none'}  overruns {loop.overruns}  lateness "
+        f"{_number(loop.last_lateness_us, 0)} us  rx {counters.received} rejected "
+        f"{sum(counters.rejected.values())} tx CAN {counters.can_published} "
+        f"Zenoh {counters.zenoh_published}"
+    )
+
+
+def _estimate_lines(estimate: EstimatePayload) -> list[str]:
+    values, std = estimate.values, estimate.std
+    speeds = [f"{n.removeprefix('omega_').removesuffix('_radps')} {_number(v, 2)}"
+              for n, v in values.items() if n.endswith("_radps")]  # fmt: skip
+    mu = [_with_std(v, std.get(n)) for n, v in values.items() if n.startswith("mu_")]
+    forces = [_number(v, 1) for n, v in values.items() if n.startswith("creep_force_")]
+    speed = _with_std(values.get("reference_speed_mps"), std.get("reference_speed_mps"))
+    lines = [
+        f"  {estimate.observer} t {_number(estimate.t_s, 2)} s  health {estimate.health}  "
+        f"v {speed} m/s",
+        f"    speeds rad/s: {'  '.join(speeds)}",
+    ]
+    if mu:
+        lines.append(f"    mu (- not observable): {'  '.join(mu)}")
+    if forces:
+        lines.append(f"    creep force N: {'  '.join(forces)}")
+    return lines
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -194,7 +170,7 @@ def run(args: argparse.Namespace) -> int:
         record = None if args.record is None else args.record.open("w", encoding="utf-8")
     except OSError as error:
         print(f"railobs-gateway monitor: --record {args.record}: {error.strerror}", file=sys.stderr)
-        return EXIT_BAD_ARGUMENT
+        return EXIT_BAD_INPUT
     try:
         return _monitor(args, Seen(record))
     finally:
@@ -212,11 +188,11 @@ def _monitor(args: argparse.Namespace, seen: Seen) -> int:
         session = zenoh.open(session_config(args.mode, [], connect, False, zenoh_file))
     except ConfigError as error:
         print(f"railobs-gateway monitor: --zenoh-config {error}", file=sys.stderr)
-        return EXIT_BAD_ARGUMENT
+        return EXIT_BAD_INPUT
     except zenoh.ZError as error:
         print(f"railobs-gateway monitor: cannot open a {args.mode} Zenoh session connecting to "
               f"{', '.join(connect)}: {zenoh_reason(error)}", file=sys.stderr)  # fmt: skip
-        return EXIT_BAD_ARGUMENT
+        return EXIT_BAD_INPUT
     with session:
         tokens = session.liveliness().declare_subscriber(args.key, seen.token, history=True)
         # The tokens alive now, before the first sample: the subscriber's history comes
@@ -249,7 +225,7 @@ def _monitor(args: argparse.Namespace, seen: Seen) -> int:
     return 0
 
 
-def plot(samples: Sequence[tuple[float, str, dict[str, Any]]], path: Path) -> None:
+def plot(samples: Sequence[tuple[float, str, Drawn]], path: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -257,11 +233,11 @@ def plot(samples: Sequence[tuple[float, str, dict[str, Any]]], path: Path) -> No
 
     series: dict[str, dict[str, list[tuple[float, float]]]] = {}
     for _, key, payload in samples:
-        if not is_estimate(key):
+        if not isinstance(payload, EstimatePayload):
             continue
-        for name, value in payload.get("values", {}).items():
+        for name, value in payload.values.items():
             if value is not None:
-                series.setdefault(key, {}).setdefault(name, []).append((payload["t_s"], value))
+                series.setdefault(key, {}).setdefault(name, []).append((payload.t_s, value))
     panels = (
         ("speeds, rad/s", "_radps"),
         ("friction coefficient", "mu_"),

@@ -22,7 +22,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from railobs.contact.polach import FloatArray
+from railobs.arrays import FloatArray
 from railobs.plants import Plant
 
 SLACK_SHARE = 0.05

@@ -9,7 +9,6 @@ seconds old would be wrong while flagged valid.
 
 from __future__ import annotations
 
-import json
 import queue
 import threading
 import time
@@ -21,6 +20,7 @@ import can
 import zenoh
 
 from railobs_gateway.counters import Counters
+from railobs_gateway.payload import Payload, encode
 
 QUEUE_LENGTH = 512
 
@@ -71,7 +71,8 @@ class CanPublisher(threading.Thread):
 
 
 class ZenohPublisher(threading.Thread):
-    """Puts JSON payloads on Zenoh keys from its own thread, encoded ``application/json``
+    """Puts payloads (:mod:`.payload`) on Zenoh keys from its own thread, encoded
+    ``application/json``
     and stamped with the session's hybrid logical clock (a wall-clock time and the
     session's id: ``sample.timestamp`` on the subscriber's side)."""
 
@@ -79,9 +80,9 @@ class ZenohPublisher(threading.Thread):
         super().__init__(name="zenoh-publish", daemon=True)
         self._session, self._counters = session, counters
         self._publishers: dict[str, Any] = {}
-        self._queue: queue.Queue[tuple[str, dict[str, Any]] | None] = queue.Queue(QUEUE_LENGTH)
+        self._queue: queue.Queue[tuple[str, Payload] | None] = queue.Queue(QUEUE_LENGTH)
 
-    def publish(self, key: str, payload: dict[str, Any]) -> None:
+    def publish(self, key: str, payload: Payload) -> None:
         try:
             self._queue.put_nowait((key, payload))
         except queue.Full:
@@ -101,7 +102,5 @@ class ZenohPublisher(threading.Thread):
                 publisher = self._publishers[key] = self._session.declare_publisher(
                     key, encoding=zenoh.Encoding.APPLICATION_JSON
                 )
-            publisher.put(
-                json.dumps(payload, allow_nan=False), timestamp=self._session.new_timestamp()
-            )
+            publisher.put(encode(payload), timestamp=self._session.new_timestamp())
             self._counters.zenoh_published += 1

@@ -24,6 +24,8 @@ class RateKeeper:
         self.overruns = 0
         self.max_lateness_s = 0.0
         """Largest lateness since :meth:`take_max_lateness` last read it."""
+        self.last_lateness_s = 0.0
+        """The last tick's lateness."""
 
     def deadline_s(self, tick: int) -> float:
         return self.start_s + tick * self.period_s

@@ -15,7 +15,8 @@ import ctypes
 import ctypes.util
 import os
 
-from railobs_gateway.config import RealtimeSettings, StartError
+from railobs_gateway.config import RealtimeSettings
+from railobs_gateway.errors import StartError
 
 MCL_CURRENT, MCL_FUTURE = 1, 2
 

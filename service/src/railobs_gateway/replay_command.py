@@ -18,10 +18,11 @@ import can
 import numpy as np
 
 from railobs.config import ConfigError
+from railobs.exit_status import EXIT_BAD_INPUT
 from railobs.logcheck import checked_frames
+from railobs.units import unit_symbol
 from railobs_gateway.config import load_config
-from railobs_gateway.gateway import Gateway, unit_of
-from railobs_gateway.run_command import EXIT_BAD_CONFIG
+from railobs_gateway.gateway import Gateway
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -53,13 +54,13 @@ def run(args: argparse.Namespace) -> int:
             from railobs_gateway.mf4_estimates import write_estimates_mf4
 
             write_estimates_mf4(
-                args.mf4, primary, names, [unit_of(n) for n in names],
+                args.mf4, primary, names, [unit_symbol(n) for n in names],
                 np.array([t for t, _ in kept]), np.array([e.values for _, e in kept]),
                 np.array([e.valid for _, e in kept]), np.array([e.std for _, e in kept]),
             )  # fmt: skip
     except (ConfigError, ValueError, OSError, RuntimeError) as error:
         print(f"railobs-gateway replay: {error}", file=sys.stderr)
-        return EXIT_BAD_CONFIG
+        return EXIT_BAD_INPUT
     if args.csv is not None:
         rows = [",".join([f"{t:.6f}", *(f"{v:.9g}" for v in e.values)]) for t, e in kept]
         header = ",".join(["t_s", *names])

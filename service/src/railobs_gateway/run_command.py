@@ -25,12 +25,14 @@ from typing import Any
 import can
 
 from railobs.config import ConfigError, positive_seconds
+from railobs.exit_status import EXIT_BAD_INPUT
 from railobs.stopping import stop_on_signals
 from railobs_gateway import realtime
-from railobs_gateway.config import GatewayConfig, StartError, load_config
-from railobs_gateway.gateway import Gateway, bus_mapping
+from railobs_gateway.config import GatewayConfig, load_config
+from railobs_gateway.errors import StartError
+from railobs_gateway.gateway import Gateway
+from railobs_gateway.parts import bus_mapping
 
-EXIT_BAD_CONFIG = 2
 SO_RCVBUFFORCE = getattr(socket, "SO_RCVBUFFORCE", 33)
 log = logging.getLogger("railobs_gateway")
 
@@ -110,7 +112,7 @@ def run(args: argparse.Namespace) -> int:
         mapping = bus_mapping(config)
     except (ConfigError, OSError, ValueError) as error:  # ValueError: a DBC unreadable
         print(f"railobs-gateway: {error}", file=sys.stderr)
-        return EXIT_BAD_CONFIG
+        return EXIT_BAD_INPUT
     try:
         bus = open_bus(config, mapping.carries_fd)
     except (can.CanError, OSError, ValueError) as error:
@@ -119,7 +121,7 @@ def run(args: argparse.Namespace) -> int:
             f"{error}",
             file=sys.stderr,
         )
-        return EXIT_BAD_CONFIG
+        return EXIT_BAD_INPUT
     stop = threading.Event()
     stop_on_signals(stop, "railobs-gateway")
     if args.duration is not None:
@@ -131,12 +133,12 @@ def run(args: argparse.Namespace) -> int:
             gateway = Gateway(config, bus, mapping=mapping)
         except (ConfigError, ValueError) as error:
             print(f"railobs-gateway: {error}", file=sys.stderr)
-            return EXIT_BAD_CONFIG
+            return EXIT_BAD_INPUT
         try:
             counters = run_with_zenoh(gateway, config, stop)
         except StartError as error:
             print(f"railobs-gateway: {error}", file=sys.stderr)
-            return EXIT_BAD_CONFIG
+            return EXIT_BAD_INPUT
     log.info(
         "railobs-gateway: stopped; %s",
         counters.summary(),

@@ -16,9 +16,11 @@ from pathlib import Path
 import can
 
 from railobs.config import ConfigError
-from railobs_gateway.config import StartError, load_config
+from railobs.exit_status import EXIT_BAD_INPUT
+from railobs_gateway.config import load_config
+from railobs_gateway.errors import StartError
 from railobs_gateway.gateway import Gateway
-from railobs_gateway.run_command import EXIT_BAD_CONFIG, run_with_zenoh
+from railobs_gateway.run_command import run_with_zenoh
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -35,7 +37,7 @@ def run(args: argparse.Namespace) -> int:
             counters = run_with_zenoh(gateway, config, stop)
     except (ConfigError, ValueError, OSError, StartError) as error:
         print(f"railobs-gateway self-check: {error}", file=sys.stderr)
-        return EXIT_BAD_CONFIG
+        return EXIT_BAD_INPUT
     print(
         f"railobs-gateway self-check: ok ({config.plant.name}, {gateway.primary}, "
         f"{counters.ticks} ticks, {counters.can_published} frames out)"

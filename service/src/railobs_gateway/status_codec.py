@@ -9,7 +9,7 @@ sender on an output id), ``InputConflict`` (one on an input), ``KernelDrops``.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Mapping
 
 from railobs.canbus.channels import ChannelMap
 from railobs.canbus.codec import FrameEncoder
@@ -20,7 +20,7 @@ from railobs_gateway.receiver import COMMAND_FRAME
 
 GATEWAY_FRAMES = (*STATUS_FRAMES_SENT, COMMAND_FRAME)
 """The frames the gateway itself sends or obeys: a mapping's DBC must have them."""
-FOREIGN_SENDER, INPUT_CONFLICT, KERNEL_DROPS = 1, 2, 4
+FOREIGN_SENDER_ALARM, INPUT_CONFLICT_ALARM, KERNEL_DROPS_ALARM = 1, 2, 4
 """``GwStatus``'s alarm bits, as :meth:`StatusCodec.status` takes them."""
 JITTER_MAX_US = 2550.0
 """``GwStatus.JitterMax`` saturates here."""
@@ -29,22 +29,9 @@ WRAP = 65536
 
 
 class StatusCodec:
-    def __init__(
-        self,
-        encoder: FrameEncoder,
-        modes: Mapping[str, int],
-        status_frames: Sequence[str],
-    ) -> None:
-        """``modes``: observer name to its ``GwStatus.Mode`` code; ``status_frames``: the input
-        frames in their bits' order."""
-        self._encoder, self._modes, self._order = encoder, modes, tuple(status_frames)
-
-    def mask(self, frames: Iterable[str]) -> int:
-        """The bits of ``frames`` (a frame not in the order has none)."""
-        return sum(1 << self._order.index(f) for f in set(frames) if f in self._order)
-
-    def frames_of(self, mask: int) -> list[str]:
-        return [name for k, name in enumerate(self._order) if mask & (1 << k)]
+    def __init__(self, encoder: FrameEncoder, modes: Mapping[str, int]) -> None:
+        """``modes``: observer name to its ``GwStatus.Mode`` code."""
+        self._encoder, self._modes = encoder, modes
 
     def status(
         self, primary: str, health: int, stale: int, overruns: int, jitter_us: float, alarms: int
@@ -57,9 +44,9 @@ class StatusCodec:
                 "InputStale": stale,
                 "Overruns": overruns % WRAP,
                 "JitterMax": min(max(jitter_us, 0.0), JITTER_MAX_US),
-                "ForeignSender": int(bool(alarms & FOREIGN_SENDER)),
-                "InputConflict": int(bool(alarms & INPUT_CONFLICT)),
-                "KernelDrops": int(bool(alarms & KERNEL_DROPS)),
+                "ForeignSender": int(bool(alarms & FOREIGN_SENDER_ALARM)),
+                "InputConflict": int(bool(alarms & INPUT_CONFLICT_ALARM)),
+                "KernelDrops": int(bool(alarms & KERNEL_DROPS_ALARM)),
             },
         )
 

@@ -12,8 +12,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from railobs.arrays import FloatArray
 from railobs.canbus.codec import Reading
-from railobs.contact.polach import FloatArray
 
 
 class LatestValues:

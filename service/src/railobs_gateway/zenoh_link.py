@@ -3,9 +3,9 @@
 Keys (:mod:`railobs_gateway.keys`; ``<base>`` is ``<prefix>/<vehicle>/<unit>``), every
 payload encoded ``application/json`` and stamped with the session's hybrid logical clock:
 
-- ``<base>/est/<observer>``: JSON ``{t_s, seq, observer, health, values, valid, std, units}``
-  at ``zenoh.publish_rate_hz``; an invalid value is ``null``, its ``std`` still given;
-- ``<base>/status``: JSON of the counters, the loop's timing and the stale inputs;
+- ``<base>/est/<observer>``: an :class:`~.payload.EstimatePayload` at
+  ``zenoh.publish_rate_hz``; an invalid value is ``null``, its ``std`` still given;
+- ``<base>/status``: a :class:`~.payload.StatusPayload` (counters, loop timing, inputs);
 - ``<base>``: a liveliness token while the gateway runs;
 - ``<base>/info``: a queryable answering the configuration and the status, at most
   ``zenoh.query_rate_hz`` queries a second (the rest: an error reply, counted).
@@ -14,64 +14,29 @@ A Zenoh configuration file (``zenoh.config_file``: TLS, mutual TLS, user and
 password, access control) is the session's base; mode, endpoints and scouting
 from ``[zenoh]`` are set over it (``docs/zenoh-security.md``). A session that
 cannot be opened (an endpoint in use or not this host's, a certificate that
-does not load) is a :class:`~railobs_gateway.config.StartError`, exit status 2,
+does not load) is a :class:`~railobs_gateway.errors.StartError`, exit status 2,
 as in the self-check.
 """
 
 from __future__ import annotations
 
-import json
-import re
 import time
-from collections.abc import Callable, Sequence
-from pathlib import Path
-from typing import Any
+from collections.abc import Callable
 
 import zenoh
 
-from railobs.config import read_text_file
-from railobs_gateway.config import StartError, ZenohSettings
+from railobs_gateway.config import ZenohSettings
+from railobs_gateway.errors import StartError
 from railobs_gateway.keys import info_key
+from railobs_gateway.payload import InfoPayload, encode
 from railobs_gateway.ratelimit import RateLimit
-
-
-def session_config(
-    mode: str,
-    listen: Sequence[str],
-    connect: Sequence[str],
-    multicast_scouting: bool,
-    config_file: str | None = None,
-) -> zenoh.Config:
-    """Zenoh's configuration: ``config_file``'s (JSON5, or Zenoh's defaults) with these keys
-    set over it.
-
-    Raises :class:`~railobs.config.ConfigError` for a file that cannot be read as text and
-    ``zenoh.ZError`` for one Zenoh does not take; the gateway's config check calls this
-    first, so a broken file is a named error before start-up.
-    """
-    config = (
-        zenoh.Config()
-        if config_file is None
-        else zenoh.Config.from_json5(read_text_file(Path(config_file)))
-    )
-    config.insert_json5("mode", json.dumps(mode))
-    if listen:
-        config.insert_json5("listen/endpoints", json.dumps(list(listen)))
-    if connect:
-        config.insert_json5("connect/endpoints", json.dumps(list(connect)))
-    config.insert_json5("scouting/multicast/enabled", json.dumps(multicast_scouting))
-    return config
-
-
-def zenoh_reason(error: zenoh.ZError) -> str:
-    """Zenoh's message without the Rust source location it ends with."""
-    return re.sub(r" at \S+\.rs:\d+\.?$", "", str(error))
+from railobs_gateway.zenoh_session import session_config, zenoh_reason
 
 
 class ZenohLink:
     """The open session with the gateway's token and queryable; close it to leave."""
 
-    def __init__(self, settings: ZenohSettings, describe: Callable[[], dict[str, Any]]) -> None:
+    def __init__(self, settings: ZenohSettings, describe: Callable[[], InfoPayload]) -> None:
         self.settings = settings
         try:
             self.session = zenoh.open(
@@ -99,7 +64,7 @@ class ZenohLink:
             if limit.take(time.monotonic()):
                 query.reply(
                     info_key(base),
-                    json.dumps(describe(), default=str),
+                    encode(describe()),
                     encoding=zenoh.Encoding.APPLICATION_JSON,
                     timestamp=self.session.new_timestamp(),
                 )

@@ -8,10 +8,10 @@ from pathlib import Path
 import pytest
 
 from railobs.config import ConfigError
-from railobs_gateway.commands import (
+from railobs_gateway.secoc import (
     Command,
-    CommandGuard,
     Refusal,
+    SecOcGuard,
     command_mac,
     command_signals,
     read_key_file,
@@ -33,9 +33,9 @@ def _frame(key: bytes, freshness: int, reset: bool = True, select: int = 5) -> t
     )
 
 
-def _guard(**kw: object) -> CommandGuard:
+def _guard(**kw: object) -> SecOcGuard:
     settings: dict = {"key": KEY, "max_per_s": 1000.0, "freshness_window": 1024, **kw}  # type: ignore[type-arg]
-    return CommandGuard(FRAME_ID, **settings)
+    return SecOcGuard(FRAME_ID, **settings)
 
 
 def test_without_a_key_every_command_is_refused_as_off() -> None:

@@ -116,7 +116,7 @@ def command_signals(
     }
 
 
-class CommandGuard:
+class SecOcGuard:
     """Decides on each ``GwCommand``: obey (a :class:`Command`) or refuse (a reason)."""
 
     def __init__(

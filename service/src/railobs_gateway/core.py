@@ -1,0 +1,269 @@
+"""The gateway's tick, with no thread and no I/O: :meth:`GatewayCore.step` turns the
+latest-value store's snapshot at ``now`` into a :class:`TickOutput` (the estimates, the CAN
+frames due, the Zenoh payloads due). The drivers (:mod:`.live`, :mod:`.replay`) feed the
+store and hand each output on.
+
+A tick:
+
+1. applies the commands obeyed since the last tick (select an observer, restart);
+2. takes the snapshot; an input a second sender follows is not used, and nothing is valid
+   while it does nor for ``RECONVERGE_S`` after (:mod:`.input_health`); a speed that moved
+   faster than the plant can is not used either (:mod:`.plausibility`);
+3. steps every observer at plant time :math:`t = s\\,(now - t_0)` (``s``: the time scale);
+4. encodes the primary observer's estimate frames due, ``GwStatus`` when due or when its
+   stale mask or alarms change, ``GwInputHealth`` likewise, ``GwCounters`` when due;
+5. builds the Zenoh payloads due (:mod:`.payload`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from typing import Protocol
+
+import msgspec
+import numpy as np
+
+from railobs.canbus.codec import Reading
+from railobs.observers import Estimate
+from railobs.units import unit_symbol
+from railobs_gateway.counters import Counters
+from railobs_gateway.keys import estimate_key, status_key
+from railobs_gateway.parts import Parts
+from railobs_gateway.payload import (
+    SCHEMA_VERSION,
+    EstimatePayload,
+    InfoPayload,
+    LoopStatus,
+    Payload,
+    StatusPayload,
+)
+from railobs_gateway.status_codec import FOREIGN_SENDER_ALARM, KERNEL_DROPS_ALARM
+
+Frame = tuple[int, bytes]
+
+
+class LoopTiming(Protocol):
+    """What the loop's clock tells of its timing (:class:`~.ratekeeper.RateKeeper`)."""
+
+    overruns: int
+    last_lateness_s: float
+
+    def take_max_lateness(self) -> float: ...
+
+
+class NoTiming:
+    """The timing of a loop that keeps no deadlines (replay): never late."""
+
+    overruns = 0
+    last_lateness_s = 0.0
+
+    def take_max_lateness(self) -> float:
+        return 0.0
+
+
+@dataclass(frozen=True)
+class TickOutput:
+    tick: int
+    now_s: float
+    """The tick's scheduled time on the gateway's clock."""
+    t_s: float
+    """Plant time."""
+    estimates: dict[str, Estimate]
+    """Every observer's, in the config's order."""
+    frames: list[Frame]
+    """CAN frames to send, ``(id, data)``."""
+    payloads: list[tuple[str, Payload]]
+    """Zenoh samples to put, ``(key, payload)``: empty unless the core publishes on Zenoh."""
+
+
+class GatewayCore:
+    def __init__(
+        self,
+        parts: Parts,
+        *,
+        zenoh: bool = False,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        """``zenoh``: build the Zenoh payloads (:attr:`zenoh`); ``clock``: the gateway's
+        (commands, status)."""
+        self.parts = parts
+        self.counters = Counters()
+        self.timing: LoopTiming = NoTiming()
+        """The loop's clock; the live driver sets it."""
+        self.started_s = 0.0
+        """The loop's start on the gateway's clock; plant time runs from it."""
+        self.zenoh = zenoh
+        """Whether :meth:`step` builds the Zenoh payloads due; a driver with no session
+        clears it."""
+        self._clock = clock
+        self._scale = parts.config.loop.time_scale
+        self._estimate_encoder = parts.estimate_encoder()
+        self._pending_reset = False
+        self._pending_select: int | None = None
+        self._latest: dict[str, Estimate] = {}
+        self._sequence = 0
+
+    @property
+    def primary(self) -> str:
+        return self.parts.bank.primary.name
+
+    def estimate_names(self, observer: str) -> tuple[str, ...]:
+        return self.parts.bank.estimate_names(observer)
+
+    def step(self, tick: int, now: float) -> TickOutput:
+        """One tick at ``now`` (the gateway's clock); ``tick`` counts the loop's periods."""
+        self.counters.ticks += 1
+        self._apply_commands()
+        t_s = (now - self.started_s) * self._scale
+        estimates, frame_ages_s, conflicts = self._estimate(now, t_s)
+        frames = self._frames(tick, now, frame_ages_s, conflicts)
+        payloads = self._payloads(tick, t_s) if self.zenoh else []
+        return TickOutput(tick, now, t_s, estimates, frames, payloads)
+
+    def _estimate(
+        self, now: float, t_s: float
+    ) -> tuple[dict[str, Estimate], list[float], list[str]]:
+        parts, health = self.parts, self.parts.health
+        values, ages = parts.store.snapshot(now)
+        index = parts.frames
+        # A frame is as old as its oldest channel: a multiplexed frame's pages come in turn.
+        frame_ages_s = np.maximum.reduceat(ages[index.age_channels], index.age_starts).tolist()
+        # A second sender follows an input's counter: its values are not used, and nothing is
+        # valid while it does (which estimates a forged channel would bend is the observer's
+        # model, not the bus's; a forged wheel speed taken once bent ekf-pe's by 60 sigma).
+        conflicts = health.conflicting_inputs(now)
+        for frame in conflicts:
+            ages[index.channels_of_frame[frame]] = math.inf
+        if conflicts:
+            health.distrust(now)
+        ages = ages * self._scale
+        for channel in parts.rate_check(values, ages, t_s):
+            ages[channel] = math.inf
+            health.implausible(index.frame_of_channel[channel], now)
+        self.counters.implausible_samples = parts.rate_check.refused
+        trusted = health.trusted(now)
+        for name, estimate in parts.bank.step(t_s, values, ages).items():
+            if not trusted:
+                estimate.valid = np.zeros_like(estimate.valid)
+            self._latest[name] = estimate
+        return dict(self._latest), frame_ages_s, conflicts
+
+    def _frames(
+        self, tick: int, now: float, frame_ages_s: list[float], conflicts: list[str]
+    ) -> list[Frame]:
+        parts, health, schedule = self.parts, self.parts.health, self.parts.schedule
+        primary = self._latest[self.primary]
+        due = schedule.due(tick, self._estimate_encoder.frame_names)
+        frames = (
+            self._estimate_encoder.encode(primary.values, primary.valid, primary.std, due)
+            if due
+            else []
+        )
+        stale_changed = health.update_stale(now, frame_ages_s)
+        alarms_changed = health.update_alarms(now, bool(conflicts), self.counters.kernel_dropped)
+        if schedule.frame_due(tick, "GwStatus") or stale_changed or alarms_changed:
+            jitter_us = self.timing.take_max_lateness() * 1e6
+            status = parts.status_codec.status(
+                self.primary, primary.health, health.stale, self.timing.overruns, jitter_us,
+                health.alarms,
+            )  # fmt: skip
+            frames.append(status)
+        if health.update_per_input(now, conflicts) or schedule.frame_due(tick, "GwInputHealth"):
+            frames.append(parts.status_codec.input_health(*health.per_input))
+        if schedule.frame_due(tick, "GwCounters"):
+            frames.append(parts.status_codec.counters(*self.counters.frames()))
+        return frames
+
+    def _payloads(self, tick: int, t_s: float) -> list[tuple[str, Payload]]:
+        base, schedule = self.parts.config.zenoh.base_key, self.parts.schedule
+        payloads: list[tuple[str, Payload]] = []
+        if schedule.estimates_due(tick):
+            self._sequence += 1
+            payloads += [
+                (estimate_key(base, name), self._estimate_payload(name, estimate, t_s))
+                for name, estimate in self._latest.items()
+            ]
+        if schedule.status_due(tick):
+            payloads.append((status_key(base), self.status()))
+        return payloads
+
+    def _estimate_payload(self, name: str, estimate: Estimate, t_s: float) -> EstimatePayload:
+        names = self.estimate_names(name)
+        values, valid = estimate.values.tolist(), estimate.valid.tolist()
+        return EstimatePayload(
+            version=SCHEMA_VERSION,
+            t_s=t_s,
+            seq=self._sequence,
+            observer=name,
+            health=int(estimate.health),
+            values={
+                n: (v if ok and math.isfinite(v) else None)
+                for n, v, ok in zip(names, values, valid, strict=True)
+            },
+            valid=dict(zip(names, map(bool, valid), strict=True)),
+            std={
+                n: (sigma if math.isfinite(sigma) else None)
+                for n, sigma in zip(names, estimate.std.tolist(), strict=True)
+            },
+            units={n: unit_symbol(n) for n in names},
+        )
+
+    def status(self) -> StatusPayload:
+        health, now = self.parts.health, self._clock()
+        return StatusPayload(
+            version=SCHEMA_VERSION,
+            t_s=now - self.started_s,
+            primary=self.primary,
+            observers=self.parts.bank.names,
+            health={n: int(e.health) for n, e in self._latest.items()},
+            stale_inputs=health.frames_of(health.stale),
+            foreign_sender=bool(health.alarms & FOREIGN_SENDER_ALARM),
+            kernel_drops=bool(health.alarms & KERNEL_DROPS_ALARM),
+            input_conflicts=health.conflicting_inputs(now),
+            implausible_inputs=health.implausible_inputs(now),
+            loop=LoopStatus(
+                rate_hz=self.parts.config.loop.rate_hz,
+                overruns=self.timing.overruns,
+                last_lateness_us=1e6 * self.timing.last_lateness_s,
+            ),
+            counters=self.counters.payload(),
+        )
+
+    def describe(self) -> InfoPayload:
+        """The configuration and the status, for the Zenoh queryable."""
+        return InfoPayload(
+            version=SCHEMA_VERSION,
+            config=msgspec.to_builtins(asdict(self.parts.config), enc_hook=str),
+            status=self.status(),
+        )
+
+    def command(self, reading: Reading) -> str | None:
+        """Obey a ``GwCommand`` the guard lets through (at the next tick); else the reason."""
+        signals = dict(zip(reading.channels, reading.values, strict=True))
+        decided = self.parts.guard.check(
+            bool(signals["command.reset"]),
+            int(signals["command.select"]),
+            int(signals["command.freshness"]),
+            int(signals["command.mac"]),
+            self._clock(),
+        )
+        if isinstance(decided, str):
+            return decided
+        if decided.reset:
+            self._pending_reset = True
+        if decided.select:
+            self._pending_select = decided.select
+        return None
+
+    def _apply_commands(self) -> None:
+        bank = self.parts.bank
+        if self._pending_select is not None:
+            code, self._pending_select = self._pending_select, None
+            if bank.select(code, self.parts.modes):
+                self._estimate_encoder = self.parts.estimate_encoder()
+        if self._pending_reset:
+            self._pending_reset = False
+            bank.restart()

@@ -1,0 +1,110 @@
+"""The live driver: the core on a real bus at a fixed rate, in the caller's thread.
+
+The loop wakes on monotonic deadlines (:class:`~.ratekeeper.RateKeeper`), takes what the
+socket holds into the latest-value store (``loop.receive_in_loop``, the default; else a
+receive thread fills it), steps the core, and hands its frames and payloads to the CAN and
+Zenoh publishers, which send from their own threads. Under systemd it says when it is ready
+and feeds the watchdog from the loop, so a stalled loop starves it.
+"""
+
+from __future__ import annotations
+
+import functools
+import gc
+import math
+import threading
+from collections.abc import Callable
+from typing import Any
+
+import can
+
+from railobs.canbus.busload import SATURATED_FPS
+from railobs.observers import Estimate
+from railobs_gateway.core import GatewayCore
+from railobs_gateway.counters import Counters
+from railobs_gateway.publishers import CanPublisher, ZenohPublisher
+from railobs_gateway.ratekeeper import RateKeeper
+from railobs_gateway.receiver import Receiver, kernel_filters
+from railobs_gateway.systemd import Notifier
+
+DRAIN_BUS_SHARE = 4.0
+DRAIN_MIN_FRAMES = 16
+"""Receiving in the loop, a tick takes at most four times what a saturated bus carries in a
+period (and at least 16 frames); the rest waits in the kernel for the next tick. Twice a
+saturated bus left a tick no room to catch up after a late one: fed twice a saturated bus at
+1 kHz, the socket dropped 6 % of the frames; at four times, none (``bench/gateway_ingest.py``)."""
+LATE_PERIODS = 5
+"""A tick's frames that cannot leave within this many loop periods are not sent."""
+
+EstimateSink = Callable[[float, str, Estimate], None]
+"""Called with ``(plant time, observer, estimate)`` for every observer each tick."""
+
+
+def run_live(
+    core: GatewayCore,
+    bus: can.BusABC,
+    stop: threading.Event,
+    *,
+    zenoh_session: Any = None,
+    on_estimates: EstimateSink | None = None,
+    clock: Callable[[], float],
+) -> Counters:
+    """Run until ``stop`` is set; the publishers send what they hold before this returns."""
+    parts, counters, rate_hz = core.parts, core.counters, core.parts.config.loop.rate_hz
+    bus.set_filters(kernel_filters(parts.received_ids()))
+    receiver = Receiver(
+        bus, parts.decoder, parts.store, counters, core.command, clock, stop,
+        parts.config.loop.time_scale, parts.second,
+    )  # fmt: skip
+    can_out = CanPublisher(bus, counters, parts.second.sent, LATE_PERIODS / rate_hz)
+    zenoh_out = None if zenoh_session is None else ZenohPublisher(zenoh_session, counters)
+    in_loop = parts.config.loop.receive_in_loop
+    most = max(DRAIN_MIN_FRAMES, math.ceil(DRAIN_BUS_SHARE * SATURATED_FPS / rate_hz))
+    if not in_loop:
+        receiver.start()
+    idle = functools.partial(receiver.receive_until, most=most) if in_loop else None
+    can_out.start()
+    if zenoh_out is not None:
+        zenoh_out.start()
+    # Everything built so far lives as long as the loop: out of the collector's scans, so
+    # that a collection in the loop walks only what the ticks allocate.
+    gc.collect()
+    gc.freeze()
+    keeper = RateKeeper(rate_hz, clock)
+    core.timing, core.started_s = keeper, keeper.start_s
+    core.zenoh = zenoh_out is not None
+    systemd = Notifier()
+    systemd.notify("READY=1")
+    fed_s = keeper.start_s
+    try:
+        while not stop.is_set():
+            now = keeper.wait(idle)
+            if in_loop:  # what came in the last moments of the wait
+                receiver.drain(most)
+            out = core.step(keeper.tick, now)
+            if on_estimates is not None:
+                for name, estimate in out.estimates.items():
+                    on_estimates(out.t_s, name, estimate)
+            if out.frames:
+                can_out.publish(out.frames)
+            if zenoh_out is not None:
+                for key, payload in out.payloads:
+                    zenoh_out.publish(key, payload)
+            watchdog_s = systemd.watchdog_interval_s
+            if watchdog_s is not None and now - fed_s >= watchdog_s:
+                systemd.notify("WATCHDOG=1")
+                fed_s = now
+    finally:
+        systemd.notify("STOPPING=1")
+        stop.set()
+        if in_loop:  # what the kernel still holds arrived before the stop: count it too
+            while receiver.drain(most):
+                pass
+        else:
+            receiver.join(timeout=5.0)
+        can_out.close()
+        if zenoh_out is not None:
+            zenoh_out.close()
+        counters.overruns = keeper.overruns
+        gc.unfreeze()
+    return counters
