@@ -29,7 +29,7 @@ demo: $(STAMP)
 ##       runs and its Zenoh ports stay together); the integration tier runs one file at a
 ##       time: its gateways, rigs and adversaries keep real-time loops, and beside another
 ##       such file on a 2-core host they starved (the in-process gateway's wheel sigma
-##       2-5 rad/s, never valid; CI failed on it)
+##       2-5 rad/s, never valid)
 TEST_JOBS ?= auto
 PARALLEL := -n $(TEST_JOBS) --dist loadfile
 test: $(STAMP)

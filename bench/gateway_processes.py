@@ -149,9 +149,9 @@ def stamped_gateway(wheel_frame: str) -> Iterator[dict[str, list[Any]]]:
     it."""
     import can
 
-    import railobs_gateway.gateway as gateway_module
+    import railobs_gateway.live as live_module
     from railobs.canbus.database import load_database
-    from railobs_gateway.gateway import Gateway
+    from railobs_gateway.core import GatewayCore, TickOutput
     from railobs_gateway.ratekeeper import RateKeeper
     from railobs_gateway.receiver import Receiver
 
@@ -165,7 +165,7 @@ def stamped_gateway(wheel_frame: str) -> Iterator[dict[str, list[Any]]]:
             stamps["lateness"].append(self.last_lateness_s)
             return deadline
 
-    handle, tick = Receiver.handle, Gateway._tick
+    handle, step = Receiver.handle, GatewayCore.step
 
     def stamped_handle(self: Receiver, message: can.Message, arrival_s: float) -> None:
         if message.arbitration_id == wheel_id:
@@ -174,21 +174,22 @@ def stamped_gateway(wheel_frame: str) -> Iterator[dict[str, list[Any]]]:
             stamps["arrivals"].append((taken - in_socket_s, taken))
         handle(self, message, arrival_s)
 
-    def stamped_tick(self: Gateway, *args: Any) -> None:
+    def stamped_step(self: GatewayCore, tick: int, now: float) -> TickOutput:
         started = time.monotonic()
-        tick(self, *args)
+        out = step(self, tick, now)
         stamps["ticks"].append((stamps["woke"][-1], started, time.monotonic()))
+        return out
 
-    keeper = gateway_module.RateKeeper
-    gateway_module.RateKeeper = StampingKeeper  # type: ignore[misc]
+    keeper = live_module.RateKeeper
+    live_module.RateKeeper = StampingKeeper  # type: ignore[misc]
     Receiver.handle = stamped_handle  # type: ignore[method-assign]
-    Gateway._tick = stamped_tick  # type: ignore[method-assign]
+    GatewayCore.step = stamped_step  # type: ignore[method-assign]
     try:
         yield stamps
     finally:
-        gateway_module.RateKeeper = keeper  # type: ignore[misc]
+        live_module.RateKeeper = keeper  # type: ignore[misc]
         Receiver.handle = handle  # type: ignore[method-assign]
-        Gateway._tick = tick  # type: ignore[method-assign]
+        GatewayCore.step = step  # type: ignore[method-assign]
 
 
 def tick_figures(stamps: dict[str, list[Any]], rate_hz: float) -> dict[str, float]:
@@ -418,7 +419,7 @@ def target_pairs(group: str) -> None:
 
 
 SECTIONS = ("target", "ekf-pe", "observers")
-"""What ``main`` measures (the command line may name some): the issue's target pairs; ekf-pe
+"""What ``main`` measures (the command line may name some): the target pairs; ekf-pe
 alone at 500 Hz and 1 kHz, idle and loaded, with a receive thread too; several observers in
 one gateway and the three plants alone and at once."""
 

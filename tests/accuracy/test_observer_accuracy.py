@@ -1,6 +1,6 @@
 """The observers on the papers' scenarios: what they reach, measured by running them.
 
-The bounds are the issue's targets (and paper 2's own figures where it names them).
+The bounds are the product's accuracy targets (and paper 2's own figures where it names them).
 """
 
 import functools
@@ -106,7 +106,7 @@ def test_paper2_disturbance_observer_follows_the_pads_rise_towards_standstill() 
 
 @pytest.mark.parametrize("case", [1, 2])
 def test_paper3_vehicle_speed_within_the_bound_where_the_naive_one_fails(case: int) -> None:
-    """3 % above 10 km/h (the issue's fallback: the standards give no citable number)."""
+    """3 % above 10 km/h (assumed: the standards give no citable number)."""
     robust = _metrics(f"paper3-case{case}", "robust-lmi")
     naive = _metrics(f"paper3-case{case}", "wheel-speed")
     assert robust.finite and naive.finite
@@ -130,7 +130,7 @@ def _heavier_locomotive(told: bool):  # type: ignore[no-untyped-def]
 
 
 def test_robust_lmi_told_another_mass_is_synthesised_anew_for_it() -> None:
-    """Issue 11: a nominal mass from the scenario, not only the bundled file's."""
+    """A nominal mass from the scenario, not only the bundled file's."""
     told, recorded = _heavier_locomotive(told=True)
     untold, _ = _heavier_locomotive(told=False)
     assert told.synthesised_anew and not untold.synthesised_anew

@@ -74,7 +74,7 @@ def test_no_valid_estimate_is_often_far_off_its_published_uncertainty(
 def test_the_wheelset_observers_on_a_stop_braking_off_the_papers_cases() -> None:
     result = _wheelset_case()
     kf, pe_pi, open_loop = (result.metrics[o] for o in ("disturbance-kf", "pe-pi", "open-loop"))
-    assert kf["brake_distance_err_m"] <= 0.08  # the issue's target, worst case
+    assert kf["brake_distance_err_m"] <= 0.08  # the target, worst case
     assert pe_pi["brake_distance_err_m"] <= 0.1 * open_loop["brake_distance_err_m"]
     for name in ("omega_wheelset_radps", "omega_roller_radps", "reference_speed_mps"):
         share = kf["valid_beyond_3sigma"][name]
@@ -93,7 +93,7 @@ def test_the_pads_correction_is_scored_against_its_truth_and_covered() -> None:
 
 def test_a_friction_said_observable_is_within_the_issues_target() -> None:
     """Wherever a friction estimate is flagged valid (observable now) its mean error is at most
-    0.02 (issue 11's target; ``max_mu_std`` is 0.02). Over the full sweep ekf-mu with the
+    0.02 (the friction target; ``max_mu_std`` is 0.02). Over the full sweep ekf-mu with the
     rig's load cells 0.004, without them 0.013, ekf-pe 0.012, disturbance-kf 0.015, pe-pi
     0.015 (``docs/sweep.md``)."""
     observed = 0

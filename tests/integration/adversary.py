@@ -32,7 +32,7 @@ from udp_pair import GROUP, START_S
 from railobs.canbus.checksum import frame_checksum
 from railobs.canbus.codec import FrameEncoder
 from railobs.canbus.database import load_database
-from railobs_gateway.commands import command_signals, read_key_file
+from railobs_gateway.secoc import command_signals, read_key_file
 
 DATABASE = load_database()
 COMMAND = DATABASE.get_message_by_name("GwCommand")

@@ -24,7 +24,7 @@ import pytest
 from test_udp_multicast import HERE, _counters, _namespace_prefix
 
 from railobs.canbus.database import load_database
-from railobs_gateway.commands import write_key_file
+from railobs_gateway.secoc import write_key_file
 from railobs_sim.runner import simulate
 from railobs_sim.scenario import load_scenario, resolve
 

@@ -30,7 +30,6 @@ from railobs.canbus.database import load_database
 from railobs.config import ConfigError
 from railobs.observers import Estimate
 from railobs.observers.base import Health
-from railobs_gateway.commands import command_signals, read_key_file, write_key_file
 from railobs_gateway.config import (
     CommandSettings,
     GatewayConfig,
@@ -39,8 +38,12 @@ from railobs_gateway.config import (
     ZenohSettings,
     load_config,
 )
+from railobs_gateway.counters import Counters
 from railobs_gateway.gateway import Gateway
-from railobs_gateway.zenoh_link import ZenohLink, session_config
+from railobs_gateway.payload import SCHEMA_VERSION, LoopStatus, StatusPayload, decode, encode
+from railobs_gateway.secoc import command_signals, read_key_file, write_key_file
+from railobs_gateway.zenoh_link import ZenohLink
+from railobs_gateway.zenoh_session import session_config
 from railobs_sim.eval_command import build_for, observer_settings, score
 from railobs_sim.rig import RigEmulator
 from railobs_sim.runner import simulate
@@ -251,7 +254,9 @@ def test_zenoh_carries_estimates_status_liveliness_and_the_queryable() -> None:
     stamps: list[tuple[str, datetime.datetime | None]] = []  # encoding and HLC time per sample
 
     def take(sample: zenoh.Sample) -> None:
-        seen.append((str(sample.key_expr), json.loads(sample.payload.to_string())))
+        key, data = str(sample.key_expr), sample.payload.to_bytes()
+        decode(key, data)  # raises if it is not what the payload schema says
+        seen.append((key, json.loads(data)))
         stamp = sample.timestamp
         stamps.append((str(sample.encoding), None if stamp is None else stamp.get_time()))
 
@@ -467,7 +472,22 @@ def test_the_monitor_shows_records_and_plots_what_a_gateway_publishes(tmp_path: 
         b'{"stale_inputs": "RigRoller"}', b'{"loop": {"overruns": "x"}}', b"\xff{",
     ]  # fmt: skip
     # And a well-formed status of a gateway that does not exist (no liveliness token).
-    ghost = json.dumps({"primary": "ekf-pe", "stale_inputs": [], "counters": {}, "loop": {}})
+    ghost = encode(
+        StatusPayload(
+            version=SCHEMA_VERSION,
+            t_s=1.0,
+            primary="ekf-pe",
+            observers=["ekf-pe"],
+            health={},
+            stale_inputs=[],
+            foreign_sender=False,
+            kernel_drops=False,
+            input_conflicts=[],
+            implausible_inputs=[],
+            loop=LoopStatus(rate_hz=1000.0, overruns=0, last_lateness_us=0.0),
+            counters=Counters().payload(),
+        )
+    )
     stop = threading.Event()
     with zenoh.open(session_config("peer", [f"tcp/127.0.0.1:{port + 1}"], [], False)) as rogue:
 

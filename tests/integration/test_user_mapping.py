@@ -232,7 +232,7 @@ def test_the_vehicle_rigs_own_frames_are_all_used_and_a_lost_page_is_seen_stale(
             for m in sent
         )
         assert counters.received == len(sent) and counters.ignored == temperature_pages > 900
-        stale = gateway.status()["stale_inputs"]
+        stale = gateway.status().stale_inputs
         assert stale == (["VehRoller"] if lose_page else []), stale
         assert bool(health[-1] & Health.MEASUREMENT_STALE) is lose_page
 

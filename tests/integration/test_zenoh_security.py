@@ -19,7 +19,7 @@ from pathlib import Path
 import zenoh
 
 from railobs_gateway.config import GatewayConfig
-from railobs_gateway.zenoh_link import session_config
+from railobs_gateway.zenoh_session import session_config
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLE = ROOT / "docs" / "zenoh-security"

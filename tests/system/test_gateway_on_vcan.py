@@ -51,7 +51,7 @@ WHEEL_1 = CHANNEL_MAPS["running-gear"].inputs[("RigWheelSpeed12", "Wheel1Speed")
 SUBSCRIBER = textwrap.dedent(
     """
     import json, sys, time, zenoh
-    from railobs_gateway.zenoh_link import session_config
+    from railobs_gateway.zenoh_session import session_config
     out = open(sys.argv[1], "w")
 
     def take(sample):
@@ -216,8 +216,8 @@ def test_rig_gateway_zenoh_and_candump_as_separate_processes(tmp_path: Path) -> 
     # seconds behind in the emulated guest, and catches up): the accuracy is the accuracy
     # and replay tiers', the latency bench/'s.
     # Within reach is asserted while the inputs were fresh: how far a valid estimate may go on
-    # prediction alone (max_prediction_s, after the rig stops) is the open question of the
-    # validity issue, seen here once under load.
+    # prediction alone (max_prediction_s, after the rig stops) is an open question,
+    # seen here once under load.
     measured, estimated = wheel_speeds(lines)
     peak = max(measured)
     values = [v for _, v, _ in estimated]
