@@ -28,8 +28,8 @@ from railobs.metrics import evaluate
 from railobs.observers import Estimate
 from railobs_gateway.config import GatewayConfig, ObserverEntry, load_config
 from railobs_gateway.gateway import Gateway
-from railobs_gateway.run_command import run_with_zenoh
-from railobs_sim.eval_command import observer_settings
+from railobs_gateway.launch import run_with_zenoh
+from railobs_sim.evaluate import observer_settings
 from railobs_sim.plot import plot_estimates
 from railobs_sim.rig import RigEmulator
 from railobs_sim.runner import simulate

@@ -14,7 +14,7 @@ import pytest
 from railobs.metrics import Metrics
 from railobs.observers import load_tuned_file
 from railobs.observers.ekf_pe import EkfPeTuning, EstimatorLaw
-from railobs_sim.eval_command import build_for, score
+from railobs_sim.evaluate import build_for, score
 from railobs_sim.runner import simulate
 from railobs_sim.scenario import bundled_scenarios, load_scenario, parse_scenario, resolve
 

@@ -44,7 +44,7 @@ from railobs_gateway.payload import SCHEMA_VERSION, LoopStatus, StatusPayload, d
 from railobs_gateway.secoc import command_signals, read_key_file, write_key_file
 from railobs_gateway.zenoh_link import ZenohLink
 from railobs_gateway.zenoh_session import session_config
-from railobs_sim.eval_command import build_for, observer_settings, score
+from railobs_sim.evaluate import build_for, observer_settings, score
 from railobs_sim.rig import RigEmulator
 from railobs_sim.runner import simulate
 from railobs_sim.scenario import parse_scenario, resolve

@@ -14,7 +14,7 @@ from railobs.canbus.codec import FrameDecoder, FrameEncoder, Reading
 from railobs.canbus.database import load_database
 from railobs.canbus.mapping import shipped_mapping
 from railobs_sim.canlog import read_log, reference_run
-from railobs_sim.eval_command import build_for, score
+from railobs_sim.evaluate import build_for, score
 from railobs_sim.rig import RigEmulator
 from railobs_sim.runner import simulate
 from railobs_sim.scenario import load_scenario, parse_scenario

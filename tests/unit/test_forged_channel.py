@@ -5,7 +5,7 @@ import numpy as np
 
 from railobs.evaluation import run_observer
 from railobs.runfile import Measurement
-from railobs_sim.eval_command import build_for
+from railobs_sim.evaluate import build_for
 from railobs_sim.runner import simulate
 from railobs_sim.scenario import load_scenario
 

@@ -5,8 +5,8 @@ import json
 
 import pytest
 
+from railobs_gateway.cli.monitor import render
 from railobs_gateway.counters import Counters
-from railobs_gateway.monitor import render
 from railobs_gateway.payload import (
     SCHEMA_VERSION,
     EstimatePayload,

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from railobs.config import ConfigError
-from railobs_sim.eval_command import build_for, score
+from railobs_sim.evaluate import build_for, score
 from railobs_sim.reference import integration_error
 from railobs_sim.runner import simulate
 from railobs_sim.scenario import bundled_scenarios, load_scenario, parse_scenario

@@ -4,7 +4,7 @@ import numpy as np
 
 from railobs.observers.wheelset import PePiTuning
 from railobs.tuning import RANGE_DECADES, render_tuned_file, tune
-from railobs_sim.eval_command import build_for
+from railobs_sim.evaluate import build_for
 from railobs_sim.runner import simulate
 from railobs_sim.scenario import load_scenario
 

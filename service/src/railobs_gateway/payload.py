@@ -145,6 +145,20 @@ class _Versioned(msgspec.Struct):
     version: int
 
 
+def json_schema() -> dict[str, Any]:
+    """The JSON Schema of the payloads a gateway publishes, one a sample; which one a sample
+    is follows from its key (``est/<observer>``, ``status``, ``info``), not from a field."""
+    roots, definitions = msgspec.json.schema_components(
+        (EstimatePayload, StatusPayload, InfoPayload), ref_template="#/$defs/{name}"
+    )
+    return {
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "title": f"railobs gateway Zenoh payloads, schema version {SCHEMA_VERSION}",
+        "anyOf": list(roots),
+        "$defs": definitions,
+    }
+
+
 def schema_markdown() -> str:
     """``docs/zenoh-payload.md``: every struct's fields, types and meanings."""
     lines = [

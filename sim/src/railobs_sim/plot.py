@@ -8,11 +8,8 @@ adhesion each contact uses, ``Fx / Fz``), and the commands.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import matplotlib
-
-from railobs.units import KMH_PER_MPS
 
 matplotlib.use("Agg")
 
@@ -22,9 +19,8 @@ from matplotlib.axes import Axes
 
 from railobs.evaluation import EstimateSeries
 from railobs.runfile import Run
-
-if TYPE_CHECKING:
-    from railobs_sim.sweep import CaseResult
+from railobs.units import KMH_PER_MPS
+from railobs_sim.sweep import CaseResult, labels_of, metric_values
 
 
 def plot_run(run: Run, path: Path) -> None:
@@ -128,8 +124,6 @@ def _contact_truth(run: Run, series: np.ndarray, name: str) -> np.ndarray:
 
 def plot_sweep(cases: list[CaseResult], metric: str, path: Path) -> None:
     """Each observer's ``metric`` against every numeric parameter the sweep varied."""
-    from railobs_sim.sweep import labels_of, metric_values
-
     plant = cases[0].variation.plant
     parameters = sorted(
         {k for c in cases for k, v in c.variation.parameters.items() if isinstance(v, float)}

@@ -40,7 +40,7 @@ import numpy as np
 from railobs.metrics import Metrics
 from railobs.observers import OBSERVERS
 from railobs.units import KMH_PER_MPS
-from railobs_sim.eval_command import build_for, score
+from railobs_sim.evaluate import build_for, score
 from railobs_sim.reference import IntegrationError, integration_error
 from railobs_sim.runner import simulate
 from railobs_sim.scenario import parse_scenario, resolve

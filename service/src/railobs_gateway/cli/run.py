@@ -15,25 +15,21 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import os
-import socket
 import sys
 import threading
 from pathlib import Path
-from typing import Any
 
 import can
 
 from railobs.config import ConfigError, positive_seconds
 from railobs.exit_status import EXIT_BAD_INPUT
 from railobs.stopping import stop_on_signals
-from railobs_gateway import realtime
 from railobs_gateway.config import GatewayConfig, load_config
 from railobs_gateway.errors import StartError
 from railobs_gateway.gateway import Gateway
+from railobs_gateway.launch import open_bus, run_with_zenoh
 from railobs_gateway.parts import bus_mapping
 
-SO_RCVBUFFORCE = getattr(socket, "SO_RCVBUFFORCE", 33)
 log = logging.getLogger("railobs_gateway")
 
 
@@ -71,36 +67,6 @@ def configure(args: argparse.Namespace) -> GatewayConfig:
             "loop.time_scale": args.time_scale,
         },
     )
-
-
-def open_bus(config: GatewayConfig, fd: bool = False) -> can.BusABC:
-    """The configured bus; ``fd``: opened for CAN FD frames (the mapping reads some)."""
-    options: dict[str, Any] = {"interface": config.bus.interface, "channel": config.bus.channel}
-    if config.bus.bitrate is not None:
-        options["bitrate"] = config.bus.bitrate
-    if fd:
-        options["fd"] = True
-    bus = can.Bus(**options)
-    _size_receive_buffer(bus, config.bus.receive_buffer_bytes)
-    return bus
-
-
-def _size_receive_buffer(bus: can.BusABC, size: int) -> None:
-    """Room for bursts (python-can #657) on a bus read through a socket (SocketCAN, UDP
-    multicast): ``SO_RCVBUF`` on a duplicate of its descriptor, which is the same socket."""
-    try:
-        raw = socket.socket(fileno=os.dup(bus.fileno()))
-    except (NotImplementedError, OSError):
-        return  # not a socket (the virtual bus): nothing the kernel could drop
-    with raw:
-        try:  # root may go past net.core.rmem_max, which caps SO_RCVBUF silently
-            raw.setsockopt(socket.SOL_SOCKET, SO_RCVBUFFORCE, size)
-        except PermissionError:
-            raw.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, size)
-        log.info(
-            "railobs-gateway: receive buffer %d bytes",
-            raw.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF),
-        )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -145,33 +111,3 @@ def run(args: argparse.Namespace) -> int:
         extra={"fields": {"counters": counters.as_dict()}},
     )
     return 0
-
-
-def run_with_zenoh(gateway: Gateway, config: GatewayConfig, stop: threading.Event) -> Any:
-    """Run ``gateway`` with its Zenoh session (when enabled) around it; the real-time
-    settings apply from the loop's start (its threads, not Zenoh's)."""
-    observers = ", ".join(e.name for e in config.observers)
-    log.info(
-        "railobs-gateway: %s on %s %s, %s at %g Hz, Zenoh %s",
-        config.plant.name,
-        config.bus.interface,
-        config.bus.channel,
-        observers,
-        config.loop.rate_hz,
-        f"{config.zenoh.mode} {config.zenoh.base_key}" if config.zenoh.enabled else "off",
-        extra={"fields": {"event": "start"}},
-    )
-    if not config.zenoh.enabled:
-        _apply_realtime(config)
-        return gateway.run(stop)
-    from railobs_gateway.zenoh_link import ZenohLink
-
-    with ZenohLink(config.zenoh, gateway.describe) as link:
-        _apply_realtime(config)
-        return gateway.run(stop, link.session)
-
-
-def _apply_realtime(config: GatewayConfig) -> None:
-    applied = realtime.apply(config.realtime)
-    if applied:
-        log.info("railobs-gateway: real-time: %s", ", ".join(applied))

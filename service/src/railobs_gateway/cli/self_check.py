@@ -20,7 +20,7 @@ from railobs.exit_status import EXIT_BAD_INPUT
 from railobs_gateway.config import load_config
 from railobs_gateway.errors import StartError
 from railobs_gateway.gateway import Gateway
-from railobs_gateway.run_command import run_with_zenoh
+from railobs_gateway.launch import run_with_zenoh
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -22,7 +22,7 @@ from railobs.metrics import Metrics
 from railobs.observers import OBSERVERS, load_tuned_file
 from railobs.observers.ekf_pe import EkfPeTuning, EstimatorLaw
 from railobs.runfile import Run
-from railobs_sim.eval_command import build_for, score
+from railobs_sim.evaluate import build_for, score
 from railobs_sim.runner import simulate
 from railobs_sim.scenario import Scenario, bundled_scenarios, load_scenario
 

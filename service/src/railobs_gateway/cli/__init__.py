@@ -10,6 +10,7 @@
     railobs-gateway replay LOG [--config gateway.toml] [--csv ESTIMATES.csv] [--mf4 EST.mf4]
     railobs-gateway health [--config gateway.toml]
     railobs-gateway check-mapping [--config gateway.toml] [--mapping MAPPING.toml]
+    railobs-gateway schema [--json] [-o FILE]
 
 Without a command it runs the daemon (``run``): ``railobs-gateway --config F``.
 """
@@ -20,22 +21,24 @@ import sys
 from collections.abc import Sequence
 
 from railobs.cli.dispatch import dispatch
-from railobs_gateway import (
-    check_mapping_command,
-    health_command,
+from railobs_gateway.cli import (
+    check_mapping,
+    health,
     monitor,
-    replay_command,
-    run_command,
-    self_check_command,
+    replay,
+    run,
+    schema,
+    self_check,
 )
 
 COMMANDS = {
-    "run": run_command,
+    "run": run,
     "monitor": monitor,
-    "self-check": self_check_command,
-    "replay": replay_command,
-    "health": health_command,
-    "check-mapping": check_mapping_command,
+    "self-check": self_check,
+    "replay": replay,
+    "health": health,
+    "check-mapping": check_mapping,
+    "schema": schema,
 }
 
 

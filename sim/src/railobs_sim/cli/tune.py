@@ -19,7 +19,7 @@ from railobs.config import ConfigError
 from railobs.observers import OBSERVERS, load_tuned_file
 from railobs.runfile import Run
 from railobs.tuning import render_tuned_file, tune
-from railobs_sim.eval_command import build_for, load_target
+from railobs_sim.evaluate import build_for, load_target
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -15,9 +15,9 @@ import sys
 from collections.abc import Sequence
 
 from railobs.cli.dispatch import dispatch
-from railobs_sim import check_command, list_command, rig_command, run_command
+from railobs_sim.cli import check, list_scenarios, rig, run
 
-COMMANDS = {"run": run_command, "check": check_command, "list": list_command, "rig": rig_command}
+COMMANDS = {"run": run, "check": check, "list": list_scenarios, "rig": rig}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

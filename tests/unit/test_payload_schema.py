@@ -1,0 +1,43 @@
+"""The payload reference in ``docs/`` is the schema the code holds, and the JSON Schema names
+every field a gateway writes."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from railobs_gateway.cli import main
+from railobs_gateway.payload import (
+    EstimatePayload,
+    InfoPayload,
+    StatusPayload,
+    json_schema,
+    schema_markdown,
+)
+
+DOC = Path(__file__).parents[2] / "docs" / "zenoh-payload.md"
+
+
+def test_the_payload_reference_is_generated_from_the_schema() -> None:
+    # on failure: railobs-gateway schema -o docs/zenoh-payload.md
+    assert DOC.read_text(encoding="utf-8") == schema_markdown()
+
+
+def test_the_reference_lists_every_field_of_every_payload() -> None:
+    text = schema_markdown()
+    for struct in (EstimatePayload, StatusPayload, InfoPayload):
+        assert f"## {struct.__name__}" in text
+        for field in struct.__struct_fields__:
+            assert f"| `{field}` |" in text
+
+
+def test_the_json_schema_requires_every_field_a_gateway_writes(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    assert main(["schema", "--json"]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert printed == json_schema()
+    for struct in (EstimatePayload, StatusPayload, InfoPayload):
+        definition = printed["$defs"][struct.__name__]
+        assert set(definition["required"]) == set(struct.__struct_fields__)
+    assert {"$ref": "#/$defs/StatusPayload"} in printed["anyOf"]
