@@ -1,4 +1,4 @@
-"""The shipped scenarios reproduce the shapes the papers report (MODELS.md sec. 7)."""
+"""The shipped scenarios reproduce the shapes the papers report (docs/model.md sec. 7)."""
 
 import functools
 

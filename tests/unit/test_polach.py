@@ -1,4 +1,4 @@
-"""Polach's law: the physical invariants of MODELS.md sec. 1 on every parameter set."""
+"""Polach's law: the physical invariants of docs/model.md sec. 1 on every parameter set."""
 
 import math
 

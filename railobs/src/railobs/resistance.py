@@ -6,8 +6,8 @@
 
 with ``M`` in kg, ``n_w`` axles, ``A`` the frontal area in m^2, ``v_kmh`` in
 km/h and ``F_R`` in N. With ``v`` in m/s the speed terms are
-``3.276e-4 M |v|`` and ``0.5832 A v^2`` (MODELS.md rounds them to 3.29e-4 and
-0.575; the km/h form is the source and is what this module evaluates).
+``3.276e-4 M |v|`` and ``0.5832 A v^2`` (a rounded m/s form, 3.29e-4 and 0.575, is up to
+1.4 % off; the km/h form is the source and is what this module evaluates).
 The force opposes the motion; its sign is smoothed over ``|v| < 0.05 m/s``
 so that it never drives a vehicle at rest.
 """

@@ -1,4 +1,4 @@
-"""The traction and brake controllers a scenario drives its plant with (MODELS.md sec. 8).
+"""The traction and brake controllers a scenario drives its plant with (docs/model.md sec. 8).
 
 They stand in for what a real vehicle's traction and brake control does, so
 they belong to the simulator, not to the observers, which only see the

@@ -7,7 +7,7 @@
 # kernel, its modules and the initramfs; a second call finds them and does nothing.
 # The guest runs the host's own root file system (read-only 9p, with a tmpfs
 # overlay), so the host's Python, virtual environment, project and can-utils
-# are the guest's too. See ../../../../shared/spec/VCAN.md for how this was found.
+# are the guest's too. docs/vcan.md says why and how.
 set -euo pipefail
 HERE="$(cd "$(dirname "$0")" && pwd)"
 CACHE="${RAILOBS_VM_CACHE:-$HOME/.cache/railobs-vm}"

@@ -78,7 +78,7 @@ from railobs.plants.running_gear_kernel import rates_and_jacobian
 
 
 class EstimatorLaw(enum.Enum):
-    """The two readings of paper 1's parameter estimator (MODELS.md sec. 6.1)."""
+    """The two readings of paper 1's parameter estimator (docs/model.md sec. 6.1)."""
 
     INTEGRAL = "integral"
     """``P`` as the integral gain: the friction moves until the output error vanishes."""
