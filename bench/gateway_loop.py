@@ -36,9 +36,10 @@ import railobs_gateway.gateway as gateway_module
 from railobs.canbus.busload import SATURATED_FPS
 from railobs.canbus.codec import FrameEncoder
 from railobs.canbus.database import load_database
-from railobs_gateway.config import GatewayConfig, LoopSettings, ObserverEntry, ZenohSettings
+from railobs_gateway.config import GatewayConfig, LoopSettings, ObserverEntry
 from railobs_gateway.gateway import Gateway
 from railobs_gateway.ratekeeper import RateKeeper
+from railobs_gateway.zenoh_settings import ZenohSettings
 from railobs_sim.rig import RigEmulator
 from railobs_sim.scenario import parse_scenario, resolve
 

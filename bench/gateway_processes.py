@@ -112,13 +112,8 @@ def bare_loop(rate_hz: float, seconds: float) -> dict[str, float]:
 def gateway_config(run: Run) -> Any:
     """The gateway's config for ``run``: its plant, its observers (each with its tuned file
     where ``docs/tuned`` has one, and the scenario's beliefs), no Zenoh."""
-    from railobs_gateway.config import (
-        GatewayConfig,
-        LoopSettings,
-        ObserverEntry,
-        PlantSettings,
-        ZenohSettings,
-    )
+    from railobs_gateway.config import GatewayConfig, LoopSettings, ObserverEntry, PlantSettings
+    from railobs_gateway.zenoh_settings import ZenohSettings
     from railobs_sim.scenario import load_scenario
 
     scenario = load_scenario(run.scenario)
@@ -399,7 +394,7 @@ one bare loop's p99 moves 110-630 us from run to run on this host, so one ratio 
 
 
 def target_pairs(group: str) -> None:
-    """The issue's figures: ekf-pe at 1 kHz receiving in the loop on an idle host, against
+    """The headline figures: ekf-pe at 1 kHz receiving in the loop on an idle host, against
     the bare loop, :data:`TARGET_PAIRS` pairs one after the other; each pair's ratios and
     their median."""
     rate, ratios, overruns, latencies = 1000.0, [], [], []

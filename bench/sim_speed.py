@@ -23,7 +23,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # one core: no BLAS threads 
 import numpy as np
 
 from railobs.runfile import Run
-from railobs_sim.command import CommandSource
+from railobs_sim.demand import DemandSource
 from railobs_sim.reference import radau, replay
 from railobs_sim.runner import simulate
 from railobs_sim.scenario import Scenario, load_scenario
@@ -46,7 +46,7 @@ def main() -> None:
     duration = scenario.settings.scenario.duration_s
     ours_s, run = best_time_s(scenario)
     started = time.perf_counter()
-    radau(scenario, CommandSource(scenario))
+    radau(scenario, DemandSource(scenario))
     baseline_s = time.perf_counter() - started
     reference = radau(scenario, replay(scenario, run))
     ours = run.state

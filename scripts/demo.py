@@ -26,6 +26,7 @@ import numpy as np
 from railobs.evaluation import EstimateSeries
 from railobs.metrics import evaluate
 from railobs.observers import Estimate
+from railobs.plants import PLANTS
 from railobs_gateway.config import GatewayConfig, ObserverEntry, load_config
 from railobs_gateway.gateway import Gateway
 from railobs_gateway.launch import run_with_zenoh
@@ -77,8 +78,7 @@ def main() -> int:
     base = load_config(
         None, overrides={"bus.interface": args.interface, "bus.channel": args.channel}
     )
-    observer = {"running-gear": "ekf-mu", "braked-wheelset": "disturbance-kf",
-                "locomotive": "mass-ekf"}[scenario.plant.name]  # fmt: skip
+    observer = PLANTS[scenario.plant.name].default_observer
     tuning = ROOT / "docs" / "tuned" / f"{observer}.toml"
     config = GatewayConfig(
         bus=base.bus,

@@ -1,7 +1,7 @@
 """A seeded subset of the robustness sweep (``make sweep`` runs it all): what holds off the
 papers' cases, measured by running the observers on variations they were not tuned on.
 
-The issue's targets are coverage >= 90 % and no valid estimate far off; what is asserted
+The targets are coverage >= 90 % and no valid estimate far off; what is asserted
 here is what the observers reach today over the subset, each bound beside the target
 (``docs/sweep.md`` has the full sweep's figures).
 """
@@ -59,6 +59,7 @@ def test_no_valid_estimate_is_often_far_off_its_published_uncertainty(
     ticks between a step in the track's friction and the innovations that show it; for a
     Gaussian error it would be 99.7 %)."""
     result = _case(plant, case)
+    judged = 0
     for observer, metrics in result.metrics.items():
         assert metrics["finite"], observer
         if observer in HELD_TO_THEIR_SIGMA:
@@ -67,8 +68,11 @@ def test_no_valid_estimate_is_often_far_off_its_published_uncertainty(
             bound = LOOSELY_HELD[observer]
         else:
             continue
-        for name, share in metrics["valid_beyond_3sigma"].items():
-            assert share is None or share <= bound, (observer, name, share, result.variation)
+        shares = {n: s for n, s in metrics["valid_beyond_3sigma"].items() if s is not None}
+        judged += len(shares)  # an estimate never flagged valid has no share to judge
+        for name, share in shares.items():
+            assert share <= bound, (observer, name, share, result.variation)
+    assert judged, "no estimate of this case was ever flagged valid"
 
 
 def test_the_wheelset_observers_on_a_stop_braking_off_the_papers_cases() -> None:
@@ -78,7 +82,8 @@ def test_the_wheelset_observers_on_a_stop_braking_off_the_papers_cases() -> None
     assert pe_pi["brake_distance_err_m"] <= 0.1 * open_loop["brake_distance_err_m"]
     for name in ("omega_wheelset_radps", "omega_roller_radps", "reference_speed_mps"):
         share = kf["valid_beyond_3sigma"][name]
-        assert share is None or share <= 0.05, (name, share)
+        assert share is not None, f"{name} was never flagged valid"
+        assert share <= 0.05, (name, share)
 
 
 def test_the_pads_correction_is_scored_against_its_truth_and_covered() -> None:
@@ -87,11 +92,11 @@ def test_the_pads_correction_is_scored_against_its_truth_and_covered() -> None:
     flagged valid: its sigma is about 0.08, above ``max_correction_std``)."""
     metrics = _wheelset_case().metrics["disturbance-kf"]
     assert metrics["coverage"]["pad_friction_correction"] >= 0.9
-    worst = metrics["valid_max_err"]["pad_friction_correction"]
-    assert worst is None or worst <= 0.1
+    if metrics["not_valid_share"]["pad_friction_correction"] < 1.0:  # said valid somewhere
+        assert metrics["valid_max_err"]["pad_friction_correction"] <= 0.1
 
 
-def test_a_friction_said_observable_is_within_the_issues_target() -> None:
+def test_a_friction_said_observable_is_within_the_friction_target() -> None:
     """Wherever a friction estimate is flagged valid (observable now) its mean error is at most
     0.02 (the friction target; ``max_mu_std`` is 0.02). Over the full sweep ekf-mu with the
     rig's load cells 0.004, without them 0.013, ekf-pe 0.012, disturbance-kf 0.015, pe-pi
@@ -106,14 +111,21 @@ def test_a_friction_said_observable_is_within_the_issues_target() -> None:
 
 
 def test_a_wheel_load_it_is_not_told_keeps_ekf_mus_friction_from_being_said_observable() -> None:
-    """The sweep's case 18: the wheels carry 0.86 of the load ekf-mu is told, on a friction
-    of 0.23-0.32. Without load cells the estimate reads the load as friction, 0.04 off over
-    the run, a bias no innovation shows; it must never be flagged observable. (With the load
+    """The sweep's largest shortfall of load on a friction above 0.2: the wheels carry 0.86
+    of the load ekf-mu is told, on a friction of 0.23-0.32. Without load cells the estimate
+    reads the load as friction, 0.04 off over the run, a bias no innovation shows; it must
+    never be flagged observable. (With the load
     taken as 2 sigma, 8.8 %, it was, and off by 0.034 there.) With the load cells it is
     observable part of the run, and within the target there."""
-    variation = variations("running-gear", 19, SEED)[18]
+    variation = min(
+        (
+            v
+            for v in variations("running-gear", 24, SEED)
+            if v.parameters["mu_level"] + v.parameters["left_side_offset"] > 0.2
+        ),
+        key=lambda v: float(v.parameters["load_factor"]),
+    )
     assert variation.parameters["load_factor"] < 0.87
-    assert variation.parameters["mu_level"] + variation.parameters["left_side_offset"] > 0.2
     result = run_case(variation)
     unequipped = result.metrics[f"ekf-mu{UNEQUIPPED}"]
     assert unequipped["mu_mae_whole_run"] > 0.03
@@ -123,13 +135,22 @@ def test_a_wheel_load_it_is_not_told_keeps_ekf_mus_friction_from_being_said_obse
 
 
 def test_a_wheel_that_grips_again_after_a_friction_rise_keeps_its_friction_unobservable() -> None:
-    """Sweep seed 2, case 3: braking, the left wheels slide at a drop's friction, 0.075, that
-    rises to 0.137 within 50 ms. They grip again at the same force, and their speeds hardly
-    show it. Without load cells, the friction was flagged observable for 6-12 ms there,
-    0.044 off; a wheel that grips beyond its limit (``grip_sigmas``) now says it is not. With
+    """Of sweep seed 2's drops that end while braking (10-16 s), the lowest on the left wheels:
+    they slide at a drop's friction, 0.075, that rises to 0.137 within 50 ms. They grip
+    again at the same force, and their speeds hardly show it. Without load cells a wheel
+    that grips beyond its limit (``grip_sigmas``) says its friction is not observable (were
+    it not for that rule, it would be said observable for 6-12 ms there, 0.044 off). With
     load cells the friction stays observable elsewhere in the run, within the target."""
-    variation = variations("running-gear", 4, 2)[3]
-    assert variation.parameters["track"] == "drop"
+    variation = min(
+        (
+            v
+            for v in variations("running-gear", 6, 2)
+            if v.parameters["track"] == "drop"
+            and 10.0 < v.parameters["drop_at_s"] + v.parameters["drop_s"] < 16.0
+        ),
+        key=lambda v: float(v.parameters["drop_to"] + v.parameters["left_side_offset"]),
+    )
+    assert variation.parameters["drop_to"] + variation.parameters["left_side_offset"] < 0.1
     result = run_case(variation)
     unequipped = result.metrics[f"ekf-mu{UNEQUIPPED}"]["mu_mae_observable"]
     assert unequipped is None or unequipped <= 0.02
@@ -139,10 +160,15 @@ def test_a_wheel_that_grips_again_after_a_friction_rise_keeps_its_friction_unobs
 
 @pytest.mark.parametrize("observer", ["robust-lmi", "mass-ekf"])
 def test_the_vehicle_speed_is_never_valid_and_more_than_3_percent_off(observer: str) -> None:
+    """Judged where the speed was flagged valid; robust-lmi, whose mass is not told, may
+    never be, and then says so (mass-ekf is valid in these cases: the test below)."""
     for case in range(SUBSET["locomotive"]):
         metrics = _case("locomotive", case).metrics[observer]
         worst = metrics["valid_max_err_pct"]["vehicle_speed_mps"]
-        assert worst is None or worst <= 3.0
+        if worst is None:
+            assert metrics["not_valid_share"]["vehicle_speed_mps"] == 1.0
+        else:
+            assert worst <= 3.0
 
 
 def test_mass_ekf_learns_a_mass_it_is_not_told_and_holds_the_speed_through_a_slide() -> None:
@@ -166,7 +192,7 @@ def test_mass_ekf_learns_a_mass_it_is_not_told_and_holds_the_speed_through_a_sli
 
 
 def test_speeds_are_covered_by_their_published_two_sigma() -> None:
-    """The issue's target, 90 %. Over the full sweep the worst are mass-ekf's wheel speed
+    """The coverage target, 90 %. Over the full sweep the worst are mass-ekf's wheel speed
     (91 %) and ekf-pe's wheels (92 %); 81 %, 86 % and 86 % before their sigmas looked only at
     new encoder samples (robust-lmi's, mass-ekf's consistency) and counted every offset of
     ekf-pe's innovations."""
@@ -180,7 +206,7 @@ def test_speeds_are_covered_by_their_published_two_sigma() -> None:
 
 
 @pytest.mark.parametrize("label", ["ekf-mu", f"ekf-mu{UNEQUIPPED}"])
-def test_the_running_gears_default_meets_the_issues_speed_and_coverage_targets(label: str) -> None:
+def test_the_running_gears_default_meets_the_speed_and_coverage_targets(label: str) -> None:
     """ekf-mu, the gateway's default for the running gear, with and without the rig's load
     cells: speed RMS within 0.5 % and every estimate with a truth covered by its +-2 sigma
     90 % of the time (over the full sweep: speed RMS 0.49 % at worst, in a case with 3x the
@@ -194,7 +220,7 @@ def test_the_running_gears_default_meets_the_issues_speed_and_coverage_targets(l
 
 
 def test_ekf_pes_friction_is_covered_by_its_published_two_sigma() -> None:
-    """The issue's target, 90 %, met over the full sweep (worst 0.918). Before its sigma knew
+    """The coverage target, 90 %, met over the full sweep (worst 0.918). Before its sigma knew
     that the estimate returns to its belief, a belief 0.15 off was covered 34 % of a run."""
     for case in range(SUBSET["running-gear"]):
         coverage = _case("running-gear", case).metrics["ekf-pe"]["coverage"]

@@ -35,7 +35,6 @@ from railobs_gateway.config import (
     GatewayConfig,
     LoopSettings,
     ObserverEntry,
-    ZenohSettings,
     load_config,
 )
 from railobs_gateway.counters import Counters
@@ -44,6 +43,7 @@ from railobs_gateway.payload import SCHEMA_VERSION, LoopStatus, StatusPayload, d
 from railobs_gateway.secoc import command_signals, read_key_file, write_key_file
 from railobs_gateway.zenoh_link import ZenohLink
 from railobs_gateway.zenoh_session import session_config
+from railobs_gateway.zenoh_settings import ZenohSettings
 from railobs_sim.evaluate import build_for, observer_settings, score
 from railobs_sim.rig import RigEmulator
 from railobs_sim.runner import simulate
@@ -191,7 +191,7 @@ def test_the_gateway_estimates_as_offline_counts_everything_and_flags_stale_inpu
         stop = threading.Event()
         runner = threading.Thread(target=lambda: gateway.run(stop))
         runner.start()
-        time.sleep(0.3)
+        assert until(lambda: status_frames), "the gateway sent no status"  # its loop runs
         injector = threading.Timer(1.0, inject_corrupt_frames, args=(intruder,))
         injector.start()
         RigEmulator(scenario, rig_bus).run(threading.Event())
@@ -272,7 +272,7 @@ def test_zenoh_carries_estimates_status_liveliness_and_the_queryable() -> None:
             with zenoh.open(session_config("peer", [], [f"tcp/127.0.0.1:{port}"], False)) as peer:
                 subscriber = peer.declare_subscriber("railobs/test/**", take)
                 started = datetime.datetime.now(datetime.UTC)
-                time.sleep(0.5)
+                assert until(lambda: any(k.endswith("/status") for k, _ in seen))  # connected
                 RigEmulator(scenario, rig_bus).run(threading.Event())
                 alive = [str(r.ok.key_expr) for r in peer.liveliness().get("railobs/**") if r.ok]
                 info = [

@@ -89,7 +89,7 @@ def test_what_the_rig_sends_decodes_into_its_sensors_values() -> None:
     ]
     assert all(isinstance(r, Reading) for r in readings)
     assert len(readings) == sum(report.sent.values())
-    roller = [r.values[0] for r in readings if isinstance(r, Reading) and r.message == "RigRoller"]
+    roller = [r.values[0] for r in readings if isinstance(r, Reading) and r.frame == "RigRoller"]
     assert max(roller) > 20.0  # the roller spun up: ~5 m/s on its radius
     assert roller[0] < 1.5  # it started from a crawl (0.09 m/s), one encoder quantum 0.38 rad/s
 
@@ -161,7 +161,7 @@ def test_a_closed_loop_rig_follows_the_controllers_commands() -> None:
         r.values[0]
         for m in capture.messages
         if isinstance(r := decoder.decode(m.arbitration_id, bytes(m.data), m.timestamp), Reading)
-        and r.message == "RigMotorTorque12"
+        and r.frame == "RigMotorTorque12"
     ]
     assert any(t == pytest.approx(2.0, abs=0.05) for t in torques)  # commanded, not scheduled
 

@@ -21,8 +21,9 @@ from railobs.canbus.multiplex import pages_of
 from railobs.config import ConfigError
 from railobs.observers.base import Health
 from railobs.observers.ekf_mu import EkfMu
-from railobs_gateway.config import BusSettings, GatewayConfig, ObserverEntry, ZenohSettings
+from railobs_gateway.config import BusSettings, GatewayConfig, ObserverEntry
 from railobs_gateway.gateway import Gateway
+from railobs_gateway.zenoh_settings import ZenohSettings
 from railobs_sim.rig import RigEmulator
 from railobs_sim.scenario import parse_scenario
 
@@ -156,7 +157,7 @@ def test_the_rig_emits_through_another_mapping_the_values_it_emits_through_the_s
     plant = "running-gear"
     decoded = [
         list(
-            (r.message, r.channels, r.values)
+            (r.frame, r.channels, r.values)
             for m in frames
             if isinstance(
                 r := FrameDecoder(mapping.database, mapping.plants[plant]).decode(

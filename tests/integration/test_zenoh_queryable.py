@@ -4,8 +4,8 @@ import time
 
 import zenoh
 
-from railobs_gateway.config import ZenohSettings
 from railobs_gateway.zenoh_link import ZenohLink, session_config
+from railobs_gateway.zenoh_settings import ZenohSettings
 
 PORT = 17483
 QUERIES = 60

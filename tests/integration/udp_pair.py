@@ -29,10 +29,12 @@ import time
 from pathlib import Path
 
 import can
-from waiting import until
 
 from railobs.canbus.database import load_database
 from railobs_gateway.kernel_drops import DropCountingReader
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run as a script: tests/
+from waiting import until
 
 GROUP = "239.74.163.2"
 """python-can's IPv4 default group, routed to loopback below."""

@@ -101,7 +101,7 @@ def test_asammdf_decodes_the_rigs_mf4_with_the_dbc_into_our_values(tmp_path: Pat
     values = []
     for message in can.LogReader(mf4):
         reading = ours.decode(message.arbitration_id, bytes(message.data), 0.0)
-        if isinstance(reading, Reading) and reading.message == "RigRoller":
+        if isinstance(reading, Reading) and reading.frame == "RigRoller":
             values.append(reading.values[reading.channels.index("omega_roller_radps")])
     assert len(values) > 0.9 * SECONDS * 500
     np.testing.assert_allclose(roller.samples, values, atol=1e-9)

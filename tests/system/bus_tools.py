@@ -12,13 +12,13 @@ import shutil
 import signal
 import subprocess
 import sys
-import time
 from collections.abc import Callable
 from pathlib import Path
 from types import TracebackType
 from typing import Any
 
 import can
+from waiting import until
 
 from railobs.canbus.database import load_database
 
@@ -45,13 +45,9 @@ def tool(name: str) -> str:
     return found
 
 
-def wait_for(condition: Callable[[], bool], timeout_s: float = START_S) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if condition():
-            return True
-        time.sleep(0.2)
-    return False
+def wait_for(condition: Callable[[], object], timeout_s: float = START_S) -> bool:
+    """:func:`waiting.until`, with the guard a process start needs here."""
+    return until(condition, timeout_s, poll_s=0.2)
 
 
 def parse_candump(lines: list[str]) -> list[tuple[float, int, bytes]]:

@@ -43,12 +43,19 @@ def attacked(tmp_path_factory: pytest.TempPathFactory) -> dict:  # type: ignore[
     )
 
 
-def test_no_valid_estimate_is_far_beyond_its_sigma_from_the_offline_truth(attacked: dict) -> None:  # type: ignore[type-arg]
+def test_what_goes_out_valid_keeps_its_sigma_and_nothing_valid_is_explained(attacked: dict) -> None:  # type: ignore[type-arg]
     """As on loopback, except that here the gateway may find nothing valid to send: five
     processes on two emulated cores can leave its receiver behind its socket, and then its
     inputs are honestly stale (one run: 156 valid estimates, the worst 2.3 sigma; in one
-    under the rest of the suite's load, none). What it sends valid keeps its sigma, and its
-    estimates reach the bus either way."""
+    under the rest of the suite's load, none). So: its estimates reach the bus; those it sent
+    valid keep their sigma; and if it sent none valid, its status said which inputs were
+    stale while it did."""
     estimates = [f for _, f, _ in attacked["heard"] if f == attacks.SPEED.frame_id]
     assert estimates
-    attacks.assert_within_their_sigma(attacks._valid_errors(attacked))
+    errors = attacks._valid_errors(attacked)
+    if errors:
+        attacks.assert_within_their_sigma(errors)
+    else:
+        stale_bits = [status["InputStale"] for status in attacks._statuses(attacked)]
+        assert stale_bits, "no GwStatus heard"
+        assert any(stale_bits), "nothing went out valid, yet no input was ever flagged stale"

@@ -125,7 +125,7 @@ def test_cantools_decodes_the_candump_capture_into_the_rigs_values(capture: Capt
             signal = CHANNEL_MAPS["running-gear"].signal_of(channel)
             assert signal is not None
             assert float(signals[signal[1]]) == pytest.approx(value, abs=1e-6), line
-        if reading.message == "RigRoller":
+        if reading.frame == "RigRoller":
             roller_speeds.append(reading.values[0])
     assert max(roller_speeds) > roller_speeds[0] + 1.0  # the rig spins up, as paper 1's does
 

@@ -3,7 +3,7 @@
 import numpy as np
 
 from railobs.plants import load_plant
-from railobs_gateway.plausibility import RateCheck
+from railobs_gateway.plausibility import SpeedPlausibility
 
 PLANT = load_plant("running-gear")
 CHANNELS = [*PLANT.state_names, *PLANT.input_names]
@@ -15,7 +15,7 @@ def _values(wheel_1: float, torque_nm: float = 1.0) -> np.ndarray:
 
 
 def test_a_jump_is_refused_once_per_sample_and_taken_once_the_plant_could_have_got_there() -> None:
-    check = RateCheck(PLANT, CHANNELS)
+    check = SpeedPlausibility(PLANT, CHANNELS)
     fresh = np.zeros(len(CHANNELS))
     assert check(_values(40.0), fresh, 0.0) == []
     assert check(_values(60.0), fresh, 0.002) == [0]  # ~1 rad/s was possible in 2 ms
@@ -28,7 +28,7 @@ def test_a_jump_is_refused_once_per_sample_and_taken_once_the_plant_could_have_g
 
 
 def test_what_the_torque_allows_is_taken() -> None:
-    check = RateCheck(PLANT, CHANNELS)
+    check = SpeedPlausibility(PLANT, CHANNELS)
     fresh = np.zeros(len(CHANNELS))
     check(_values(40.0, torque_nm=10.0), fresh, 0.0)
     step = 0.9 * float(PLANT.max_rates(_values(40.0)[:5], np.full(4, 10.0))[0]) * 0.01
@@ -36,7 +36,7 @@ def test_what_the_torque_allows_is_taken() -> None:
 
 
 def test_without_its_torque_a_speed_is_not_judged() -> None:
-    check = RateCheck(PLANT, CHANNELS)
+    check = SpeedPlausibility(PLANT, CHANNELS)
     fresh = np.zeros(len(CHANNELS))
     missing = _values(40.0, torque_nm=np.nan)
     assert check(missing, fresh, 0.0) == []

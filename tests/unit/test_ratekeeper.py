@@ -7,11 +7,12 @@ import time
 import can
 import pytest
 
-from railobs_gateway.config import GatewayConfig, ZenohSettings
+from railobs_gateway.config import GatewayConfig
 from railobs_gateway.counters import Counters
 from railobs_gateway.parts import build_parts
 from railobs_gateway.ratekeeper import SPIN_S, RateKeeper
 from railobs_gateway.receiver import Receiver
+from railobs_gateway.zenoh_settings import ZenohSettings
 from railobs_sim.rig import RigEmulator
 from railobs_sim.scenario import load_scenario
 

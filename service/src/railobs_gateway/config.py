@@ -58,6 +58,7 @@ from railobs.config import ConfigError, bounds, build, load_toml
 from railobs.observers import OBSERVERS
 from railobs.parameters import merge_tables
 from railobs.plants import PLANTS
+from railobs_gateway.zenoh_settings import ZenohSettings, check_zenoh
 
 log = logging.getLogger(__name__)
 
@@ -75,8 +76,6 @@ ENVIRONMENT: Mapping[str, tuple[str, type]] = {
 NOT_OURS = frozenset({"RAILOBS_VM", "RAILOBS_IN_VM", "RAILOBS_VM_CACHE", "RAILOBS_VM_TIMEOUT_S"})
 """``RAILOBS_*`` variables of the test VM's scripts, not the gateway's."""
 MAX_RECEIVE_BUFFER_BYTES = 256 * 1024 * 1024
-
-ZENOH_MODES = ("peer", "client", "router")
 
 
 @dataclass(frozen=True)
@@ -132,30 +131,6 @@ class ObserverEntry:
     belief_mu0: float | None = field(default=None, metadata=bounds(gt=0, le=1))
     """What its friction estimate returns to where the wheels do not hold it off (ekf-pe);
     default: ``initial_mu0``."""
-
-
-@dataclass(frozen=True)
-class ZenohSettings:
-    enabled: bool = True
-    mode: str = "peer"
-    prefix: str = "railobs"
-    vehicle: str = "rig"
-    unit: str = "gear1"
-    listen: tuple[str, ...] = ("tcp/127.0.0.1:7447",)
-    connect: tuple[str, ...] = ()
-    multicast_scouting: bool = False
-    publish_rate_hz: float = field(default=50.0, metadata=bounds(gt=0, le=500))
-    status_rate_hz: float = field(default=2.0, metadata=bounds(gt=0, le=50))
-    query_rate_hz: float = field(default=20.0, metadata=bounds(gt=0, le=1000))
-    """The ``<base>/info`` queryable answers at most this many queries a second; the rest
-    get an error reply, unanswered (5,000 queries a second cost 10 % of the loop's ticks)."""
-    config_file: str | None = None
-    """A Zenoh configuration file (JSON5): TLS and mutual TLS, user and password, access
-    control. Mode, endpoints and scouting above are set over it (``docs/zenoh-security.md``)."""
-
-    @property
-    def base_key(self) -> str:
-        return f"{self.prefix}/{self.vehicle}/{self.unit}"
 
 
 @dataclass(frozen=True)
@@ -265,64 +240,6 @@ def _nest(dotted: str, value: Any) -> dict[str, Any]:
     return {head: _nest(rest, value) if rest else value}
 
 
-KEY_CHUNK_FORBIDDEN = frozenset("/*$#?")
-"""Characters a Zenoh key chunk may not hold (``/`` separates chunks, the rest are wildcards
-and reserved)."""
-PLAIN_ENDPOINTS = ("tcp", "udp")
-"""Endpoint protocols that need nothing but an address."""
-SECURE_ENDPOINTS = ("tls", "quic")
-"""Endpoint protocols that need certificates, which ``zenoh.config_file`` carries."""
-
-
-def _check_zenoh_names(zenoh: ZenohSettings, source: str) -> None:
-    """Prefix, vehicle and unit are one key chunk each; endpoints are ``tcp|udp/host:port``."""
-    for name in ("prefix", "vehicle", "unit"):
-        chunk = getattr(zenoh, name)
-        bad = sorted(set(chunk) & KEY_CHUNK_FORBIDDEN) + (["a space"] if " " in chunk else [])
-        if not chunk or bad:
-            raise ConfigError(
-                source,
-                f"zenoh.{name}",
-                f"must be one non-empty Zenoh key chunk, without {' '.join('/*$#?')} or spaces; "
-                f"got {chunk!r}",
-            )
-    protocols = PLAIN_ENDPOINTS + (SECURE_ENDPOINTS if zenoh.config_file else ())
-    for key in ("listen", "connect"):
-        for endpoint in getattr(zenoh, key):
-            protocol, _, address = endpoint.partition("/")
-            host, _, port = address.rpartition(":")
-            if protocol not in protocols or not host or not port.isdigit():
-                raise ConfigError(
-                    source,
-                    f"zenoh.{key}",
-                    f"expected {' or '.join(protocols)}/HOST:PORT, got {endpoint!r}"
-                    + (
-                        " (tls and quic need certificates: give them in zenoh.config_file)"
-                        if protocol in SECURE_ENDPOINTS and not zenoh.config_file
-                        else ""
-                    ),
-                )
-
-
-def _check_zenoh_file(zenoh: ZenohSettings, source: str) -> None:
-    """A Zenoh configuration file Zenoh itself can read, and our keys set over it."""
-    if zenoh.config_file is None:
-        return
-    import zenoh as zenoh_api
-
-    from railobs_gateway.zenoh_session import session_config, zenoh_reason
-
-    try:
-        session_config(
-            zenoh.mode, zenoh.listen, zenoh.connect, zenoh.multicast_scouting, zenoh.config_file
-        )
-    except ConfigError as error:
-        raise ConfigError(source, "zenoh.config_file", f"{error.source}: {error.message}") from None
-    except zenoh_api.ZError as error:
-        reason = zenoh_reason(error)
-        raise ConfigError(source, "zenoh.config_file", f"{zenoh.config_file}: {reason}") from None
-
-
 def _check(config: GatewayConfig, source: str) -> None:
     if config.plant.name not in PLANTS:
         raise ConfigError(
@@ -348,11 +265,4 @@ def _check(config: GatewayConfig, source: str) -> None:
     names = [entry.name for entry in config.observers]
     if len(set(names)) != len(names):
         raise ConfigError(source, "observers", "each observer may run once")
-    _check_zenoh_names(config.zenoh, source)
-    if config.zenoh.mode not in ZENOH_MODES:
-        raise ConfigError(
-            source,
-            "zenoh.mode",
-            f"expected one of {', '.join(ZENOH_MODES)}, got {config.zenoh.mode!r}",
-        )
-    _check_zenoh_file(config.zenoh, source)
+    check_zenoh(config.zenoh, source)

@@ -140,10 +140,10 @@ class GatewayCore:
         if conflicts:
             health.distrust(now)
         ages = ages * self._scale
-        for channel in parts.rate_check(values, ages, t_s):
+        for channel in parts.speed_plausibility(values, ages, t_s):
             ages[channel] = math.inf
             health.implausible(index.frame_of_channel[channel], now)
-        self.counters.implausible_samples = parts.rate_check.refused
+        self.counters.implausible_samples = parts.speed_plausibility.refused
         trusted = health.trusted(now)
         for name, estimate in parts.bank.step(t_s, values, ages).items():
             if not trusted:

@@ -20,7 +20,7 @@ import can
 
 from railobs.canbus.busload import SATURATED_FPS
 from railobs.observers import Estimate
-from railobs_gateway.core import GatewayCore
+from railobs_gateway.core import GatewayCore, TickOutput
 from railobs_gateway.counters import Counters
 from railobs_gateway.publishers import CanPublisher, ZenohPublisher
 from railobs_gateway.ratekeeper import RateKeeper
@@ -81,15 +81,7 @@ def run_live(
             now = keeper.wait(idle)
             if in_loop:  # what came in the last moments of the wait
                 receiver.drain(most)
-            out = core.step(keeper.tick, now)
-            if on_estimates is not None:
-                for name, estimate in out.estimates.items():
-                    on_estimates(out.t_s, name, estimate)
-            if out.frames:
-                can_out.publish(out.frames)
-            if zenoh_out is not None:
-                for key, payload in out.payloads:
-                    zenoh_out.publish(key, payload)
+            _hand_out(core.step(keeper.tick, now), on_estimates, can_out, zenoh_out)
             watchdog_s = systemd.watchdog_interval_s
             if watchdog_s is not None and now - fed_s >= watchdog_s:
                 systemd.notify("WATCHDOG=1")
@@ -108,3 +100,20 @@ def run_live(
         counters.overruns = keeper.overruns
         gc.unfreeze()
     return counters
+
+
+def _hand_out(
+    out: TickOutput,
+    on_estimates: EstimateSink | None,
+    can_out: CanPublisher,
+    zenoh_out: ZenohPublisher | None,
+) -> None:
+    """One tick's estimates to the sink, its frames to CAN and its payloads to Zenoh."""
+    if on_estimates is not None:
+        for name, estimate in out.estimates.items():
+            on_estimates(out.t_s, name, estimate)
+    if out.frames:
+        can_out.publish(out.frames)
+    if zenoh_out is not None:
+        for key, payload in out.payloads:
+            zenoh_out.publish(key, payload)

@@ -30,7 +30,7 @@ from railobs.plants import Plant, load_plant
 from railobs_gateway.config import GatewayConfig
 from railobs_gateway.input_health import InputHealth
 from railobs_gateway.observer_bank import ObserverBank
-from railobs_gateway.plausibility import RateCheck
+from railobs_gateway.plausibility import SpeedPlausibility
 from railobs_gateway.receiver import COMMAND_FRAME, SecondSenders
 from railobs_gateway.schedule import OutputSchedule
 from railobs_gateway.secoc import SecOcGuard, read_key_file
@@ -88,7 +88,7 @@ class Parts:
     channel_map: ChannelMap
     decoder: FrameDecoder
     store: LatestValues
-    rate_check: RateCheck
+    speed_plausibility: SpeedPlausibility
     bank: ObserverBank
     encoder: FrameEncoder
     status_codec: StatusCodec
@@ -159,7 +159,7 @@ def build_parts(config: GatewayConfig, mapping: BusMapping | None = None) -> Par
         channel_map=channel_map,
         decoder=FrameDecoder(database, receive_map),
         store=store,
-        rate_check=RateCheck(plant, channels),
+        speed_plausibility=SpeedPlausibility(plant, channels),
         bank=bank,
         encoder=encoder,
         status_codec=StatusCodec(encoder, modes),

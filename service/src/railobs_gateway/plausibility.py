@@ -30,8 +30,8 @@ SLACK_FLOOR = 0.5
 """``s``'s parts: a share of the speed, and rad/s."""
 
 
-class RateCheck:
-    """The rate-of-change check over a gateway's channel store."""
+class SpeedPlausibility:
+    """A speed that changed faster than the plant can move it, over a gateway's channel store."""
 
     def __init__(self, plant: Plant, channels: Sequence[str]) -> None:
         """``channels``: the store's channel names, in its order."""

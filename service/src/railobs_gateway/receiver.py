@@ -23,7 +23,7 @@ from railobs_gateway.store import LatestValues
 
 COMMAND_FRAME = "GwCommand"
 RECEIVE_TIMEOUT_S = 0.05
-FOREIGN_SENDER = "foreign-sender"
+FOREIGN_SENDER_REASON = "foreign-sender"
 ECHO_MEMORY = 512
 """Frames the gateway remembers having sent: far more than it sends while an echo is in flight."""
 
@@ -142,14 +142,14 @@ class Receiver(threading.Thread):
             return None
         if own and not (message.is_error_frame or message.is_remote_frame):
             self._second.on_outputs_s = arrival_s
-            return FOREIGN_SENDER
+            return FOREIGN_SENDER_REASON
         # The counter's resynchronisation waits for a silence of cycle times, in plant time.
         result = ingest(self._decoder, message, arrival_s * self._time_scale)
         if not isinstance(result, Reading):
-            if result.reason is Reject.COUNTER_REPEAT and result.message is not None:
-                self._second.on_inputs_s[result.message] = arrival_s
+            if result.reason is Reject.COUNTER_REPEAT and result.frame is not None:
+                self._second.on_inputs_s[result.frame] = arrival_s
             return result.reason.value
-        if result.message == COMMAND_FRAME:
+        if result.frame == COMMAND_FRAME:
             refused = self._on_command(result)  # the reason a command is not obeyed, if any
             return COMMAND if refused is None else refused
         if result.channels:

@@ -37,7 +37,7 @@ from cryptography.hazmat.primitives import cmac
 from cryptography.hazmat.primitives.ciphers import algorithms
 
 from railobs.config import ConfigError
-from railobs_gateway.ratelimit import RateLimit
+from railobs_gateway.token_bucket import TokenBucket
 
 FRESHNESS_BITS = 16
 MAC_BITS = 24
@@ -129,7 +129,7 @@ class SecOcGuard:
     ) -> None:
         self._frame_id = frame_id
         self._key = key
-        self._rate = RateLimit(max_per_s)
+        self._rate = TokenBucket(max_per_s)
         """At most ``max_per_s`` commands a second are looked at, refused ones included (so a
         flood of forgeries delays genuine ones)."""
         self._window = freshness_window

@@ -25,12 +25,12 @@ from collections.abc import Callable
 
 import zenoh
 
-from railobs_gateway.config import ZenohSettings
 from railobs_gateway.errors import StartError
 from railobs_gateway.keys import info_key
 from railobs_gateway.payload import InfoPayload, encode
-from railobs_gateway.ratelimit import RateLimit
+from railobs_gateway.token_bucket import TokenBucket
 from railobs_gateway.zenoh_session import session_config, zenoh_reason
+from railobs_gateway.zenoh_settings import ZenohSettings
 
 
 class ZenohLink:
@@ -57,7 +57,7 @@ class ZenohLink:
             ) from None
         base = settings.base_key
         self._token = self.session.liveliness().declare_token(base)
-        limit = RateLimit(settings.query_rate_hz)
+        limit = TokenBucket(settings.query_rate_hz)
         self.queries_refused = 0
 
         def answer(query: zenoh.Query) -> None:

@@ -18,6 +18,7 @@ import numpy as np
 from matplotlib.axes import Axes
 
 from railobs.evaluation import EstimateSeries
+from railobs.plants import PLANTS
 from railobs.runfile import Run
 from railobs.units import KMH_PER_MPS
 from railobs_sim.sweep import CaseResult, labels_of, metric_values
@@ -25,7 +26,8 @@ from railobs_sim.sweep import CaseResult, labels_of, metric_values
 
 def plot_run(run: Run, path: Path) -> None:
     """Draw ``run`` into ``path`` (PNG, or any format matplotlib knows by the suffix)."""
-    full_scale = run.meta.get("plant") != "running-gear"
+    kind = PLANTS[str(run.meta["plant"])]
+    full_scale = kind.full_scale
     speed_scale, speed_unit = (KMH_PER_MPS, "km/h") if full_scale else (1.0, "m/s")
     force_scale, force_unit = (1e-3, "kN") if full_scale else (1.0, "N")
     t = run.time_s
@@ -36,10 +38,9 @@ def plot_run(run: Run, path: Path) -> None:
     speed_ax, force_ax, friction_ax, input_ax = axes
     for c, contact in enumerate(run.contact_names):
         speed_ax.plot(t, run.wheel_speed_mps[:, c] * speed_scale, lw=1, label=f"wheel {contact}")
-    reference = (
-        "roller" if not full_scale or run.meta.get("plant") == "braked-wheelset" else "vehicle"
+    speed_ax.plot(
+        t, run.reference_speed_mps * speed_scale, "k--", lw=1.2, label=kind.reference_speed
     )
-    speed_ax.plot(t, run.reference_speed_mps * speed_scale, "k--", lw=1.2, label=reference)
     speed_ax.set_ylabel(f"speed [{speed_unit}]")
 
     for c, contact in enumerate(run.contact_names):

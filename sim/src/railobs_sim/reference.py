@@ -5,7 +5,7 @@ observer is scored against, so it is checked against ``solve_ivp(Radau)`` at
 tight tolerances on the same inputs: the run's commands are replayed through
 Radau, restarted at every controller period (the slip control would otherwise
 switch at slightly different instants and dominate the difference). They are
-asked again of a command source at each period with the run's own state then
+asked again of a demand source at each period with the run's own state then
 (:func:`replay`), and the plant applies its actuators' limits to them
 continuously (a drive's power limit falls with its speed), as the simulator
 does. :func:`integration_error` gives
@@ -22,7 +22,7 @@ from scipy.integrate import solve_ivp
 
 from railobs.arrays import FloatArray
 from railobs.runfile import Run
-from railobs_sim.command import CommandSource
+from railobs_sim.demand import DemandSource
 from railobs_sim.scenario import Scenario
 
 Commands = Callable[[float, FloatArray], FloatArray]
@@ -35,11 +35,11 @@ at an input's step, are reported beside them and not bounded."""
 
 
 def replay(scenario: Scenario, run: Run) -> Commands:
-    """The commands the simulator gave over ``run``: a fresh command source asked at each
+    """The commands the simulator gave over ``run``: a fresh demand source asked at each
     controller period, in order, with the run's state then (so its slip control takes the
     decisions the simulator's took). Held applied inputs would not do: the plant's
     actuator limits depend on its state within a period."""
-    source = CommandSource(scenario)
+    source = DemandSource(scenario)
     rate = run.meta["output_rate_hz"]
 
     def command(t_s: float, _x: FloatArray) -> FloatArray:
@@ -54,7 +54,7 @@ def radau(scenario: Scenario, command: Commands, end_s: float | None = None) -> 
     restarted at every controller period (rtol 1e-7, atol 1e-9). The reference's travelled
     distance is integrated beside them, for a track whose friction is given over distance."""
     plant = scenario.plant
-    period = CommandSource(scenario).period_s
+    period = DemandSource(scenario).period_s
     duration = scenario.settings.scenario.duration_s if end_s is None else end_s
     rate = scenario.settings.simulation.output_rate_hz
     output_times = np.arange(round(duration * rate) + 1) / rate

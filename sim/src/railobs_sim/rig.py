@@ -300,7 +300,7 @@ class RigEmulator:
         now = self._clock()
         result = ingest(self._commands, message, now)
         if not isinstance(result, Reading):
-            if result.message in self._command_frames:  # other nodes' frames are not the rig's
+            if result.frame in self._command_frames:  # other nodes' frames are not the rig's
                 self.report.commands_rejected[result.reason.value] += 1
             return
         if not result.channels:

@@ -19,7 +19,7 @@ import numpy as np
 
 from railobs.arrays import FloatArray
 from railobs.integrate import ros2_controlled_step
-from railobs_sim.command import CommandSource
+from railobs_sim.demand import DemandSource
 from railobs_sim.scenario import Scenario
 
 
@@ -32,7 +32,7 @@ class PlantStepper:
         self._scenario = scenario
         self.plant = scenario.plant
         self.step_s = scenario.settings.simulation.step_s
-        self._source = CommandSource(scenario)
+        self._source = DemandSource(scenario)
         self._steps_per_command = max(1, round(self._source.period_s / self.step_s))
         self._external: FloatArray | None = None
         self._steps = 0

@@ -105,7 +105,8 @@ class EncodeError(ValueError):
 class Reading:
     """One accepted frame: its channels' values at the frame's time."""
 
-    message: str
+    frame: str
+    """The frame's DBC name."""
     time_s: float
     channels: tuple[str, ...]
     values: tuple[float, ...]
@@ -114,7 +115,7 @@ class Reading:
 @dataclass(frozen=True, slots=True)
 class Rejection:
     reason: Reject
-    message: str | None
+    frame: str | None
     """The frame's DBC name, when its id is known."""
     detail: str
 

@@ -23,22 +23,55 @@ from railobs.plants.running_gear import RunningGearParams, RunningGearPlant
 @dataclass(frozen=True)
 class PlantKind:
     """One plant: its parameter class, its bundled parameter file, its constructor and its
-    channels."""
+    channels, and what the tools around it need to know of it (so that none of them names a
+    plant): its scale, what its reference speed is, its default observer and the error that
+    sums up an observer on it."""
 
     params_cls: type[Any]
     parameter_file: str
     make: Callable[[Any], Plant]
     channels: PlantChannels
+    full_scale: bool
+    """A vehicle's size (speeds shown in km/h, forces in kN), not a scaled rig's."""
+    reference_speed: str
+    """What the reference speed is the speed of: ``roller`` or ``vehicle``."""
+    default_observer: str
+    """The observer to run on it when none is named (the demo's)."""
+    main_metric: str
+    """The :mod:`railobs.metrics` figure that sums up an observer on it (the sweep's plots)."""
 
 
 PLANTS: Mapping[str, PlantKind] = {
     "running-gear": PlantKind(
-        RunningGearParams, "running_gear", RunningGearPlant, running_gear.CHANNELS
+        RunningGearParams,
+        "running_gear",
+        RunningGearPlant,
+        running_gear.CHANNELS,
+        full_scale=False,
+        reference_speed="roller",
+        default_observer="ekf-mu",
+        main_metric="speed_rms_rel_err_pct",
     ),
     "braked-wheelset": PlantKind(
-        BrakedWheelsetParams, "braked_wheelset", BrakedWheelsetPlant, braked_wheelset.CHANNELS
+        BrakedWheelsetParams,
+        "braked_wheelset",
+        BrakedWheelsetPlant,
+        braked_wheelset.CHANNELS,
+        full_scale=True,
+        reference_speed="roller",
+        default_observer="disturbance-kf",
+        main_metric="brake_distance_err_m",
     ),
-    "locomotive": PlantKind(LocomotiveParams, "locomotive", LocomotivePlant, locomotive.CHANNELS),
+    "locomotive": PlantKind(
+        LocomotiveParams,
+        "locomotive",
+        LocomotivePlant,
+        locomotive.CHANNELS,
+        full_scale=True,
+        reference_speed="vehicle",
+        default_observer="mass-ekf",
+        main_metric="vehicle_speed_max_err_pct",
+    ),
 }
 
 

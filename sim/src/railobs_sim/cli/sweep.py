@@ -23,6 +23,7 @@ import time
 from dataclasses import asdict
 from pathlib import Path
 
+from railobs.plants import PLANTS
 from railobs_sim.reference import FORCE_RMS_SHARE_BOUND, SPEED_RMS_BOUND
 from railobs_sim.sweep import (
     VARY,
@@ -43,12 +44,6 @@ SUMMARY_METRICS = (
     "brake_distance_err_m",
     "vehicle_speed_max_err_pct",
 )
-MAIN_ERROR = {
-    "running-gear": "speed_rms_rel_err_pct",
-    "braked-wheelset": "brake_distance_err_m",
-    "locomotive": "vehicle_speed_max_err_pct",
-}
-"""The metric each plant's figure plots."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -96,7 +91,7 @@ def run(args: argparse.Namespace) -> int:
 
         args.figures.mkdir(parents=True, exist_ok=True)
         for plant, cases in results.items():
-            plot_sweep(cases, MAIN_ERROR[plant], args.figures / f"sweep-{plant}.png")
+            plot_sweep(cases, PLANTS[plant].main_metric, args.figures / f"sweep-{plant}.png")
     beyond = [
         f"{plant} case {r.variation.case}"
         for plant, cases in results.items()

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 
-class RateLimit:
+class TokenBucket:
     def __init__(self, rate_per_s: float) -> None:
         self._rate_per_s = rate_per_s
         self._burst = max(1.0, rate_per_s)

@@ -1,4 +1,4 @@
-"""The command source: a scenario's demand profiles, through its controllers, into plant inputs."""
+"""The demand source: a scenario's demand profiles, through its controllers, into plant inputs."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from railobs_sim.controllers import ReadhesionController
 from railobs_sim.scenario import Scenario
 
 
-class CommandSource:
+class DemandSource:
     """``u(t, x)``: the demands at ``t``, limited and slip-controlled on the true state ``x``.
 
     Call it once per :attr:`period_s`; the slip/slide control keeps state

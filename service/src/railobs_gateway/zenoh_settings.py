@@ -1,0 +1,109 @@
+"""The gateway's Zenoh settings (``[zenoh]`` of its configuration) and their checks: key
+chunks Zenoh accepts, endpoints it can reach, a configuration file it can read."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import zenoh
+
+from railobs.config import ConfigError, bounds
+from railobs_gateway.zenoh_session import session_config, zenoh_reason
+
+ZENOH_MODES = ("peer", "client", "router")
+
+
+@dataclass(frozen=True)
+class ZenohSettings:
+    enabled: bool = True
+    mode: str = "peer"
+    prefix: str = "railobs"
+    vehicle: str = "rig"
+    unit: str = "gear1"
+    listen: tuple[str, ...] = ("tcp/127.0.0.1:7447",)
+    connect: tuple[str, ...] = ()
+    multicast_scouting: bool = False
+    publish_rate_hz: float = field(default=50.0, metadata=bounds(gt=0, le=500))
+    status_rate_hz: float = field(default=2.0, metadata=bounds(gt=0, le=50))
+    query_rate_hz: float = field(default=20.0, metadata=bounds(gt=0, le=1000))
+    """The ``<base>/info`` queryable answers at most this many queries a second; the rest
+    get an error reply, unanswered (5,000 queries a second cost 10 % of the loop's ticks)."""
+    config_file: str | None = None
+    """A Zenoh configuration file (JSON5): TLS and mutual TLS, user and password, access
+    control. Mode, endpoints and scouting above are set over it (``docs/zenoh-security.md``)."""
+
+    @property
+    def base_key(self) -> str:
+        return f"{self.prefix}/{self.vehicle}/{self.unit}"
+
+
+KEY_CHUNK_FORBIDDEN = frozenset("/*$#?")
+"""Characters a Zenoh key chunk may not hold (``/`` separates chunks, the rest are wildcards
+and reserved)."""
+PLAIN_ENDPOINTS = ("tcp", "udp")
+"""Endpoint protocols that need nothing but an address."""
+SECURE_ENDPOINTS = ("tls", "quic")
+"""Endpoint protocols that need certificates, which ``zenoh.config_file`` carries."""
+
+
+def _check_zenoh_names(settings: ZenohSettings, source: str) -> None:
+    """Prefix, vehicle and unit are one key chunk each; endpoints are ``tcp|udp/host:port``."""
+    for name in ("prefix", "vehicle", "unit"):
+        chunk = getattr(settings, name)
+        bad = sorted(set(chunk) & KEY_CHUNK_FORBIDDEN) + (["a space"] if " " in chunk else [])
+        if not chunk or bad:
+            raise ConfigError(
+                source,
+                f"zenoh.{name}",
+                f"must be one non-empty Zenoh key chunk, without {' '.join('/*$#?')} or spaces; "
+                f"got {chunk!r}",
+            )
+    protocols = PLAIN_ENDPOINTS + (SECURE_ENDPOINTS if settings.config_file else ())
+    for key in ("listen", "connect"):
+        for endpoint in getattr(settings, key):
+            protocol, _, address = endpoint.partition("/")
+            host, _, port = address.rpartition(":")
+            if protocol not in protocols or not host or not port.isdigit():
+                raise ConfigError(
+                    source,
+                    f"zenoh.{key}",
+                    f"expected {' or '.join(protocols)}/HOST:PORT, got {endpoint!r}"
+                    + (
+                        " (tls and quic need certificates: give them in zenoh.config_file)"
+                        if protocol in SECURE_ENDPOINTS and not settings.config_file
+                        else ""
+                    ),
+                )
+
+
+def _check_zenoh_file(settings: ZenohSettings, source: str) -> None:
+    """A Zenoh configuration file Zenoh itself can read, and our keys set over it."""
+    if settings.config_file is None:
+        return
+    try:
+        session_config(
+            settings.mode,
+            settings.listen,
+            settings.connect,
+            settings.multicast_scouting,
+            settings.config_file,
+        )
+    except ConfigError as error:
+        raise ConfigError(source, "zenoh.config_file", f"{error.source}: {error.message}") from None
+    except zenoh.ZError as error:
+        reason = zenoh_reason(error)
+        raise ConfigError(
+            source, "zenoh.config_file", f"{settings.config_file}: {reason}"
+        ) from None
+
+
+def check_zenoh(settings: ZenohSettings, source: str) -> None:
+    """Raise :class:`ConfigError` naming the first ``zenoh.*`` key that Zenoh could not use."""
+    _check_zenoh_names(settings, source)
+    if settings.mode not in ZENOH_MODES:
+        raise ConfigError(
+            source,
+            "zenoh.mode",
+            f"expected one of {', '.join(ZENOH_MODES)}, got {settings.mode!r}",
+        )
+    _check_zenoh_file(settings, source)
