@@ -13,6 +13,7 @@ from railobs.observers import (
     ObserverSettings,
     build_observer,
     load_tuned_file,
+    load_tuning_for,
 )
 from railobs.observers.base import Observer
 from railobs.observers.ekf_pe import EkfPe, EkfPeTuning
@@ -307,6 +308,10 @@ def test_registry_refuses_what_does_not_fit(tmp_path) -> None:  # type: ignore[n
 
     with pytest.raises(ConfigError, match=r"tuning\.gain_leading_whel: unknown key; did you mean"):
         load_tuned_file(tuned)
+    tuned.write_text('observer = "ekf-pe"\n', encoding="utf-8")
+    assert load_tuning_for("ekf-pe", tuned) is not None
+    with pytest.raises(ConfigError, match=r"observer: tuned for 'ekf-pe', not 'ekf-mu'"):
+        load_tuning_for("ekf-mu", tuned)
 
 
 class _PlantEkf(ExtendedKalmanFilter):  # type: ignore[misc]

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from railobs.observers import Estimate, Observer, ObserverSettings, build_observer, load_tuned_file
+from railobs.observers import Estimate, Observer, ObserverSettings, build_observer, load_tuning_for
 from railobs.plants import Plant
 from railobs_gateway.config import ObserverEntry
 
@@ -29,11 +29,7 @@ class _Bound:
 
 
 def _built(entry: ObserverEntry, plant: Plant, settings: ObserverSettings) -> Observer:
-    tuning = None
-    if entry.tuning is not None:
-        tuned_for, tuning = load_tuned_file(Path(entry.tuning))
-        if tuned_for != entry.name:
-            raise ValueError(f"{entry.tuning}: tuned for {tuned_for!r}, not {entry.name!r}")
+    tuning = None if entry.tuning is None else load_tuning_for(entry.name, Path(entry.tuning))
     return build_observer(
         entry.name,
         plant,

@@ -127,6 +127,14 @@ def load_tuned_file(path: Path) -> tuple[str, Any]:
     return name, parse_tuning(name, document.get("tuning", {}), source=str(path))
 
 
+def load_tuning_for(observer: str, path: Path) -> Any:
+    """The tuning in the tuned file ``path``, which must be ``observer``'s."""
+    tuned_for, tuning = load_tuned_file(path)
+    if tuned_for != observer:
+        raise ConfigError(str(path), "observer", f"tuned for {tuned_for!r}, not {observer!r}")
+    return tuning
+
+
 def build_observer(
     name: str,
     plant: Plant,
@@ -160,5 +168,6 @@ __all__ = [
     "ObserverSettings",
     "build_observer",
     "load_tuned_file",
+    "load_tuning_for",
     "parse_tuning",
 ]

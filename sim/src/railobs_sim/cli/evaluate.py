@@ -16,9 +16,8 @@ import sys
 from pathlib import Path
 
 from railobs.canbus.mapping import load_mapping
-from railobs.config import ConfigError
 from railobs.exit_status import EXIT_BAD_INPUT
-from railobs.observers import OBSERVERS, load_tuned_file
+from railobs.observers import OBSERVERS, load_tuning_for
 from railobs.runfile import RunFileError
 from railobs_sim.evaluate import build_for, load_target, score
 from railobs_sim.plot import plot_estimates
@@ -39,13 +38,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         mapping = None if args.mapping is None else load_mapping(args.mapping)
         recorded, scenario = load_target(args.target, args.scenario, mapping)
-        tuning = None
-        if args.tuning is not None:
-            tuned_for, tuning = load_tuned_file(args.tuning)
-            if tuned_for != args.observer:
-                raise ConfigError(
-                    str(args.tuning), "observer", f"tuned for {tuned_for!r}, not {args.observer!r}"
-                )
+        tuning = None if args.tuning is None else load_tuning_for(args.observer, args.tuning)
         observer = build_for(args.observer, scenario, recorded, tuning, args.rate)
     except (RunFileError, ValueError) as error:
         print(f"railobs eval: {error}", file=sys.stderr)

@@ -15,8 +15,7 @@ from typing import Any
 
 from tqdm import tqdm
 
-from railobs.config import ConfigError
-from railobs.observers import OBSERVERS, load_tuned_file
+from railobs.observers import OBSERVERS, load_tuning_for
 from railobs.runfile import Run
 from railobs.tuning import render_tuned_file, tune
 from railobs_sim.evaluate import build_for, load_target
@@ -40,9 +39,7 @@ def run(args: argparse.Namespace) -> int:
     scenarios = {id(run): scenario for run, scenario in targets}
     start: Any = tuning_type()
     if args.start is not None:
-        tuned_for, start = load_tuned_file(args.start)
-        if tuned_for != args.observer:
-            raise ConfigError(str(args.start), "observer", f"tuned for {tuned_for!r}")
+        start = load_tuning_for(args.observer, args.start)
 
     def factory(tuning: Any, recorded: Run) -> Any:
         return build_for(args.observer, scenarios[id(recorded)], recorded, tuning)
