@@ -32,7 +32,7 @@ from typing import ClassVar
 import can
 import numpy as np
 
-import railobs_gateway.gateway as gateway_module
+import railobs_gateway.live as live_module
 from railobs.canbus.busload import SATURATED_FPS
 from railobs.canbus.codec import FrameEncoder
 from railobs.canbus.database import load_database
@@ -80,7 +80,7 @@ def rig_alone_cpu() -> float:
 
 def loop_figures(rate_hz: float) -> dict[str, float]:
     RecordingKeeper.lateness_s = []
-    gateway_module.RateKeeper = RecordingKeeper  # type: ignore[misc]
+    live_module.RateKeeper = RecordingKeeper  # type: ignore[misc]
     wheels = DATABASE.get_message_by_name("RigWheelSpeed12").frame_id
     speeds = DATABASE.get_message_by_name("GwSpeed12").frame_id
     seen: list[tuple[float, int]] = []
@@ -102,6 +102,7 @@ def loop_figures(rate_hz: float) -> dict[str, float]:
         cpu_share = (time.process_time() - cpu) / (time.monotonic() - wall)
         notifier.stop()
     lateness = np.array(RecordingKeeper.lateness_s[10:]) * 1e6
+    assert lateness.size, "the gateway's loop kept no RecordingKeeper's deadlines"
     latencies, last_in = [], None
     for at, frame_id in seen:
         if frame_id == wheels:

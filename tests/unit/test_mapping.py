@@ -15,6 +15,7 @@ import pytest
 from railobs.canbus.codec import EstimateEncoder, FrameDecoder, FrameEncoder, Reading
 from railobs.canbus.mapping import load_mapping, shipped_mapping, shipped_mapping_path
 from railobs.config import ConfigError
+from railobs.plants import PLANTS
 
 ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = shipped_mapping_path()
@@ -43,7 +44,7 @@ def _rejection(path: Path) -> ConfigError:
 
 def test_the_shipped_mapping_maps_every_plant_and_every_status_bit() -> None:
     mapping = shipped_mapping()
-    assert set(mapping.plants) == {"running-gear", "braked-wheelset", "locomotive"}
+    assert set(mapping.plants) == set(PLANTS)
     for channel_map in mapping.plants.values():
         assert set(channel_map.input_frames) <= set(mapping.status_frames)
         assert not channel_map.conversions  # the rig's DBC carries every channel as it is

@@ -28,6 +28,7 @@ SCENARIO_OF_PLANT = {
     "running-gear": "paper1-case1",
     "braked-wheelset": "paper2-wet-80",
     "locomotive": "paper3-case2",
+    "four-axle": "four-axle-case2",
 }
 COMBINATIONS = [(name, plant) for name, kind in OBSERVERS.items() for plant in kind.plants]
 

@@ -1,4 +1,4 @@
-"""The three plants: analytic Jacobians, energy and the section 1 invariants on each."""
+"""The plants: analytic Jacobians, energy and the contact law's invariants on each."""
 
 import numpy as np
 import pytest
@@ -26,6 +26,7 @@ def _inputs(name: str) -> np.ndarray:
         "running-gear": np.full(4, 2.0),
         "braked-wheelset": np.array([-1000.0, 2.0]),
         "locomotive": np.array([-3000.0]),
+        "four-axle": np.array([-3000.0, -2000.0, 3000.0, 5000.0]),
     }[name]
 
 
@@ -34,14 +35,14 @@ def test_jacobian_matches_finite_differences(name: str) -> None:
     plant = load_plant(name)
     u = _inputs(name)
     mu0 = np.full(len(plant.contact_names), MU0)
+    bristles = [i for i, state in enumerate(plant.state_names) if state.startswith("bristle")]
     for x in _states(name):
-        if name == "locomotive":
-            x[2] = 1e-6
+        x[bristles] = 1e-6
         rate, jac = plant.linearise(x, u, mu0)
         np.testing.assert_allclose(rate, plant.derivative(x, u, mu0), rtol=1e-13)
         numeric = np.empty_like(jac)
         for i in range(x.size):
-            step = 1e-7 * max(1.0, abs(x[i])) if i < 2 else 1e-10
+            step = 1e-10 if i in bristles else 1e-7 * max(1.0, abs(x[i]))
             e = np.zeros(x.size)
             e[i] = step
             numeric[:, i] = (plant.derivative(x + e, u, mu0) - plant.derivative(x - e, u, mu0)) / (
@@ -59,7 +60,7 @@ def test_polach_plants_dissipate_and_respect_coulomb(name: str) -> None:
         slip = plant.wheel_speed_mps(x) - plant.reference_speed_mps(x)
         fx = plant.creep_force_n(x, mu0)
         assert np.all(fx * slip >= 0)
-        assert np.all(np.abs(fx) <= MU0 * plant.normal_force_n() * (1 + 1e-12))
+        assert np.all(np.abs(fx) <= MU0 * plant.normal_force_n(x, mu0) * (1 + 1e-12))
 
 
 @pytest.mark.parametrize("name", PLANTS)
@@ -72,8 +73,7 @@ def test_finite_and_continuous_through_standstill(name: str) -> None:
     rates = []
     for speed in np.linspace(-0.01, 0.01, 401):
         x = plant.initial_state(float(speed)).copy()
-        wheels = slice(0, 4) if name == "running-gear" else slice(0, 1)
-        x[wheels] += 0.001 / wheel_radius
+        x[list(plant.channels.wheel_states)] += 0.001 / wheel_radius
         rates.append(plant.derivative(x, u, mu0))
     rates_arr = np.array(rates)
     assert np.all(np.isfinite(rates_arr))

@@ -153,7 +153,7 @@ class LiveSensors:
     def _force(self, index: int, t_s: float) -> float:
         plant = self._scenario.plant
         contacts = len(plant.contact_names)
+        state, mu0 = self._state(t_s)[None, :], self._stepper.mu0_at(t_s)[None, :]
         if index >= contacts:
-            return float(np.broadcast_to(plant.normal_force_n(), (contacts,))[index - contacts])
-        state = self._state(t_s)[None, :]
-        return float(plant.creep_force_n(state, self._stepper.mu0_at(t_s)[None, :])[0, index])
+            return float(plant.normal_force_n(state, mu0)[0, index - contacts])
+        return float(plant.creep_force_n(state, mu0)[0, index])

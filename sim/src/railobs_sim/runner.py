@@ -92,7 +92,7 @@ def _to_run(scenario: Scenario, record: _StepRecord) -> Run:
     distance_m = np.interp(time_s, step_time, np.asarray(record.distance_m))
     mu0 = scenario.track.sample(time_s, distance_m)
     creep = plant.creep_force_n(state, mu0)
-    normal = np.broadcast_to(plant.normal_force_n(), creep.shape).copy()
+    normal = plant.normal_force_n(state, mu0)
 
     truth = Truth(
         time_s,

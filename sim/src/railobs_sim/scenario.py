@@ -80,6 +80,11 @@ class TrackSettings:
     time_s: tuple[float, ...] | None = None
     distance_m: tuple[float, ...] | None = None
     """The reference's travelled distance since the start: ``mu0`` over the track, not time."""
+    clean_mu0: float | None = field(default=None, metadata=bounds(gt=0, le=1))
+    """The rail's friction when clean: each passing axle conditions it for those behind."""
+    conditioning_axles: float = field(default=3.0, metadata=bounds(gt=0, le=1000))
+    """``k_c``, **assumed** 3: soap-test reports show the trailing axles of a train using
+    markedly more adhesion than the leading one."""
 
 
 @dataclass(frozen=True)
@@ -214,7 +219,17 @@ def parse_scenario(document: Mapping[str, Any], *, source: str, text: str = "") 
         overrides_prefix="observer.model",
     )
     t = settings.track
-    track = Track.build(t.time_s, t.distance_m, t.mu0, offsets, plant.contact_names, source=source)
+    track = Track.build(
+        t.time_s,
+        t.distance_m,
+        t.mu0,
+        offsets,
+        plant.contact_names,
+        source=source,
+        positions_m=plant.contact_positions_m(),
+        clean_mu0=t.clean_mu0,
+        conditioning_axles=t.conditioning_axles,
+    )
     demands = _demand_profiles(settings.command, header.plant, source)
     _check_sampling(settings, source)
     return Scenario(settings, plant, observer_plant, track, demands, source, text)

@@ -104,6 +104,49 @@ def lumped_force(
     ) * np.asarray(normal_force_n, dtype=float)
 
 
+@dataclass(frozen=True)
+class LumpedContact:
+    """The lumped model (P3-4, P3-5) at one contact state, per unit normal load, with the
+    partial derivatives an analytic Jacobian needs (``|vr|`` regularised throughout)."""
+
+    bristle_rate_mps: float
+    adhesion: float
+    """``Fx / Fz``: ``sigma0 p + sigma1 dp/dt + sigma2 vr``."""
+    dpdot_dvr: float
+    dpdot_dp: float
+    dadhesion_dvr: float
+    dadhesion_dp: float
+
+
+def lumped_contact(
+    relative_velocity_mps: float, bristle_m: float, mu_s: float, mu_c: float, params: LuGreParams
+) -> LumpedContact:
+    """The lumped model at ``(vr, p)`` under a friction from ``mu_s`` (stick) to ``mu_c``."""
+    vr, p = relative_velocity_mps, bristle_m
+    magnitude = float(slip_magnitude_mps(vr, params))
+    ratio = (magnitude / params.stribeck_velocity_mps) ** params.stribeck_exponent
+    h = mu_c + (mu_s - mu_c) * np.exp(-ratio)
+    f = magnitude / h
+    pdot = vr - params.sigma0_per_m * f * p
+    dmagnitude_dvr = vr / magnitude
+    dh_dvr = (
+        -(mu_s - mu_c) * np.exp(-ratio) * params.stribeck_exponent * ratio / magnitude
+    ) * dmagnitude_dvr
+    df_dvr = dmagnitude_dvr / h - magnitude * dh_dvr / (h * h)
+    dpdot_dvr = 1.0 - params.sigma0_per_m * p * df_dvr
+    dpdot_dp = -params.sigma0_per_m * f
+    return LumpedContact(
+        bristle_rate_mps=float(pdot),
+        adhesion=float(
+            params.sigma0_per_m * p + params.sigma1_s_per_m * pdot + params.sigma2_s_per_m * vr
+        ),
+        dpdot_dvr=float(dpdot_dvr),
+        dpdot_dp=float(dpdot_dp),
+        dadhesion_dvr=float(params.sigma1_s_per_m * dpdot_dvr + params.sigma2_s_per_m),
+        dadhesion_dp=float(params.sigma0_per_m + params.sigma1_s_per_m * dpdot_dp),
+    )
+
+
 def quasi_static_force(
     relative_velocity_mps: ArrayLike,
     slip_ratio: ArrayLike,

@@ -1,7 +1,7 @@
-"""The three plants, by name, bound to their parameter files.
+"""The plants, by name, bound to their parameter files.
 
 ``running-gear`` (plant A, paper 1), ``braked-wheelset`` (plant B, paper 2),
-``locomotive`` (plant C, paper 3).
+``locomotive`` (plant C, paper 3), ``four-axle`` (plant D: plant C's axles apart).
 """
 
 from __future__ import annotations
@@ -12,10 +12,11 @@ from pathlib import Path
 from typing import Any
 
 from railobs.parameters import bundled_path, load_parameters
-from railobs.plants import braked_wheelset, locomotive, running_gear
+from railobs.plants import braked_wheelset, four_axle, locomotive, running_gear
 from railobs.plants.base import Plant
 from railobs.plants.braked_wheelset import BrakedWheelsetParams, BrakedWheelsetPlant
 from railobs.plants.channels import PlantChannels
+from railobs.plants.four_axle import FourAxleParams, FourAxlePlant
 from railobs.plants.locomotive import LocomotiveParams, LocomotivePlant
 from railobs.plants.running_gear import RunningGearParams, RunningGearPlant
 
@@ -70,6 +71,16 @@ PLANTS: Mapping[str, PlantKind] = {
         full_scale=True,
         reference_speed="vehicle",
         default_observer="mass-ekf",
+        main_metric="vehicle_speed_max_err_pct",
+    ),
+    "four-axle": PlantKind(
+        FourAxleParams,
+        "four_axle",
+        FourAxlePlant,
+        four_axle.CHANNELS,
+        full_scale=True,
+        reference_speed="vehicle",
+        default_observer="open-loop",
         main_metric="vehicle_speed_max_err_pct",
     ),
 }

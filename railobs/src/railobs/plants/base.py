@@ -65,8 +65,14 @@ class Plant(Protocol):
         """
         ...
 
-    def normal_force_n(self) -> FloatArray:
-        """Normal force per contact (N)."""
+    def normal_force_n(self, x: FloatArray, mu0: FloatArray) -> FloatArray:
+        """Normal force per contact (N), shapes as :meth:`creep_force_n`'s (a load that the
+        effort shifts between axles depends on the state)."""
+        ...
+
+    def contact_positions_m(self) -> FloatArray:
+        """Each contact's distance behind the first (m): where it meets a track given by
+        distance. Zero for a rig's wheels, which all roll on one roller."""
         ...
 
     def reference_speed_mps(self, x: FloatArray) -> FloatArray:
@@ -109,3 +115,9 @@ def row_by_row(
     if x.ndim == 1:
         return single(x, mu0)
     return np.array([single(row, m) for row, m in zip(x, mu0, strict=True)])
+
+
+def constant_per_contact(value_n: FloatArray, x: FloatArray) -> FloatArray:
+    """A per-contact value that no state changes, for one state ``(n_x,)`` or a series
+    ``(N, n_x)``."""
+    return np.asarray(np.broadcast_to(value_n, (*x.shape[:-1], value_n.size)), dtype=float).copy()

@@ -34,7 +34,7 @@ from railobs.arrays import FloatArray
 from railobs.config import bounds
 from railobs.contact.polach import CreepForce, FullScaleContact
 from railobs.contact.polach_kernel import contact_point
-from railobs.plants.base import MAX_FRICTION, Plant, row_by_row
+from railobs.plants.base import MAX_FRICTION, Plant, constant_per_contact, row_by_row
 from railobs.plants.channels import PlantChannels
 
 STATE_NAMES = ("omega_wheelset_radps", "omega_roller_radps")
@@ -208,8 +208,11 @@ class BrakedWheelsetPlant:
             lambda state, mu: creep_force(state, float(mu[0]), self.params).force_n, x, mu0
         )
 
-    def normal_force_n(self) -> FloatArray:
-        return np.array([2.0 * self.params.wheel_load_n])
+    def normal_force_n(self, x: FloatArray, mu0: FloatArray) -> FloatArray:
+        return constant_per_contact(np.array([2.0 * self.params.wheel_load_n]), x)
+
+    def contact_positions_m(self) -> FloatArray:
+        return np.zeros(len(self.contact_names))
 
     def reference_speed_mps(self, x: FloatArray) -> FloatArray:
         return np.asarray(self.params.roller_radius_m * x[..., 1], dtype=float)

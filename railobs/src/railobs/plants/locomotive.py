@@ -23,14 +23,15 @@ Polach's full-scale sets.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 
 from railobs.arrays import FloatArray
 from railobs.config import bounds
-from railobs.contact.lugre import LuGreParams, slip_magnitude_mps
+from railobs.contact.lugre import LuGreParams, lumped_contact
 from railobs.contact.polach import FullScaleContact, full_scale_coefficients
-from railobs.plants.base import MAX_FRICTION, Plant, row_by_row
+from railobs.plants.base import MAX_FRICTION, Plant, constant_per_contact, row_by_row
 from railobs.plants.channels import PlantChannels
 from railobs.resistance import DavisResistance
 
@@ -58,6 +59,16 @@ class DriveParams:
 
     max_torque_nm: float = field(metadata=bounds(gt=0))
     max_power_w: float = field(metadata=bounds(gt=0))
+
+
+class GearedDrive(Protocol):
+    """A vehicle's motors behind their gears: what the drive's envelope needs."""
+
+    @property
+    def gear_ratio(self) -> float: ...
+
+    @property
+    def drive(self) -> DriveParams: ...
 
 
 @dataclass(frozen=True)
@@ -91,61 +102,44 @@ class LocomotiveParams:
         return DavisResistance(self.mass_kg, self.axles, self.frontal_area_m2)
 
 
+def motor_torque_nm(command_nm: float, omega_wheel_radps: float, params: GearedDrive) -> float:
+    """The torque the drive delivers for a command: clipped to its envelope."""
+    limit = torque_limit_nm(omega_wheel_radps, params)
+    return float(np.clip(command_nm, -limit, limit))
+
+
+def torque_limit_nm(omega_wheel_radps: float, params: GearedDrive) -> float:
+    """The most the drive delivers at a wheel speed: ``min(T_max, P_max / |omega_m|)``."""
+    omega_motor = abs(params.gear_ratio * omega_wheel_radps)
+    drive = params.drive
+    return min(drive.max_torque_nm, drive.max_power_w / max(omega_motor, 1e-9))
+
+
 @dataclass(frozen=True)
 class _Contact:
-    """LuGre quantities at one state, with what the Jacobian needs."""
+    """The axle's creep force at one state, with what the Jacobian needs."""
 
-    relative_velocity_mps: float
-    h: float
-    bristle_rate_mps: float
     force_n: float
+    bristle_rate_mps: float
     dpdot_dvr: float
     dpdot_dp: float
     dforce_dvr: float
     dforce_dp: float
 
 
-def motor_torque_nm(command_nm: float, omega_wheel_radps: float, params: LocomotiveParams) -> float:
-    """The torque the drive delivers for a command: clipped to its envelope."""
-    limit = _torque_limit_nm(omega_wheel_radps, params)
-    return float(np.clip(command_nm, -limit, limit))
-
-
-def _torque_limit_nm(omega_wheel_radps: float, params: LocomotiveParams) -> float:
-    omega_motor = abs(params.gear_ratio * omega_wheel_radps)
-    drive = params.drive
-    return min(drive.max_torque_nm, drive.max_power_w / max(omega_motor, 1e-9))
-
-
 def _contact(x: FloatArray, mu0: float, params: LocomotiveParams) -> _Contact:
-    """LuGre at state ``x``, with ``|vr|`` regularised (``slip_magnitude_mps``) throughout."""
-    lugre = params.friction
+    """LuGre at state ``x`` under ``F_z = M g / n_w``; ``mu_c = A(mu0) mu0``."""
     vr = params.wheel_radius_m * float(x[0]) - float(x[1])
-    p = float(x[2])
     mu_c = full_scale_coefficients(mu0).friction_ratio_A * mu0
-    magnitude = float(slip_magnitude_mps(vr, lugre))
-    ratio = (magnitude / lugre.stribeck_velocity_mps) ** lugre.stribeck_exponent
-    h = mu_c + (mu0 - mu_c) * np.exp(-ratio)
-    f = magnitude / h
-    pdot = vr - lugre.sigma0_per_m * f * p
+    unit = lumped_contact(vr, float(x[2]), mu0, mu_c, params.friction)
     fz = params.axle_load_n()
-    force = (lugre.sigma0_per_m * p + lugre.sigma1_s_per_m * pdot + lugre.sigma2_s_per_m * vr) * fz
-    dmagnitude_dvr = vr / magnitude
-    dh_dvr = (
-        -(mu0 - mu_c) * np.exp(-ratio) * lugre.stribeck_exponent * ratio / magnitude
-    ) * dmagnitude_dvr
-    df_dvr = dmagnitude_dvr / h - magnitude * dh_dvr / (h * h)
-    dpdot_dvr = 1.0 - lugre.sigma0_per_m * p * df_dvr
-    dpdot_dp = -lugre.sigma0_per_m * f
     return _Contact(
-        relative_velocity_mps=vr,
-        h=float(h),
-        bristle_rate_mps=float(pdot),
-        force_n=float(force),
-        dpdot_dvr=float(dpdot_dvr),
-        dpdot_dp=float(dpdot_dp),
-        dforce_dvr=fz * float(lugre.sigma1_s_per_m * dpdot_dvr + lugre.sigma2_s_per_m),
-        dforce_dp=fz * float(lugre.sigma0_per_m + lugre.sigma1_s_per_m * dpdot_dp),
+        force_n=unit.adhesion * fz,
+        bristle_rate_mps=unit.bristle_rate_mps,
+        dpdot_dvr=unit.dpdot_dvr,
+        dpdot_dp=unit.dpdot_dp,
+        dforce_dvr=fz * unit.dadhesion_dvr,
+        dforce_dp=fz * unit.dadhesion_dp,
     )
 
 
@@ -170,7 +164,7 @@ def jacobian(x: FloatArray, u: FloatArray, mu0: FloatArray, params: LocomotivePa
     """``d(dx/dt)/dx``, analytic (including the drive's constant-power branch)."""
     contact = _contact(x, float(mu0[0]), params)
     R, J, M = params.wheel_radius_m, params.wheel_inertia_kgm2(), params.mass_kg
-    dtorque_domega = _torque_slope(float(u[0]), float(x[0]), params)
+    dtorque_domega = torque_slope(float(u[0]), float(x[0]), params)
     dfx_domega = contact.dforce_dvr * R
     dfx_dv = -contact.dforce_dvr
     dres_dv = params.resistance().slope_n_per_mps(float(x[1]))
@@ -191,9 +185,9 @@ def jacobian(x: FloatArray, u: FloatArray, mu0: FloatArray, params: LocomotivePa
     )
 
 
-def _torque_slope(command_nm: float, omega_wheel_radps: float, params: LocomotiveParams) -> float:
+def torque_slope(command_nm: float, omega_wheel_radps: float, params: GearedDrive) -> float:
     """``dT/domega`` of the envelope: nonzero only where the power limit clips the command."""
-    limit = _torque_limit_nm(omega_wheel_radps, params)
+    limit = torque_limit_nm(omega_wheel_radps, params)
     if abs(command_nm) <= limit or limit >= params.drive.max_torque_nm:
         return 0.0
     # T = sgn(cmd) P / (n_g |omega|)  =>  dT/domega = -sgn(cmd) sgn(omega) P / (n_g omega^2)
@@ -234,8 +228,11 @@ class LocomotivePlant:
             mu0,
         )
 
-    def normal_force_n(self) -> FloatArray:
-        return np.array([self.params.axle_load_n()])
+    def normal_force_n(self, x: FloatArray, mu0: FloatArray) -> FloatArray:
+        return constant_per_contact(np.array([self.params.axle_load_n()]), x)
+
+    def contact_positions_m(self) -> FloatArray:
+        return np.zeros(len(self.contact_names))
 
     def reference_speed_mps(self, x: FloatArray) -> FloatArray:
         return np.asarray(x[..., 1], dtype=float)

@@ -34,7 +34,7 @@ from railobs.contact.polach import (
     creep_force,
     creep_force_with_partials,
 )
-from railobs.plants.base import MAX_FRICTION, Plant
+from railobs.plants.base import MAX_FRICTION, Plant, constant_per_contact
 from railobs.plants.channels import PlantChannels
 from railobs.plants.running_gear_kernel import rates_and_jacobian
 
@@ -162,8 +162,11 @@ class RunningGearPlant:
         w, v = slip(x, self.params)
         return creep_force(w, v, self.params.normal_force_n, mu0, self.params.contact)
 
-    def normal_force_n(self) -> FloatArray:
-        return np.full(4, self.params.normal_force_n)
+    def normal_force_n(self, x: FloatArray, mu0: FloatArray) -> FloatArray:
+        return constant_per_contact(np.full(4, self.params.normal_force_n), x)
+
+    def contact_positions_m(self) -> FloatArray:
+        return np.zeros(len(self.contact_names))
 
     def reference_speed_mps(self, x: FloatArray) -> FloatArray:
         return np.asarray(self.params.roller_radius_m * x[..., 4], dtype=float)

@@ -1,0 +1,280 @@
+"""Plant D: paper 3's locomotive with its four axles apart, and the load they shift.
+
+Each axle ``k`` (1 leading, 4 trailing) has its own motor, speed and LuGre contact, under
+its own friction ``mu0_k`` (the track's at the axle's position, which the simulator gives).
+States ``x = [omega_1..4, v, s, p_1..4]``: the wheels' angular speeds (rad/s), the vehicle's
+speed (m/s) and distance travelled (m), each contact's bristle state (m). Inputs: each
+motor's torque command (N m), limited by the drive's envelope as plant C's.
+
+.. math::
+
+    J \\dot\\omega_k = n_g T_k - R F_{x,k}, \\qquad J = n_g^2 J_m      (P3-1, P3-15)
+
+    M \\dot v = \\textstyle\\sum_k F_{x,k} - F_R(v), \\qquad \\dot s = v  (P3-2)
+
+    F_{x,k} = a_k F_{z,k}, \\quad a_k = \\sigma_0 p_k + \\sigma_1 \\dot p_k + \\sigma_2 v_{r,k},
+    \\quad v_{r,k} = R \\omega_k - v                                    (P3-4, P3-5)
+
+A tractive effort ``F = sum F_x,k`` at rail level shifts load from the front of each bogie
+to its back and from the front bogie to the rear one (a rigid-body estimate, **assumed**:
+centre of gravity at ``h_c`` above the rail, bogie wheelbase ``l_b``, pivots ``l_p`` apart):
+
+.. math::
+
+    F_{z,k} = \\frac{M g}{4} + c_k F, \\qquad
+    c_k = -\\frac{h_c}{4 l_b} b_k - \\frac{h_c}{2 l_p} f_k
+
+with ``b_k = +1`` for the leading axle of a bogie and ``-1`` for its trailing one, and
+``f_k = +1`` in the front bogie and ``-1`` in the rear: in traction the leading axle of
+each bogie unloads, the loads sum to ``M g``. Since each ``F_x,k`` is linear in its load,
+``F = (M g / 4) sum a_k / (1 - sum a_k c_k)`` in closed form.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from railobs.arrays import FloatArray
+from railobs.config import bounds
+from railobs.contact.lugre import LuGreParams, LumpedContact, lumped_contact
+from railobs.contact.polach import FullScaleContact, full_scale_coefficients
+from railobs.plants.base import MAX_FRICTION, Plant, row_by_row
+from railobs.plants.channels import PlantChannels
+from railobs.plants.locomotive import GRAVITY_MPS2, DriveParams, motor_torque_nm, torque_slope
+from railobs.resistance import DavisResistance
+
+AXLES = 4
+CONTACTS = ("axle1", "axle2", "axle3", "axle4")
+STATE_NAMES = (
+    *(f"omega_{c}_radps" for c in CONTACTS),
+    "vehicle_speed_mps",
+    "distance_m",
+    *(f"bristle_{c}_m" for c in CONTACTS),
+)
+INPUT_NAMES = tuple(f"motor_torque_{c}_nm" for c in CONTACTS)
+SPEED, DISTANCE, BRISTLES = AXLES, AXLES + 1, slice(AXLES + 2, 2 * AXLES + 2)
+CHANNELS = PlantChannels(
+    wheel_states=(0, 1, 2, 3),
+    reference_states=(),
+    torque_inputs=(0, 1, 2, 3),
+    pressure_inputs=(),
+    force_torque_sensors=False,
+    demand_channels=("motor_torque_nm",),
+    input_demand=(0, 0, 0, 0),
+    controlled_inputs=(0, 1, 2, 3),
+    torque_controlled=True,
+)
+"""Each axle's speed sensor and motor torque; one torque demand drives all four motors."""
+BOGIE_END = np.array([1.0, -1.0, 1.0, -1.0])
+"""``b_k``: +1 for the leading axle of a bogie."""
+FRONT_BOGIE = np.array([1.0, 1.0, -1.0, -1.0])
+"""``f_k``: +1 in the front bogie."""
+
+
+@dataclass(frozen=True)
+class FourAxleParams:
+    """Plant D's parameters (``railobs/params/four_axle.toml``)."""
+
+    mass_kg: float = field(metadata=bounds(gt=0))
+    wheel_radius_m: float = field(metadata=bounds(gt=0))
+    gear_ratio: float = field(metadata=bounds(gt=0))
+    motor_inertia_kgm2: float = field(metadata=bounds(gt=0))
+    frontal_area_m2: float = field(metadata=bounds(gt=0))
+    first_axle_m: float = field(metadata=bounds(ge=0))
+    """The leading axle's distance behind the vehicle's front."""
+    bogie_wheelbase_m: float = field(metadata=bounds(gt=0))
+    """``l_b``: the axles of a bogie apart."""
+    bogie_pivots_m: float = field(metadata=bounds(gt=0))
+    """``l_p``: the two bogies' pivots apart."""
+    centre_of_gravity_m: float = field(metadata=bounds(ge=0))
+    """``h_c``: the centre of gravity's height above the rail."""
+    drive: DriveParams
+    friction: LuGreParams
+    polach_reference: FullScaleContact
+    """The Polach contact the LuGre parameters are fitted to (``railobs fit-lugre``)."""
+
+    def wheel_inertia_kgm2(self) -> float:
+        """``J = n_g^2 J_m`` (P3-15)."""
+        return self.gear_ratio**2 * self.motor_inertia_kgm2
+
+    def static_axle_load_n(self) -> float:
+        """``M g / 4``: each axle's load with no effort to shift it."""
+        return self.mass_kg * GRAVITY_MPS2 / AXLES
+
+    def load_shift(self) -> FloatArray:
+        """``c_k``: each axle's load change per newton of tractive effort (sums to zero)."""
+        h = self.centre_of_gravity_m
+        return np.asarray(
+            -h / (4.0 * self.bogie_wheelbase_m) * BOGIE_END
+            - h / (2.0 * self.bogie_pivots_m) * FRONT_BOGIE,
+            dtype=float,
+        )
+
+    def axle_positions_m(self) -> FloatArray:
+        """Each axle's distance behind the vehicle's front (a Bo'Bo' layout)."""
+        leading = self.first_axle_m + np.array([0.0, 0.0, 1.0, 1.0]) * self.bogie_pivots_m
+        return np.asarray(leading + np.array([0.0, 1.0, 0.0, 1.0]) * self.bogie_wheelbase_m)
+
+    def resistance(self) -> DavisResistance:
+        return DavisResistance(self.mass_kg, AXLES, self.frontal_area_m2)
+
+
+@dataclass(frozen=True)
+class _Contacts:
+    """The four contacts at one state: per unit load, the loads, and the forces."""
+
+    unit: tuple[LumpedContact, ...]
+    normal_force_n: FloatArray
+    force_n: FloatArray
+    effort_n: float
+    denominator: float
+    """``1 - sum a_k c_k``."""
+
+
+def _contacts(x: FloatArray, mu0: FloatArray, params: FourAxleParams) -> _Contacts:
+    """LuGre at each axle (``mu_c = A(mu0_k) mu0_k``), loads shifted by the effort."""
+    radius = params.wheel_radius_m
+    unit = tuple(
+        lumped_contact(
+            radius * float(x[k]) - float(x[SPEED]),
+            float(x[BRISTLES][k]),
+            float(mu0[k]),
+            full_scale_coefficients(float(mu0[k])).friction_ratio_A * float(mu0[k]),
+            params.friction,
+        )
+        for k in range(AXLES)
+    )
+    adhesion = np.array([c.adhesion for c in unit])
+    shift = params.load_shift()
+    denominator = 1.0 - float(adhesion @ shift)
+    effort = params.static_axle_load_n() * float(adhesion.sum()) / denominator
+    normal = params.static_axle_load_n() + shift * effort
+    return _Contacts(unit, normal, adhesion * normal, effort, denominator)
+
+
+def motor_torques_nm(
+    commands_nm: FloatArray, omega_radps: FloatArray, params: FourAxleParams
+) -> FloatArray:
+    """The torque each drive delivers for its command: clipped to its envelope (plant C's)."""
+    return np.array(
+        [
+            motor_torque_nm(float(c), float(w), params)
+            for c, w in zip(commands_nm, omega_radps, strict=True)
+        ]
+    )
+
+
+def derivative(x: FloatArray, u: FloatArray, mu0: FloatArray, params: FourAxleParams) -> FloatArray:
+    """``dx/dt`` for the motor torque commands ``u`` (N m per motor)."""
+    contacts = _contacts(x, mu0, params)
+    torques = motor_torques_nm(u, x[:AXLES], params)
+    rate = np.empty(2 * AXLES + 2)
+    rate[:AXLES] = (
+        params.gear_ratio * torques - params.wheel_radius_m * contacts.force_n
+    ) / params.wheel_inertia_kgm2()
+    resistance = params.resistance().force_n(float(x[SPEED]))
+    rate[SPEED] = (contacts.effort_n - resistance) / params.mass_kg
+    rate[DISTANCE] = x[SPEED]
+    rate[BRISTLES] = [c.bristle_rate_mps for c in contacts.unit]
+    return rate
+
+
+def jacobian(x: FloatArray, u: FloatArray, mu0: FloatArray, params: FourAxleParams) -> FloatArray:
+    """``d(dx/dt)/dx``, analytic: each contact's ``a_k`` depends on its ``omega_k``, ``v`` and
+    ``p_k``; the effort's ``dF = sum_k F_z,k da_k / (1 - sum a c)`` moves every load."""
+    contacts = _contacts(x, mu0, params)
+    radius, inertia, mass = params.wheel_radius_m, params.wheel_inertia_kgm2(), params.mass_kg
+    n = 2 * AXLES + 2
+    # d a_k / dx: through vr_k = R omega_k - v and through p_k
+    da = np.zeros((AXLES, n))
+    for k, c in enumerate(contacts.unit):
+        da[k, k] = c.dadhesion_dvr * radius
+        da[k, SPEED] = -c.dadhesion_dvr
+        da[k, BRISTLES.start + k] = c.dadhesion_dp
+    adhesion = np.array([c.adhesion for c in contacts.unit])
+    d_effort = contacts.normal_force_n @ da / contacts.denominator
+    d_force = contacts.normal_force_n[:, None] * da + np.outer(
+        adhesion * params.load_shift(), d_effort
+    )
+    jac = np.zeros((n, n))
+    jac[:AXLES] = -radius * d_force / inertia
+    for k in range(AXLES):
+        jac[k, k] += params.gear_ratio * torque_slope(float(u[k]), float(x[k]), params) / inertia
+    jac[SPEED] = d_effort / mass
+    jac[SPEED, SPEED] -= params.resistance().slope_n_per_mps(float(x[SPEED])) / mass
+    jac[DISTANCE, SPEED] = 1.0
+    for k, c in enumerate(contacts.unit):
+        row = BRISTLES.start + k
+        jac[row, k] = c.dpdot_dvr * radius
+        jac[row, SPEED] = -c.dpdot_dvr
+        jac[row, row] = c.dpdot_dp
+    return jac
+
+
+@dataclass(frozen=True)
+class FourAxlePlant:
+    """Plant D bound to its parameters, as the simulator drives it."""
+
+    params: FourAxleParams
+    name: str = "four-axle"
+    state_names: tuple[str, ...] = STATE_NAMES
+    input_names: tuple[str, ...] = INPUT_NAMES
+    contact_names: tuple[str, ...] = CONTACTS
+    channels: PlantChannels = CHANNELS
+
+    def derivative(self, x: FloatArray, u: FloatArray, mu0: FloatArray) -> FloatArray:
+        return derivative(x, u, mu0, self.params)
+
+    def linearise(
+        self, x: FloatArray, u: FloatArray, mu0: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        return derivative(x, u, mu0, self.params), jacobian(x, u, mu0, self.params)
+
+    def applied_input(self, x: FloatArray, u: FloatArray) -> FloatArray:
+        return motor_torques_nm(u, x[:AXLES], self.params)
+
+    def creep_force_n(self, x: FloatArray, mu0: FloatArray) -> FloatArray:
+        return row_by_row(lambda state, mu: _contacts(state, mu, self.params).force_n, x, mu0)
+
+    def normal_force_n(self, x: FloatArray, mu0: FloatArray) -> FloatArray:
+        return row_by_row(
+            lambda state, mu: _contacts(state, mu, self.params).normal_force_n, x, mu0
+        )
+
+    def contact_positions_m(self) -> FloatArray:
+        return self.params.axle_positions_m()
+
+    def reference_speed_mps(self, x: FloatArray) -> FloatArray:
+        return np.asarray(x[..., SPEED], dtype=float)
+
+    def wheel_speed_mps(self, x: FloatArray) -> FloatArray:
+        return np.asarray(self.params.wheel_radius_m * x[..., :AXLES], dtype=float)
+
+    def max_rates(self, x: FloatArray, u: FloatArray) -> FloatArray:
+        """Wheels ``(n_g |T_k| + R mu_max F_z,max) / J``, the vehicle's
+        ``(mu_max M g + F_R) / M``; distance and bristles unbounded here."""
+        p = self.params
+        heaviest = (
+            p.static_axle_load_n()
+            + np.abs(p.load_shift()) * MAX_FRICTION * p.mass_kg * GRAVITY_MPS2
+        )
+        torques = np.abs(motor_torques_nm(u, x[:AXLES], p))
+        resistance = abs(p.resistance().force_n(float(x[SPEED])))
+        rates = np.full(2 * AXLES + 2, np.inf)
+        rates[:AXLES] = (
+            p.gear_ratio * torques + p.wheel_radius_m * MAX_FRICTION * heaviest
+        ) / p.wheel_inertia_kgm2()
+        rates[SPEED] = (MAX_FRICTION * p.mass_kg * GRAVITY_MPS2 + resistance) / p.mass_kg
+        return rates
+
+    def initial_state(self, speed_mps: float) -> FloatArray:
+        x = np.zeros(2 * AXLES + 2)
+        x[:AXLES] = speed_mps / self.params.wheel_radius_m
+        x[SPEED] = speed_mps
+        return x
+
+    def true_corrections(self, x: FloatArray, told: Plant) -> dict[str, FloatArray]:
+        """None: no observer of this plant publishes a correction."""
+        return {}

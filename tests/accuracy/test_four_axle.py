@@ -1,0 +1,59 @@
+"""Plant D's shipped cases: the axles meet a stretch given by distance one after the other,
+the rail they clean is kinder to those behind, and the truth is Radau's."""
+
+import functools
+
+import numpy as np
+import pytest
+
+from railobs.runfile import Run
+from railobs_sim.reference import integration_error
+from railobs_sim.runner import simulate
+from railobs_sim.scenario import Scenario, load_scenario
+
+AXLES = ("axle1", "axle2", "axle3", "axle4")
+
+
+@functools.cache
+def _simulated(name: str) -> tuple[Scenario, Run]:
+    scenario = load_scenario(name)
+    return scenario, simulate(scenario)
+
+
+def _slip_mps(run: Run, axle: int) -> np.ndarray:
+    return np.asarray(run.wheel_speed_mps[:, axle] - run.reference_speed_mps)
+
+
+def test_in_traction_the_axles_meet_the_low_stretch_in_turn_and_slip_away() -> None:
+    """Paper 3's case 1 on four axles: each axle's friction falls to 0.06 when it reaches the
+    stretch, the leading one first, and with no slip control each one then slips away."""
+    scenario, run = _simulated("four-axle-case1")
+    reached = [float(run.time_s[np.argmax(run.mu0[:, k] < 0.1)]) for k in range(4)]
+    assert all(np.diff(reached) > 0), reached
+    positions = scenario.plant.contact_positions_m()
+    assert reached[3] - reached[0] == pytest.approx(
+        (positions[3] - positions[0])
+        / float(np.interp(reached[0], run.time_s, run.reference_speed_mps)),
+        rel=0.1,
+    )
+    for k, at in enumerate(reached):
+        later = run.time_s > at + 2.0
+        assert np.min(_slip_mps(run, k)[later]) > 5.0  # running away on the low stretch
+
+
+def test_in_braking_the_trailing_axles_meet_a_rail_the_leading_one_cleaned() -> None:
+    """Case 2 on four axles: on the contaminated stretch (0.06) the k-th axle sees
+    0.06 + 0.34 (1 - exp(-k / 3)); the leading axle slides and its slide control acts, and the
+    vehicle stops."""
+    _, run = _simulated("four-axle-case2")
+    seen = run.mu0.min(axis=0)  # each axle's friction on the stretch
+    np.testing.assert_allclose(seen, 0.06 + 0.34 * (1 - np.exp(-np.arange(4) / 3.0)), atol=1e-9)
+    assert np.min(_slip_mps(run, 0)) < -0.5  # the leading axle slid
+    assert float(run.reference_speed_mps[-1]) < 0.1  # and the vehicle stopped
+
+
+@pytest.mark.parametrize("name", ["four-axle-case1", "four-axle-case2"])
+def test_the_four_axle_truth_is_within_its_stated_bound_of_radau(name: str) -> None:
+    scenario, run = _simulated(name)
+    error = integration_error(scenario, run)
+    assert error.within_bound, error
