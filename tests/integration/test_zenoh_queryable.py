@@ -4,7 +4,8 @@ import time
 
 import zenoh
 
-from railobs_gateway.zenoh_link import ZenohLink, session_config
+from railobs_gateway.zenoh_link import ZenohLink
+from railobs_gateway.zenoh_session import session_config
 from railobs_gateway.zenoh_settings import ZenohSettings
 
 PORT = 17483

@@ -29,7 +29,7 @@ from railobs_gateway.errors import StartError
 from railobs_gateway.keys import info_key
 from railobs_gateway.payload import InfoPayload, encode
 from railobs_gateway.token_bucket import TokenBucket
-from railobs_gateway.zenoh_session import session_config, zenoh_reason
+from railobs_gateway.zenoh_session import zenoh_reason
 from railobs_gateway.zenoh_settings import ZenohSettings
 
 
@@ -39,15 +39,7 @@ class ZenohLink:
     def __init__(self, settings: ZenohSettings, describe: Callable[[], InfoPayload]) -> None:
         self.settings = settings
         try:
-            self.session = zenoh.open(
-                session_config(
-                    settings.mode,
-                    settings.listen,
-                    settings.connect,
-                    settings.multicast_scouting,
-                    settings.config_file,
-                )
-            )
+            self.session = zenoh.open(settings.session_config())
         except zenoh.ZError as error:
             with_file = f" with {settings.config_file}" if settings.config_file else ""
             raise StartError(

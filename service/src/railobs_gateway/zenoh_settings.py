@@ -36,6 +36,12 @@ class ZenohSettings:
     def base_key(self) -> str:
         return f"{self.prefix}/{self.vehicle}/{self.unit}"
 
+    def session_config(self) -> zenoh.Config:
+        """Zenoh's configuration for these settings (:func:`~.zenoh_session.session_config`)."""
+        return session_config(
+            self.mode, self.listen, self.connect, self.multicast_scouting, self.config_file
+        )
+
 
 KEY_CHUNK_FORBIDDEN = frozenset("/*$#?")
 """Characters a Zenoh key chunk may not hold (``/`` separates chunks, the rest are wildcards
@@ -81,13 +87,7 @@ def _check_zenoh_file(settings: ZenohSettings, source: str) -> None:
     if settings.config_file is None:
         return
     try:
-        session_config(
-            settings.mode,
-            settings.listen,
-            settings.connect,
-            settings.multicast_scouting,
-            settings.config_file,
-        )
+        settings.session_config()
     except ConfigError as error:
         raise ConfigError(source, "zenoh.config_file", f"{error.source}: {error.message}") from None
     except zenoh.ZError as error:

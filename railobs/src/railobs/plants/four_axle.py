@@ -38,11 +38,16 @@ import numpy as np
 
 from railobs.arrays import FloatArray
 from railobs.config import bounds
-from railobs.contact.lugre import LuGreParams, LumpedContact, lumped_contact
-from railobs.contact.polach import FullScaleContact, full_scale_coefficients
+from railobs.contact.lugre import LumpedContact, lumped_contact
+from railobs.contact.polach import full_scale_coefficients
 from railobs.plants.base import MAX_FRICTION, Plant, row_by_row
 from railobs.plants.channels import PlantChannels
-from railobs.plants.locomotive import GRAVITY_MPS2, DriveParams, motor_torque_nm, torque_slope
+from railobs.plants.locomotive import (
+    GRAVITY_MPS2,
+    GearedVehicleParams,
+    motor_torque_nm,
+    torque_slope,
+)
 from railobs.resistance import DavisResistance
 
 AXLES = 4
@@ -74,14 +79,10 @@ FRONT_BOGIE = np.array([1.0, 1.0, -1.0, -1.0])
 
 
 @dataclass(frozen=True)
-class FourAxleParams:
-    """Plant D's parameters (``railobs/params/four_axle.toml``)."""
+class FourAxleParams(GearedVehicleParams):
+    """Plant D's parameters (``railobs/params/four_axle.toml``): plant C's, and where its
+    axles are."""
 
-    mass_kg: float = field(metadata=bounds(gt=0))
-    wheel_radius_m: float = field(metadata=bounds(gt=0))
-    gear_ratio: float = field(metadata=bounds(gt=0))
-    motor_inertia_kgm2: float = field(metadata=bounds(gt=0))
-    frontal_area_m2: float = field(metadata=bounds(gt=0))
     first_axle_m: float = field(metadata=bounds(ge=0))
     """The leading axle's distance behind the vehicle's front."""
     bogie_wheelbase_m: float = field(metadata=bounds(gt=0))
@@ -90,14 +91,6 @@ class FourAxleParams:
     """``l_p``: the two bogies' pivots apart."""
     centre_of_gravity_m: float = field(metadata=bounds(ge=0))
     """``h_c``: the centre of gravity's height above the rail."""
-    drive: DriveParams
-    friction: LuGreParams
-    polach_reference: FullScaleContact
-    """The Polach contact the LuGre parameters are fitted to (``railobs fit-lugre``)."""
-
-    def wheel_inertia_kgm2(self) -> float:
-        """``J = n_g^2 J_m`` (P3-15)."""
-        return self.gear_ratio**2 * self.motor_inertia_kgm2
 
     def static_axle_load_n(self) -> float:
         """``M g / 4``: each axle's load with no effort to shift it."""

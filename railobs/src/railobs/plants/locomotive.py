@@ -23,7 +23,6 @@ Polach's full-scale sets.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Protocol
 
 import numpy as np
 
@@ -61,22 +60,12 @@ class DriveParams:
     max_power_w: float = field(metadata=bounds(gt=0))
 
 
-class GearedDrive(Protocol):
-    """A vehicle's motors behind their gears: what the drive's envelope needs."""
-
-    @property
-    def gear_ratio(self) -> float: ...
-
-    @property
-    def drive(self) -> DriveParams: ...
-
-
 @dataclass(frozen=True)
-class LocomotiveParams:
-    """Plant C's parameters (``railobs/params/locomotive.toml``)."""
+class GearedVehicleParams:
+    """What a locomotive's longitudinal model needs however its axles are counted: the
+    vehicle, its motors behind their gears, its drives' envelope and its LuGre contact."""
 
     mass_kg: float = field(metadata=bounds(gt=0))
-    axles: int = field(metadata=bounds(ge=1))
     wheel_radius_m: float = field(metadata=bounds(gt=0))
     gear_ratio: float = field(metadata=bounds(gt=0))
     motor_inertia_kgm2: float = field(metadata=bounds(gt=0))
@@ -90,6 +79,13 @@ class LocomotiveParams:
         """``J = n_g^2 J_m`` (P3-15)."""
         return self.gear_ratio**2 * self.motor_inertia_kgm2
 
+
+@dataclass(frozen=True)
+class LocomotiveParams(GearedVehicleParams):
+    """Plant C's parameters (``railobs/params/locomotive.toml``)."""
+
+    axles: int = field(metadata=bounds(ge=1))
+
     def axle_load_n(self) -> float:
         """``F_z = M g / n_w``."""
         return self.mass_kg * GRAVITY_MPS2 / self.axles
@@ -102,13 +98,15 @@ class LocomotiveParams:
         return DavisResistance(self.mass_kg, self.axles, self.frontal_area_m2)
 
 
-def motor_torque_nm(command_nm: float, omega_wheel_radps: float, params: GearedDrive) -> float:
+def motor_torque_nm(
+    command_nm: float, omega_wheel_radps: float, params: GearedVehicleParams
+) -> float:
     """The torque the drive delivers for a command: clipped to its envelope."""
     limit = torque_limit_nm(omega_wheel_radps, params)
     return float(np.clip(command_nm, -limit, limit))
 
 
-def torque_limit_nm(omega_wheel_radps: float, params: GearedDrive) -> float:
+def torque_limit_nm(omega_wheel_radps: float, params: GearedVehicleParams) -> float:
     """The most the drive delivers at a wheel speed: ``min(T_max, P_max / |omega_m|)``."""
     omega_motor = abs(params.gear_ratio * omega_wheel_radps)
     drive = params.drive
@@ -185,7 +183,7 @@ def jacobian(x: FloatArray, u: FloatArray, mu0: FloatArray, params: LocomotivePa
     )
 
 
-def torque_slope(command_nm: float, omega_wheel_radps: float, params: GearedDrive) -> float:
+def torque_slope(command_nm: float, omega_wheel_radps: float, params: GearedVehicleParams) -> float:
     """``dT/domega`` of the envelope: nonzero only where the power limit clips the command."""
     limit = torque_limit_nm(omega_wheel_radps, params)
     if abs(command_nm) <= limit or limit >= params.drive.max_torque_nm:
