@@ -139,6 +139,7 @@ def main() -> None:
         ("running-gear", "paper1-case1"),
         ("braked-wheelset", "paper2-wet-80"),
         ("locomotive", "paper3-case2"),
+        ("four-axle", "four-axle-case2"),
     ):
         cost = time_observer("open-loop", scenario)
         print(f"  open-loop on {plant:22s} {cost:7.1f} us   {baseline / cost:4.1f}x")

@@ -47,10 +47,15 @@ def plot_run(run: Run, path: Path) -> None:
         force_ax.plot(t, run.creep_force_n[:, c] * force_scale, lw=1, label=contact)
     force_ax.set_ylabel(f"creep force [{force_unit}]")
 
-    friction_ax.plot(t, run.mu0[:, 0], "k--", lw=1.2, label="track mu0")
     adhesion = run.creep_force_n / run.normal_force_n
+    alike = bool(np.all(run.mu0 == run.mu0[:, :1]))  # a rig's wheels on one roller, one track
+    if alike:
+        friction_ax.plot(t, run.mu0[:, 0], "k--", lw=1.2, label="track mu0")
     for c, contact in enumerate(run.contact_names):
-        friction_ax.plot(t, np.abs(adhesion[:, c]), lw=1, label=f"|Fx/Fz| {contact}")
+        (line,) = friction_ax.plot(t, np.abs(adhesion[:, c]), lw=1, label=f"|Fx/Fz| {contact}")
+        if not alike:  # each contact meets the track at its own place, or an offset
+            friction_ax.plot(t, run.mu0[:, c], "--", color=line.get_color(), lw=1.0,
+                             label=f"mu0 {contact}")  # fmt: skip
     friction_ax.set_ylabel("friction [-]")
 
     _plot_inputs(input_ax, run)
