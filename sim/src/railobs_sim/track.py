@@ -22,6 +22,7 @@ Every ``mu0`` the profile and the offsets can make must lie in ``(0, 1]``.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -94,7 +95,7 @@ class Track:
         )
         return cls(profile, distance_m is not None, offset, behind, conditioning, clean_mu0)
 
-    @property
+    @functools.cached_property
     def _per_contact(self) -> bool:
         """Whether the contacts see the profile at different places, or conditioned."""
         return self.clean_mu0 is not None or (self.by_distance and bool(self.positions_m.any()))
