@@ -30,7 +30,7 @@ from railobs.plants import PLANTS
 from railobs_gateway.config import GatewayConfig, ObserverEntry, load_config
 from railobs_gateway.gateway import Gateway
 from railobs_gateway.launch import run_with_zenoh
-from railobs_sim.evaluate import observer_settings
+from railobs_sim.observer_settings import observer_settings
 from railobs_sim.plot import plot_estimates
 from railobs_sim.rig import RigEmulator
 from railobs_sim.runner import simulate

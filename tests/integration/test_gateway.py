@@ -44,7 +44,8 @@ from railobs_gateway.secoc import command_signals, read_key_file, write_key_file
 from railobs_gateway.zenoh_link import ZenohLink
 from railobs_gateway.zenoh_session import session_config
 from railobs_gateway.zenoh_settings import ZenohSettings
-from railobs_sim.evaluate import build_for, observer_settings, score
+from railobs_sim.evaluate import build_for, score
+from railobs_sim.observer_settings import observer_settings
 from railobs_sim.rig import RigEmulator
 from railobs_sim.runner import simulate
 from railobs_sim.scenario import parse_scenario, resolve

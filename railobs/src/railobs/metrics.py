@@ -125,7 +125,7 @@ def evaluate(run: Run, estimates: EstimateSeries, observer: str) -> Metrics:
         valid_max_err_pct={
             name: _valid_relative_error(e, truths[name], valid[name])
             for name, e in errors.items()
-            if name.endswith("_mps") and name != "slip_velocity_mps"
+            if name.endswith("_mps") and not name.startswith("slip_velocity")
         },
         valid_beyond_3sigma={
             name: (
@@ -154,6 +154,10 @@ def truth_of(run: Run, name: str) -> FloatArray | None:
             return np.asarray(run.mu0[:, c], dtype=float)
         if name == f"creep_force_{contact}_n":
             return np.asarray(run.creep_force_n[:, c], dtype=float)
+        if name == f"slip_velocity_{contact}_mps":
+            return np.asarray(run.wheel_speed_mps[:, c] - run.reference_speed_mps, dtype=float)
+        if name == f"adhesion_{contact}":
+            return np.asarray(run.creep_force_n[:, c] / run.normal_force_n[:, c], dtype=float)
     return None
 
 

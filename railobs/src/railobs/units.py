@@ -11,7 +11,8 @@ KMH_PER_MPS = 3.6
 """km/h in one m/s."""
 
 SUFFIX_SYMBOLS = (
-    ("_radps", "rad/s"), ("_mps", "m/s"), ("_nm", "N.m"), ("_n", "N"), ("_bar", "bar"),
+    ("_radps", "rad/s"), ("_mps", "m/s"), ("_mps2", "m/s^2"), ("_nm", "N.m"), ("_n", "N"),
+    ("_bar", "bar"), ("_kg", "kg"),
 )  # fmt: skip
 """A channel's or estimate's unit symbol by its name's suffix, checked in this order."""
 DIMENSIONLESS = "1"

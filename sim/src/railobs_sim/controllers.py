@@ -2,7 +2,8 @@
 
 They stand in for what a real vehicle's traction and brake control does, so
 they belong to the simulator, not to the observers, which only see the
-torque and pressure commands. They act on the true speeds of the plant.
+torque and pressure commands. They act on a reference: the plant's true speeds, the
+estimates, or the fastest axle (:mod:`railobs_sim.speed_reference`).
 
 - :class:`ReadhesionController`: the rule-based slip/slide control after
   Kadowaki et al. (2007). When a wheel's slip (or slide) velocity or its
@@ -17,12 +18,83 @@ torque and pressure commands. They act on the true speeds of the plant.
 
 from __future__ import annotations
 
+import enum
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
 from railobs.arrays import FloatArray
 from railobs.config import bounds
+
+if TYPE_CHECKING:
+    from railobs.plants import Plant
+
+
+class Source(enum.StrEnum):
+    """Where a slip control takes its speeds from."""
+
+    TRUTH = "truth"
+    ESTIMATES = "estimates"
+    FASTEST_AXLE = "fastest-axle"
+    SLOWEST_AXLE = "slowest-axle"
+
+
+class Fallback(enum.StrEnum):
+    """What a slip control on the estimates does while they are not valid."""
+
+    HOLD = "hold"
+    FASTEST_AXLE = "fastest-axle"
+
+
+@dataclass(frozen=True)
+class ReferenceSettings:
+    """``[command.reference]``: where the slip and slide control takes its speeds from."""
+
+    source: Source = Source.TRUTH
+    fallback: Fallback = Fallback.FASTEST_AXLE
+    """What the control does while the estimates are not valid."""
+    observer: str | None = None
+    """The observer behind ``estimates``; None: the plant's default."""
+    rate_hz: float = field(default=500.0, metadata=bounds(ge=100.0, le=2000.0))
+    """The observer's rate, as the gateway's."""
+    deceleration_limit_mps2: float = field(default=1.2, metadata=bounds(gt=0))
+    """How fast the fastest-axle reference may fall (rise) when every axle slides (slips):
+    **assumed** a train's full braking on a dry rail."""
+    wheel_filter_s: float = field(default=0.04, metadata=bounds(gt=0, le=1.0))
+    """The fastest-axle reference's filter on each axle's measured speed (**assumed**)."""
+
+
+@dataclass(frozen=True)
+class Reading:
+    """What the control sees now."""
+
+    speed_mps: float
+    wheel_speed_mps: FloatArray
+    valid: bool
+
+
+class Reference(Protocol):
+    def read(self, t_s: float, x: FloatArray) -> Reading: ...
+
+    def record_step(self) -> None:
+        """Take in the step the plant just made."""
+
+
+class TruthReference:
+    """The plant's true speeds."""
+
+    def __init__(self, plant: Plant) -> None:
+        self._plant = plant
+
+    def read(self, t_s: float, x: FloatArray) -> Reading:
+        del t_s
+        return Reading(
+            float(self._plant.reference_speed_mps(x)), self._plant.wheel_speed_mps(x), True
+        )
+
+    def record_step(self) -> None:
+        return None
 
 
 @dataclass(frozen=True)
@@ -31,6 +103,9 @@ class ReadhesionSettings:
 
     period_s: float = field(default=0.005, metadata=bounds(gt=0, le=0.1))
     slip_threshold_mps: float = field(default=0.15, metadata=bounds(gt=0))
+    slip_threshold_share: float = field(default=0.0, metadata=bounds(ge=0, lt=1))
+    """A slip is also one beyond this share of the reference speed, whichever is larger
+    (EN 15595 practice: 1.5 km/h or 10 %)."""
     slip_rate_threshold_mps2: float = field(default=5.0, metadata=bounds(gt=0))
     """Detects a slip that builds up fast, before it passes the velocity threshold."""
     cut_factor: float = field(default=0.8, metadata=bounds(gt=0, lt=1))
@@ -50,7 +125,9 @@ class ReadhesionController:
         self._quiet_s = np.zeros(channels)
         self._last_slip: FloatArray | None = None
 
-    def update(self, slip_mps: FloatArray, direction: FloatArray) -> FloatArray:
+    def update(
+        self, slip_mps: FloatArray, direction: FloatArray, reference_mps: float = 0.0
+    ) -> FloatArray:
         """Advance one control period; returns the factors.
 
         ``direction`` is +1 where the channel drives (a wheel slips ahead,
@@ -65,7 +142,8 @@ class ReadhesionController:
             else (slip_mps - self._last_slip) / s.period_s
         )
         self._last_slip = slip_mps.copy()
-        detected = (direction * slip_mps > s.slip_threshold_mps) | (
+        threshold = max(s.slip_threshold_mps, s.slip_threshold_share * abs(reference_mps))
+        detected = (direction * slip_mps > threshold) | (
             direction * rate > s.slip_rate_threshold_mps2
         )
         self.factor = np.where(

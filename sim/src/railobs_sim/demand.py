@@ -5,12 +5,13 @@ from __future__ import annotations
 import numpy as np
 
 from railobs.arrays import FloatArray
-from railobs_sim.controllers import ReadhesionController
+from railobs_sim.controllers import ReadhesionController, Reference, TruthReference
 from railobs_sim.scenario import Scenario
 
 
 class DemandSource:
-    """``u(t, x)``: the demands at ``t``, limited and slip-controlled on the true state ``x``.
+    """``u(t, x)``: the demands at ``t``, limited and slip-controlled on a reference: the true
+    state ``x`` unless another is given (:meth:`use_reference`).
 
     Call it once per :attr:`period_s`; the slip/slide control keeps state
     between calls.
@@ -26,6 +27,8 @@ class DemandSource:
             if command.readhesion is None
             else ReadhesionController(command.readhesion, len(self._channels.controlled_inputs))
         )
+        self.reference: Reference = TruthReference(scenario.plant)
+        self._limit = np.ones(len(self._channels.controlled_inputs))
         self.period_s = (
             scenario.settings.simulation.step_s
             if command.readhesion is None
@@ -33,22 +36,29 @@ class DemandSource:
         )
 
     def __call__(self, t_s: float, x: FloatArray) -> FloatArray:
-        plant = self._scenario.plant
+        """The plant inputs at ``t_s``; ``x`` is the true state, which only a ``truth``
+        reference reads."""
         demand: FloatArray = np.array(
             [profile(t_s) for profile in self._scenario.demands], dtype=float
         )
         u = demand[list(self._channels.input_demand)]
         controlled = list(self._channels.controlled_inputs)
-        wheel_speed = plant.wheel_speed_mps(x)
+        reading = self.reference.read(t_s, x)
         if self._limiter is not None:
-            u[controlled] *= self._limiter.scale(u[controlled], wheel_speed)
+            if reading.valid:  # else held where it was
+                self._limit = self._limiter.scale(u[controlled], reading.wheel_speed_mps)
+            u[controlled] *= self._limit
         if self._readhesion is not None:
-            slip = wheel_speed - float(plant.reference_speed_mps(x))
             # Torque channels drive when positive; a brake-pressure channel always brakes.
             direction = (
                 np.sign(u[controlled])
                 if self._channels.torque_controlled
                 else np.full(len(controlled), -1.0)
             )
-            u[controlled] *= self._readhesion.update(slip, direction)
+            if reading.valid:
+                slip = reading.wheel_speed_mps - reading.speed_mps
+                factor = self._readhesion.update(slip, direction, reading.speed_mps)
+            else:  # nothing to act on: each axle's command factor held where it is
+                factor = self._readhesion.factor
+            u[controlled] *= factor
         return np.asarray(u, dtype=float)

@@ -15,16 +15,14 @@ from pathlib import Path
 from typing import Any
 
 from railobs.canbus.mapping import BusMapping
-from railobs.config import build
 from railobs.evaluation import EstimateSeries, run_observer
 from railobs.metrics import Metrics, evaluate
-from railobs.observers import Observer, ObserverSettings, build_observer
+from railobs.observers import Observer, build_observer
 from railobs.runfile import Run, load_run
 from railobs_sim.canlog import is_log, read_log, reference_run
+from railobs_sim.observer_settings import DEFAULT_RATE_HZ, observer_settings
 from railobs_sim.runner import simulate
 from railobs_sim.scenario import Scenario, load_scenario, parse_scenario
-
-DEFAULT_RATE_HZ = 500.0
 
 
 def load_target(
@@ -45,26 +43,6 @@ def load_target(
         return recorded, scenario
     scenario = load_scenario(target)
     return simulate(scenario, progress=True), scenario
-
-
-def observer_settings(scenario: Scenario, rate_hz: float = DEFAULT_RATE_HZ) -> ObserverSettings:
-    """The observer's settings for a scenario: its rate, its encoders' lag (half a window) and
-    its friction belief.
-
-    One lag serves every speed channel: the mean over the encoders the plant has (a
-    locomotive has no reference encoder).
-    """
-    sensors = scenario.settings.sensors
-    windows = [sensors.wheel_encoder.window_s]
-    if scenario.plant.channels.reference_states:
-        windows.append(sensors.reference_encoder.window_s)
-    lag = 0.5 * sum(windows) / len(windows)
-    table = {
-        "rate_hz": rate_hz,
-        "measurement_lag_s": lag,
-        "belief_mu0": scenario.observer_belief_mu0(),
-    }
-    return build(ObserverSettings, table, source="--rate")
 
 
 def build_for(

@@ -37,7 +37,7 @@ class _StepPoint:
 
 @dataclass(frozen=True)
 class _Channel:
-    kind: str  # "encoder", "state", "input" or "force"
+    kind: str  # "encoder", "input", "force", "accelerometer" or "radar"
     index: int
     noise: float
     resolution: float
@@ -70,12 +70,26 @@ class LiveSensors:
                 channels[sensor.channel] = _Channel(
                     "input", sensor.index, p.noise_bar, p.resolution_bar
                 )
+            elif sensor.kind == "accelerometer":
+                a = sensors.accelerometer
+                if a.present:
+                    channels[sensor.channel] = _Channel(
+                        "accelerometer", sensor.index, a.noise_mps2, a.resolution_mps2
+                    )
+            elif sensor.kind == "radar":
+                if sensors.radar.present:
+                    channels[sensor.channel] = _Channel(
+                        "radar", sensor.index, 0.0, sensors.radar.resolution_mps
+                    )
             else:
                 f = sensors.force
                 channels[sensor.channel] = _Channel(
                     "force", sensor.index, f.noise_n, f.resolution_n
                 )
         self.channels = channels
+        self._bias_mps2 = sensors.accelerometer.bias_mps2
+        self._last_sampled_s: dict[str, float] = {}
+        self._dropout_until_s = -math.inf
         self._phase = {name: rng.uniform(0.0, 2.0 * math.pi) for name in channels}
         window = max((c.encoder.window_s for c in channels.values() if c.encoder), default=0.0)
         self._keep_s = window + 2.0 * stepper.step_s
@@ -97,6 +111,10 @@ class LiveSensors:
         while len(self._history) > 2 and self._history[1].time_s < stepper.t_s - self._keep_s:
             self._history.popleft()
 
+    def kind_of(self, name: str) -> str:
+        """What channel ``name`` is sampled as: ``encoder``, ``input``, ``force``, ..."""
+        return self.channels[name].kind
+
     def sample(self, t_s: float, names: Iterable[str]) -> dict[str, float]:
         """The channels ``names`` as their sensors report them at ``t_s`` (not past the plant)."""
         return {name: self._measure(name, t_s) for name in names}
@@ -108,8 +126,14 @@ class LiveSensors:
             value = self._encoder(name, channel.index, channel.encoder, t_s)
         elif channel.kind == "input":
             value = float(self._segment(t_s)[0].input[channel.index])
+        elif channel.kind == "accelerometer":
+            value = self._acceleration(name, channel.index, t_s)
+        elif channel.kind == "radar":
+            value = self._radar(name, channel.index, t_s)
         else:
             value = self._force(channel.index, t_s)
+        if math.isnan(value):  # a radar's dropout: no reading
+            return value
         if channel.noise > 0:
             value += float(self._rng.normal(0.0, channel.noise))
         return round(value / channel.resolution) * channel.resolution
@@ -149,6 +173,42 @@ class LiveSensors:
         now = math.floor((self._angle(index, t_s) + phase) * pulses_per_rad)
         then = math.floor((self._angle(index, t_s - encoder.window_s) + phase) * pulses_per_rad)
         return (now - then) / (pulses_per_rad * encoder.window_s)
+
+    def _since_last_s(self, name: str, t_s: float) -> float:
+        last = self._last_sampled_s.get(name, t_s)
+        self._last_sampled_s[name] = t_s
+        return max(t_s - last, 0.0)
+
+    def _acceleration(self, name: str, index: int, t_s: float) -> float:
+        """``dv/dt`` over the step ``t_s`` lies in, plus the bias, a random walk (the track is
+        level)."""
+        before, after = self._segment(t_s)
+        if after is None and len(self._history) > 1:
+            before, after = self._history[-2], self._history[-1]
+        slope = (
+            0.0
+            if after is None
+            else float(after.state[index] - before.state[index]) / (after.time_s - before.time_s)
+        )
+        drift = self._scenario.settings.sensors.accelerometer.bias_drift_mps2
+        self._bias_mps2 += (
+            drift * math.sqrt(self._since_last_s(name, t_s)) * float(self._rng.normal())
+        )
+        return slope + self._bias_mps2
+
+    def _radar(self, name: str, index: int, t_s: float) -> float:
+        """The ground speed with noise in proportion to it; NaN over a dropout (a Poisson
+        process of them)."""
+        radar = self._scenario.settings.sensors.radar
+        since = self._since_last_s(name, t_s)
+        if t_s < self._dropout_until_s:
+            return math.nan
+        if self._rng.uniform() < radar.dropouts_per_s * since:
+            self._dropout_until_s = t_s + radar.dropout_s
+            return math.nan
+        speed = float(self._state(t_s)[index])
+        spread = radar.noise_share * abs(speed) + radar.noise_floor_mps
+        return speed + spread * float(self._rng.normal())
 
     def _force(self, index: int, t_s: float) -> float:
         plant = self._scenario.plant

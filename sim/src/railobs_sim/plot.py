@@ -7,7 +7,9 @@ adhesion each contact uses, ``Fx / Fz``), and the commands.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib
 
@@ -22,6 +24,9 @@ from railobs.plants import PLANTS
 from railobs.runfile import Run
 from railobs.units import KMH_PER_MPS
 from railobs_sim.sweep import CaseResult, labels_of, metric_values
+
+if TYPE_CHECKING:
+    from railobs_sim.brake_test import BrakeRun
 
 
 def plot_run(run: Run, path: Path) -> None:
@@ -162,5 +167,42 @@ def plot_sweep(cases: list[CaseResult], metric: str, path: Path) -> None:
         ax.grid(True, alpha=0.3)
     axes[0][0].set_ylabel(metric)
     axes[0][-1].legend(fontsize=7)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_brake_test(runs: Mapping[str, BrakeRun], path: Path, title: str) -> None:
+    """The stops side by side, one column per reference: the vehicle speed and the reference
+    the slide control acted on, each axle's slip, the torque commands, and the friction each
+    axle saw."""
+    fig, axes = plt.subplots(
+        4, len(runs), sharex="col", sharey="row", figsize=(5.0 * len(runs), 10),
+        constrained_layout=True, squeeze=False,
+    )  # fmt: skip
+    fig.suptitle(f"{title}: the stop on each reference", fontsize=10)
+    for column, (source, braked) in enumerate(runs.items()):
+        run = braked.run
+        t = run.time_s
+        speed_ax, slip_ax, torque_ax, friction_ax = axes[:, column]
+        speed_ax.set_title(source, fontsize=10)
+        speed_ax.plot(t, run.reference_speed_mps * KMH_PER_MPS, "k", lw=1.2, label="vehicle")
+        speed_ax.plot(
+            braked.reference_time_s, braked.reference_speed_mps * KMH_PER_MPS, "C3--", lw=1,
+            label="reference (gaps: not valid)",
+        )  # fmt: skip
+        slip = run.wheel_speed_mps - run.reference_speed_mps[:, None]
+        for c, contact in enumerate(run.contact_names):
+            slip_ax.plot(t, slip[:, c] * KMH_PER_MPS, lw=0.8, label=contact)
+            torque_ax.plot(t, run.input[:, c] * 1e-3, lw=0.8, label=contact)
+            friction_ax.plot(t, run.mu0[:, c], lw=1.0, label=contact)
+        speed_ax.set_ylabel("speed [km/h]")
+        slip_ax.set_ylabel("slip [km/h]")
+        torque_ax.set_ylabel("motor torque [kN m]")
+        friction_ax.set_ylabel("track friction [-]")
+        friction_ax.set_xlabel("time [s]")
+        for ax in axes[:, column]:
+            ax.grid(True, alpha=0.3)
+        speed_ax.legend(fontsize=7)
+        slip_ax.legend(fontsize=7, ncol=2)
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -58,6 +58,8 @@ class RigReport:
     sent: Counter[str] = field(default_factory=Counter)
     send_failures: int = 0
     saturated: Counter[str] = field(default_factory=Counter)
+    unavailable: Counter[str] = field(default_factory=Counter)
+    """Frames not sent because their sensor had no reading (a radar's dropout)."""
     late: int = 0
     max_lateness_s: float = 0.0
     commands_used: int = 0
@@ -71,7 +73,8 @@ class RigReport:
             f"rig: sent {sum(self.sent.values())} frames "
             + ", ".join(f"{name} {count}" for name, count in sorted(self.sent.items())),
             f"rig: late {self.late} (max {1000 * self.max_lateness_s:.2f} ms), "
-            f"send failures {self.send_failures}, saturated {sum(self.saturated.values())}",
+            f"send failures {self.send_failures}, saturated {sum(self.saturated.values())}, "
+            f"not sent for want of a reading {sum(self.unavailable.values())}",
         ]
         if self.commands_used or self.commands_rejected:
             rejected = ", ".join(f"{r} {n}" for r, n in sorted(self.commands_rejected.items()))
@@ -222,7 +225,10 @@ class RigEmulator:
             report.late += lateness > LATE_S
             for (order, k), message in zip(burst, messages, strict=True):
                 frame = self._frames[order]
-                self._send(frame.name, message)
+                if message is not None:
+                    self._send(frame.name, message)
+                else:
+                    report.unavailable[frame.name] += 1
                 heapq.heappush(due, (frame.phase_s + (k + 1) * frame.period_s, order, k + 1))
         self._drain_commands()
         report.simulated_s = self._stepper.t_s
@@ -248,8 +254,12 @@ class RigEmulator:
                 return False
         return True
 
-    def _prepare(self, frame: _Frame, t_s: float, timestamp: float) -> can.Message:
+    def _prepare(self, frame: _Frame, t_s: float, timestamp: float) -> can.Message | None:
+        """The frame's message; None where a sensor has no reading now (a radar's dropout):
+        such a sensor sends nothing."""
         sampled = self._sensors.sample(t_s, [c for c in frame.channels if c is not None])
+        if any(math.isnan(value) for value in sampled.values()):
+            return None
         payload: dict[str, float] = dict(frame.selector)
         for signal, channel, (low, high), conversion in zip(
             frame.signals, frame.channels, frame.ranges, frame.conversions, strict=True

@@ -19,8 +19,10 @@ import railobs
 from railobs.arrays import FloatArray
 from railobs.plants.channels import sensors_of
 from railobs.runfile import Run
+from railobs_sim.controllers import Reference
 from railobs_sim.scenario import Scenario
 from railobs_sim.sensors import Truth, measure
+from railobs_sim.speed_reference import build_reference
 from railobs_sim.stepper import PlantStepper
 
 PROGRESS_DELAY_S = 2.0
@@ -42,8 +44,16 @@ class _StepRecord:
 
 def simulate(scenario: Scenario, *, progress: bool = False) -> Run:
     """Run ``scenario``; ``progress`` shows a bar on runs that take longer than a few seconds."""
+    return simulate_in_loop(scenario, progress=progress)[0]
+
+
+def simulate_in_loop(scenario: Scenario, *, progress: bool = False) -> tuple[Run, Reference]:
+    """Run ``scenario`` with its controllers on the reference it names (``[command.reference]``);
+    returns the run and that reference (an estimated one holds every estimate it acted on)."""
     settings = scenario.settings
     stepper = PlantStepper(scenario)
+    reference = build_reference(scenario, stepper)
+    stepper.demand_source.reference = reference
     steps = max(1, round(settings.scenario.duration_s / stepper.step_s))
     record = _StepRecord([], [], [], [])
     bar = tqdm(
@@ -72,7 +82,7 @@ def simulate(scenario: Scenario, *, progress: bool = False) -> Run:
         record.distance_m.append(stepper.distance_m)
         record.input.append(stepper.applied_input())
     record.parts = stepper.parts
-    return _to_run(scenario, record)
+    return _to_run(scenario, record), reference
 
 
 def _to_run(scenario: Scenario, record: _StepRecord) -> Run:
@@ -105,7 +115,8 @@ def _to_run(scenario: Scenario, record: _StepRecord) -> Run:
         plant.contact_names,
     )
     rng = np.random.default_rng(settings.scenario.seed)
-    measurements = measure(truth, sensors_of(plant), settings.sensors, rng)
+    sensor_truth: dict[str, FloatArray] = {}
+    measurements = measure(truth, sensors_of(plant), settings.sensors, rng, sensor_truth)
     meta = {
         "scenario": scenario.name,
         "description": settings.scenario.description,
@@ -133,6 +144,9 @@ def _to_run(scenario: Scenario, record: _StepRecord) -> Run:
         normal_force_n=normal,
         reference_speed_mps=plant.reference_speed_mps(state),
         wheel_speed_mps=plant.wheel_speed_mps(state),
-        true_corrections=plant.true_corrections(state, scenario.observer_plant),
+        true_corrections={
+            **plant.true_corrections(state, scenario.observer_plant),
+            **sensor_truth,
+        },
         measurements=measurements,
     )

@@ -10,8 +10,10 @@ A scenario is a TOML file (examples in ``sim/scenarios/``)::
     [command]             time_s and the demand of each plant input, piecewise linear
     [command.readhesion]  optional: rule-based slip/slide control of the demand
     [command.speed_limiter] optional: traction fades below a limit, braking near standstill
+    [command.reference]   what the slip control acts on: truth, estimates, fastest-axle
     [simulation]          step_s, output_rate_hz, stop_at_standstill
-    [sensors.*]           wheel_encoder, reference_encoder, torque, pressure, force
+    [sensors.*]           wheel_encoder, reference_encoder, torque, pressure, force,
+                          accelerometer, radar
     [observer]            the observer's beliefs: initial_speed_mps, initial_mu0, belief_mu0
     [observer.model]      where the observers' plant model differs from the plant (unknowns)
 
@@ -31,7 +33,7 @@ from railobs.config import ConfigError, bounds, build, parse_toml, read_text_fil
 from railobs.parameters import merge_tables
 from railobs.plants import PLANTS, Plant, load_plant
 from railobs.plants.channels import DEMANDS
-from railobs_sim.controllers import ReadhesionSettings, SpeedLimiter
+from railobs_sim.controllers import ReadhesionSettings, ReferenceSettings, SpeedLimiter
 from railobs_sim.profiles import PiecewiseLinear
 from railobs_sim.sensors import Sensors
 from railobs_sim.track import Track
@@ -101,6 +103,7 @@ class CommandSettings:
     )
     readhesion: ReadhesionSettings | None = None
     speed_limiter: SpeedLimiter | None = None
+    reference: ReferenceSettings = field(default_factory=ReferenceSettings)
 
 
 @dataclass(frozen=True)

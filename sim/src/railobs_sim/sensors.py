@@ -4,6 +4,11 @@
   ``T_w`` gives ``omega = 2 pi dN / (N_ppr T_w)``, quantised at
   ``2 pi / (N_ppr T_w)`` and late by ``T_w / 2``.
 - Torques, pressures and forces are sampled values.
+- A body accelerometer (optional) reads the specific force along the track,
+  ``dv/dt + g sin(grade) + b + n``, its bias ``b`` drifting as a random walk from its
+  initial value.
+- A Doppler radar (optional) reads the ground speed with noise in proportion to it, and
+  drops out for a while now and then (its dropouts a Poisson process).
 
 Each channel then gets additive white noise and is rounded to the resolution
 of its CAN signal, at its own sample rate (the frame's cycle time).
@@ -20,6 +25,8 @@ from railobs.arrays import FloatArray
 from railobs.config import bounds
 from railobs.plants.channels import Sensor, SensorKind
 from railobs.runfile import Measurement
+
+BIAS_NAME = "accelerometer_bias_mps2"
 
 
 @dataclass(frozen=True)
@@ -53,6 +60,36 @@ class ForceSensorSettings:
 
 
 @dataclass(frozen=True)
+class AccelerometerSettings:
+    """A longitudinal accelerometer on the body (docs/model.md sec. 9.2)."""
+
+    present: bool = False
+    sample_rate_hz: float = field(default=100.0, metadata=bounds(gt=0))
+    bias_mps2: float = field(default=0.0, metadata=bounds(ge=-0.5, le=0.5))
+    """The bias at the start (**assumed** within +-0.05 m/s^2 for a MEMS sensor)."""
+    bias_drift_mps2: float = field(default=0.002, metadata=bounds(ge=0))
+    """The bias's random walk, m/s^2 per sqrt(s): it drifts slowly."""
+    noise_mps2: float = field(default=0.02, metadata=bounds(ge=0))
+    resolution_mps2: float = field(default=0.001, metadata=bounds(gt=0))
+
+
+@dataclass(frozen=True)
+class RadarSettings:
+    """A Doppler radar's ground speed (docs/model.md sec. 9.2)."""
+
+    present: bool = False
+    sample_rate_hz: float = field(default=20.0, metadata=bounds(gt=0))
+    noise_share: float = field(default=0.005, metadata=bounds(ge=0, le=0.5))
+    """The noise's standard deviation as a share of the speed (**assumed** 0.5 %)."""
+    noise_floor_mps: float = field(default=0.02, metadata=bounds(ge=0))
+    dropouts_per_s: float = field(default=0.05, metadata=bounds(ge=0))
+    """How often it drops out (**assumed**: once in 20 s over a contaminated rail)."""
+    dropout_s: float = field(default=2.0, metadata=bounds(ge=0))
+    """How long each dropout lasts."""
+    resolution_mps: float = field(default=0.01, metadata=bounds(gt=0))
+
+
+@dataclass(frozen=True)
 class Sensors:
     """The sensor models of a scenario; ``reference_encoder`` is the roller's."""
 
@@ -61,6 +98,8 @@ class Sensors:
     torque: TorqueSensorSettings = field(default_factory=TorqueSensorSettings)
     pressure: PressureSensorSettings = field(default_factory=PressureSensorSettings)
     force: ForceSensorSettings = field(default_factory=ForceSensorSettings)
+    accelerometer: AccelerometerSettings = field(default_factory=AccelerometerSettings)
+    radar: RadarSettings = field(default_factory=RadarSettings)
 
     def encoder(self, kind: SensorKind) -> EncoderSettings:
         """The encoder model of a ``wheel-encoder`` or ``reference-encoder`` channel."""
@@ -74,6 +113,8 @@ class Sensors:
             "sensors.torque": self.torque.sample_rate_hz,
             "sensors.pressure": self.pressure.sample_rate_hz,
             "sensors.force": self.force.sample_rate_hz,
+            "sensors.accelerometer": self.accelerometer.sample_rate_hz,
+            "sensors.radar": self.radar.sample_rate_hz,
         }
 
 
@@ -92,10 +133,16 @@ class Truth:
 
 
 def measure(
-    truth: Truth, channels: Sequence[Sensor], sensors: Sensors, rng: np.random.Generator
+    truth: Truth,
+    channels: Sequence[Sensor],
+    sensors: Sensors,
+    rng: np.random.Generator,
+    sensor_truth: dict[str, FloatArray] | None = None,
 ) -> dict[str, Measurement]:
-    """Every sensor channel (:func:`railobs.plants.channels.sensors_of`) over the run, by
-    channel name, their noise drawn in that order."""
+    """Every sensor channel (:func:`railobs.plants.channels.sensors_of`) a scenario's vehicle
+    carries over the run, by channel name, their noise drawn in that order. What a sensor's
+    own error truly was (the accelerometer's bias, ``accelerometer_bias_mps2``) goes into
+    ``sensor_truth``, on the truth's grid."""
     measured: dict[str, Measurement] = {}
     contacts = len(truth.contact_names)
     for sensor in channels:
@@ -118,6 +165,19 @@ def measure(
                 p.resolution_bar,
                 rng,
             )
+        elif sensor.kind == "accelerometer":
+            if sensors.accelerometer.present:
+                reading, bias = _accelerometer(
+                    truth.time_s, truth.state[:, i], sensors.accelerometer, rng
+                )
+                measured[sensor.channel] = reading
+                if sensor_truth is not None:
+                    sensor_truth[BIAS_NAME] = np.interp(truth.time_s, reading.time_s, bias)
+        elif sensor.kind == "radar":
+            if sensors.radar.present:
+                measured[sensor.channel] = _radar(
+                    truth.time_s, truth.state[:, i], sensors.radar, rng
+                )
         else:
             f = sensors.force
             force = (
@@ -176,3 +236,39 @@ def _encoder(
     return Measurement(
         times, _noisy_quantised(speed, encoder.noise_radps, encoder.resolution_radps, rng)
     )
+
+
+def _accelerometer(
+    time_s: FloatArray,
+    speed_mps: FloatArray,
+    accelerometer: AccelerometerSettings,
+    rng: np.random.Generator,
+) -> tuple[Measurement, FloatArray]:
+    """``dv/dt + b + n`` at its sample rate, and ``b``, a random walk from ``bias_mps2`` (the
+    track is level: the grade's pull is zero)."""
+    times = _sample_times(time_s, accelerometer.sample_rate_hz)
+    acceleration = np.interp(times, time_s, np.gradient(speed_mps, time_s))
+    step_std = accelerometer.bias_drift_mps2 / np.sqrt(accelerometer.sample_rate_hz)
+    bias = accelerometer.bias_mps2 + np.cumsum(rng.normal(0.0, step_std, times.size))
+    reading = _noisy_quantised(
+        acceleration + bias, accelerometer.noise_mps2, accelerometer.resolution_mps2, rng
+    )
+    return Measurement(times, reading), bias
+
+
+def _radar(
+    time_s: FloatArray, speed_mps: FloatArray, radar: RadarSettings, rng: np.random.Generator
+) -> Measurement:
+    """The ground speed with noise in proportion to it, missing over its dropouts."""
+    times = _sample_times(time_s, radar.sample_rate_hz)
+    speed = np.interp(times, time_s, speed_mps)
+    duration = float(times[-1] - times[0]) if times.size else 0.0
+    starts = np.sort(rng.uniform(0.0, duration, rng.poisson(radar.dropouts_per_s * duration)))
+    noise = rng.normal(0.0, 1.0, times.size) * (
+        radar.noise_share * np.abs(speed) + radar.noise_floor_mps
+    )
+    seen = np.ones(times.size, dtype=bool)
+    for start in starts:
+        seen &= ~((times >= start) & (times < start + radar.dropout_s))
+    values = np.round((speed + noise) / radar.resolution_mps) * radar.resolution_mps
+    return Measurement(times[seen], values[seen])

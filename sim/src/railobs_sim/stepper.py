@@ -62,6 +62,11 @@ class PlantStepper:
         """Take the plant inputs from here on from ``u`` (a closed-loop rig), not the scenario."""
         self._external = np.asarray(u, dtype=float)
 
+    @property
+    def demand_source(self) -> DemandSource:
+        """The scenario's demands through its controllers (whose reference may be replaced)."""
+        return self._source
+
     def applied_input(self) -> FloatArray:
         return self.plant.applied_input(self.x, self.u)
 
@@ -108,3 +113,4 @@ class PlantStepper:
         self.distance_m += 0.5 * float(speeds_mps) * self.step_s
         self.x = x
         self._steps += 1
+        self._source.reference.record_step()

@@ -14,12 +14,16 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
+from railobs.canbus.database import VALID_SUFFIX
 from railobs.canbus.protection import RAILOBS, Protection
 
 Signal = tuple[str, str]
 """``(frame name, signal name)`` in the DBC."""
 STD_SUFFIX = "Std"
 """An estimate's standard deviation goes in its value signal's name with this suffix."""
+VALID_CHANNEL_SUFFIX = "_valid"
+"""An estimate's valid flag (its value signal's ``Valid`` sibling), decoded, is its name with
+this suffix."""
 
 
 @dataclass(frozen=True)
@@ -89,6 +93,19 @@ class ChannelMap:
             if name == channel:
                 return signal
         return None
+
+    def outputs_as_inputs(self) -> ChannelMap:
+        """This map with the estimate signals, and each one's ``Valid`` sibling (as
+        ``<estimate>_valid``), as its inputs: what a controller on the gateway's frames
+        decodes."""
+        inputs: dict[Signal, str] = {}
+        for name, (frame, signal) in self.outputs.items():
+            inputs[(frame, signal)] = name
+            inputs[(frame, f"{signal}{VALID_SUFFIX}")] = f"{name}{VALID_CHANNEL_SUFFIX}"
+        return ChannelMap(
+            self.plant, inputs, {}, {}, self.conversions, self.std_frames, self.frame_order,
+            self.protections,
+        )  # fmt: skip
 
     def commands_as_inputs(self) -> ChannelMap:
         """This map with the command signals as its inputs: what the rig decodes."""

@@ -70,6 +70,7 @@ UNIT_FACTORS: Mapping[str, Mapping[str, float]] = {
     "rad/s": {"rad/s": 1.0, "rpm": math.pi / 30.0, "1/min": math.pi / 30.0,
               "deg/s": math.pi / 180.0},
     "m/s": {"m/s": 1.0, "km/h": 1.0 / 3.6, "kph": 1.0 / 3.6},
+    "m/s^2": {"m/s^2": 1.0, "m/s2": 1.0, "g": 9.80665},
     "N.m": {"N.m": 1.0, "Nm": 1.0, "N m": 1.0, "kN.m": 1000.0, "kNm": 1000.0},
     "N": {"N": 1.0, "kN": 1000.0},
     "bar": {"bar": 1.0, "kPa": 0.01, "MPa": 10.0, "Pa": 1e-5},

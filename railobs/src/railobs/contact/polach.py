@@ -272,6 +272,7 @@ POLACH_2005_DRY = FullScaleCondition(0.55, 0.40, 0.60, 1.00, 0.40)
 POLACH_2005_WET = FullScaleCondition(0.30, 0.40, 0.20, 0.30, 0.10)
 
 
+@functools.lru_cache(maxsize=4096)  # the simulator asks it of each contact at every stage
 def full_scale_coefficients(mu0: float) -> FullScaleCondition:
     """Polach's coefficients for a track of static friction ``mu0``.
 
@@ -281,7 +282,7 @@ def full_scale_coefficients(mu0: float) -> FullScaleCondition:
     the wet shape at its own level).
     """
     wet, dry = POLACH_2005_WET, POLACH_2005_DRY
-    share = float(np.clip((mu0 - wet.mu0) / (dry.mu0 - wet.mu0), 0.0, 1.0))
+    share = min(max((mu0 - wet.mu0) / (dry.mu0 - wet.mu0), 0.0), 1.0)
 
     def blend(wet_value: float, dry_value: float) -> float:
         return wet_value + share * (dry_value - wet_value)

@@ -8,6 +8,7 @@ name                      plants            what
 ``robust-lmi``            locomotive        paper 3: robust H-infinity vehicle-speed estimator
 ``mass-ekf``              locomotive        ours: vehicle speed with the train's mass learnt
 ``wheel-speed``           locomotive        paper 3's naive baseline, ``v = R omega``
+``axles-ekf``             four-axle         ours: vehicle speed from all axles, mass, bias
 ``pe-pi``                 braked-wheelset   paper 2: parameter estimator, PI feedback
 ``disturbance-kf``        braked-wheelset   paper 2: Kalman filter with friction disturbances
 ``open-loop``             all               the model without feedback (the baseline)
@@ -76,6 +77,12 @@ OBSERVERS: Mapping[str, ObserverKind] = {
         "railobs.observers.mass_ekf",
         "MassEkfTuning",
         "ours: vehicle speed from wheel speed and torque, the mass learnt while the wheels roll",
+    ),
+    "axles-ekf": ObserverKind(
+        ("four-axle",),
+        "railobs.observers.axles_ekf",
+        "AxlesEkfTuning",
+        "ours: vehicle speed from every axle that rolls and the accelerometer, the mass learnt",
     ),
     "pe-pi": ObserverKind(
         ("braked-wheelset",),

@@ -121,6 +121,9 @@ class Observer(abc.ABC):
     cell): where one is missing or stale the observer is given NaN for it, not its last value,
     and the step is not flagged ``INPUT_STALE`` for it."""
     measurement_names: tuple[str, ...] = ()
+    optional_measurement_names: tuple[str, ...] = ()
+    """Those of :attr:`measurement_names` from a sensor a vehicle may lack (a body's radar):
+    the step is not flagged ``MEASUREMENT_STALE`` for one missing."""
     estimate_names: tuple[str, ...] = ()
 
     wheel_load_n: float = 1.0
@@ -150,6 +153,10 @@ class Observer(abc.ABC):
             [name in self.optional_input_names for name in self.input_names], dtype=bool
         )
         self._every_measurement = np.ones(len(self.measurement_names), dtype=bool)
+        self._optional_measurements = np.array(
+            [name in self.optional_measurement_names for name in self.measurement_names],
+            dtype=bool,
+        )
         for shared in (
             self._all_valid,
             self._none_valid,
@@ -214,7 +221,8 @@ class Observer(abc.ABC):
             usable = self._every_measurement
             innovation, nis = self._correct(measurements, usable)
         elif usable.any():
-            health |= Health.MEASUREMENT_STALE
+            if not (usable | self._optional_measurements).all():
+                health |= Health.MEASUREMENT_STALE
             innovation = np.full(len(self.measurement_names), np.nan)
             innovation[usable], nis = self._correct(np.where(usable, measurements, 0.0), usable)
         else:

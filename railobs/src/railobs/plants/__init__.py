@@ -80,7 +80,7 @@ PLANTS: Mapping[str, PlantKind] = {
         four_axle.CHANNELS,
         full_scale=True,
         reference_speed="vehicle",
-        default_observer="open-loop",
+        default_observer="axles-ekf",
         main_metric="vehicle_speed_max_err_pct",
     ),
 }

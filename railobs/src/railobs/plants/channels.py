@@ -6,7 +6,8 @@ its states and inputs (the unit in each name's suffix) and declares here which
 of them are channels: the states its speed encoders measure (the wheels, then
 the reference: a roller; a locomotive has none), the inputs measured on the bus
 (motor torques, brake pressures), whether its wheel modules carry force-torque
-sensors (``creep_force_<contact>_n``, ``normal_force_<contact>_n``), the
+sensors (``creep_force_<contact>_n``, ``normal_force_<contact>_n``), whether its body may
+carry an accelerometer and a Doppler radar, the
 demand channels a scenario's ``[command]`` sets and which input each drives.
 The simulator's sensors, offline and live, the scenario's command keys, the
 slip control and a mapping's check of its channels all read it: adding a
@@ -18,7 +19,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal, Protocol
 
-SensorKind = Literal["wheel-encoder", "reference-encoder", "torque", "pressure", "force"]
+SensorKind = Literal[
+    "wheel-encoder", "reference-encoder", "torque", "pressure", "force", "accelerometer", "radar"
+]
+ACCELEROMETER_CHANNEL = "vehicle_acceleration_mps2"
+"""A body accelerometer's reading: the specific force along the track, ``dv/dt + g sin``
+of the grade, plus its bias."""
+RADAR_CHANNEL = "radar_speed_mps"
+"""A Doppler radar's ground speed."""
 DEMANDS = ("motor_torque_nm", "roller_torque_nm", "brake_pressure_bar")
 """Every demand channel a scenario's ``[command]`` can set."""
 
@@ -50,6 +58,9 @@ class PlantChannels:
     """Inputs the slip/slide control and the speed limiter act on, one per contact."""
     torque_controlled: bool
     """Whether the controlled inputs are torques (the speed limiter applies) or brake pressure."""
+    body_speed_state: int | None = None
+    """The vehicle-speed state a body's accelerometer and Doppler radar measure, where the
+    vehicle may carry them (a scenario says whether it does)."""
 
 
 class NamedPlant(Protocol):
@@ -79,4 +90,7 @@ def sensors_of(plant: NamedPlant) -> tuple[Sensor, ...]:
         for c, contact in enumerate(plant.contact_names):
             sensors.append(Sensor(f"creep_force_{contact}_n", "force", c))
             sensors.append(Sensor(f"normal_force_{contact}_n", "force", contacts + c))
+    if channels.body_speed_state is not None:
+        sensors.append(Sensor(ACCELEROMETER_CHANNEL, "accelerometer", channels.body_speed_state))
+        sensors.append(Sensor(RADAR_CHANNEL, "radar", channels.body_speed_state))
     return tuple(sensors)

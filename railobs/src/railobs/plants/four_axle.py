@@ -70,8 +70,10 @@ CHANNELS = PlantChannels(
     input_demand=(0, 0, 0, 0),
     controlled_inputs=(0, 1, 2, 3),
     torque_controlled=True,
+    body_speed_state=SPEED,
 )
-"""Each axle's speed sensor and motor torque; one torque demand drives all four motors."""
+"""Each axle's speed sensor and motor torque, and the body's optional accelerometer and
+radar; one torque demand drives all four motors."""
 BOGIE_END = np.array([1.0, -1.0, 1.0, -1.0])
 """``b_k``: +1 for the leading axle of a bogie."""
 FRONT_BOGIE = np.array([1.0, 1.0, -1.0, -1.0])
@@ -269,5 +271,6 @@ class FourAxlePlant:
         return x
 
     def true_corrections(self, x: FloatArray, told: Plant) -> dict[str, FloatArray]:
-        """None: no observer of this plant publishes a correction."""
-        return {}
+        """The train's mass, which ``axles-ekf`` learns."""
+        del told
+        return {"mass_kg": np.full(np.shape(x)[0], self.params.mass_kg)}

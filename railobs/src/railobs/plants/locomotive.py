@@ -103,7 +103,7 @@ def motor_torque_nm(
 ) -> float:
     """The torque the drive delivers for a command: clipped to its envelope."""
     limit = torque_limit_nm(omega_wheel_radps, params)
-    return float(np.clip(command_nm, -limit, limit))
+    return min(max(float(command_nm), -limit), limit)
 
 
 def torque_limit_nm(omega_wheel_radps: float, params: GearedVehicleParams) -> float:

@@ -5,6 +5,7 @@
     railobs-sim check SCENARIO...
     railobs-sim list
     railobs-sim rig SCENARIO [-i socketcan] [-c vcan0] [--speed 1.0] [--closed-loop] [--record LOG]
+    railobs-sim controller SCENARIO [-i socketcan] [-c vcan0]
 
 SCENARIO is a scenario file or the name of a shipped one (``paper1-case1``).
 """
@@ -15,9 +16,15 @@ import sys
 from collections.abc import Sequence
 
 from railobs.cli.dispatch import dispatch
-from railobs_sim.cli import check, list_scenarios, rig, run
+from railobs_sim.cli import check, controller, list_scenarios, rig, run
 
-COMMANDS = {"run": run, "check": check, "list": list_scenarios, "rig": rig}
+COMMANDS = {
+    "run": run,
+    "check": check,
+    "list": list_scenarios,
+    "rig": rig,
+    "controller": controller,
+}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -124,11 +124,13 @@ def _warn_about_rates(scenario: Scenario) -> None:
         "sensors.pressure": "RigBrake",
         "sensors.force": "RigForceWheel1",
     }
-    for key, rate_hz in scenario.settings.sensors.sample_rates_hz().items():
-        cycle_ms = database.get_message_by_name(bus_rates[key]).cycle_time
+    rates_hz = scenario.settings.sensors.sample_rates_hz()
+    for key, frame in bus_rates.items():  # the body's sensors have no frame on the rig's bus
+        rate_hz = rates_hz[key]
+        cycle_ms = database.get_message_by_name(frame).cycle_time
         if cycle_ms and abs(rate_hz * cycle_ms / 1000.0 - 1.0) > 1e-9:
             print(
                 f"rig: note: {scenario.name} samples {key} at {rate_hz:g} Hz; "
-                f"the bus carries it at {1000.0 / cycle_ms:g} Hz ({bus_rates[key]})",
+                f"the bus carries it at {1000.0 / cycle_ms:g} Hz ({frame})",
                 file=sys.stderr,
             )

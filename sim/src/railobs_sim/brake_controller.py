@@ -1,0 +1,224 @@
+"""A traction and brake controller on the gateway's estimate frames: the scenario's demands
+through its slide protection, acting only on what the gateway publishes, sent as ``Ctrl*``
+command frames to a closed-loop rig.
+
+It reads the estimates as a controller on the vehicle would: the vehicle speed and each
+axle's speed with their valid flags (``GwVehicleSpeed``, ``GwSpeed12/34``), each frame's
+counter and checksum checked by the same codec as everything else. While the vehicle speed
+is not valid, or has not been heard for :data:`STALE_S`, the reference falls back to the
+fastest axle whose own estimate is valid, its fall limited as the offline fastest-axle
+reference's (:mod:`railobs_sim.speed_reference`); with none, each axle's command factor is
+held. Commands go out at the slide control's period, by deadline.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import can
+import numpy as np
+
+from railobs.arrays import FloatArray
+from railobs.canbus.channels import VALID_CHANNEL_SUFFIX
+from railobs.canbus.codec import FrameDecoder, FrameEncoder
+from railobs.canbus.codec import Reading as FrameReading
+from railobs.canbus.ingest import ingest
+from railobs.canbus.mapping import BusMapping, shipped_mapping
+from railobs_sim.controllers import Reading
+from railobs_sim.demand import DemandSource
+from railobs_sim.scenario import Scenario
+
+STALE_S = 0.1
+"""An estimate older than this (simulated seconds) is not acted on."""
+
+
+@dataclass
+class ControllerReport:
+    """What the controller did, printed when it stops."""
+
+    received: int = 0
+    used: int = 0
+    rejected: Counter[str] = field(default_factory=Counter)
+    ignored: int = 0
+    """Frames of other nodes (the rig's sensors)."""
+    commands_sent: int = 0
+    periods: int = 0
+    on_estimates: int = 0
+    on_fallback: int = 0
+    held: int = 0
+    ended_by: str = "end of scenario"
+
+    def summary(self) -> str:
+        rejected = ", ".join(f"{r} {n}" for r, n in sorted(self.rejected.items())) or "0"
+        return (
+            f"controller: received {self.received} frames, used {self.used}, rejected "
+            f"{rejected}, of other nodes {self.ignored}; sent {self.commands_sent} commands "
+            f"over {self.periods} periods: on the estimates {self.on_estimates}, on the "
+            f"fastest axle {self.on_fallback}, held {self.held} ({self.ended_by})"
+        )
+
+
+class GatewayReference:
+    """The latest estimates heard on the bus, as a slide control's reference."""
+
+    def __init__(self, scenario: Scenario, clock: Callable[[], float]) -> None:
+        plant = scenario.plant
+        self._wheels = tuple(plant.state_names[i] for i in plant.channels.wheel_states)
+        self._radius = float(plant.wheel_speed_mps(np.ones(len(plant.state_names)))[0])
+        self._limit = scenario.settings.command.reference.deceleration_limit_mps2
+        self._clock = clock
+        self._latest: dict[str, tuple[float, float]] = {}
+        """Channel to ``(value, wall time heard)``."""
+        self._fallback: tuple[float, float] | None = None
+        self.source = "held"
+        """What the last reading came from: ``estimates``, ``fastest-axle`` or ``held``."""
+
+    def take(self, reading: FrameReading, wall_s: float) -> None:
+        for channel, value in zip(reading.channels, reading.values, strict=True):
+            self._latest[channel] = (float(value), wall_s)
+
+    def _valid(self, name: str, now: float) -> float:
+        value, heard = self._latest.get(name, (math.nan, -math.inf))
+        flag, _ = self._latest.get(name + VALID_CHANNEL_SUFFIX, (0.0, -math.inf))
+        return value if flag >= 0.5 and now - heard <= STALE_S else math.nan
+
+    def read(self, t_s: float, x: FloatArray | None) -> Reading:
+        del x
+        now = self._clock()
+        wheels = self._radius * np.array([self._valid(w, now) for w in self._wheels])
+        speed = self._valid("reference_speed_mps", now)
+        if math.isfinite(speed) and np.isfinite(wheels).all():
+            self._fallback, self.source = (t_s, speed), "estimates"
+            return Reading(speed, wheels, True)
+        if not np.isfinite(wheels).any():
+            self.source = "held"
+            return Reading(math.nan, wheels, False)
+        fastest = float(np.nanmax(wheels))
+        if self._fallback is not None:
+            last_s, last_mps = self._fallback
+            fastest = max(fastest, last_mps - self._limit * (t_s - last_s))
+        self._fallback, self.source = (t_s, fastest), "fastest-axle"
+        return Reading(fastest, np.where(np.isfinite(wheels), wheels, fastest), True)
+
+    def speed_mps(self) -> float:
+        """The vehicle speed last heard valid (NaN: none fresh)."""
+        return self._valid("reference_speed_mps", self._clock())
+
+    def record_step(self) -> None:
+        return None
+
+
+class BrakeController:
+    """The scenario's demands through its slide control on :class:`GatewayReference`."""
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        bus: can.BusABC,
+        *,
+        mapping: BusMapping | None = None,
+        speed: float = 1.0,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        """``speed``: simulated seconds per wall second, the rig's (a rig run slower keeps the
+        demands' and the slide control's times its own)."""
+        if not speed > 0:
+            raise ValueError(f"--speed must be above 0, not {speed}")
+        mapping = shipped_mapping() if mapping is None else mapping
+        self._speed = speed
+        channel_map = mapping.plants[scenario.plant.name]
+        self._scenario = scenario
+        self._bus = bus
+        self._wall_clock = clock
+        self._decoder = FrameDecoder(mapping.database, channel_map.outputs_as_inputs())
+        self._estimate_frames = {frame for frame, _ in channel_map.outputs.values()}
+        self._encoder = FrameEncoder(mapping.database, channel_map.protections)
+        self._commands: dict[str, dict[str, int]] = {}
+        for k, name in enumerate(scenario.plant.input_names):
+            if name in channel_map.commands:
+                frame, signal = channel_map.commands[name]
+                self._commands.setdefault(frame, {})[signal] = k
+        self._conversions = {
+            signal: channel_map.conversion(signal) for signal in channel_map.commands.values()
+        }
+        self.reference = GatewayReference(scenario, self._clock)
+        self._source = DemandSource(scenario)
+        self._source.reference = self.reference
+        self.report = ControllerReport()
+
+    def _clock(self) -> float:
+        """Simulated time: the wall clock at the rig's speed."""
+        return self._speed * self._wall_clock()
+
+    def run(self, should_stop: Callable[[], bool] = lambda: False) -> ControllerReport:
+        """Until the scenario's end, a stop (its speed heard below standstill once braking),
+        or ``should_stop``."""
+        settings = self._scenario.settings
+        period = self._source.period_s
+        start = self._clock()
+        deadline = start + period
+        stopped_since: float | None = None
+        while not should_stop():
+            now = self._clock()
+            if now < deadline:
+                self._receive(deadline - now)
+                continue
+            t_s = deadline - start
+            if t_s > settings.scenario.duration_s:
+                break
+            self._command(t_s)
+            deadline += period
+            speed = self.reference.speed_mps()
+            if settings.simulation.stop_at_standstill and speed < max(
+                settings.simulation.standstill_speed_mps, 0.1
+            ):
+                stopped_since = stopped_since if stopped_since is not None else t_s
+                if t_s - stopped_since > 0.5:
+                    self.report.ended_by = "standstill"
+                    break
+            else:
+                stopped_since = None
+        else:
+            self.report.ended_by = "signal"
+        return self.report
+
+    def _receive(self, timeout_s: float) -> None:
+        message = self._bus.recv(timeout=min(timeout_s / self._speed, 0.05))
+        if message is None:
+            return
+        self.report.received += 1
+        now = self._clock()
+        result = ingest(self._decoder, message, now)
+        if isinstance(result, FrameReading):
+            if result.channels:
+                self.reference.take(result, now)
+                self.report.used += 1
+            else:
+                self.report.ignored += 1
+        elif result.frame in self._estimate_frames:
+            self.report.rejected[result.reason.value] += 1
+        else:
+            self.report.ignored += 1
+
+    def _command(self, t_s: float) -> None:
+        u = self._source(t_s, np.full(len(self._scenario.plant.state_names), math.nan))
+        self.report.periods += 1
+        source = self.reference.source
+        if source == "estimates":
+            self.report.on_estimates += 1
+        elif source == "fastest-axle":
+            self.report.on_fallback += 1
+        else:
+            self.report.held += 1
+        for frame, signals in self._commands.items():
+            values = {
+                signal: self._conversions[(frame, signal)].to_signal(float(u[k]))
+                for signal, k in signals.items()
+            }
+            frame_id, data = self._encoder.encode(frame, values)
+            self._bus.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
+            self.report.commands_sent += 1
