@@ -209,6 +209,7 @@ class RigEmulator:
             burst = []  # every frame due at this instant, sent back to back
             while due and due[0][0] == t_s:
                 burst.append(heapq.heappop(due)[1:])
+            self._drain_commands()  # a late rig waits for nothing: take what has come
             if not self._advance_to(t_s):
                 report.ended_by = "standstill"
                 break
@@ -236,7 +237,7 @@ class RigEmulator:
         return report
 
     def _drain_commands(self) -> None:
-        """Count the command frames the kernel still holds at the end: they arrived in time."""
+        """Take every command frame the kernel holds now (at the end: they arrived in time)."""
         if self._commands is None:
             return
         while (received := self._bus.recv(timeout=0.0)) is not None:

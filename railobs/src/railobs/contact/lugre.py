@@ -32,6 +32,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from railobs.arrays import FloatArray
+from railobs.contact.lugre_kernel import lumped_point
 
 
 @dataclass(frozen=True)
@@ -59,6 +60,17 @@ class LuGreParams:
     bristle creeps at a rate ``sigma0 v_eps / h`` instead of holding a force
     above ``h`` when the friction level falls.
     """
+
+    def kernel_constants(self) -> tuple[float, float, float, float, float, float]:
+        """``sigma0, sigma1, sigma2, v_s, gamma, v_eps``: the compiled point's parameters."""
+        return (
+            self.sigma0_per_m,
+            self.sigma1_s_per_m,
+            self.sigma2_s_per_m,
+            self.stribeck_velocity_mps,
+            self.stribeck_exponent,
+            self.regularisation_velocity_mps,
+        )
 
 
 def slip_magnitude_mps(relative_velocity_mps: ArrayLike, params: LuGreParams) -> FloatArray:
@@ -121,30 +133,14 @@ class LumpedContact:
 def lumped_contact(
     relative_velocity_mps: float, bristle_m: float, mu_s: float, mu_c: float, params: LuGreParams
 ) -> LumpedContact:
-    """The lumped model at ``(vr, p)`` under a friction from ``mu_s`` (stick) to ``mu_c``."""
-    vr, p = relative_velocity_mps, bristle_m
-    magnitude = float(slip_magnitude_mps(vr, params))
-    ratio = (magnitude / params.stribeck_velocity_mps) ** params.stribeck_exponent
-    h = mu_c + (mu_s - mu_c) * np.exp(-ratio)
-    f = magnitude / h
-    pdot = vr - params.sigma0_per_m * f * p
-    dmagnitude_dvr = vr / magnitude
-    dh_dvr = (
-        -(mu_s - mu_c) * np.exp(-ratio) * params.stribeck_exponent * ratio / magnitude
-    ) * dmagnitude_dvr
-    df_dvr = dmagnitude_dvr / h - magnitude * dh_dvr / (h * h)
-    dpdot_dvr = 1.0 - params.sigma0_per_m * p * df_dvr
-    dpdot_dp = -params.sigma0_per_m * f
+    """The lumped model at ``(vr, p)`` under a friction from ``mu_s`` (stick) to ``mu_c``
+    (:func:`railobs.contact.lugre_kernel.lumped_point`)."""
     return LumpedContact(
-        bristle_rate_mps=float(pdot),
-        adhesion=float(
-            params.sigma0_per_m * p + params.sigma1_s_per_m * pdot + params.sigma2_s_per_m * vr
-        ),
-        dpdot_dvr=float(dpdot_dvr),
-        dpdot_dp=float(dpdot_dp),
-        dadhesion_dvr=float(params.sigma1_s_per_m * dpdot_dvr + params.sigma2_s_per_m),
-        dadhesion_dp=float(params.sigma0_per_m + params.sigma1_s_per_m * dpdot_dp),
-    )
+        *lumped_point(
+            float(relative_velocity_mps), float(bristle_m), float(mu_s), float(mu_c),
+            *params.kernel_constants(),
+        )
+    )  # fmt: skip
 
 
 def quasi_static_force(

@@ -167,6 +167,7 @@ class AxlesEkf(Observer):
     )
     snapshot_attributes = (
         "_axles",
+        "_forces_n",
         "_xv",
         "_pv",
         "_rolling_s",
@@ -198,9 +199,12 @@ class AxlesEkf(Observer):
         self._z_omega = tuning.wheel_speed_noise_radps**2
         self._gate = float(chi2.ppf(1.0 - tuning.gate_false_alarm, df=1))
         omega = initial_speed_mps / self._radius
-        self._axles = _AxleFilters(
-            np.column_stack((np.full(AXLES, omega), np.zeros(AXLES))),
-            np.tile(np.diag([self._z_omega, 1.0]), (AXLES, 1, 1)),
+        self._torques_nm = np.zeros(AXLES)
+        self._set_axles(
+            _AxleFilters(
+                np.column_stack((np.full(AXLES, omega), np.zeros(AXLES))),
+                np.tile(np.diag([self._z_omega, 1.0]), (AXLES, 1, 1)),
+            )
         )
         theta_std = mass_ratio_std(settings.uncertainty.mass_std_rel)
         self._xv = np.array([initial_speed_mps, 1.0, 0.0, 0.0])
@@ -212,7 +216,6 @@ class AxlesEkf(Observer):
                 tuning.accelerometer_bias_std_mps2**2,
             ]
         )
-        self._torques_nm = np.zeros(AXLES)
         self._acceleration_mps2 = math.nan
         self._rolling_s = np.zeros(AXLES)
         self._moved_mps = np.zeros(AXLES)
@@ -239,9 +242,13 @@ class AxlesEkf(Observer):
     # -- the axles -----------------------------------------------------------------------
 
     def creep_forces_n(self) -> FloatArray:
-        """``F_k = (n_g T_k - J alpha_k) / R``."""
-        return np.asarray(
-            (self._gear * self._torques_nm - self._inertia * self._axles.x[:, 1]) / self._radius
+        """``F_k = (n_g T_k - J alpha_k) / R``, as of the axle filters' last step."""
+        return self._forces_n
+
+    def _set_axles(self, axles: _AxleFilters) -> None:
+        self._axles = axles
+        self._forces_n = np.asarray(
+            (self._gear * self._torques_nm - self._inertia * axles.x[:, 1]) / self._radius
         )
 
     def _predict(self, dt_s: float, inputs: FloatArray) -> None:
@@ -251,9 +258,11 @@ class AxlesEkf(Observer):
         phi = np.array([[1.0, dt_s], [0.0, 1.0]])
         q = self._q_alpha * np.array([[dt_s**3 / 3.0, dt_s**2 / 2.0], [dt_s**2 / 2.0, dt_s]])
         x = self._axles.x
-        self._axles = _AxleFilters(
-            np.column_stack((x[:, 0] + dt_s * x[:, 1], x[:, 1])),
-            phi @ self._axles.p @ phi.T + q,
+        self._set_axles(
+            _AxleFilters(
+                np.column_stack((x[:, 0] + dt_s * x[:, 1], x[:, 1])),
+                phi @ self._axles.p @ phi.T + q,
+            )
         )
         self._predict_vehicle(dt_s)
 
@@ -336,7 +345,7 @@ class AxlesEkf(Observer):
             x[k] = x[k] + gain * innovation[k]
             i_kh = np.eye(2) - np.outer(gain, [1.0, 0.0])
             p[k] = i_kh @ p[k] @ i_kh.T + self._z_omega * np.outer(gain, gain)
-        self._axles = _AxleFilters(x, p)
+        self._set_axles(_AxleFilters(x, p))
 
     def _force_variance_n2(self) -> float:
         """The variance of ``sum F_k``: each axle's torque noise and acceleration's."""
@@ -453,9 +462,8 @@ class AxlesEkf(Observer):
 
     def _update_friction(self) -> None:
         """Each sliding axle's ``mu_0`` from the steady LuGre law (module docstring)."""
-        std = self._std()
         slip_mps = self._radius * self._axles.x[:, 0] - float(self._xv[0])
-        slip_std_mps = std[SLIPS]
+        slip_std_mps = self._slip_std_mps()
         adhesion = self.creep_forces_n() / self._normal_forces_n()
         friction = self._params.friction
         sliding = (np.abs(slip_mps) > GATE_SIGMA * slip_std_mps) & (
@@ -513,6 +521,12 @@ class AxlesEkf(Observer):
             )
         )
 
+    def _slip_std_mps(self) -> FloatArray:
+        """Each axle's slip velocity's sigma: the vehicle speed's and its own speed's."""
+        return np.hypot(
+            math.sqrt(float(self._pv[0, 0])), self._radius * np.sqrt(self._axles.p[:, 0, 0])
+        )
+
     def _std(self) -> FloatArray:
         """``sigma_v`` from ``P_v`` (the rolling axles' creep is in it, as their noise); each
         axle's speed from its filter, its slip from both, its force from its acceleration's
@@ -520,7 +534,7 @@ class AxlesEkf(Observer):
         t = self._tuning
         vehicle = math.sqrt(float(self._pv[0, 0]))
         omega = np.sqrt(self._axles.p[:, 0, 0])
-        slip = np.hypot(vehicle, self._radius * omega)
+        slip = self._slip_std_mps()
         force = np.hypot(
             self._inertia / self._radius * np.sqrt(self._axles.p[:, 1, 1]),
             self._gear * t.torque_noise_nm / self._radius,
@@ -546,7 +560,7 @@ class AxlesEkf(Observer):
             return
         x = self._axles.x.copy()
         x[axles, 0], x[axles, 1] = measurements[:AXLES][axles], 0.0
-        self._axles = _AxleFilters(x, self._axles.p)
+        self._set_axles(_AxleFilters(x, self._axles.p))
         if usable[AXLES]:
             speed = float(measurements[AXLES])
         else:

@@ -32,21 +32,21 @@ each bogie unloads, the loads sum to ``M g``. Since each ``F_x,k`` is linear in 
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from railobs.arrays import FloatArray
 from railobs.config import bounds
-from railobs.contact.lugre import LumpedContact, lumped_contact
 from railobs.contact.polach import full_scale_coefficients
 from railobs.plants.base import MAX_FRICTION, Plant, row_by_row
 from railobs.plants.channels import PlantChannels
+from railobs.plants.four_axle_kernel import rates_and_jacobian
 from railobs.plants.locomotive import (
     GRAVITY_MPS2,
     GearedVehicleParams,
     motor_torque_nm,
-    torque_slope,
 )
 from railobs.resistance import DavisResistance
 
@@ -115,38 +115,22 @@ class FourAxleParams(GearedVehicleParams):
     def resistance(self) -> DavisResistance:
         return DavisResistance(self.mass_kg, AXLES, self.frontal_area_m2)
 
-
-@dataclass(frozen=True)
-class _Contacts:
-    """The four contacts at one state: per unit load, the loads, and the forces."""
-
-    unit: tuple[LumpedContact, ...]
-    normal_force_n: FloatArray
-    force_n: FloatArray
-    effort_n: float
-    denominator: float
-    """``1 - sum a_k c_k``."""
-
-
-def _contacts(x: FloatArray, mu0: FloatArray, params: FourAxleParams) -> _Contacts:
-    """LuGre at each axle (``mu_c = A(mu0_k) mu0_k``), loads shifted by the effort."""
-    radius = params.wheel_radius_m
-    unit = tuple(
-        lumped_contact(
-            radius * float(x[k]) - float(x[SPEED]),
-            float(x[BRISTLES][k]),
-            float(mu0[k]),
-            full_scale_coefficients(float(mu0[k])).friction_ratio_A * float(mu0[k]),
-            params.friction,
+    @functools.cached_property
+    def kernel_constants(self) -> FloatArray:
+        """:func:`.four_axle_kernel.rates_and_jacobian`'s constants."""
+        return np.array(
+            [
+                self.wheel_radius_m,
+                self.wheel_inertia_kgm2(),
+                self.mass_kg,
+                self.gear_ratio,
+                self.static_axle_load_n(),
+                *self.load_shift(),
+                *self.friction.kernel_constants(),
+                self.drive.max_torque_nm,
+                self.drive.max_power_w,
+            ]
         )
-        for k in range(AXLES)
-    )
-    adhesion = np.array([c.adhesion for c in unit])
-    shift = params.load_shift()
-    denominator = 1.0 - float(adhesion @ shift)
-    effort = params.static_axle_load_n() * float(adhesion.sum()) / denominator
-    normal = params.static_axle_load_n() + shift * effort
-    return _Contacts(unit, normal, adhesion * normal, effort, denominator)
 
 
 def motor_torques_nm(
@@ -161,51 +145,48 @@ def motor_torques_nm(
     )
 
 
+def _evaluate(
+    x: FloatArray, u: FloatArray, mu0: FloatArray, params: FourAxleParams
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """The kernel's ``(dx/dt, Jacobian, a_k, F_z,k)`` (:mod:`.four_axle_kernel`): LuGre at
+    each axle, ``mu_c = A(mu0_k) mu0_k``, loads shifted by the effort."""
+    mu_s = np.asarray(mu0, dtype=float)
+    resistance = params.resistance()
+    speed = float(x[SPEED])
+    return rates_and_jacobian(
+        np.asarray(x, dtype=float),
+        np.asarray(u, dtype=float),
+        mu_s,
+        _coulomb_friction(tuple(mu_s.tolist())),
+        resistance.force_n(speed),
+        resistance.slope_n_per_mps(speed),
+        params.kernel_constants,
+    )
+
+
+@functools.lru_cache(maxsize=256)
+def _coulomb_friction(mu0: tuple[float, ...]) -> FloatArray:
+    """``mu_c = A(mu0) mu0`` per contact (the track's friction changes only now and then)."""
+    return np.array([full_scale_coefficients(m).friction_ratio_A * m for m in mu0])
+
+
 def derivative(x: FloatArray, u: FloatArray, mu0: FloatArray, params: FourAxleParams) -> FloatArray:
     """``dx/dt`` for the motor torque commands ``u`` (N m per motor)."""
-    contacts = _contacts(x, mu0, params)
-    torques = motor_torques_nm(u, x[:AXLES], params)
-    rate = np.empty(2 * AXLES + 2)
-    rate[:AXLES] = (
-        params.gear_ratio * torques - params.wheel_radius_m * contacts.force_n
-    ) / params.wheel_inertia_kgm2()
-    resistance = params.resistance().force_n(float(x[SPEED]))
-    rate[SPEED] = (contacts.effort_n - resistance) / params.mass_kg
-    rate[DISTANCE] = x[SPEED]
-    rate[BRISTLES] = [c.bristle_rate_mps for c in contacts.unit]
-    return rate
+    return _evaluate(x, u, mu0, params)[0]
 
 
 def jacobian(x: FloatArray, u: FloatArray, mu0: FloatArray, params: FourAxleParams) -> FloatArray:
     """``d(dx/dt)/dx``, analytic: each contact's ``a_k`` depends on its ``omega_k``, ``v`` and
     ``p_k``; the effort's ``dF = sum_k F_z,k da_k / (1 - sum a c)`` moves every load."""
-    contacts = _contacts(x, mu0, params)
-    radius, inertia, mass = params.wheel_radius_m, params.wheel_inertia_kgm2(), params.mass_kg
-    n = 2 * AXLES + 2
-    # d a_k / dx: through vr_k = R omega_k - v and through p_k
-    da = np.zeros((AXLES, n))
-    for k, c in enumerate(contacts.unit):
-        da[k, k] = c.dadhesion_dvr * radius
-        da[k, SPEED] = -c.dadhesion_dvr
-        da[k, BRISTLES.start + k] = c.dadhesion_dp
-    adhesion = np.array([c.adhesion for c in contacts.unit])
-    d_effort = contacts.normal_force_n @ da / contacts.denominator
-    d_force = contacts.normal_force_n[:, None] * da + np.outer(
-        adhesion * params.load_shift(), d_effort
-    )
-    jac = np.zeros((n, n))
-    jac[:AXLES] = -radius * d_force / inertia
-    for k in range(AXLES):
-        jac[k, k] += params.gear_ratio * torque_slope(float(u[k]), float(x[k]), params) / inertia
-    jac[SPEED] = d_effort / mass
-    jac[SPEED, SPEED] -= params.resistance().slope_n_per_mps(float(x[SPEED])) / mass
-    jac[DISTANCE, SPEED] = 1.0
-    for k, c in enumerate(contacts.unit):
-        row = BRISTLES.start + k
-        jac[row, k] = c.dpdot_dvr * radius
-        jac[row, SPEED] = -c.dpdot_dvr
-        jac[row, row] = c.dpdot_dp
-    return jac
+    return _evaluate(x, u, mu0, params)[1]
+
+
+def _forces(
+    x: FloatArray, mu0: FloatArray, params: FourAxleParams
+) -> tuple[FloatArray, FloatArray]:
+    """Each axle's creep force and load at ``x`` (the torques do not enter them)."""
+    _, _, adhesion, normal = _evaluate(x, np.zeros(AXLES), mu0, params)
+    return adhesion * normal, normal
 
 
 @dataclass(frozen=True)
@@ -225,18 +206,17 @@ class FourAxlePlant:
     def linearise(
         self, x: FloatArray, u: FloatArray, mu0: FloatArray
     ) -> tuple[FloatArray, FloatArray]:
-        return derivative(x, u, mu0, self.params), jacobian(x, u, mu0, self.params)
+        rate, jac, _, _ = _evaluate(x, u, mu0, self.params)
+        return rate, jac
 
     def applied_input(self, x: FloatArray, u: FloatArray) -> FloatArray:
         return motor_torques_nm(u, x[:AXLES], self.params)
 
     def creep_force_n(self, x: FloatArray, mu0: FloatArray) -> FloatArray:
-        return row_by_row(lambda state, mu: _contacts(state, mu, self.params).force_n, x, mu0)
+        return row_by_row(lambda state, mu: _forces(state, mu, self.params)[0], x, mu0)
 
     def normal_force_n(self, x: FloatArray, mu0: FloatArray) -> FloatArray:
-        return row_by_row(
-            lambda state, mu: _contacts(state, mu, self.params).normal_force_n, x, mu0
-        )
+        return row_by_row(lambda state, mu: _forces(state, mu, self.params)[1], x, mu0)
 
     def contact_positions_m(self) -> FloatArray:
         return self.params.axle_positions_m()

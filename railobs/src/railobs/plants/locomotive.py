@@ -32,6 +32,7 @@ from railobs.contact.lugre import LuGreParams, lumped_contact
 from railobs.contact.polach import FullScaleContact, full_scale_coefficients
 from railobs.plants.base import MAX_FRICTION, Plant, constant_per_contact, row_by_row
 from railobs.plants.channels import PlantChannels
+from railobs.plants.drive_kernel import envelope
 from railobs.resistance import DavisResistance
 
 STATE_NAMES = ("omega_wheel_radps", "vehicle_speed_mps", "bristle_m")
@@ -101,16 +102,19 @@ class LocomotiveParams(GearedVehicleParams):
 def motor_torque_nm(
     command_nm: float, omega_wheel_radps: float, params: GearedVehicleParams
 ) -> float:
-    """The torque the drive delivers for a command: clipped to its envelope."""
-    limit = torque_limit_nm(omega_wheel_radps, params)
-    return min(max(float(command_nm), -limit), limit)
+    """The torque the drive delivers for a command: clipped to its envelope
+    (:func:`railobs.plants.drive_kernel.envelope`)."""
+    return _envelope(command_nm, omega_wheel_radps, params)[0]
 
 
-def torque_limit_nm(omega_wheel_radps: float, params: GearedVehicleParams) -> float:
-    """The most the drive delivers at a wheel speed: ``min(T_max, P_max / |omega_m|)``."""
-    omega_motor = abs(params.gear_ratio * omega_wheel_radps)
+def _envelope(
+    command_nm: float, omega_wheel_radps: float, params: GearedVehicleParams
+) -> tuple[float, float]:
     drive = params.drive
-    return min(drive.max_torque_nm, drive.max_power_w / max(omega_motor, 1e-9))
+    return envelope(
+        float(command_nm), float(omega_wheel_radps), params.gear_ratio, drive.max_torque_nm,
+        drive.max_power_w,
+    )  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -185,16 +189,7 @@ def jacobian(x: FloatArray, u: FloatArray, mu0: FloatArray, params: LocomotivePa
 
 def torque_slope(command_nm: float, omega_wheel_radps: float, params: GearedVehicleParams) -> float:
     """``dT/domega`` of the envelope: nonzero only where the power limit clips the command."""
-    limit = torque_limit_nm(omega_wheel_radps, params)
-    if abs(command_nm) <= limit or limit >= params.drive.max_torque_nm:
-        return 0.0
-    # T = sgn(cmd) P / (n_g |omega|)  =>  dT/domega = -sgn(cmd) sgn(omega) P / (n_g omega^2)
-    return float(
-        -np.sign(command_nm)
-        * np.sign(omega_wheel_radps)
-        * params.drive.max_power_w
-        / (params.gear_ratio * omega_wheel_radps**2)
-    )
+    return _envelope(command_nm, omega_wheel_radps, params)[1]
 
 
 @dataclass(frozen=True)
