@@ -413,10 +413,26 @@ def target_pairs(group: str) -> None:
     )
 
 
-SECTIONS = ("target", "ekf-pe", "observers")
+def four_axle(group_base: int) -> None:
+    """axles-ekf on the four-axle vehicle's rig (paper 3's braking case on four axles) at
+    500 Hz and 1 kHz, each against a bare loop beside the same rig."""
+    scenario = "four-axle-case2"
+    where = [(scenario, GROUP.format(group_base), PORT)]
+    for rate in (500.0, 1000.0):
+        figures = {}
+        for kind in ("bare", "loop"):
+            with rigs(where):
+                run = Run(kind, rate, where[0][1], scenario, ("axles-ekf",))
+                (figures[kind],) = children([run])
+        print(f"  axles-ekf, {rate:.0f} Hz, idle host: bare loop beside the rig: "
+              f"{describe_bare(figures['bare'])}")  # fmt: skip
+        print(f"    gateway: {describe_gateway(figures['loop'], figures['bare'], rate)}")
+
+
+SECTIONS = ("target", "ekf-pe", "observers", "four-axle")
 """What ``main`` measures (the command line may name some): the target pairs; ekf-pe
 alone at 500 Hz and 1 kHz, idle and loaded, with a receive thread too; several observers in
-one gateway and the three plants alone and at once."""
+one gateway and the three plants alone and at once; axles-ekf beside the four-axle rig."""
 
 
 def main(sections: Sequence[str]) -> None:
@@ -444,6 +460,9 @@ def main(sections: Sequence[str]) -> None:
         print(" several observers:")
         several_observers(GROUP.format(30))
         three_plants(40)
+    if "four-axle" in sections:
+        print(" the four-axle vehicle:")
+        four_axle(50)
 
 
 if __name__ == "__main__":

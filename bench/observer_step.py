@@ -38,6 +38,7 @@ OTHERS = (
     ("pe-pi", "paper2-wet-80"),
     ("mass-ekf", "paper3-case2"),
     ("wheel-speed", "paper3-case2"),
+    ("axles-ekf", "brake-test-wet-60"),
 )
 """Every other observer, timed on its plant's scenario for the tick budget."""
 

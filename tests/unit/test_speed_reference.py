@@ -116,3 +116,17 @@ def test_a_reference_source_with_a_typo_is_refused_with_its_key() -> None:
     document["command"]["reference"]["source"] = "estimate"
     with pytest.raises(ConfigError, match=r"command\.reference\.source"):
         parse_scenario(document, source="typo.toml")
+
+
+def test_the_brake_sweep_draws_stops_that_meet_their_stretch_the_same_for_a_seed() -> None:
+    from railobs_sim.brake_sweep import COASTING_S, brake_variations
+
+    first, again = brake_variations(6, 11), brake_variations(6, 11)
+    assert [v.document for v in first] == [v.document for v in again]
+    for variation in first:
+        scenario = parse_scenario(variation.document, source=variation.document["scenario"]["name"])
+        braking_at_m = scenario.settings.initial.speed_mps * COASTING_S
+        start_m = variation.document["track"]["distance_m"][1]
+        assert braking_at_m <= start_m <= braking_at_m + 60.0
+        assert 0.03 <= min(variation.document["track"]["mu0"]) <= 0.10
+    assert {v.parameters["accelerometer"] for v in first} == {"yes", "no"}

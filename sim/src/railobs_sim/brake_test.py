@@ -14,7 +14,10 @@ is scored:
   speed while it moved (a wheel flat in the making);
 - ``vehicle_speed_valid_share``, ``vehicle_speed_max_err_kmh``: the share of the stop (from
   the first braking command) the reference's vehicle speed was valid, and its largest error
-  then; ``vehicle_speed_max_err_pct`` the same relative to the speed, above 10 km/h.
+  then; ``vehicle_speed_max_err_pct`` the same relative to the speed, above 10 km/h;
+  ``vehicle_speed_coverage`` and ``vehicle_speed_beyond_3sigma``: for a reference with a
+  sigma (the estimates), the share of its valid samples within ``+-2 sigma`` of the truth
+  and beyond ``3 sigma``.
 """
 
 from __future__ import annotations
@@ -49,6 +52,11 @@ class BrakeResult:
     vehicle_speed_valid_share: float
     vehicle_speed_max_err_kmh: float | None
     vehicle_speed_max_err_pct: float | None
+    vehicle_speed_coverage: float | None
+    """The share of the stop whose true speed was within the reference's ``+-2 sigma``
+    (None: a reference that publishes no sigma)."""
+    vehicle_speed_beyond_3sigma: float | None
+    """The share of its valid samples more than three of its sigmas off."""
 
 
 @dataclass(frozen=True)
@@ -59,6 +67,8 @@ class BrakeRun:
     reference_time_s: FloatArray
     reference_speed_mps: FloatArray
     """The vehicle speed the control acted on (NaN where it was not valid)."""
+    reference_std_mps: FloatArray
+    """Its published standard deviation (NaN for a reference that publishes none)."""
 
 
 def with_reference(scenario: Scenario, source: str) -> Scenario:
@@ -84,6 +94,7 @@ def brake_test(scenario: Scenario) -> tuple[dict[str, BrakeResult], dict[str, Br
             vehicle_speed_valid_share=valid_share,
             vehicle_speed_max_err_kmh=error_kmh,
             vehicle_speed_max_err_pct=error_pct,
+            **_calibration(braked),
         )
     return results, runs
 
@@ -94,20 +105,19 @@ def as_json(results: dict[str, BrakeResult]) -> dict[str, dict[str, float | None
 
 def _run(scenario: Scenario) -> BrakeRun:
     run, reference = simulate_in_loop(scenario)
-    time_s, speed = _reference_series(reference, run)
-    return BrakeRun(run, time_s, speed)
+    return BrakeRun(run, *_reference_series(reference, run))
 
 
-def _reference_series(reference: Reference, run: Run) -> tuple[FloatArray, FloatArray]:
+def _reference_series(reference: Reference, run: Run) -> tuple[FloatArray, FloatArray, FloatArray]:
     if isinstance(reference, EstimatedReference):
         index = reference.observer.estimate_names.index("reference_speed_mps")
         times = np.array([e.time_s for e in reference.log])
         speeds = np.array([e.values[index] if e.valid[index] else np.nan for e in reference.log])
-        return times, speeds
+        return times, speeds, np.array([e.std[index] for e in reference.log])
     if isinstance(reference, AxleReference):
         logged = np.array(reference.log).reshape(-1, 2)
-        return logged[:, 0], logged[:, 1]
-    return run.time_s, run.reference_speed_mps
+        return logged[:, 0], logged[:, 1], np.full(len(logged), np.nan)
+    return run.time_s, run.reference_speed_mps, np.full(run.time_s.size, np.nan)
 
 
 def _braking_start(run: Run) -> int:
@@ -158,3 +168,22 @@ def _reference_error(braked: BrakeRun) -> tuple[float, float | None, float | Non
         return share, None, None
     error = np.abs(braked.reference_speed_mps[counted] - truth[counted])
     return share, float(error.max() * KMH_PER_MPS), float(100.0 * (error / truth[counted]).max())
+
+
+def _calibration(braked: BrakeRun) -> dict[str, float | None]:
+    """``vehicle_speed_coverage`` and ``vehicle_speed_beyond_3sigma`` over the stop."""
+    run, sigma = braked.run, braked.reference_std_mps
+    truth = np.interp(braked.reference_time_s, run.time_s, run.reference_speed_mps)
+    stop = (truth > MOVING_MPS) & (
+        braked.reference_time_s >= float(run.time_s[_braking_start(run)])
+    )
+    if not np.isfinite(sigma[stop]).any():
+        return {"vehicle_speed_coverage": None, "vehicle_speed_beyond_3sigma": None}
+    valid = stop & np.isfinite(braked.reference_speed_mps)
+    if not valid.any():
+        return {"vehicle_speed_coverage": None, "vehicle_speed_beyond_3sigma": None}
+    error = np.abs(braked.reference_speed_mps - truth)[valid]
+    return {
+        "vehicle_speed_coverage": float(np.mean(error <= 2.0 * sigma[valid])),
+        "vehicle_speed_beyond_3sigma": float(np.mean(error > 3.0 * sigma[valid])),
+    }

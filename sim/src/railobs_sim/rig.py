@@ -43,6 +43,7 @@ from railobs_sim.scenario import Scenario
 from railobs_sim.stepper import PlantStepper
 
 COMMAND_TIMEOUT_S = 0.1
+"""Plant seconds without a command after which the commanded inputs are zero."""
 LATE_S = 0.001
 SPIN_S = 0.0003
 """How long before a deadline the wait stops sleeping and spins on the clock."""
@@ -247,7 +248,9 @@ class RigEmulator:
         stepper = self._stepper
         while stepper.t_s < t_s - 1e-12:
             if self._commands is not None:
-                stale = self._clock() - self._command_wall_s > COMMAND_TIMEOUT_S
+                # in plant time: a rig run slower waits as much longer for its controller
+                since_s = (self._clock() - self._command_wall_s) * self._speed
+                stale = since_s > COMMAND_TIMEOUT_S
                 stepper.command(np.zeros_like(self._command) if stale else self._command)
             stepper.step()
             self._sensors.record_step()

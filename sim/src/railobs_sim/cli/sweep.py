@@ -2,6 +2,7 @@
 
     railobs sweep [--plant P ...] [--cases N] [--seed S] [--jobs J] [--radau]
                   [--markdown FILE] [--json FILE] [--figures DIR]
+    railobs sweep --brake-tests [--cases N] [--seed S] [--jobs J] [--markdown FILE]
 
 The variations are :mod:`railobs_sim.sweep`'s. For each observer and metric
 the summary gives the worst case, the 95th percentile and the median (for a
@@ -24,6 +25,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 from railobs.plants import PLANTS
+from railobs_sim.brake_sweep import BrakeCase
 from railobs_sim.reference import FORCE_RMS_SHARE_BOUND, SPEED_RMS_BOUND
 from railobs_sim.sweep import (
     VARY,
@@ -61,12 +63,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--markdown", type=Path, help="write the summary as Markdown here")
     parser.add_argument("--json", type=Path, help="write every case's metrics here")
     parser.add_argument("--figures", type=Path, help="write a figure per plant into this folder")
+    parser.add_argument(
+        "--brake-tests",
+        action="store_true",
+        help="sweep the low-adhesion brake test on every reference instead (railobs brake-test)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
     if args.cases < 1 or args.jobs < 1:
         print("railobs sweep: --cases and --jobs must be at least 1", file=sys.stderr)
         return 2
+    if args.brake_tests:
+        return _run_brake_tests(args)
     plants = args.plant or sorted(VARY)
     started = time.perf_counter()
     results = {
@@ -103,6 +112,87 @@ def run(args: argparse.Namespace) -> int:
         print(f"railobs sweep: truth beyond its bound of Radau: {named}", file=sys.stderr)
         return 1
     return 0
+
+
+BRAKE_METRICS = (
+    ("stopping_distance_extension_pct", False),
+    ("adhesion_utilisation", True),
+    ("longest_lock_s", False),
+    ("vehicle_speed_valid_share", True),
+    ("vehicle_speed_max_err_pct", False),
+    ("vehicle_speed_max_err_kmh", False),
+    ("vehicle_speed_coverage", True),
+    ("vehicle_speed_beyond_3sigma", False),
+)
+"""The brake sweep's figures, and whether the smallest is the worst."""
+
+
+def _run_brake_tests(args: argparse.Namespace) -> int:
+    from railobs_sim.brake_sweep import brake_variations, run_brake_sweep
+
+    started = time.perf_counter()
+    cases = run_brake_sweep(brake_variations(args.cases, args.seed), args.jobs)
+    elapsed = time.perf_counter() - started
+    text = brake_markdown(cases, args)
+    print(text)
+    print(f"railobs sweep: {len(cases)} brake tests in {elapsed:.0f} s", file=sys.stderr)
+    if args.markdown is not None:
+        args.markdown.write_text(text + "\n", encoding="utf-8")
+    if args.json is not None:
+        rows = [
+            {"case": c.variation.case, "parameters": c.variation.parameters, "results": c.results}
+            for c in cases
+        ]
+        args.json.write_text(json.dumps(rows, indent=1) + "\n", encoding="utf-8")
+    return 0
+
+
+def brake_markdown(cases: list[BrakeCase], args: argparse.Namespace) -> str:
+    """Per reference and figure, worst / p95 / median over the cases, and the estimates'
+    with and without an accelerometer apart."""
+    lines = [
+        "# Brake-test sweep",
+        "",
+        f"`railobs sweep --brake-tests --cases {args.cases} --seed {args.seed}`: the "
+        "low-adhesion stop on every reference, default settings, on seeded variations "
+        "(`railobs_sim.brake_sweep` lists what varies). Worst / 95th percentile / median over "
+        "the cases (for a share or a utilisation, the smallest / 5th percentile / median).",
+        "",
+        "| reference | cases | figure | worst | p95 | median |",
+        "|---|---|---|---|---|---|",
+    ]
+    groups = [
+        ("truth", "all", cases),
+        ("fastest-axle", "all", cases),
+        ("estimates", "all", cases),
+        ("estimates", "with accelerometer", _with(cases, "accelerometer", "yes")),
+        ("estimates", "without accelerometer", _with(cases, "accelerometer", "no")),
+        ("estimates", "with radar", _with(cases, "radar", "yes")),
+    ]
+    for reference, label, chosen in groups:
+        for metric, smaller_is_worse in BRAKE_METRICS:
+            values = [c.results[reference][metric] for c in chosen]
+            if all(v is None for v in values):
+                continue
+            cells = _spread_cells(values, smaller_is_worse=smaller_is_worse)
+            lines.append(
+                f"| {reference} | {label} ({len(chosen)}) | {metric} | " + " | ".join(cells) + " |"
+            )
+    shorter = sum(
+        c.results["estimates"]["stopping_distance_m"]
+        < c.results["fastest-axle"]["stopping_distance_m"]
+        for c in cases
+    )
+    lines += [
+        "",
+        f"The stop on the estimates was shorter than on the fastest axle in {shorter} of "
+        f"{len(cases)} cases.",
+    ]
+    return "\n".join(lines)
+
+
+def _with(cases: list[BrakeCase], parameter: str, value: str) -> list[BrakeCase]:
+    return [c for c in cases if c.variation.parameters.get(parameter) == value]
 
 
 def _as_json(results: dict[str, list[CaseResult]]) -> list[dict[str, object]]:
