@@ -348,3 +348,15 @@ def test_a_time_constant_documented_as_never_may_be_inf_and_nothing_else_may(
         path.write_text(f'observer = "ekf-pe"\n[tuning]\n{key} = {value}\n', encoding="utf-8")
         with pytest.raises(ConfigError, match="expected a finite number"):
             load_tuned_file(path)
+
+
+def test_a_config_error_crosses_a_process_boundary_whole() -> None:
+    """A sweep's worker raises it; the pool pickles it back to the parent."""
+    import pickle
+
+    from railobs.config import ConfigError
+
+    error = pickle.loads(pickle.dumps(ConfigError("case.toml", "track.mu0", "must be > 0")))
+    assert (error.source, error.key, str(error)) == (
+        "case.toml", "track.mu0", "case.toml: track.mu0: must be > 0",
+    )  # fmt: skip

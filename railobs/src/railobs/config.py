@@ -39,6 +39,10 @@ class ConfigError(ValueError):
         where = f"{source}: {key}" if key else source
         super().__init__(f"{where}: {message}")
 
+    def __reduce__(self) -> tuple[type[ConfigError], tuple[str, str, str]]:
+        """Rebuilt from its three parts: a sweep's worker process hands it back whole."""
+        return ConfigError, (self.source, self.key, self.message)
+
 
 def bounds(
     *,

@@ -35,8 +35,8 @@ from railobs_sim.scenario import Scenario
 STALE_S = 0.1
 """An estimate older than this (simulated seconds) is not acted on."""
 SILENT_S = 2.0
-"""Once heard, no valid vehicle speed for this long (simulated seconds) ends the run: the
-rig has stopped, or the gateway has lost it."""
+"""Once heard, a gateway that sends no estimate frame for this long (simulated seconds) ends
+the run. Estimates flagged not valid do not: the control falls back on them and goes on."""
 
 
 @dataclass
@@ -77,8 +77,6 @@ class GatewayReference:
         self._latest: dict[str, tuple[float, float]] = {}
         """Channel to ``(value, wall time heard)``."""
         self._fallback: tuple[float, float] | None = None
-        self._last_valid: tuple[float, float] | None = None
-        """The last valid vehicle speed heard and when."""
         self.source = "held"
         """What the last reading came from: ``estimates``, ``fastest-axle`` or ``held``."""
 
@@ -109,26 +107,11 @@ class GatewayReference:
         self._fallback, self.source = (t_s, fastest), "fastest-axle"
         return Reading(fastest, np.where(np.isfinite(wheels), wheels, fastest), True)
 
-    def valid_since_s(self) -> float:
-        """How long since a valid vehicle speed was heard (0 before the first: still
-        waiting)."""
-        value, _ = self._latest.get("reference_speed_mps", (math.nan, math.nan))
-        flag, flag_heard = self._latest.get(
-            "reference_speed_mps" + VALID_CHANNEL_SUFFIX, (0.0, 0.0)
-        )
-        if flag >= 0.5:
-            self._last_valid = (value, flag_heard)
-        if self._last_valid is None:
+    def heard_since_s(self) -> float:
+        """How long since any estimate frame was heard (0 before the first: still waiting)."""
+        if not self._latest:
             return 0.0
-        return self._clock() - self._last_valid[1]
-
-    def last_valid_speed_mps(self) -> float:
-        """The vehicle speed last heard valid, however long ago (NaN: never)."""
-        return math.nan if self._last_valid is None else self._last_valid[0]
-
-    def speed_mps(self) -> float:
-        """The vehicle speed last heard valid (NaN: none fresh)."""
-        return self._valid("reference_speed_mps", self._clock())
+        return self._clock() - max(heard for _, heard in self._latest.values())
 
     def record_step(self) -> None:
         return None
@@ -177,18 +160,12 @@ class BrakeController:
         return self._speed * self._wall_clock()
 
     def run(self, should_stop: Callable[[], bool] = lambda: False) -> ControllerReport:
-        """Until the scenario's end, a stop (the last valid speed heard below standstill,
-        then none for 0.5 s: the rig stops at standstill), no valid speed heard for
-        :data:`SILENT_S`, or ``should_stop``."""
+        """Until the scenario's end, ``should_stop`` (a signal), or no estimate frame heard
+        for :data:`SILENT_S` (the gateway has gone)."""
         settings = self._scenario.settings
         period = self._source.period_s
         start = self._clock()
         deadline = start + period
-        standstill_mps = (
-            max(settings.simulation.standstill_speed_mps, 0.1)
-            if settings.simulation.stop_at_standstill
-            else -math.inf
-        )
         while not should_stop():
             now = self._clock()
             if now < deadline:
@@ -199,12 +176,8 @@ class BrakeController:
                 break
             self._command(t_s)
             deadline += period
-            silent_s = self.reference.valid_since_s()
-            if self.reference.last_valid_speed_mps() < standstill_mps and silent_s > 0.5:
-                self.report.ended_by = "standstill"
-                break
-            if silent_s > SILENT_S:
-                self.report.ended_by = "no valid vehicle speed heard for a while"
+            if self.reference.heard_since_s() > SILENT_S:
+                self.report.ended_by = "the gateway fell silent"
                 break
         else:
             self.report.ended_by = "signal"

@@ -22,7 +22,7 @@ is scored:
 
 from __future__ import annotations
 
-import tomllib
+import dataclasses
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -31,9 +31,9 @@ from railobs.arrays import FloatArray
 from railobs.plants.locomotive import GRAVITY_MPS2
 from railobs.runfile import Run
 from railobs.units import KMH_PER_MPS
-from railobs_sim.controllers import Reference
+from railobs_sim.controllers import Reference, Source
 from railobs_sim.runner import simulate_in_loop
-from railobs_sim.scenario import Scenario, parse_scenario
+from railobs_sim.scenario import Scenario
 from railobs_sim.speed_reference import AxleReference, EstimatedReference
 
 REFERENCES = ("truth", "estimates", "fastest-axle")
@@ -73,9 +73,11 @@ class BrakeRun:
 
 def with_reference(scenario: Scenario, source: str) -> Scenario:
     """``scenario`` with its slide control on ``source``."""
-    document = tomllib.loads(scenario.text)
-    document.setdefault("command", {}).setdefault("reference", {})["source"] = source
-    return parse_scenario(document, source=scenario.source, text=scenario.text)
+    settings = scenario.settings
+    command = settings.command
+    reference = dataclasses.replace(command.reference, source=Source(source))
+    command = dataclasses.replace(command, reference=reference)
+    return dataclasses.replace(scenario, settings=dataclasses.replace(settings, command=command))
 
 
 def brake_test(scenario: Scenario) -> tuple[dict[str, BrakeResult], dict[str, BrakeRun]]:

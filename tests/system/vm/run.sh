@@ -32,7 +32,7 @@ CACHE="$("$HERE/build.sh")"
 export NUMBA_CPU_NAME=generic
 python="$(dirname "$(command -v "$1")")/python"
 if [[ -x "$python" ]] && "$python" -c 'import railobs' 2>/dev/null; then
-    "$python" -c 'import railobs.observers.ekf_pe, railobs.plants.four_axle'
+    "$python" -c 'import railobs.observers.ekf_pe'
 fi
 SHARE="$(mktemp -d "${TMPDIR:-/var/tmp}/railobs-vm.XXXXXX")"
 trap 'rm -rf "$SHARE"' EXIT

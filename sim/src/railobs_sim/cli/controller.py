@@ -5,9 +5,9 @@
 It reads the gateway's vehicle and axle speed estimates with their valid flags, runs the
 scenario's demands through its slip and slide control on them, and sends the ``Ctrl*``
 command frames a rig run with ``--closed-loop`` obeys
-(:mod:`railobs_sim.brake_controller`). It stops at the scenario's end, once the vehicle is
-heard at standstill (for a scenario that stops there), or on SIGINT or SIGTERM, and prints
-what it received and sent.
+(:mod:`railobs_sim.brake_controller`). It stops at the scenario's end, on SIGINT or
+SIGTERM, or once the gateway has sent nothing for 2 s, and prints what it received and
+sent.
 """
 
 from __future__ import annotations
