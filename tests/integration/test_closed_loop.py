@@ -2,10 +2,11 @@
 gateway with ``axles-ekf`` and the brake controller as three processes on ``udp_multicast``
 in a loopback-only network namespace (``closed_loop_trio.py``).
 
-The controller reads only the gateway's estimate frames and sends the commands the rig obeys;
-the stop completes (how much of it the estimates were valid for is the accuracy tier's and
-the brake test's to say: here the processes share two cores with the test), every frame each process sent is counted by the one that received it, and
+The controller reads only the gateway's estimate frames and sends the commands the rig obeys.
+The stop completes, every frame each process sent is counted by the one that received it, and
 ``cantools decode`` reads what the rig sent and took (the body's accelerometer, the commands).
+How much of the stop the estimates were valid for is the accuracy tier's and the brake test's
+to say: here the three processes share two cores with the test.
 """
 
 from __future__ import annotations
