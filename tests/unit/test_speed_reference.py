@@ -92,7 +92,7 @@ def test_the_fastest_axle_falls_no_faster_than_its_limit() -> None:
     clock = _Clock()
     reference = GatewayReference(SCENARIO, clock)
     limit = SCENARIO.settings.command.reference.deceleration_limit_mps2
-    reference._fallback = (0.0, 15.0)
+    reference._fallback.hold(0.0, 15.0)
     reference._latest = {
         **{f"omega_axle{k}_radps": (10.0 / RADIUS_M, 0.0) for k in range(1, 5)},
         **{f"omega_axle{k}_radps_valid": (1.0, 0.0) for k in range(1, 5)},

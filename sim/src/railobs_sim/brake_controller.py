@@ -28,7 +28,7 @@ from railobs.canbus.codec import FrameDecoder, FrameEncoder
 from railobs.canbus.codec import Reading as FrameReading
 from railobs.canbus.ingest import ingest
 from railobs.canbus.mapping import BusMapping, shipped_mapping
-from railobs_sim.controllers import Reading
+from railobs_sim.controllers import LimitedAxleSpeed, Reading, wheel_radius_m
 from railobs_sim.demand import DemandSource
 from railobs_sim.scenario import Scenario
 
@@ -71,12 +71,13 @@ class GatewayReference:
     def __init__(self, scenario: Scenario, clock: Callable[[], float]) -> None:
         plant = scenario.plant
         self._wheels = tuple(plant.state_names[i] for i in plant.channels.wheel_states)
-        self._radius = float(plant.wheel_speed_mps(np.ones(len(plant.state_names)))[0])
-        self._limit = scenario.settings.command.reference.deceleration_limit_mps2
+        self._radius = wheel_radius_m(plant)
+        self._fallback = LimitedAxleSpeed(
+            scenario.settings.command.reference.deceleration_limit_mps2, braking=True
+        )
         self._clock = clock
         self._latest: dict[str, tuple[float, float]] = {}
         """Channel to ``(value, wall time heard)``."""
-        self._fallback: tuple[float, float] | None = None
         self.source = "held"
         """What the last reading came from: ``estimates``, ``fastest-axle`` or ``held``."""
 
@@ -95,16 +96,14 @@ class GatewayReference:
         wheels = self._radius * np.array([self._valid(w, now) for w in self._wheels])
         speed = self._valid("reference_speed_mps", now)
         if math.isfinite(speed) and np.isfinite(wheels).all():
-            self._fallback, self.source = (t_s, speed), "estimates"
+            self._fallback.hold(t_s, speed)
+            self.source = "estimates"
             return Reading(speed, wheels, True)
         if not np.isfinite(wheels).any():
             self.source = "held"
             return Reading(math.nan, wheels, False)
-        fastest = float(np.nanmax(wheels))
-        if self._fallback is not None:
-            last_s, last_mps = self._fallback
-            fastest = max(fastest, last_mps - self._limit * (t_s - last_s))
-        self._fallback, self.source = (t_s, fastest), "fastest-axle"
+        fastest = self._fallback(t_s, wheels)
+        self.source = "fastest-axle"
         return Reading(fastest, np.where(np.isfinite(wheels), wheels, fastest), True)
 
     def heard_since_s(self) -> float:

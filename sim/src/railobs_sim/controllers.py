@@ -97,6 +97,38 @@ class TruthReference:
         return None
 
 
+class LimitedAxleSpeed:
+    """The fastest (braking) or slowest (traction) of the axles' speeds, moving from the last
+    one it gave no faster than ``limit_mps2`` (falling in braking, rising in traction): the
+    reference of simple slide protection when every axle slides."""
+
+    def __init__(self, limit_mps2: float, *, braking: bool) -> None:
+        self._limit = limit_mps2
+        self._braking = braking
+        self.last: tuple[float, float] | None = None
+        """The last speed given and when, ``(t_s, speed_mps)``."""
+
+    def hold(self, t_s: float, speed_mps: float) -> None:
+        """Take ``speed_mps`` as the last speed given (a trusted reference meanwhile)."""
+        self.last = (t_s, speed_mps)
+
+    def __call__(self, t_s: float, wheel_speed_mps: FloatArray) -> float:
+        """The speed at ``t_s`` from the axles' (NaN: not heard), which must not all be NaN."""
+        braking = self._braking
+        chosen = float(np.nanmax(wheel_speed_mps) if braking else np.nanmin(wheel_speed_mps))
+        if self.last is not None:
+            last_s, last_mps = self.last
+            step = self._limit * (t_s - last_s)
+            chosen = max(chosen, last_mps - step) if braking else min(chosen, last_mps + step)
+        self.last = (t_s, chosen)
+        return chosen
+
+
+def wheel_radius_m(plant: Plant) -> float:
+    """The radius that turns the plant's wheel speeds (rad/s) into circumferential ones."""
+    return float(plant.wheel_speed_mps(np.ones(len(plant.state_names)))[0])
+
+
 @dataclass(frozen=True)
 class ReadhesionSettings:
     """Thresholds and steps of the rule-based slip/slide control."""

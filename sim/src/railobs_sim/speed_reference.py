@@ -32,7 +32,14 @@ from railobs.canbus.mapping import shipped_mapping
 from railobs.observers import Estimate, build_observer
 from railobs.observers.uncertainty import running_mean_weight
 from railobs.plants import PLANTS
-from railobs_sim.controllers import Reading, Reference, ReferenceSettings, TruthReference
+from railobs_sim.controllers import (
+    LimitedAxleSpeed,
+    Reading,
+    Reference,
+    ReferenceSettings,
+    TruthReference,
+    wheel_radius_m,
+)
 from railobs_sim.live_sensors import LiveSensors
 
 if TYPE_CHECKING:
@@ -109,12 +116,10 @@ class AxleReference:
         plant = scenario.plant
         self._names = tuple(plant.state_names[i] for i in plant.channels.wheel_states)
         self._bus = _BusView(scenario, stepper, self._names)
-        self._radius = float(plant.wheel_speed_mps(np.ones(len(plant.state_names)))[0])
-        self._braking = braking
-        self._limit = settings.deceleration_limit_mps2
+        self._radius = wheel_radius_m(plant)
+        self._speed = LimitedAxleSpeed(settings.deceleration_limit_mps2, braking=braking)
         self._filter_s = settings.wheel_filter_s
         self._wheels: FloatArray | None = None
-        self._last: tuple[float, float] | None = None
         self.log: list[tuple[float, float]] = []
         """Every reference speed it gave, ``(t_s, speed_mps)``."""
 
@@ -124,22 +129,17 @@ class AxleReference:
         sampled = self._radius * omega
         if not np.isfinite(sampled).any():
             return Reading(math.nan, sampled, False)
-        if self._wheels is None or self._last is None:
+        last = self._speed.last
+        if self._wheels is None or last is None:
             self._wheels = sampled
         else:
-            weight = running_mean_weight(t_s - self._last[0], self._filter_s)
+            weight = running_mean_weight(t_s - last[0], self._filter_s)
             self._wheels = np.where(
                 np.isfinite(sampled), self._wheels + weight * (sampled - self._wheels), self._wheels
             )
-        wheels = self._wheels
-        chosen = float(np.nanmax(wheels) if self._braking else np.nanmin(wheels))
-        if self._last is not None:
-            last_s, last_mps = self._last
-            step = self._limit * (t_s - last_s)
-            chosen = max(chosen, last_mps - step) if self._braking else min(chosen, last_mps + step)
-        self._last = (t_s, chosen)
-        self.log.append(self._last)
-        return Reading(chosen, wheels, True)
+        chosen = self._speed(t_s, self._wheels)
+        self.log.append((t_s, chosen))
+        return Reading(chosen, self._wheels, True)
 
     def record_step(self) -> None:
         self._bus.record_step()
@@ -171,7 +171,7 @@ class EstimatedReference:
         wheels = tuple(plant.state_names[i] for i in plant.channels.wheel_states)
         self._speed_index = o.estimate_names.index("reference_speed_mps")
         self._wheel_index = [o.estimate_names.index(w) for w in wheels]
-        self._radius = float(plant.wheel_speed_mps(np.ones(len(plant.state_names)))[0])
+        self._radius = wheel_radius_m(plant)
         self._step = _published_resolution(plant.name, ("reference_speed_mps", *wheels))
         self._fallback = (
             AxleReference(scenario, stepper, settings, braking=True)
