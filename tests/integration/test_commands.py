@@ -88,6 +88,7 @@ METRIC_KEYS = {
     "valid_max_err",
     "valid_max_err_pct",
     "valid_beyond_3sigma",
+    "adhesion_bound_held",
     "finite",
 }
 

@@ -45,6 +45,7 @@ ZENOH_PORT = 17471
 DATABASE = load_database()
 CHANNEL_MAPS = shipped_mapping().plants
 ESTIMATE = DATABASE.get_message_by_name("GwSpeed12")
+SIGMA = DATABASE.get_message_by_name("GwSpeedStd")
 MEASURED = DATABASE.get_message_by_name("RigWheelSpeed12")
 WHEEL_1 = CHANNEL_MAPS["running-gear"].inputs[("RigWheelSpeed12", "Wheel1Speed")]
 
@@ -127,6 +128,21 @@ def wheel_speeds(lines: list[str]) -> tuple[list[float], list[tuple[float, float
             if estimate["EstWheel1SpeedValid"]:
                 estimated.append((stamp, float(estimate["EstWheel1Speed"]), fresh))
     return measured, estimated
+
+
+def speed_summary(lines: list[str]) -> dict[str, object]:
+    """What the gateway said of wheel 1's speed: how many GwSpeed12 frames, how many valid,
+    and the sigmas GwSpeedStd gave (its least and its last), for a failure's message."""
+    frames = [DATABASE.decode_message(i, d) for _, i, d in parse_candump(lines)
+              if i == ESTIMATE.frame_id]  # fmt: skip
+    sigmas = [float(DATABASE.decode_message(i, d)["EstWheel1SpeedStd"])
+              for _, i, d in parse_candump(lines) if i == SIGMA.frame_id]  # fmt: skip
+    return {
+        "frames": len(frames),
+        "valid": sum(bool(f["EstWheel1SpeedValid"]) for f in frames),
+        "sigma_least_radps": min(sigmas, default=None),
+        "sigma_last_radps": sigmas[-1] if sigmas else None,
+    }
 
 
 def test_rig_gateway_zenoh_and_candump_as_separate_processes(tmp_path: Path) -> None:
@@ -221,7 +237,7 @@ def test_rig_gateway_zenoh_and_candump_as_separate_processes(tmp_path: Path) -> 
     measured, estimated = wheel_speeds(lines)
     peak = max(measured)
     values = [v for _, v, _ in estimated]
-    assert len(values) >= 10 and peak > 1.0, (len(values), peak)
+    assert len(values) >= 10 and peak > 1.0, (len(values), peak, speed_summary(lines), counters)
     assert max(values) > 0.5 * peak, (max(values), peak)
     low, high = min(measured) - 0.2 * peak, 1.2 * peak
     beyond = [

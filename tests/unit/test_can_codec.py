@@ -217,8 +217,9 @@ def estimate_readings(
 
 def test_estimates_reach_their_signals_and_unusable_ones_go_out_flagged() -> None:
     names = observer_on("ekf-pe", "running-gear").estimate_names
+    # speeds, frictions, creep forces, the vehicle speed, the utilised adhesions
     values = np.array(
-        [30.0, math.nan, 30.0, 500.0, 20.0, 0.3, 0.3, 0.3, 0.3, 5.0, 5.0, 5.0, 5.0, 4.0]
+        [30.0, math.nan, 30.0, 500.0, 20.0, *(0.3,) * 4, *(5.0,) * 4, 4.0, *(0.2,) * 4]
     )
     assert len(values) == len(names)
     valid = np.ones(len(names), dtype=bool)
@@ -230,12 +231,14 @@ def test_estimates_reach_their_signals_and_unusable_ones_go_out_flagged() -> Non
     assert decoded["EstWheel4Mu"] == 0 and decoded["EstWheel4MuValid"] == 0  # flagged invalid
     assert decoded["EstWheel1Mu"] == pytest.approx(0.3) and decoded["EstWheel1MuValid"] == 1
     assert decoded["EstVehicleSpeed"] == pytest.approx(4.0)
+    assert decoded["EstWheel3Adhesion"] == pytest.approx(0.2) and decoded["EstWheel3AdhesionValid"]
 
 
 def test_each_standard_deviation_goes_out_as_it_is_saturated_or_not_observable() -> None:
     names = observer_on("ekf-pe", "running-gear").estimate_names
-    values = np.array([30.0, 30.0, 30.0, 30.0, 20.0, 0.3, 0.3, 0.3, 0.3, 5.0, 5.0, 5.0, 5.0, 4.0])
+    values = np.array([*(30.0,) * 4, 20.0, *(0.3,) * 4, *(5.0,) * 4, 4.0, *(0.2,) * 4])
     std = np.full(len(names), 0.02)
+    std[names.index("adhesion_ll")] = 0.3  # beyond GwAdhesionStd's range
     std[names.index("omega_ll_radps")] = 7.0  # beyond GwSpeedStd's range
     std[names.index("mu_tl")] = math.inf  # the observer cannot say
     std[names.index("mu_tr")] = math.nan
@@ -248,6 +251,8 @@ def test_each_standard_deviation_goes_out_as_it_is_saturated_or_not_observable()
     assert decoded["EstWheel3MuStd"] == pytest.approx(0.255)
     assert decoded["EstWheel1CreepForceStd"] == pytest.approx(3.5)  # 0.5 N steps
     assert decoded["EstVehicleSpeedStd"] == pytest.approx(0.02)
+    assert decoded["EstWheel1AdhesionStd"] == pytest.approx(0.02)
+    assert decoded["EstWheel2AdhesionStd"] == pytest.approx(0.254)  # "this or more"
 
 
 def test_a_plant_without_a_slot_sends_it_as_not_observable_for_cantools_too() -> None:

@@ -432,7 +432,9 @@ def test_ekf_mu_publishes_its_friction_for_the_load_its_wheel_modules_measure() 
         results.append(np.array([e.values for e in estimates]))
     without, with_cells = results
     mu = [observer.estimate_names.index(f"mu_{w}") for w in ("lr", "ll", "tr", "tl")]
-    others = [i for i in range(len(observer.estimate_names)) if i not in mu]
+    bounds = [observer.estimate_names.index(f"adhesion_{w}") for w in ("lr", "ll", "tr", "tl")]
+    np.testing.assert_allclose(with_cells[:, bounds], without[:, bounds] / 0.9, rtol=1e-12)
+    others = [i for i in range(len(observer.estimate_names)) if i not in mu + bounds]
     np.testing.assert_array_equal(with_cells[:, others], without[:, others])
     np.testing.assert_allclose(with_cells[:, mu], without[:, mu] / 0.9, rtol=1e-12)
 
@@ -528,3 +530,51 @@ def test_ekf_mu_does_not_know_a_slips_sign_its_innovations_say_may_be_wrong() ->
     assert sigmas[0][9] < 0.25 * force
     assert sigmas[1][9] >= force
     np.testing.assert_allclose(sigmas[1][10:13], sigmas[0][10:13])
+
+
+FORCE_OBSERVERS = [
+    ("ekf-pe", "running-gear"),
+    ("ekf-mu", "running-gear"),
+    ("pe-pi", "braked-wheelset"),
+    ("disturbance-kf", "braked-wheelset"),
+    ("mass-ekf", "locomotive"),
+    ("axles-ekf", "four-axle"),
+    *(("open-loop", plant) for plant in SCENARIO_OF_PLANT),
+]
+
+
+def test_every_observer_with_a_creep_force_publishes_its_utilised_adhesion() -> None:
+    with_forces = set()
+    for name, plant in COMBINATIONS:
+        names = _observer(name, plant)[0].estimate_names
+        forces = [n for n in names if n.startswith("creep_force_")]
+        assert [n for n in names if n.startswith("adhesion_")] == [
+            "adhesion_" + n.removeprefix("creep_force_").removesuffix("_n") for n in forces
+        ], name
+        if forces:
+            with_forces.add((name, plant))
+    assert with_forces == set(FORCE_OBSERVERS)
+
+
+@pytest.mark.parametrize(("name", "plant"), FORCE_OBSERVERS)
+def test_the_utilised_adhesion_is_each_force_over_its_load_and_valid_exactly_while_it_is(
+    name: str, plant: str
+) -> None:
+    observer, run = _observer(name, plant)
+    names = observer.estimate_names
+    forces = [i for i, n in enumerate(names) if n.startswith("creep_force_")]
+    bounds = [names.index(n.replace("creep_force_", "adhesion_")[:-2]) for n in
+              (names[i] for i in forces)]  # fmt: skip
+    _, estimates = _drive(observer, run, 6.0)
+    valid = np.array([e.valid[bounds] for e in estimates])
+    assert (valid == np.array([e.valid[forces] for e in estimates])).all()
+    if name in ("open-loop", "pe-pi"):  # open-loop's forces have no sigma, and pe-pi's
+        assert not valid.any()  # is never within its limit on the wet rail's first 6 s
+    else:
+        assert valid.any() and not valid.all()  # both seen: the test can fail
+    late = estimates[-1]
+    loads = np.array([np.interp(late.time_s, run.time_s, f) for f in run.normal_force_n.T])
+    np.testing.assert_allclose(
+        late.values[bounds], np.abs(late.values[forces]) / loads, rtol=0.01
+    )  # the model's load: the plant's at the end of these runs
+    assert (late.std[bounds] >= late.std[forces] / loads / 1.01).all()

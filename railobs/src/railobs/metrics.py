@@ -29,6 +29,10 @@ sensors) leaves unknown series NaN, and the metrics that need them are None.
   the speeds in m/s, relative to the truth while it is above 10 km/h;
   ``valid_beyond_3sigma`` the share of the valid ticks whose error is more than
   three of their published standard deviations.
+- ``adhesion_bound_held``: per contact's utilised adhesion ``|Fx| / Fz``, the
+  share of its valid ticks on which it lay below the contact's true friction
+  plus two of its deviations: how often "the friction is at least this" held
+  (None: never valid).
 - ``finite``: no NaN or infinity in any estimate.
 """
 
@@ -70,6 +74,7 @@ class Metrics:
     valid_max_err: dict[str, float | None]
     valid_max_err_pct: dict[str, float | None]
     valid_beyond_3sigma: dict[str, float | None]
+    adhesion_bound_held: dict[str, float | None]
     finite: bool
 
     def as_dict(self) -> dict[str, object]:
@@ -135,6 +140,7 @@ def evaluate(run: Run, estimates: EstimateSeries, observer: str) -> Metrics:
             )
             for name, e in errors.items()
         },
+        adhesion_bound_held=_adhesion_bound_held(run, estimates, truth),
         finite=finite,
     )
 
@@ -157,8 +163,23 @@ def truth_of(run: Run, name: str) -> FloatArray | None:
         if name == f"slip_velocity_{contact}_mps":
             return np.asarray(run.wheel_speed_mps[:, c] - run.reference_speed_mps, dtype=float)
         if name == f"adhesion_{contact}":
-            return np.asarray(run.creep_force_n[:, c] / run.normal_force_n[:, c], dtype=float)
+            return np.abs(run.creep_force_n[:, c] / run.normal_force_n[:, c])
     return None
+
+
+def _adhesion_bound_held(
+    run: Run, estimates: EstimateSeries, truth: AtTicks
+) -> dict[str, float | None]:
+    held: dict[str, float | None] = {}
+    for c, contact in enumerate(run.contact_names):
+        name = f"adhesion_{contact}"
+        if name not in estimates.names or not _known(run.mu0[:, c]):
+            continue
+        valid = estimates.valid[:, estimates.names.index(name)]
+        bound = truth(run.mu0[:, c]) + 2.0 * estimates.std_of(name)
+        below = estimates.column(name)[valid] <= bound[valid]
+        held[name] = float(below.mean()) if valid.any() else None
+    return held
 
 
 def _valid_relative_error(error: FloatArray, actual: FloatArray, valid: np.ndarray) -> float | None:

@@ -65,6 +65,7 @@ from scipy.stats import chi2
 from railobs.arrays import FloatArray
 from railobs.config import bounds
 from railobs.contact.polach import full_scale_coefficients
+from railobs.observers.adhesion import with_adhesion
 from railobs.observers.base import Observer, ObserverSettings
 from railobs.observers.uncertainty import mass_ratio_std, running_mean_weight, std_limits
 from railobs.plants.base import Plant
@@ -154,16 +155,17 @@ class AxlesEkf(Observer):
     optional_input_names = (ACCELEROMETER_CHANNEL,)
     measurement_names = (*SPEED_NAMES, RADAR_CHANNEL)
     optional_measurement_names = (RADAR_CHANNEL,)
-    estimate_names = (
-        "vehicle_speed_mps",
-        "reference_speed_mps",
-        "mass_kg",
-        "accelerometer_bias_mps2",
-        *SPEED_NAMES,
-        *(f"slip_velocity_{c}_mps" for c in CONTACTS),
-        *(f"creep_force_{c}_n" for c in CONTACTS),
-        *(f"adhesion_{c}" for c in CONTACTS),
-        *(f"mu_{c}" for c in CONTACTS),
+    estimate_names = with_adhesion(
+        (
+            "vehicle_speed_mps",
+            "reference_speed_mps",
+            "mass_kg",
+            "accelerometer_bias_mps2",
+            *SPEED_NAMES,
+            *(f"slip_velocity_{c}_mps" for c in CONTACTS),
+            *(f"creep_force_{c}_n" for c in CONTACTS),
+            *(f"mu_{c}" for c in CONTACTS),
+        )
     )
     snapshot_attributes = (
         "_axles",
@@ -507,16 +509,13 @@ class AxlesEkf(Observer):
         omega = self._axles.x[:, 0]
         v = float(self._xv[0])
         theta = max(float(self._xv[1]), 0.1)
-        forces = self.creep_forces_n()
-        adhesion = forces / self._normal_forces_n()
         slip = self._radius * omega - v
         return np.concatenate(
             (
                 [v, v, self._mass / theta, float(self._xv[3])],
                 omega,
                 slip,
-                forces,
-                adhesion,
+                self.creep_forces_n(),
                 self._mu,
             )
         )
@@ -540,16 +539,9 @@ class AxlesEkf(Observer):
             self._gear * t.torque_noise_nm / self._radius,
         )
         theta = max(float(self._xv[1]), 0.1)
-        loads = self._normal_forces_n()
-        adhesion = np.hypot(
-            force / loads,
-            self.settings.uncertainty.wheel_load_std_rel * self.creep_forces_n() / loads,
-        )
         bias = math.sqrt(float(self._pv[3, 3])) if self._has_accelerometer() else math.inf
         mass = self._mass / theta**2 * math.sqrt(float(self._pv[1, 1]))
-        return np.concatenate(
-            ([vehicle, vehicle, mass, bias], omega, slip, force, adhesion, self._mu_std)
-        )
+        return np.concatenate(([vehicle, vehicle, mass, bias], omega, slip, force, self._mu_std))
 
     def _start_from(self, measurements: FloatArray, usable: np.ndarray) -> None:
         """After a restart only the sensors' speeds are known: the vehicle is taken to move at

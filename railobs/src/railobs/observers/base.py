@@ -34,6 +34,7 @@ import numpy as np
 
 from railobs.arrays import FloatArray
 from railobs.config import bounds
+from railobs.observers.adhesion import adhesion_name, utilised_adhesion
 from railobs.observers.uncertainty import UncertaintySettings, std_limits
 
 _VECTOR_KINDS = ("inputs", "input ages", "measurements", "measurement ages")
@@ -157,6 +158,15 @@ class Observer(abc.ABC):
             [name in self.optional_measurement_names for name in self.measurement_names],
             dtype=bool,
         )
+        names = self.estimate_names
+        self._adhesion_forces = np.array(
+            [i for i, name in enumerate(names) if adhesion_name(name) in names], dtype=int
+        )
+        """The creep forces whose utilised adhesion closes the estimates (:mod:`.adhesion`)."""
+        self._adhesion_at = len(names) - len(self._adhesion_forces)
+        closing = tuple(adhesion_name(names[i]) for i in self._adhesion_forces)
+        if names[self._adhesion_at :] != closing:
+            raise TypeError(f"{type(self).__name__}: the adhesions must close the estimates")
         for shared in (
             self._all_valid,
             self._none_valid,
@@ -238,6 +248,8 @@ class Observer(abc.ABC):
             health |= Health.REJECTED
             values = self._estimates()
         std = self._std()
+        if self._adhesion_forces.size:
+            values, std = self._with_adhesion(values, std)
         self._converged = self._converged or (
             self._first_measured_s is not None
             and time_s - self._first_measured_s >= self.settings.settle_s - 1e-9
@@ -255,6 +267,9 @@ class Observer(abc.ABC):
             if not certain.all():
                 valid = valid & certain
                 health |= Health.UNCERTAIN
+            if self._adhesion_forces.size:  # valid exactly while its force is
+                valid = valid.copy()
+                valid[self._adhesion_at :] = valid[self._adhesion_forces]
         else:
             health |= Health.CONVERGING
             valid = self._none_valid
@@ -379,6 +394,23 @@ class Observer(abc.ABC):
         prediction at its own time rather than now. None: no such compensation.
         """
         return None
+
+    def _with_adhesion(self, values: FloatArray, std: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """The estimates and their sigmas, each creep force's utilised adhesion after them."""
+        forces = self._adhesion_forces
+        adhesion, adhesion_std = utilised_adhesion(
+            values[forces], std[forces], self._normal_forces_n(), self._normal_force_std_rel()
+        )
+        return np.concatenate((values, adhesion)), np.concatenate((std, adhesion_std))
+
+    def _normal_forces_n(self) -> FloatArray:
+        """Each force's contact's load, N, in the order of the creep forces: by default the
+        model's (:attr:`wheel_load_n`)."""
+        return np.full(len(self._adhesion_forces), self.wheel_load_n)
+
+    def _normal_force_std_rel(self) -> FloatArray:
+        """Those loads' relative uncertainty: by default ``epsilon_Fz``, a load untold."""
+        return np.full(len(self._adhesion_forces), self.settings.uncertainty.wheel_load_std_rel)
 
     def _validity(self, recently_measured: bool) -> np.ndarray:
         """Which estimates are valid; by default all, while measurements are recent enough."""

@@ -288,6 +288,13 @@ class EkfMu(Observer):
             loads_n, self.wheel_load_n, self._load_stds
         )
 
+    def _normal_forces_n(self) -> FloatArray:
+        """The loads the frictions are published for (:meth:`_publish_for_loads`)."""
+        return np.asarray(self.wheel_load_n / self._load_ratio)
+
+    def _normal_force_std_rel(self) -> FloatArray:
+        return self._load_std_rel
+
     def _estimates(self) -> FloatArray:
         return np.concatenate(
             (

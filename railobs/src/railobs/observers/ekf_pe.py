@@ -64,6 +64,7 @@ import numpy as np
 from railobs.arrays import FloatArray
 from railobs.config import bounds
 from railobs.observers import ekf_pe_kernel as kernel
+from railobs.observers.adhesion import with_adhesion
 from railobs.observers.base import Observer, ObserverSettings
 from railobs.observers.uncertainty import Consistency, FrictionConfidence, passed_noise
 from railobs.plants.base import Plant
@@ -124,11 +125,13 @@ class EkfPe(Observer):
     name = "ekf-pe"
     input_names = INPUT_NAMES
     measurement_names = STATE_NAMES
-    estimate_names = (
-        *STATE_NAMES,
-        *(f"mu_{wheel}" for wheel in WHEELS),
-        *(f"creep_force_{wheel}_n" for wheel in WHEELS),
-        "reference_speed_mps",
+    estimate_names = with_adhesion(
+        (
+            *STATE_NAMES,
+            *(f"mu_{wheel}" for wheel in WHEELS),
+            *(f"creep_force_{wheel}_n" for wheel in WHEELS),
+            "reference_speed_mps",
+        )
     )
     snapshot_attributes = (
         *("x", "p", "mu", "_integral", "_forces", "_contacts", "_rates"),

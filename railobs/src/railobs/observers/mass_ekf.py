@@ -74,6 +74,7 @@ import numpy as np
 
 from railobs.arrays import FloatArray
 from railobs.config import bounds
+from railobs.observers.adhesion import with_adhesion
 from railobs.observers.base import Observer, ObserverSettings
 from railobs.observers.robust_lmi import RobustLmi
 from railobs.observers.uncertainty import (
@@ -136,7 +137,7 @@ class MassEkf(Observer):
     name = "mass-ekf"
     input_names = RobustLmi.input_names
     measurement_names = RobustLmi.measurement_names
-    estimate_names = (*RobustLmi.estimate_names, "creep_force_axle_n")
+    estimate_names = with_adhesion((*RobustLmi.estimate_names, "creep_force_axle_n"))
     """Paper 3's estimator's, and the creep force it estimates on the way."""
     snapshot_attributes = (
         "_xw",

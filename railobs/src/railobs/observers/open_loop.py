@@ -13,6 +13,7 @@ import numpy as np
 
 from railobs.arrays import FloatArray
 from railobs.integrate import ros2_step
+from railobs.observers.adhesion import with_adhesion
 from railobs.observers.base import Observer, ObserverSettings
 from railobs.plants.base import Plant
 
@@ -28,11 +29,13 @@ class OpenLoop(Observer):
         self, settings: ObserverSettings, plant: Plant, initial_speed_mps: float, initial_mu0: float
     ) -> None:
         self.input_names = plant.input_names
-        self.estimate_names = (
+        own = (
             *plant.state_names,
             *(f"creep_force_{contact}_n" for contact in plant.contact_names),
             "reference_speed_mps",
         )
+        self.estimate_names = with_adhesion(own)
+        self._own_count = len(own)
         super().__init__(settings)
         self.plant = plant
         self.x = plant.initial_state(initial_speed_mps)
@@ -59,8 +62,11 @@ class OpenLoop(Observer):
             )
         )
 
+    def _normal_forces_n(self) -> FloatArray:
+        return np.asarray(self.plant.normal_force_n(self.x, self.mu0), dtype=float)
+
     def _std(self) -> FloatArray:
-        return np.full(len(self.estimate_names), np.inf)
+        return np.full(self._own_count, np.inf)
 
 
 def build(

@@ -541,12 +541,15 @@ def std_limits(
     """``(floor, share)`` per estimate: valid while ``sigma <= max(floor, share * |value|)``.
 
     The kind is read from the name: ``mu_*`` friction, ``*_n`` force, ``*_radps`` and
-    ``*_mps`` speed, anything else a dimensionless correction.
+    ``*_mps`` speed, ``adhesion_*`` a utilised adhesion (no limit of its own: it is valid
+    while its force is, :mod:`.adhesion`), anything else a dimensionless correction.
     """
     floor, share = np.empty(len(names)), np.zeros(len(names))
     for i, name in enumerate(names):
         if name.startswith("mu_"):
             floor[i] = settings.max_mu_std
+        elif name.startswith("adhesion_"):
+            floor[i] = math.inf
         elif name.endswith("_n"):
             floor[i] = settings.force_std_floor_share * wheel_load_n
             share[i] = settings.max_force_std_rel

@@ -37,6 +37,7 @@ from filterpy.kalman import ExtendedKalmanFilter
 
 from railobs.arrays import FloatArray
 from railobs.config import bounds
+from railobs.observers.adhesion import with_adhesion
 from railobs.observers.base import Observer, ObserverSettings
 from railobs.observers.uncertainty import Consistency, FrictionConfidence, Spread
 from railobs.plants.base import Plant
@@ -51,12 +52,14 @@ from railobs.plants.braked_wheelset import (
     jacobian,
 )
 
-ESTIMATE_NAMES = (
-    *STATE_NAMES,
-    "creep_force_wheelset_n",
-    "mu_wheelset",
-    "pad_friction_correction",
-    "reference_speed_mps",
+ESTIMATE_NAMES = with_adhesion(
+    (
+        *STATE_NAMES,
+        "creep_force_wheelset_n",
+        "mu_wheelset",
+        "pad_friction_correction",
+        "reference_speed_mps",
+    )
 )
 
 
@@ -119,6 +122,10 @@ class _WheelsetModel:
         self.params = params
         self.mu_belief = mu_belief
         self.mu_bounds = mu_bounds
+
+    def normal_force_n(self) -> FloatArray:
+        """The load of the wheelset's one contact (its two wheels'), N."""
+        return np.array([2.0 * self.params.wheel_load_n])
 
     def mu(self, wheel_rail_correction: float) -> float:
         low, high = self.mu_bounds
@@ -197,7 +204,8 @@ class _WheelsetModel:
         correction_std: tuple[float, float],
         edge_std: float = 0.0,
     ) -> FloatArray:
-        """Each estimate's standard deviation, in :data:`ESTIMATE_NAMES` order:
+        """Each estimate's standard deviation, in :data:`ESTIMATE_NAMES` order (but the
+        adhesion, which :class:`~railobs.observers.base.Observer` adds):
         ``sigma_F^2 = g P g^T + (dFx/dmu0 sigma_mu)^2``; the friction's with ``edge_std``
         (:meth:`edge_std`), which the force's leaves out: there the force is what the wheel's
         dynamics say it is, whichever friction carries it."""
@@ -319,6 +327,9 @@ class PePi(Observer):
     def _estimates(self) -> FloatArray:
         return self.model.estimates(self.x, self.corrections)
 
+    def _normal_forces_n(self) -> FloatArray:
+        return self.model.normal_force_n()
+
 
 class _AugmentedEkf(ExtendedKalmanFilter):  # type: ignore[misc]  # filterpy is untyped: Any
     """filterpy's EKF with the augmented wheelset model's prediction."""
@@ -420,6 +431,9 @@ class DisturbanceKf(Observer):
     def _estimates(self) -> FloatArray:
         x: FloatArray = self.ekf.x
         return self.model.estimates(x[:2], (float(x[2]), float(x[3])))
+
+    def _normal_forces_n(self) -> FloatArray:
+        return self.model.normal_force_n()
 
     def _settled(self) -> bool:
         return self._consistency.settled

@@ -3,9 +3,10 @@
 It subscribes to ``<key>`` (a key expression: ``railobs/**`` for every
 gateway, ``railobs/rig/gear1/**`` for one) and shows, per gateway, its
 status (primary observer, health, stale inputs, loop overruns and lateness,
-frame counters) and each observer's latest speeds, friction coefficients and
-creep forces. ``--record`` writes every sample it takes as JSON lines, as it
-takes it; ``--plot`` draws the estimates of the last ``WINDOW_SAMPLES`` it took.
+frame counters) and each observer's latest speeds, friction coefficients,
+creep forces and utilised adhesions (the friction is at least this).
+``--record`` writes every sample it takes as JSON lines, as it takes it;
+``--plot`` draws the estimates of the last ``WINDOW_SAMPLES`` it took.
 
 A sample that is not what a gateway publishes (not JSON, a missing field, a
 field of the wrong type, another schema version: :func:`~.payload.decode`) is
@@ -139,6 +140,7 @@ def _estimate_lines(estimate: EstimatePayload) -> list[str]:
               for n, v in values.items() if n.endswith("_radps")]  # fmt: skip
     mu = [_with_std(v, std.get(n)) for n, v in values.items() if n.startswith("mu_")]
     forces = [_number(v, 1) for n, v in values.items() if n.startswith("creep_force_")]
+    bounds = [_with_std(v, std.get(n)) for n, v in values.items() if n.startswith("adhesion_")]
     speed = _with_std(values.get("reference_speed_mps"), std.get("reference_speed_mps"))
     lines = [
         f"  {estimate.observer} t {_number(estimate.t_s, 2)} s  health {estimate.health}  "
@@ -149,6 +151,8 @@ def _estimate_lines(estimate: EstimatePayload) -> list[str]:
         lines.append(f"    mu (- not observable): {'  '.join(mu)}")
     if forces:
         lines.append(f"    creep force N: {'  '.join(forces)}")
+    if bounds:
+        lines.append(f"    friction at least (utilised adhesion): {'  '.join(bounds)}")
     return lines
 
 
