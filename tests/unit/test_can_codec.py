@@ -347,3 +347,11 @@ def test_only_the_frames_asked_for_are_encoded_and_advance_their_counters() -> N
     frames = dict(encoder.encode(values, valid, std))
     assert frames[speeds][6] & 0x0F == 1  # GwSpeed12's second frame
     assert frames[DATABASE.get_message_by_name("GwFriction").frame_id][6] & 0x0F == 0
+
+
+def test_every_observer_has_a_code_in_gw_status_mode() -> None:
+    from railobs.observers import OBSERVERS
+
+    choices = DATABASE.get_message_by_name("GwStatus").get_signal_by_name("Mode").choices
+    assert choices is not None
+    assert set(OBSERVERS) <= {str(name) for name in choices.values()}
