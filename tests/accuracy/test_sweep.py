@@ -237,3 +237,18 @@ def test_the_simulators_truth_is_within_its_stated_bound_of_radau(plant: str, ca
     scenario = parse_scenario(variation.document, source=variation.document["scenario"]["name"])
     error = integration_error(scenario, simulate(scenario))
     assert error.within_bound, error
+
+
+def test_the_utilised_adhesion_lies_below_the_true_friction_where_it_is_valid() -> None:
+    """"The friction is at least this": each contact's utilised adhesion below its true
+    friction plus 2 sigma on at least 99 % of its valid ticks, in every case (the target is
+    99.9 %; where it falls short, right after a sudden drop of friction while the creep force
+    it divides is itself off: ``docs/uncertainty.md``)."""
+    judged = 0
+    for result in _all():
+        for observer, metrics in result.metrics.items():
+            held = {n: h for n, h in metrics["adhesion_bound_held"].items() if h is not None}
+            judged += len(held)
+            for name, share in held.items():
+                assert share >= 0.99, (observer, name, share, result.variation)
+    assert judged, "no utilised adhesion was ever flagged valid"
