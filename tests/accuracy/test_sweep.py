@@ -240,7 +240,7 @@ def test_the_simulators_truth_is_within_its_stated_bound_of_radau(plant: str, ca
 
 
 def test_the_utilised_adhesion_lies_below_the_true_friction_where_it_is_valid() -> None:
-    """"The friction is at least this": each contact's utilised adhesion below its true
+    """ "The friction is at least this": each contact's utilised adhesion below its true
     friction plus 2 sigma on at least 99 % of its valid ticks, in every case (the target is
     99.9 %; where it falls short, right after a sudden drop of friction while the creep force
     it divides is itself off: ``docs/uncertainty.md``)."""

@@ -20,7 +20,8 @@ from pathlib import Path
 
 from test_udp_multicast import _namespace_prefix
 
-from railobs_sim.scenario import resolve
+from railobs_sim.observer_settings import observer_settings
+from railobs_sim.scenario import load_scenario, resolve
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
@@ -45,7 +46,11 @@ def _scenario(tmp_path: Path) -> Path:
     return path
 
 
-def _config(tmp_path: Path) -> Path:
+def _config(tmp_path: Path, scenario: Path) -> Path:
+    """The gateway as the rig's sensors ask: its speeds half the encoders' window late (the
+    rig says so as it starts; at the default 2 ms instead of this test's 5 ms the controller
+    ran on the estimates for 181 of 340 periods, against 304 of 332)."""
+    lag_s = observer_settings(load_scenario(str(scenario))).measurement_lag_s
     path = tmp_path / "gateway.toml"
     path.write_text(
         textwrap.dedent(
@@ -56,6 +61,7 @@ def _config(tmp_path: Path) -> Path:
             [loop]
             rate_hz = 500.0
             time_scale = {SPEED}
+            measurement_lag_s = {lag_s}
             [plant]
             name = "four-axle"
             [[observers]]
@@ -79,9 +85,10 @@ def _number(pattern: str, text: str) -> int:
 def test_the_brake_acts_on_the_gateways_estimates_and_the_stop_completes(tmp_path: Path) -> None:
     prefix = _namespace_prefix()
     out = tmp_path / "trio.json"
+    scenario = _scenario(tmp_path)
     subprocess.run(
-        [*prefix, sys.executable, str(HERE / "closed_loop_trio.py"), str(_scenario(tmp_path)),
-         str(_config(tmp_path)), str(SPEED), str(out)],
+        [*prefix, sys.executable, str(HERE / "closed_loop_trio.py"), str(scenario),
+         str(_config(tmp_path, scenario)), str(SPEED), str(out)],
         check=True, timeout=900,
     )  # fmt: skip
     said = json.loads(out.read_text(encoding="utf-8"))
@@ -98,7 +105,8 @@ def test_the_brake_acts_on_the_gateways_estimates_and_the_stop_completes(tmp_pat
     periods = _number(r"over (\d+) periods", controller)
     on_estimates = _number(r"on the estimates (\d+)", controller)
     fallback = _number(r"on the fastest axle (\d+)", controller)
-    assert on_estimates > 0, controller
+    assert on_estimates > 0, controller  # idle host: 0.92 of the periods, beside a loaded
+    # integration tier 0.23 (the rig's frames then come late and in bursts)
     assert on_estimates + fallback + _number(r"held (\d+)", controller) == periods
     received = re.search(
         r"received (\d+) frames, used (\d+), rejected (.*), of other nodes (\d+);", controller

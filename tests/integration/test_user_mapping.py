@@ -180,15 +180,15 @@ def test_the_gateway_estimates_through_another_mapping_what_it_does_through_the_
 ) -> None:
     """Paper 1's rig replayed through the shipped mapping and, frame for frame at the same
     instants, through another bus's: the estimates agree to 1e-9. The example vehicle has no
-    load cells: its frictions are published for the nominal load, the shipped rig's for the
-    load its cells measure (the nominal one here, read to +-0.2 N of 85 N), so those agree
-    to 1 %."""
+    load cells: its frictions and utilised adhesions are published for the nominal load, the
+    shipped rig's for the load its cells measure (the nominal one here, read to +-0.2 N of
+    85 N), so those agree to 1 %."""
     path = _mirrored_bus(tmp_path) if bus == "mirrored" else VEHICLE
     ours = _rig_frames(shipped_mapping(), 2.0)
     theirs = _transcoded(ours, shipped_mapping(), load_mapping(path))
     shipped_rows, other_rows = _replayed(ours, None), _replayed(theirs, path)
     assert shipped_rows.keys() == other_rows.keys() and len(shipped_rows) > 900
-    frictions = np.array([name.startswith("mu_") for name in EkfMu.estimate_names])
+    frictions = np.array([name.startswith(("mu_", "adhesion_")) for name in EkfMu.estimate_names])
     has_cells = "normal_force_lr_n" in load_mapping(path).plants["running-gear"].inputs.values()
     exact = ~frictions if not has_cells else np.ones_like(frictions)
     for t, values in shipped_rows.items():

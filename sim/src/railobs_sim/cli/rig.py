@@ -24,6 +24,7 @@ import can
 from railobs.canbus.database import load_database
 from railobs.canbus.mapping import load_mapping
 from railobs.stopping import stop_on_signals
+from railobs_sim.observer_settings import observer_settings
 from railobs_sim.rig import RigEmulator
 from railobs_sim.scenario import Scenario, load_scenario
 
@@ -103,6 +104,13 @@ def run(args: argparse.Namespace) -> int:
             print(
                 f"rig: {scenario.name} on {args.interface} {args.channel}, speed {args.speed:g}x"
                 + (", closed loop" if args.closed_loop else ""),
+                file=sys.stderr,
+                flush=True,
+            )
+            lag_s = observer_settings(scenario).measurement_lag_s
+            print(
+                f"rig: its speeds are {1000.0 * lag_s:g} ms older than their frames (half the "
+                f"encoders' window): the gateway's loop.measurement_lag_s = {lag_s:g}",
                 file=sys.stderr,
                 flush=True,
             )
