@@ -16,6 +16,14 @@ and what its observers are not told (each a source of model error):
 - stop brakings of the wheelset from 60-200 km/h, of the locomotive from 40-80 km/h
   (its top speed).
 
+That is the sweep the observers were designed against (:data:`DESIGN`). The wide sweep
+(:data:`WIDE`, ``railobs sweep --wide``) goes past it, each change untold to the observers:
+the encoders' noise x0.5-x5; a drop of friction that sets in and lifts over 0.01-1 s instead
+of a fixed time; the wheels' radius (one for all) off the model's by up to +-1 % (worn or
+turned wheels);
+under the running gear one wheel's friction up to 0.2 below the others'; the locomotive's
+mass +-25 % with its drops down to 0.03; the wheelset's stops from up to 250 km/h.
+
 The sweep runs each variation through the simulator and every observer of its
 plant (:func:`run_case`), on as many processes as asked, and summarises each
 metric per observer over the cases (:func:`spread`). Asked, it also checks each
@@ -39,7 +47,9 @@ import numpy as np
 
 from railobs.metrics import Metrics
 from railobs.observers import OBSERVERS
+from railobs.plants import load_plant
 from railobs.units import KMH_PER_MPS
+from railobs_sim.controllers import wheel_radius_m
 from railobs_sim.evaluate import build_for, score
 from railobs_sim.reference import IntegrationError, integration_error
 from railobs_sim.runner import simulate
@@ -48,6 +58,29 @@ from railobs_sim.scenario import parse_scenario, resolve
 Document = dict[str, Any]
 SIDE_MU_FLOOR = 0.05
 """The lowest friction a side's offset may make (``mu0`` must stay above 0)."""
+
+
+@dataclass(frozen=True)
+class Ranges:
+    """How far a sweep's variations go."""
+
+    label: str
+    noise_factor: tuple[float, float]
+    transition_s: tuple[float, float] | None
+    """How long a drop of friction takes to set in and to lift (None: each plant's fixed time)."""
+    radius_error: float
+    """Each wheel's radius within ``+-`` this share of the model's, untold (0: the model's)."""
+    one_wheel_drop: float
+    """Under the running gear, one wheel's friction up to this below the others' (0: none)."""
+    mass_factor: tuple[float, float]
+    locomotive_lowest_mu: float
+    wheelset_top_kmh: float
+
+
+DESIGN = Ranges("design", (0.5, 3.0), None, 0.0, 0.0, (0.8, 1.2), 0.04, 200.0)
+"""The ranges the observers were built and tuned against."""
+WIDE = Ranges("wide", (0.5, 5.0), (0.01, 1.0), 0.01, 0.2, (0.75, 1.25), 0.03, 250.0)
+"""Past them, everything the observers are not told."""
 
 
 @dataclass(frozen=True)
@@ -74,9 +107,10 @@ def _friction_profile(
     level: float,
     drop_range: tuple[float, float],
     longest_drop_s: float,
-    transition_s: float,
+    transition_s: float | tuple[float, float],
 ) -> tuple[list[float], list[float], dict[str, float | str]]:
-    """``time_s, mu0`` of a constant, dropping or ramping track, and what was chosen."""
+    """``time_s, mu0`` of a constant, dropping or ramping track, and what was chosen; a drop
+    sets in and lifts over ``transition_s`` (drawn from it where it is a range)."""
     kind = str(rng.choice(["constant", "drop", "ramp"]))
     if kind == "constant":
         return [0.0], [level], {"track": kind}
@@ -88,17 +122,17 @@ def _friction_profile(
     length = float(rng.uniform(0.5, longest_drop_s))
     start = float(rng.uniform(0.5, max(duration_s - length - 1.0, 0.6)))
     end = start + length
+    chosen: dict[str, float | str] = {
+        "track": kind,
+        "drop_to": low,
+        "drop_s": length,
+        "drop_at_s": start,
+    }
+    if not isinstance(transition_s, float):
+        transition_s = float(rng.uniform(*transition_s))
+        chosen["drop_transition_s"] = transition_s
     times = [0.0, start, start + transition_s, end, end + transition_s]
-    return (
-        times,
-        [level, level, low, low, level],
-        {
-            "track": kind,
-            "drop_to": low,
-            "drop_s": length,
-            "drop_at_s": start,
-        },
-    )
+    return times, [level, level, low, low, level], chosen
 
 
 def _scale_noise(document: Document, factor: float) -> None:
@@ -116,51 +150,77 @@ def _untold(document: Document, key: str, nominal: float, factor: float) -> None
 
 
 def _common(
-    rng: np.random.Generator, document: Document, level: float, parameters: dict[str, Any]
+    rng: np.random.Generator,
+    document: Document,
+    level: float,
+    parameters: dict[str, Any],
+    ranges: Ranges,
 ) -> None:
     belief_offset = float(rng.uniform(-0.1, 0.1))
     initial = document["track"]["mu0"][0]
     document.setdefault("observer", {})["initial_mu0"] = min(max(initial + belief_offset, 0.03), 1)
-    noise = float(rng.uniform(0.5, 3.0))
+    noise = float(rng.uniform(*ranges.noise_factor))
     _scale_noise(document, noise)
     parameters.update(mu_level=level, belief_offset=belief_offset, noise_factor=noise)
+    if ranges.radius_error > 0:
+        plant = str(document["scenario"]["plant"])
+        radius = float(rng.uniform(1.0 - ranges.radius_error, 1.0 + ranges.radius_error))
+        _untold(document, "wheel_radius_m", wheel_radius_m(load_plant(plant)), radius)
+        parameters["radius_factor"] = radius
 
 
-def _running_gear(rng: np.random.Generator) -> tuple[str, Document, dict[str, Any]]:
+def _transition(ranges: Ranges, fixed_s: float) -> float | tuple[float, float]:
+    return fixed_s if ranges.transition_s is None else ranges.transition_s
+
+
+def _running_gear(rng: np.random.Generator, ranges: Ranges) -> tuple[str, Document, dict[str, Any]]:
     document = _shipped("paper1-case1")
     duration = float(document["scenario"]["duration_s"])
     level = float(rng.uniform(0.1, 0.4))
-    times, mu, parameters = _friction_profile(rng, duration, level, (0.1, 0.25), 10.0, 0.05)
+    times, mu, parameters = _friction_profile(
+        rng, duration, level, (0.1, 0.25), 10.0, _transition(ranges, 0.05)
+    )
     document["track"] = {"time_s": times, "mu0": mu}
     load = float(rng.uniform(0.85, 1.15))
     _untold(document, "normal_force_n", 85.0, load)
     parameters["load_factor"] = load
-    _common(rng, document, level, parameters)
+    _common(rng, document, level, parameters, ranges)
     lowest = min(mu)
     side = max(float(rng.uniform(-0.1, 0.1)), SIDE_MU_FLOOR - lowest)
-    document["track"]["offset"] = {"ll": side, "tl": side}
+    offset = {"ll": side, "tl": side}
     parameters["left_side_offset"] = side
+    if ranges.one_wheel_drop > 0:
+        wheel = str(rng.choice(["lr", "ll", "tr", "tl"]))
+        own = offset.get(wheel, 0.0)
+        below = max(-float(rng.uniform(0.0, ranges.one_wheel_drop)), SIDE_MU_FLOOR - lowest - own)
+        offset[wheel] = own + below
+        parameters.update(low_wheel=wheel, low_wheel_offset=below)
+    document["track"]["offset"] = offset
     return "paper1-case1", document, parameters
 
 
-def _braked_wheelset(rng: np.random.Generator) -> tuple[str, Document, dict[str, Any]]:
+def _braked_wheelset(
+    rng: np.random.Generator, ranges: Ranges
+) -> tuple[str, Document, dict[str, Any]]:
     wet = bool(rng.random() < 0.5)
     base = "paper2-wet-120" if wet else "paper2-dry-120"
     document = _shipped(base)
-    speed_kmh = float(rng.uniform(60.0, 200.0))
+    speed_kmh = float(rng.uniform(60.0, ranges.wheelset_top_kmh))
     document["initial"]["speed_mps"] = speed_kmh / KMH_PER_MPS
     document["scenario"]["duration_s"] = 240.0
     level = float(rng.uniform(0.1, 0.3) if wet else rng.uniform(0.3, 0.45))
-    times, mu, parameters = _friction_profile(rng, 40.0, level, (0.1, 0.25), 10.0, 0.2)
+    times, mu, parameters = _friction_profile(
+        rng, 40.0, level, (0.1, 0.25), 10.0, _transition(ranges, 0.2)
+    )
     document["track"] = {"time_s": times, "mu0": mu}
     load = float(rng.uniform(0.85, 1.15))
     _untold(document, "wheel_load_n", 39240.0, load)
     parameters.update(rail="wet" if wet else "dry", speed_kmh=speed_kmh, load_factor=load)
-    _common(rng, document, level, parameters)
+    _common(rng, document, level, parameters, ranges)
     return base, document, parameters
 
 
-def _locomotive(rng: np.random.Generator) -> tuple[str, Document, dict[str, Any]]:
+def _locomotive(rng: np.random.Generator, ranges: Ranges) -> tuple[str, Document, dict[str, Any]]:
     braking = bool(rng.random() < 0.5)
     base = "paper3-case2" if braking else "paper3-case1"
     document = _shipped(base)
@@ -170,32 +230,37 @@ def _locomotive(rng: np.random.Generator) -> tuple[str, Document, dict[str, Any]
         document["initial"]["speed_mps"] = speed_kmh / KMH_PER_MPS
     level = float(rng.uniform(0.15, 0.4))
     active_s = 20.0 if braking else duration
-    times, mu, parameters = _friction_profile(rng, active_s, level, (0.04, 0.15), 20.0, 0.2)
+    times, mu, parameters = _friction_profile(
+        rng, active_s, level, (ranges.locomotive_lowest_mu, 0.15), 20.0, _transition(ranges, 0.2)
+    )
     document["track"] = {"time_s": times, "mu0": mu}
-    mass = float(rng.uniform(0.8, 1.2))
+    mass = float(rng.uniform(*ranges.mass_factor))
     _untold(document, "mass_kg", 72000.0, mass)
     parameters.update(manoeuvre="braking" if braking else "traction", mass_factor=mass)
     if braking:
         parameters["speed_kmh"] = speed_kmh
-    _common(rng, document, level, parameters)
+    _common(rng, document, level, parameters, ranges)
     return base, document, parameters
 
 
-VARY: Mapping[str, Callable[[np.random.Generator], tuple[str, Document, dict[str, Any]]]] = {
+Vary = Callable[[np.random.Generator, Ranges], tuple[str, Document, dict[str, Any]]]
+VARY: Mapping[str, Vary] = {
     "running-gear": _running_gear,
     "braked-wheelset": _braked_wheelset,
     "locomotive": _locomotive,
 }
 
 
-def variations(plant: str, cases: int, seed: int) -> list[Variation]:
-    """``cases`` seeded variations of ``plant``'s shipped cases (the same seed, the same cases)."""
+def variations(plant: str, cases: int, seed: int, ranges: Ranges = DESIGN) -> list[Variation]:
+    """``cases`` seeded variations of ``plant``'s shipped cases within ``ranges`` (the same
+    seed and ranges, the same cases)."""
     out = []
     for case in range(cases):
-        rng = np.random.default_rng([seed, case, sorted(VARY).index(plant)])
-        base, document, parameters = VARY[plant](rng)
+        stream = [seed, case, sorted(VARY).index(plant)]
+        rng = np.random.default_rng(stream if ranges is DESIGN else [*stream, 1])
+        base, document, parameters = VARY[plant](rng, ranges)
         document = copy.deepcopy(document)
-        name = f"sweep-{plant}-{case}"
+        name = f"sweep-{plant}-{case}" if ranges is DESIGN else f"{ranges.label}-{plant}-{case}"
         document["scenario"].update(name=name, seed=int(rng.integers(1 << 31)))
         out.append(Variation(plant, case, base, parameters, document))
     return out

@@ -1,17 +1,20 @@
 """Run every observer over seeded variations of the shipped cases and summarise the errors.
 
-    railobs sweep [--plant P ...] [--cases N] [--seed S] [--jobs J] [--radau]
+    railobs sweep [--plant P ...] [--cases N] [--seed S] [--jobs J] [--radau] [--wide]
                   [--markdown FILE] [--json FILE] [--figures DIR]
     railobs sweep --brake-tests [--cases N] [--seed S] [--jobs J] [--markdown FILE]
 
-The variations are :mod:`railobs_sim.sweep`'s. For each observer and metric
+The variations are :mod:`railobs_sim.sweep`'s, within the ranges the observers were built
+against or, ``--wide``, past them. For each observer and metric
 the summary gives the worst case, the 95th percentile and the median (for a
 coverage, the smallest, the 5th percentile and the median); ``--markdown``
 writes it as the page ``docs/sweep.md`` is, ``--json`` every case's metrics,
 ``--figures`` one figure per plant: each observer's main error against the
-varied parameters. ``--radau`` checks every variation's simulated truth against
-SciPy's Radau on the same inputs and reports how far it is, beside the stated bound
-(:mod:`railobs_sim.reference`); the command then fails (1) where a case is beyond it.
+varied parameters. The page ends, per plant, with the cases that did worst by name: where a
+valid estimate lay most often beyond its 3 sigma, and what was varied there. ``--radau``
+checks every variation's simulated truth against SciPy's Radau on the same inputs and
+reports how far it is, beside the stated bound (:mod:`railobs_sim.reference`); the command
+then fails (1) where a case is beyond it.
 """
 
 from __future__ import annotations
@@ -28,7 +31,10 @@ from railobs.plants import PLANTS
 from railobs_sim.brake_sweep import BrakeCase
 from railobs_sim.reference import FORCE_RMS_SHARE_BOUND, SPEED_RMS_BOUND
 from railobs_sim.sweep import (
+    DESIGN,
+    UNEQUIPPED,
     VARY,
+    WIDE,
     CaseResult,
     labels_of,
     metric_values,
@@ -60,6 +66,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="check each case's simulated truth against SciPy's Radau (slower)",
     )
+    parser.add_argument(
+        "--wide",
+        action="store_true",
+        help="vary past the ranges the observers were built against (railobs_sim.sweep.WIDE)",
+    )
     parser.add_argument("--markdown", type=Path, help="write the summary as Markdown here")
     parser.add_argument("--json", type=Path, help="write every case's metrics here")
     parser.add_argument("--figures", type=Path, help="write a figure per plant into this folder")
@@ -80,7 +91,9 @@ def run(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     results = {
         plant: run_sweep(
-            variations(plant, args.cases, args.seed), args.jobs, against_radau=args.radau
+            variations(plant, args.cases, args.seed, WIDE if args.wide else DESIGN),
+            args.jobs,
+            against_radau=args.radau,
         )
         for plant in plants
     }
@@ -230,10 +243,11 @@ def _per_estimate(cases: list[CaseResult], observer: str, key: str) -> list[str]
 
 
 def markdown(results: dict[str, list[CaseResult]], args: argparse.Namespace) -> str:
+    wide = " --wide" if args.wide else ""
     lines = [
-        "# Robustness sweep",
+        "# Robustness sweep" + (", past the design ranges" if args.wide else ""),
         "",
-        f"`railobs sweep --cases {args.cases} --seed {args.seed}`: each plant's observers, "
+        f"`railobs sweep{wide} --cases {args.cases} --seed {args.seed}`: each plant's observers, "
         "default settings, on seeded variations of the shipped cases "
         "(`railobs_sim.sweep` lists what varies). Worst / 95th percentile / median "
         "over the cases; for a coverage (the share of ticks whose truth lies within the "
@@ -276,8 +290,55 @@ def markdown(results: dict[str, list[CaseResult]], args: argparse.Namespace) -> 
                     f"{_cell(worst_pct.worst if worst_pct else None)} | "
                     f"{_cell(beyond.worst if beyond else None)} |"
                 )
+        lines += _worst_cases(cases)
         lines += _radau_table(cases)
     return "\n".join(lines)
+
+
+WORST_CASES = 5
+
+
+def _worst_cases(cases: list[CaseResult]) -> list[str]:
+    """For the plant's default observer (and it without its optional sensors), the cases whose
+    valid estimates lay most often beyond 3 sigma and those whose +-2 sigma covered the truth
+    least, each with the estimate, both figures and what the case varied."""
+    default = PLANTS[cases[0].variation.plant].default_observer if cases else ""
+    rows = [
+        (metrics["valid_beyond_3sigma"].get(name), coverage, case, observer, name)
+        for case in cases
+        for observer, metrics in case.metrics.items()
+        if observer in (default, default + UNEQUIPPED)
+        for name, coverage in metrics["coverage"].items()
+    ]
+    by_beyond = sorted((r for r in rows if r[0]), key=lambda r: -float(r[0] or 0.0))
+    by_coverage = sorted(rows, key=lambda r: r[1])
+    lines = []
+    for title, chosen in (
+        ("most often beyond 3 sigma while valid", by_beyond),
+        ("least covered by their +-2 sigma", by_coverage),
+    ):
+        lines += [
+            "",
+            f"`{default}`: the {WORST_CASES} (case, estimate) {title}, and what each case varied.",
+            "",
+            "| case | observer | estimate | valid beyond 3 sigma | coverage | varied |",
+            "|---|---|---|---|---|---|",
+        ]
+        for beyond, coverage, case, observer, name in chosen[:WORST_CASES]:
+            lines.append(
+                f"| {case.variation.document['scenario']['name']} | {observer} | {name} | "
+                f"{_cell(beyond)} | {_cell(coverage)} | {_varied(case)} |"
+            )
+        if not chosen:
+            lines.append("| none | | | | | |")
+    return lines
+
+
+def _varied(case: CaseResult) -> str:
+    return ", ".join(
+        f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}"
+        for k, v in case.variation.parameters.items()
+    )
 
 
 RADAU_ROWS = (
