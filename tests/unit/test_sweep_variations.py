@@ -13,7 +13,7 @@ def test_the_same_seed_and_ranges_give_the_same_cases_and_each_parses(plant: str
     for ranges in (DESIGN, WIDE):
         first, again = variations(plant, CASES, 7, ranges), variations(plant, CASES, 7, ranges)
         assert [v.document for v in first] == [v.document for v in again]
-        for variation in first:
+        for variation in variations(plant, 72, 2026, ranges):  # a sweep's worth
             parse_scenario(variation.document, source=variation.document["scenario"]["name"])
 
 

@@ -128,8 +128,8 @@ def _friction_profile(
         "drop_s": length,
         "drop_at_s": start,
     }
-    if not isinstance(transition_s, float):
-        transition_s = float(rng.uniform(*transition_s))
+    if not isinstance(transition_s, float):  # at most half the drop: it reaches its low
+        transition_s = min(float(rng.uniform(*transition_s)), 0.5 * length)
         chosen["drop_transition_s"] = transition_s
     times = [0.0, start, start + transition_s, end, end + transition_s]
     return times, [level, level, low, low, level], chosen
