@@ -98,3 +98,43 @@ def test_a_rigs_wheels_all_see_the_track_at_once() -> None:
         positions_m=plant.contact_positions_m(),
     )  # fmt: skip
     np.testing.assert_allclose(track.mu0(0.0, 5.0), [0.25, 0.2, 0.2, 0.2])
+
+
+def test_a_grade_pulls_the_vehicle_back_uphill_by_its_sine_and_the_accelerometer_feels_it(
+    tmp_path,  # type: ignore[no-untyped-def]
+) -> None:
+    import dataclasses
+
+    from railobs.plants.four_axle import DISTANCE, Grade
+    from railobs_sim.runner import simulate
+    from railobs_sim.scenario import load_scenario, resolve
+
+    level = load_plant("four-axle")
+    uphill = dataclasses.replace(level, grade=Grade((0.0, 100.0), (0.0, 20.0)))  # type: ignore[type-var]
+    x, _ = _alike(15.0, 0.0, 0.0)
+    x[DISTANCE] = 150.0  # past the profile's end: held at 20 per mille
+    pull = 9.81 * 0.02 / np.sqrt(1.0 + 0.02**2)
+    for plant in (level, uphill):
+        assert plant.grade_pull_mps2(x) == pytest.approx(0.0 if plant is level else pull)
+    rate_level = level.derivative(x, np.zeros(4), np.full(4, MU0))
+    rate_uphill = uphill.derivative(x, np.zeros(4), np.full(4, MU0))
+    assert rate_level[4] - rate_uphill[4] == pytest.approx(pull, rel=1e-9)
+    np.testing.assert_allclose(rate_uphill[:4], rate_level[:4], rtol=1e-12)  # the axles: as level
+
+    # a coast on the grade, the accelerometer (bias and noise off) reading dv/dt + g sin(theta)
+    text = resolve("four-axle-case2").read_text(encoding="utf-8")
+    assert "[sensors.accelerometer]" not in text and "[track.grade]" not in text
+    text += (
+        "\n[track.grade]\ndistance_m = [0.0]\nper_mille = [20.0]\n"
+        "[sensors.accelerometer]\npresent = true\nbias_drift_mps2 = 0.0\nnoise_mps2 = 0.0\n"
+        "resolution_mps2 = 1e-6\n"
+    )
+    path = tmp_path / "grade.toml"
+    path.write_text(text, encoding="utf-8")
+    scenario = load_scenario(path)
+    assert scenario.observer_plant.grade_pull_mps2(x) == 0.0  # the observers are not told
+    run = simulate(scenario)
+    speed = run.state_of("vehicle_speed_mps")
+    reading = run.measurements["vehicle_acceleration_mps2"]
+    dvdt = np.interp(reading.time_s, run.time_s, np.gradient(speed, run.time_s))
+    np.testing.assert_allclose(reading.value - dvdt, pull, atol=2e-3)

@@ -125,6 +125,22 @@ def test_profile_lengths_and_order(tmp_path: Path) -> None:
     assert "must not decrease" in error.message
 
 
+def test_a_grade_only_where_the_plant_has_one_and_only_by_increasing_distance(
+    tmp_path: Path,
+) -> None:
+    grade = "\n[track.grade]\ndistance_m = [0.0, 100.0]\nper_mille = [0.0, 20.0]\n"
+    error = _rejection(_write(tmp_path, PAPER1.read_text(encoding="utf-8") + grade))
+    assert error.key == "track.grade" and "four-axle" in error.message
+    four_axle = bundled_scenarios()["four-axle-case2"].read_text(encoding="utf-8")
+    load_scenario(_write(tmp_path, four_axle + grade))
+    error = _rejection(_write(tmp_path, four_axle + grade.replace("100.0", "0.0")))
+    assert error.key == "track.grade.distance_m" and "increasing" in error.message
+    error = _rejection(_write(tmp_path, four_axle + grade.replace("[0.0, 20.0]", "[20.0]")))
+    assert error.key == "track.grade" and "one value each" in error.message
+    error = _rejection(_write(tmp_path, four_axle + grade.replace("20.0]", "200.0]")))
+    assert error.key == "track.grade.per_mille"
+
+
 def test_sensor_faster_than_the_output_grid(tmp_path: Path) -> None:
     error = _rejection(_edited(tmp_path, "sample_rate_hz = 500.0", "sample_rate_hz = 5000.0"))
     assert error.key == "sensors.wheel_encoder.sample_rate_hz"

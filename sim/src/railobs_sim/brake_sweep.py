@@ -9,10 +9,12 @@ everywhere else:
 - a start at 40-80 km/h;
 - the train's mass +-20 %, untold (the observers keep the nominal);
 - an accelerometer (half the cases) with its bias within +-0.05 m/s^2, a Doppler radar
-  (half the cases, drawn apart).
+  (half the cases, drawn apart);
+- a grade within +-20 per mille where the test begins, changing linearly to another within
+  +-20 per mille 50-400 m on, untold.
 
 Each variation runs :func:`railobs_sim.brake_test.brake_test`: the stop on ``truth``,
-``estimates`` and ``fastest-axle``. The track is level: the grade is not simulated.
+``estimates`` and ``fastest-axle``.
 """
 
 from __future__ import annotations
@@ -71,10 +73,13 @@ def _vary(document: Document, rng: np.random.Generator) -> tuple[Document, dict[
     accelerometer = bool(rng.random() < 0.5)
     bias = float(rng.uniform(-0.05, 0.05))
     radar = bool(rng.random() < 0.5)
+    grade = (float(rng.uniform(-20.0, 20.0)), float(rng.uniform(-20.0, 20.0)))
+    grade_change_m = float(rng.uniform(50.0, 400.0))
     document["track"] = {
         "distance_m": [0.0, start, start + 2.0, start + length, start + length + 2.0],
         "mu0": [clean, clean, low, low, clean],
         "clean_mu0": clean,
+        "grade": {"distance_m": [0.0, grade_change_m], "per_mille": list(grade)},
     }
     document["initial"]["speed_mps"] = speed_kmh / KMH_PER_MPS
     document.setdefault("plant", {})["mass_kg"] = NOMINAL_MASS_KG * mass
@@ -92,6 +97,9 @@ def _vary(document: Document, rng: np.random.Generator) -> tuple[Document, dict[
         "accelerometer": "yes" if accelerometer else "no",
         "accelerometer_bias_mps2": bias,
         "radar": "yes" if radar else "no",
+        "grade_start_per_mille": grade[0],
+        "grade_end_per_mille": grade[1],
+        "grade_change_m": grade_change_m,
     }
     return document, parameters
 

@@ -180,8 +180,8 @@ class LiveSensors:
         return max(t_s - last, 0.0)
 
     def _acceleration(self, name: str, index: int, t_s: float) -> float:
-        """``dv/dt`` over the step ``t_s`` lies in, plus the bias, a random walk (the track is
-        level)."""
+        """``dv/dt`` over the step ``t_s`` lies in, plus the grade's pull there, plus the
+        bias, a random walk."""
         before, after = self._segment(t_s)
         if after is None and len(self._history) > 1:
             before, after = self._history[-2], self._history[-1]
@@ -194,7 +194,8 @@ class LiveSensors:
         self._bias_mps2 += (
             drift * math.sqrt(self._since_last_s(name, t_s)) * float(self._rng.normal())
         )
-        return slope + self._bias_mps2
+        pull = float(self._scenario.plant.grade_pull_mps2(self._state(t_s)))
+        return slope + pull + self._bias_mps2
 
     def _radar(self, name: str, index: int, t_s: float) -> float:
         """The ground speed with noise in proportion to it; NaN over a dropout (a Poisson

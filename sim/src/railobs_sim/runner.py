@@ -113,6 +113,7 @@ def _to_run(scenario: Scenario, record: _StepRecord) -> Run:
         creep,
         normal,
         plant.contact_names,
+        plant.grade_pull_mps2(state),
     )
     rng = np.random.default_rng(settings.scenario.seed)
     sensor_truth: dict[str, FloatArray] = {}

@@ -7,6 +7,7 @@ A scenario is a TOML file (examples in ``sim/scenarios/``)::
     [initial]             speed_mps: rolling without slip at t = 0
     [track]               time_s or distance_m, mu0: the track friction, piecewise linear
     [track.offset]        optional: added to mu0 under named contacts (a wheel, a side)
+    [track.grade]         optional, the four-axle vehicle: distance_m, per_mille (+ uphill)
     [command]             time_s and the demand of each plant input, piecewise linear
     [command.readhesion]  optional: rule-based slip/slide control of the demand
     [command.speed_limiter] optional: traction fades below a limit, braking near standstill
@@ -24,6 +25,8 @@ file, the key and what was expected.
 
 from __future__ import annotations
 
+import dataclasses
+import itertools
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,6 +36,7 @@ from railobs.config import ConfigError, bounds, build, parse_toml, read_text_fil
 from railobs.parameters import merge_tables
 from railobs.plants import PLANTS, Plant, load_plant
 from railobs.plants.channels import DEMANDS
+from railobs.plants.four_axle import FourAxlePlant, Grade
 from railobs_sim.controllers import ReadhesionSettings, ReferenceSettings, SpeedLimiter
 from railobs_sim.profiles import PiecewiseLinear
 from railobs_sim.sensors import Sensors
@@ -77,6 +81,15 @@ class InitialConditions:
 
 
 @dataclass(frozen=True)
+class GradeSettings:
+    """The grade by the vehicle's distance travelled, piecewise linear, held past the ends."""
+
+    distance_m: tuple[float, ...] = field(metadata=bounds(ge=0))
+    per_mille: tuple[float, ...] = field(metadata=bounds(ge=-60, le=60))
+    """``tan theta`` in per mille, positive uphill (main lines keep within +-35)."""
+
+
+@dataclass(frozen=True)
 class TrackSettings:
     mu0: tuple[float, ...] = field(metadata=bounds(gt=0, le=1))
     time_s: tuple[float, ...] | None = None
@@ -87,6 +100,8 @@ class TrackSettings:
     conditioning_axles: float = field(default=3.0, metadata=bounds(gt=0, le=1000))
     """``k_c``, **assumed** 3: soap-test reports show the trailing axles of a train using
     markedly more adhesion than the leading one."""
+    grade: GradeSettings | None = None
+    """The four-axle vehicle's track's grade; level if absent. Its observers are not told."""
 
 
 @dataclass(frozen=True)
@@ -191,6 +206,20 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     return parse_scenario(parse_toml(text, source), source=source, text=text)
 
 
+def _on_grade(plant: Plant, grade: GradeSettings, source: str) -> Plant:
+    """The true plant on ``grade`` (the observers' model stays on a level track)."""
+    if not isinstance(plant, FourAxlePlant):
+        raise ConfigError(
+            source, "track.grade", f"only the four-axle vehicle has one, not {plant.name}"
+        )
+    distance, per_mille = grade.distance_m, grade.per_mille
+    if len(distance) != len(per_mille) or not distance:
+        raise ConfigError(source, "track.grade", "distance_m and per_mille need one value each")
+    if any(b <= a for a, b in itertools.pairwise(distance)):
+        raise ConfigError(source, "track.grade.distance_m", "expected increasing distances")
+    return dataclasses.replace(plant, grade=Grade(distance, per_mille))
+
+
 def parse_scenario(document: Mapping[str, Any], *, source: str, text: str = "") -> Scenario:
     """Build a scenario from an already parsed TOML document."""
     body = dict(document)
@@ -222,6 +251,8 @@ def parse_scenario(document: Mapping[str, Any], *, source: str, text: str = "") 
         overrides_prefix="observer.model",
     )
     t = settings.track
+    if t.grade is not None:
+        plant = _on_grade(plant, t.grade, source)
     track = Track.build(
         t.time_s,
         t.distance_m,

@@ -130,6 +130,8 @@ class Truth:
     creep_force_n: FloatArray
     normal_force_n: FloatArray
     contact_names: tuple[str, ...]
+    grade_pull_mps2: FloatArray
+    """``g sin(theta)`` where the body is: what a body accelerometer feels of the grade."""
 
 
 def measure(
@@ -168,7 +170,11 @@ def measure(
         elif sensor.kind == "accelerometer":
             if sensors.accelerometer.present:
                 reading, bias = _accelerometer(
-                    truth.time_s, truth.state[:, i], sensors.accelerometer, rng
+                    truth.time_s,
+                    truth.state[:, i],
+                    truth.grade_pull_mps2,
+                    sensors.accelerometer,
+                    rng,
                 )
                 measured[sensor.channel] = reading
                 if sensor_truth is not None:
@@ -241,13 +247,15 @@ def _encoder(
 def _accelerometer(
     time_s: FloatArray,
     speed_mps: FloatArray,
+    grade_pull_mps2: FloatArray,
     accelerometer: AccelerometerSettings,
     rng: np.random.Generator,
 ) -> tuple[Measurement, FloatArray]:
-    """``dv/dt + b + n`` at its sample rate, and ``b``, a random walk from ``bias_mps2`` (the
-    track is level: the grade's pull is zero)."""
+    """``dv/dt + g sin(theta) + b + n`` at its sample rate, and ``b``, a random walk from
+    ``bias_mps2``."""
     times = _sample_times(time_s, accelerometer.sample_rate_hz)
-    acceleration = np.interp(times, time_s, np.gradient(speed_mps, time_s))
+    specific_force = np.gradient(speed_mps, time_s) + grade_pull_mps2
+    acceleration = np.interp(times, time_s, specific_force)
     step_std = accelerometer.bias_drift_mps2 / np.sqrt(accelerometer.sample_rate_hz)
     bias = accelerometer.bias_mps2 + np.cumsum(rng.normal(0.0, step_std, times.size))
     reading = _noisy_quantised(

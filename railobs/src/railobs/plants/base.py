@@ -87,6 +87,11 @@ class Plant(Protocol):
         """The state rolling without slip at ``speed_mps``."""
         ...
 
+    def grade_pull_mps2(self, x: FloatArray) -> FloatArray:
+        """``g sin(theta)`` at each state of ``x`` (``(n_x,)`` or ``(N, n_x)``): the grade's
+        pull on the body where it is, as a body accelerometer feels it (0: level, or a rig)."""
+        ...
+
     def true_corrections(self, x: FloatArray, told: Plant) -> dict[str, FloatArray]:
         """The true value, per state of the series ``x`` ``(N, n_x)``, of each dimensionless
         correction an observer told ``told`` (the same plant with the parameters the observers
@@ -115,6 +120,11 @@ def row_by_row(
     if x.ndim == 1:
         return single(x, mu0)
     return np.array([single(row, m) for row, m in zip(x, mu0, strict=True)])
+
+
+def level(x: FloatArray) -> FloatArray:
+    """No grade's pull at any state of ``x``: a rig, or a level track."""
+    return np.zeros(np.shape(x)[:-1])
 
 
 def constant_per_contact(value_n: FloatArray, x: FloatArray) -> FloatArray:

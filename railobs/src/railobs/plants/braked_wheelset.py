@@ -34,7 +34,7 @@ from railobs.arrays import FloatArray
 from railobs.config import bounds
 from railobs.contact.polach import CreepForce, FullScaleContact
 from railobs.contact.polach_kernel import contact_point
-from railobs.plants.base import MAX_FRICTION, Plant, constant_per_contact, row_by_row
+from railobs.plants.base import MAX_FRICTION, Plant, constant_per_contact, level, row_by_row
 from railobs.plants.channels import PlantChannels
 
 STATE_NAMES = ("omega_wheelset_radps", "omega_roller_radps")
@@ -232,6 +232,9 @@ class BrakedWheelsetPlant:
                 (abs(float(u[0])) + p.roller_radius_m * force) / p.roller_inertia_kgm2,
             ]
         )
+
+    def grade_pull_mps2(self, x: FloatArray) -> FloatArray:
+        return level(x)
 
     def initial_state(self, speed_mps: float) -> FloatArray:
         return np.array(

@@ -10,7 +10,8 @@ motor's torque command (N m), limited by the drive's envelope as plant C's.
 
     J \\dot\\omega_k = n_g T_k - R F_{x,k}, \\qquad J = n_g^2 J_m      (P3-1, P3-15)
 
-    M \\dot v = \\textstyle\\sum_k F_{x,k} - F_R(v), \\qquad \\dot s = v  (P3-2)
+    M \\dot v = \\textstyle\\sum_k F_{x,k} - F_R(v) - M g \\sin\\theta(s), \\qquad \\dot s = v
+    (P3-2, with the grade ``theta(s)`` by distance travelled: :class:`Grade`)
 
     F_{x,k} = a_k F_{z,k}, \\quad a_k = \\sigma_0 p_k + \\sigma_1 \\dot p_k + \\sigma_2 v_{r,k},
     \\quad v_{r,k} = R \\omega_k - v                                    (P3-4, P3-5)
@@ -81,6 +82,23 @@ FRONT_BOGIE = np.array([1.0, 1.0, -1.0, -1.0])
 
 
 @dataclass(frozen=True)
+class Grade:
+    """The track's grade by the vehicle's distance travelled, piecewise linear and held past its
+    ends: per mille, positive uphill (``tan theta``)."""
+
+    distance_m: tuple[float, ...] = (0.0,)
+    per_mille: tuple[float, ...] = (0.0,)
+
+    def pull_mps2(self, distance_m: FloatArray | float) -> FloatArray:
+        """``g sin(theta)`` at each distance: the deceleration the grade adds."""
+        slope = np.interp(distance_m, self.distance_m, self.per_mille) / 1000.0
+        return np.asarray(GRAVITY_MPS2 * slope / np.sqrt(1.0 + slope * slope), dtype=float)
+
+
+LEVEL = Grade()
+
+
+@dataclass(frozen=True)
 class FourAxleParams(GearedVehicleParams):
     """Plant D's parameters (``railobs/params/four_axle.toml``): plant C's, and where its
     axles are."""
@@ -146,19 +164,22 @@ def motor_torques_nm(
 
 
 def _evaluate(
-    x: FloatArray, u: FloatArray, mu0: FloatArray, params: FourAxleParams
+    x: FloatArray, u: FloatArray, mu0: FloatArray, params: FourAxleParams, grade: Grade = LEVEL
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """The kernel's ``(dx/dt, Jacobian, a_k, F_z,k)`` (:mod:`.four_axle_kernel`): LuGre at
-    each axle, ``mu_c = A(mu0_k) mu0_k``, loads shifted by the effort."""
+    each axle, ``mu_c = A(mu0_k) mu0_k``, loads shifted by the effort; the grade's pull joins
+    the running resistance (its change with distance is left out of the Jacobian: over a
+    step of 2 ms at 30 m/s a grade changing by 20 per mille in 100 m moves it by 1e-5 g)."""
     mu_s = np.asarray(mu0, dtype=float)
     resistance = params.resistance()
     speed = float(x[SPEED])
+    pull_n = params.mass_kg * float(grade.pull_mps2(float(x[DISTANCE])))
     return rates_and_jacobian(
         np.asarray(x, dtype=float),
         np.asarray(u, dtype=float),
         mu_s,
         _coulomb_friction(tuple(mu_s.tolist())),
-        resistance.force_n(speed),
+        resistance.force_n(speed) + pull_n,
         resistance.slope_n_per_mps(speed),
         params.kernel_constants,
     )
@@ -170,9 +191,11 @@ def _coulomb_friction(mu0: tuple[float, ...]) -> FloatArray:
     return np.array([full_scale_coefficients(m).friction_ratio_A * m for m in mu0])
 
 
-def derivative(x: FloatArray, u: FloatArray, mu0: FloatArray, params: FourAxleParams) -> FloatArray:
-    """``dx/dt`` for the motor torque commands ``u`` (N m per motor)."""
-    return _evaluate(x, u, mu0, params)[0]
+def derivative(
+    x: FloatArray, u: FloatArray, mu0: FloatArray, params: FourAxleParams, grade: Grade = LEVEL
+) -> FloatArray:
+    """``dx/dt`` for the motor torque commands ``u`` (N m per motor) on ``grade``."""
+    return _evaluate(x, u, mu0, params, grade)[0]
 
 
 def jacobian(x: FloatArray, u: FloatArray, mu0: FloatArray, params: FourAxleParams) -> FloatArray:
@@ -194,6 +217,9 @@ class FourAxlePlant:
     """Plant D bound to its parameters, as the simulator drives it."""
 
     params: FourAxleParams
+    grade: Grade = LEVEL
+    """The track's, which the scenario gives the true plant (``[track.grade]``) and never
+    the observers' model."""
     name: str = "four-axle"
     state_names: tuple[str, ...] = STATE_NAMES
     input_names: tuple[str, ...] = INPUT_NAMES
@@ -201,13 +227,16 @@ class FourAxlePlant:
     channels: PlantChannels = CHANNELS
 
     def derivative(self, x: FloatArray, u: FloatArray, mu0: FloatArray) -> FloatArray:
-        return derivative(x, u, mu0, self.params)
+        return derivative(x, u, mu0, self.params, self.grade)
 
     def linearise(
         self, x: FloatArray, u: FloatArray, mu0: FloatArray
     ) -> tuple[FloatArray, FloatArray]:
-        rate, jac, _, _ = _evaluate(x, u, mu0, self.params)
+        rate, jac, _, _ = _evaluate(x, u, mu0, self.params, self.grade)
         return rate, jac
+
+    def grade_pull_mps2(self, x: FloatArray) -> FloatArray:
+        return self.grade.pull_mps2(np.asarray(x[..., DISTANCE], dtype=float))
 
     def applied_input(self, x: FloatArray, u: FloatArray) -> FloatArray:
         return motor_torques_nm(u, x[:AXLES], self.params)

@@ -30,7 +30,7 @@ from railobs.arrays import FloatArray
 from railobs.config import bounds
 from railobs.contact.lugre import LuGreParams, lumped_contact
 from railobs.contact.polach import FullScaleContact, full_scale_coefficients
-from railobs.plants.base import MAX_FRICTION, Plant, constant_per_contact, row_by_row
+from railobs.plants.base import MAX_FRICTION, Plant, constant_per_contact, level, row_by_row
 from railobs.plants.channels import PlantChannels
 from railobs.plants.drive_kernel import envelope
 from railobs.resistance import DavisResistance
@@ -247,6 +247,9 @@ class LocomotivePlant:
                 np.inf,
             ]
         )
+
+    def grade_pull_mps2(self, x: FloatArray) -> FloatArray:
+        return level(x)
 
     def initial_state(self, speed_mps: float) -> FloatArray:
         return np.array([speed_mps / self.params.wheel_radius_m, speed_mps, 0.0])

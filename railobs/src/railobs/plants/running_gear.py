@@ -34,7 +34,7 @@ from railobs.contact.polach import (
     creep_force,
     creep_force_with_partials,
 )
-from railobs.plants.base import MAX_FRICTION, Plant, constant_per_contact
+from railobs.plants.base import MAX_FRICTION, Plant, constant_per_contact, level
 from railobs.plants.channels import PlantChannels
 from railobs.plants.running_gear_kernel import rates_and_jacobian
 
@@ -181,6 +181,9 @@ class RunningGearPlant:
             p.wheel_inertia_kgm2
         )
         return np.append(wheels, 4.0 * p.roller_radius_m * force / p.roller_inertia_kgm2)
+
+    def grade_pull_mps2(self, x: FloatArray) -> FloatArray:
+        return level(x)
 
     def initial_state(self, speed_mps: float) -> FloatArray:
         wheel = speed_mps / self.params.wheel_radius_m
