@@ -28,6 +28,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from railobs.arrays import FloatArray
+from railobs.plants import Plant
 from railobs.plants.locomotive import GRAVITY_MPS2
 from railobs.runfile import Run
 from railobs.units import KMH_PER_MPS
@@ -90,7 +91,7 @@ def brake_test(scenario: Scenario) -> tuple[dict[str, BrakeResult], dict[str, Br
         valid_share, error_kmh, error_pct = _reference_error(braked)
         results[source] = BrakeResult(
             stopping_distance_m=distance,
-            adhesion_utilisation=_adhesion_utilisation(braked.run),
+            adhesion_utilisation=_adhesion_utilisation(braked.run, scenario.plant),
             stopping_distance_extension_pct=100.0 * (distance / truth_distance - 1.0),
             longest_lock_s=_longest_lock_s(braked.run),
             vehicle_speed_valid_share=valid_share,
@@ -132,7 +133,9 @@ def _stopping_distance_m(run: Run) -> float:
     return float(distance[-1] - distance[_braking_start(run)])
 
 
-def _adhesion_utilisation(run: Run) -> float | None:
+def _adhesion_utilisation(run: Run, plant: Plant) -> float | None:
+    """The mean deceleration the brakes achieved over the low stretch (the grade's pull
+    ``g sin(theta)`` taken out of the vehicle's) over ``g`` times the mean friction there."""
     start = _braking_start(run)
     speed = run.reference_speed_mps
     low = (run.mu0 < run.mu0.max() - 1e-9).all(axis=1) & (speed > MOVING_MPS)
@@ -140,7 +143,7 @@ def _adhesion_utilisation(run: Run) -> float | None:
     if low.sum() < 2:
         return None
     dt = np.diff(run.time_s, prepend=run.time_s[0])
-    deceleration = -np.gradient(speed, run.time_s)
+    deceleration = -np.gradient(speed, run.time_s) - plant.grade_pull_mps2(run.state)
     mean_deceleration = float(np.sum(deceleration[low] * dt[low]) / np.sum(dt[low]))
     return mean_deceleration / (GRAVITY_MPS2 * float(run.mu0[low].mean()))
 
