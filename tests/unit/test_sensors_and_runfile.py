@@ -25,6 +25,7 @@ def _truth(omega: float, seconds: float = 1.0) -> Truth:
         np.zeros((t.size, 1)),
         np.ones((t.size, 1)),
         ("axle",),
+        np.zeros(t.size),  # level
     )
 
 
