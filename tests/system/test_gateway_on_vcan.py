@@ -38,9 +38,10 @@ ROOT = Path(__file__).resolve().parents[2]
 SPEED = 0.1 if IN_VM else 1.0
 """The rig's and the gateway's plant seconds per wall second (the VM keeps a tenth)."""
 SIMULATED_S = 4.0
-"""Paper 1's rig for 4 s: in its first ~1.5 s of traction the wheels' speeds are honestly not
-valid (their sigma, from the slip the friction's uncertainty allows, is over 1.5 % of them), and
-with 2 s a run beside two hogs got no valid estimate at all."""
+"""Paper 1's rig for 4 s, under the gateway's default observer, ekf-mu. ekf-pe's wheel speeds
+carry the slip its friction's uncertainty allows: in two full runs of this tier in the guest
+they stayed above 1.5 % of the speed (0.92 rad/s at 45 rad/s at the end) and were never
+valid, while alone they passed: whether they are valid within 4 s is the guest's pace."""
 ZENOH_PORT = 17471
 DATABASE = load_database()
 CHANNEL_MAPS = shipped_mapping().plants
@@ -156,8 +157,7 @@ def test_rig_gateway_zenoh_and_candump_as_separate_processes(tmp_path: Path) -> 
             f"""
             measurement_lag_s = 0.002
             [[observers]]
-            name = "ekf-pe"
-            tuning = "{ROOT / "docs" / "tuned" / "ekf-pe.toml"}"
+            name = "ekf-mu"
             initial_speed_mps = 0.09
             initial_mu0 = 0.3
             [zenoh]
@@ -248,7 +248,7 @@ def test_rig_gateway_zenoh_and_candump_as_separate_processes(tmp_path: Path) -> 
 
     # the Zenoh subscriber in its own process got the estimates, finite, with the status
     samples = [json.loads(line) for line in received.read_text().splitlines()]
-    estimates = [s["payload"] for s in samples if s["key"] == "railobs/vm/gear1/est/ekf-pe"]
+    estimates = [s["payload"] for s in samples if s["key"] == "railobs/vm/gear1/est/ekf-mu"]
     assert estimates and any(s["key"] == "railobs/vm/gear1/status" for s in samples)
     moving = [e for e in estimates if e["values"]["omega_lr_radps"] is not None]
     assert moving
