@@ -129,9 +129,31 @@ def test_the_pads_true_correction_is_their_rise_the_observers_are_not_told() -> 
     rise = correction["pad_friction_correction"]
     np.testing.assert_allclose(rise, 0.25 * np.exp(-np.array([0.0, 6.0, 60.0]) / 12.0))
     assert plant.true_corrections(np.array([fast]), plant)["pad_friction_correction"] == [0.0]
-    for name in ("running-gear", "locomotive"):  # their observers publish no correction
-        other = load_plant(name)
-        assert other.true_corrections(np.array([other.initial_state(10.0)]), other) == {}
+    assert sorted(correction) == ["pad_friction_correction", "radius_correction_wheelset"]
+
+
+def test_a_wheels_true_radius_correction_is_its_radius_over_the_one_told() -> None:
+    """Wheels 0.8 % smaller than the model's: each wheel's true correction is -0.008, at
+    every state; told the truth, 0."""
+    for name in ("running-gear", "braked-wheelset", "locomotive"):
+        told = load_plant(name)
+        radius_m = told.params.wheel_radius_m  # type: ignore[attr-defined]
+        worn = load_plant(name, {"wheel_radius_m": radius_m * 0.992})
+        states = np.array([worn.initial_state(v) for v in (0.0, 5.0)])
+        corrections = {
+            key: series
+            for key, series in worn.true_corrections(states, told).items()
+            if key.startswith("radius_correction_")
+        }
+        contacts = told.contact_names
+        assert sorted(corrections) == sorted(f"radius_correction_{c}" for c in contacts), name
+        for series in corrections.values():
+            np.testing.assert_allclose(series, [-0.008, -0.008], rtol=1e-9)
+        assert all(
+            not c.any()
+            for key, c in told.true_corrections(states, told).items()
+            if key.startswith("radius_correction_")
+        )
 
 
 def test_locomotive_drive_envelope_limits_torque_and_power() -> None:

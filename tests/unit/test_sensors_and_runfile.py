@@ -74,7 +74,10 @@ def test_run_file_round_trip_and_contents(tmp_path: Path) -> None:
     channel = loaded.measurements["creep_force_lr_n"]
     assert channel.time_s.shape == channel.value.shape and np.all(np.diff(channel.time_s) > 0)
     assert np.load(path)["format"] == "railobs-run/1"  # readable without railobs
-    assert loaded.true_corrections == {}  # the running gear's observers estimate none
+    assert sorted(loaded.true_corrections) == sorted(  # the wheels' radii, the model's
+        f"radius_correction_{wheel}" for wheel in ("lr", "ll", "tr", "tl")
+    )
+    assert not any(series.any() for series in loaded.true_corrections.values())
 
 
 def test_a_corrections_truth_survives_the_run_file(tmp_path: Path) -> None:

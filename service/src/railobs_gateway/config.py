@@ -164,6 +164,16 @@ class RealtimeSettings:
 
 
 @dataclass(frozen=True)
+class CalibrationSettings:
+    """Where the wheels' learnt radii are kept across restarts (``railobs_gateway.radius_file``)."""
+
+    file: str | None = None
+    """A JSON file, read at start-up and written atomically; none: learnt anew each start."""
+    save_interval_s: float = field(default=10.0, metadata=bounds(gt=0, le=3600))
+    """How often the radii are written while they change (and once when the gateway stops)."""
+
+
+@dataclass(frozen=True)
 class GatewayConfig:
     bus: BusSettings = field(default_factory=BusSettings)
     plant: PlantSettings = field(default_factory=PlantSettings)
@@ -175,6 +185,7 @@ class GatewayConfig:
     zenoh: ZenohSettings = field(default_factory=ZenohSettings)
     commands: CommandSettings = field(default_factory=CommandSettings)
     realtime: RealtimeSettings = field(default_factory=RealtimeSettings)
+    calibration: CalibrationSettings = field(default_factory=CalibrationSettings)
     plant_params: Mapping[str, Any] = field(default_factory=dict)
     """``[plant.params]``: overrides of the plant's parameter file."""
 

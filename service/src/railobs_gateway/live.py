@@ -3,7 +3,8 @@
 The loop wakes on monotonic deadlines (:class:`~.ratekeeper.RateKeeper`), takes what the
 socket holds into the latest-value store (``loop.receive_in_loop``, the default; else a
 receive thread fills it), steps the core, and hands its frames and payloads to the CAN and
-Zenoh publishers, which send from their own threads. Under systemd it says when it is ready
+Zenoh publishers, which send from their own threads (as the learnt wheel radii are kept in
+``calibration.file``, :mod:`~.radius_file`). Under systemd it says when it is ready
 and feeds the watchdog from the loop, so a stalled loop starves it.
 """
 
@@ -14,6 +15,7 @@ import gc
 import math
 import threading
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import can
@@ -23,6 +25,7 @@ from railobs.observers import Estimate
 from railobs_gateway.core import GatewayCore, TickOutput
 from railobs_gateway.counters import Counters
 from railobs_gateway.publishers import CanPublisher, ZenohPublisher
+from railobs_gateway.radius_file import RadiusKeeper
 from railobs_gateway.ratekeeper import RateKeeper
 from railobs_gateway.receiver import Receiver, kernel_filters
 from railobs_gateway.systemd import Notifier
@@ -66,6 +69,9 @@ def run_live(
     can_out.start()
     if zenoh_out is not None:
         zenoh_out.start()
+    radii = _radius_keeper(core)
+    if radii is not None:
+        radii.start()
     # Everything built so far lives as long as the loop: out of the collector's scans, so
     # that a collection in the loop walks only what the ticks allocate.
     gc.collect()
@@ -97,9 +103,22 @@ def run_live(
         can_out.close()
         if zenoh_out is not None:
             zenoh_out.close()
+        if radii is not None:
+            radii.close()
         counters.overruns = keeper.overruns
         gc.unfreeze()
     return counters
+
+
+def _radius_keeper(core: GatewayCore) -> RadiusKeeper | None:
+    """The writer of the learnt radii to ``calibration.file``, where the config names one."""
+    parts = core.parts
+    calibration = parts.config.calibration
+    if calibration.file is None:
+        return None
+    return RadiusKeeper(
+        Path(calibration.file), parts.plant.name, parts.bank.observers, calibration.save_interval_s
+    )
 
 
 def _hand_out(

@@ -57,6 +57,11 @@ class ObserverBank:
         self._primary = 0
 
     @property
+    def observers(self) -> list[Observer]:
+        """Every observer, in the config's order."""
+        return [b.observer for b in self._bound]
+
+    @property
     def names(self) -> list[str]:
         return [b.observer.name for b in self._bound]
 

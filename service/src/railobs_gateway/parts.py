@@ -2,7 +2,8 @@
 :func:`build_parts`. No thread, no socket, no Zenoh session: the drivers add those.
 
 Building checks what a start must: the plant's channels in the mapping, the gateway's own
-frames in its DBC, the bus load within budget, each observer's tuned file, the command key.
+frames in its DBC, the bus load within budget, each observer's tuned file, the command key;
+and gives the observers the wheel radii kept in ``calibration.file``.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from railobs_gateway.config import GatewayConfig
 from railobs_gateway.input_health import InputHealth
 from railobs_gateway.observer_bank import ObserverBank
 from railobs_gateway.plausibility import SpeedPlausibility
+from railobs_gateway.radius_file import load_radii
 from railobs_gateway.receiver import COMMAND_FRAME, SecondSenders
 from railobs_gateway.schedule import OutputSchedule
 from railobs_gateway.secoc import SecOcGuard, read_key_file
@@ -135,6 +137,8 @@ def build_parts(config: GatewayConfig, mapping: BusMapping | None = None) -> Par
     store = LatestValues(channels)
     loop = config.loop
     bank = ObserverBank(config.observers, plant, observer_settings(config), store.index_of)
+    if config.calibration.file is not None:
+        load_radii(Path(config.calibration.file), plant.name, bank.observers)
     encoder = FrameEncoder(database, channel_map.protections)
     mode_choices = database.get_message_by_name("GwStatus").get_signal_by_name("Mode").choices
     modes = {str(name): int(code) for code, name in (mode_choices or {}).items()}

@@ -35,6 +35,7 @@ import numpy as np
 from railobs.arrays import FloatArray
 from railobs.config import bounds
 from railobs.observers.adhesion import adhesion_name, utilised_adhesion
+from railobs.observers.radius import RadiusCalibration, RadiusSettings
 from railobs.observers.uncertainty import UncertaintySettings, std_limits
 
 _VECTOR_KINDS = ("inputs", "input ages", "measurements", "measurement ages")
@@ -62,6 +63,8 @@ class ObserverSettings:
     0.01-0.32 s from paper 1's Table 2 starts)."""
     uncertainty: UncertaintySettings = field(default_factory=UncertaintySettings)
     """What a valid flag promises of each estimate's standard deviation."""
+    radius: RadiusSettings = field(default_factory=RadiusSettings)
+    """How the wheels' radii are learnt, where a reference measures the speed (:mod:`.radius`)."""
     belief_mu0: float | None = field(default=None, metadata=bounds(gt=0, le=1))
     """The friction a friction estimator returns to where the wheels do not hold it off
     (ekf-pe's belief); None: its initial estimate."""
@@ -302,6 +305,12 @@ class Observer(abc.ABC):
         self._converged = False
         self.measurement_ages_s = self._last_ages_s = np.full(len(self.measurement_names), np.inf)
         self._start_pending = True
+
+    @property
+    def learnt_radii(self) -> tuple[tuple[str, ...], RadiusCalibration] | None:
+        """The contacts whose wheel radii this observer learns, and their calibration
+        (:mod:`.radius`), for a caller that keeps it across restarts; None: it learns none."""
+        return None
 
     def new_samples(self) -> tuple[np.ndarray, FloatArray]:
         """This step's new measurements and, per new one, the time since the sample before

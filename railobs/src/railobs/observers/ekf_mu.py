@@ -60,10 +60,13 @@ import numpy as np
 
 from railobs.arrays import FloatArray
 from railobs.config import bounds
+from railobs.contact.polach_kernel import contact_point
 from railobs.observers import ekf_mu_kernel as kernel
+from railobs.observers.adhesion import with_adhesion
 from railobs.observers.base import Observer, ObserverSettings
 from railobs.observers.ekf_mu_kernel import SPEEDS
-from railobs.observers.ekf_pe import EkfPe
+from railobs.observers.ekf_pe import ESTIMATE_NAMES
+from railobs.observers.radius import RadiusCalibration, WheelRadii, radius_correction_name
 from railobs.observers.uncertainty import (
     Consistency,
     SensorNoise,
@@ -129,10 +132,13 @@ class EkfMu(Observer):
     input_names = (*INPUT_NAMES, *LOAD_NAMES)
     optional_input_names = LOAD_NAMES
     measurement_names = STATE_NAMES
-    estimate_names = EkfPe.estimate_names
+    estimate_names = with_adhesion(
+        (*ESTIMATE_NAMES, *(radius_correction_name(wheel) for wheel in WHEELS))
+    )
     snapshot_attributes = (
         *("x", "p", "_contacts", "_rates", "_consistency.state", "_passed_noise"),
         *("_sensor_noise.state", "_lost", "_load_ratio", "_load_std_rel", "_mean_mu"),
+        *("_radius.state", "_torques_nm"),
     )
 
     def __init__(
@@ -183,6 +189,25 @@ class EkfMu(Observer):
         )
         self._weights_dt_s = math.nan
         self._weights_at_dt = (0.0, 0.0)
+        self._radii_learnt = WheelRadii(
+            (0, 1, 2, 3),
+            plant.wheel_radius_m,
+            settings.radius,
+            settings.uncertainty.wheel_radius_std_rel,
+        )
+        self._radius = self._radii_learnt.calibration
+        self._torques_nm = np.zeros(4)
+
+    @property
+    def learnt_radii(self) -> tuple[tuple[str, ...], RadiusCalibration]:
+        return WHEELS, self._radius
+
+    def restart(self) -> None:
+        """As every observer's, but the wheels' radii learnt so far are kept: a wheel does
+        not change when its filter starts again."""
+        kept = self._radius.state
+        super().restart()
+        self._radius.state = kept
 
     def _contacts_at(self, x: FloatArray) -> FloatArray:
         return rates_and_jacobian(x[:SPEEDS], np.zeros(4), x[SPEEDS:], self._constants)[2]
@@ -190,6 +215,7 @@ class EkfMu(Observer):
     def _predict(self, dt_s: float, inputs: FloatArray) -> None:
         """Compiled: :func:`~railobs.observers.ekf_mu_kernel.predict`."""
         self._publish_for_loads(inputs[4:])
+        self._torques_nm = inputs[:4]
         self.x, self.p, self._rates, self._contacts = kernel.predict(
             self.x,
             self.p,
@@ -212,6 +238,8 @@ class EkfMu(Observer):
         wheel's covariance to nothing and with it the gain: the wheel spins up unseen by the
         filter until its slip saturates the model's contact too (half a second at a belief
         0.12 over the track, 2.5 rad/s off)."""
+        self._calibrate_radii(measurements, usable)
+        measurements = self._at_model_radius(measurements)
         self._sensor_noise.update(measurements, self.measurement_ages_s, usable, self._dt_s)
         self._z = self._sensor_noise.variance
         used = np.flatnonzero(usable)
@@ -257,6 +285,28 @@ class EkfMu(Observer):
         )
         return innovation, nis
 
+    def _calibrate_radii(self, measurements: FloatArray, usable: np.ndarray) -> None:
+        """Each wheel's radius against the roller's, from its new samples while it rolls
+        freely (:mod:`~railobs.observers.radius`): the force its torque and inertia leave to
+        the contact, ``(T - J_W domega/dt) / r_W``, over the creep law's slope at no slip."""
+        if not usable[4]:
+            return
+        c = self._constants
+        r_wheel, r_roller, j_wheel, fz = c[0], c[1], c[2], c[4]
+        v = r_roller * measurements[4]
+        slope = contact_point(0.0, v, fz, 0.3, (c[5], c[6], c[7], c[8], c[9], c[10]))[1]
+        force = (self._torques_nm - j_wheel * self._rates[:4]) / r_wheel
+        wheels = measurements[:4]
+        variance = self._z[:4] / np.maximum(wheels * wheels, 1e-12) + self._z[4] / max(
+            measurements[4] ** 2, 1e-12
+        )
+        self._radii_learnt.take(
+            v, measurements, usable, self.new_samples(), force / max(slope, 1e-9), variance
+        )
+
+    def _at_model_radius(self, measurements: FloatArray) -> FloatArray:
+        return self._radii_learnt.at_model_radius(measurements)
+
     def _weights(self, dt_s: float) -> tuple[float, float]:
         """A sample's weight in the running means over ``T_lost`` and ``T_mu`` at a step of
         ``dt_s`` (the service period's, computed once)."""
@@ -296,12 +346,15 @@ class EkfMu(Observer):
         return self._load_std_rel
 
     def _estimates(self) -> FloatArray:
+        """The wheels' own speeds (the filter's, at the model's radius, over ``1 + c``)."""
         return np.concatenate(
             (
-                self.x[:SPEEDS],
+                self.x[:4] / self._radius.scale,
+                self.x[4:SPEEDS],
                 self._load_ratio * self.x[SPEEDS:],
                 self._contacts[:, 0],
                 (self.plant.roller_radius_m * self.x[4],),
+                self._radius.correction,
             )
         )
 
@@ -331,8 +384,12 @@ class EkfMu(Observer):
         within 50 ms the wheel gripped again at the same force, its speeds hardly showed it,
         and the friction was said to 0.01-0.02 for 55 ms, up to 0.16 off; its innovations
         stood off by 3.7 deviations over ``T_lost``, short of the lost wheels' rule's 5.
-        Compiled: :func:`~railobs.observers.ekf_mu_kernel.estimate_std`."""
-        return kernel.estimate_std(
+        Compiled: :func:`~railobs.observers.ekf_mu_kernel.estimate_std`.
+
+        Each wheel's radius correction ``sigma_c`` (:mod:`~railobs.observers.radius`) is a
+        slip velocity's, ``r_W omega sigma_c``, which moves the friction that carries the
+        same force by ``|dFx/dw / dFx/dmu0| r_W omega sigma_c`` (at most 1)."""
+        sigma = kernel.estimate_std(
             self.p,
             self._consistency.factor,
             self._consistency.excess,
@@ -347,11 +404,19 @@ class EkfMu(Observer):
             self._lost,
             (self.tuning.grip_sigmas, self.settings.uncertainty.mu_prior_std),
         )
+        scale, radius_std = self._radius.scale, self._radius.std
+        sigma[:4] = sigma[:4] / scale
+        slip_std = self.plant.wheel_radius_m * np.abs(self.x[:4]) * radius_std
+        partial = np.abs(self._contacts[:, 1]) / np.maximum(np.abs(self._contacts[:, 3]), 1e-9)
+        friction = self._load_ratio * np.minimum(partial * slip_std, 1.0)
+        sigma[5:9] = np.hypot(sigma[5:9], friction)
+        return np.concatenate((sigma, radius_std))
 
     def _start_from(self, measurements: FloatArray, usable: np.ndarray) -> None:
         """The five speeds are measured directly: take them (the frictions start again
         from the belief, with its variance)."""
-        self.x = np.concatenate((np.where(usable, measurements, self.x[:SPEEDS]), self.x[SPEEDS:]))
+        measured = self._at_model_radius(measurements)
+        self.x = np.concatenate((np.where(usable, measured, self.x[:SPEEDS]), self.x[SPEEDS:]))
         self._contacts = self._contacts_at(self.x)
 
 

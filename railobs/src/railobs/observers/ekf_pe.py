@@ -119,20 +119,22 @@ class EkfPeTuning:
     """Paper 1's 14 tuner variables (P1-12)."""
 
 
+ESTIMATE_NAMES = (
+    *STATE_NAMES,
+    *(f"mu_{wheel}" for wheel in WHEELS),
+    *(f"creep_force_{wheel}_n" for wheel in WHEELS),
+    "reference_speed_mps",
+)
+"""The running gear's estimates, before the utilised adhesions (:mod:`.adhesion`)."""
+
+
 class EkfPe(Observer):
     """Paper 1's EKF + parameter estimator on plant A."""
 
     name = "ekf-pe"
     input_names = INPUT_NAMES
     measurement_names = STATE_NAMES
-    estimate_names = with_adhesion(
-        (
-            *STATE_NAMES,
-            *(f"mu_{wheel}" for wheel in WHEELS),
-            *(f"creep_force_{wheel}_n" for wheel in WHEELS),
-            "reference_speed_mps",
-        )
-    )
+    estimate_names = with_adhesion(ESTIMATE_NAMES)
     snapshot_attributes = (
         *("x", "p", "mu", "_integral", "_forces", "_contacts", "_rates"),
         *("_friction_confidence.state", "_consistency.state", "_passed_noise"),

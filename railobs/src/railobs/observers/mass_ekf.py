@@ -76,6 +76,7 @@ from railobs.arrays import FloatArray
 from railobs.config import bounds
 from railobs.observers.adhesion import with_adhesion
 from railobs.observers.base import Observer, ObserverSettings
+from railobs.observers.radius import radius_correction_name
 from railobs.observers.robust_lmi import RobustLmi
 from railobs.observers.uncertainty import (
     Consistency,
@@ -137,7 +138,9 @@ class MassEkf(Observer):
     name = "mass-ekf"
     input_names = RobustLmi.input_names
     measurement_names = RobustLmi.measurement_names
-    estimate_names = with_adhesion((*RobustLmi.estimate_names, "creep_force_axle_n"))
+    estimate_names = with_adhesion(
+        (*RobustLmi.estimate_names, "creep_force_axle_n", radius_correction_name("axle"))
+    )
     """Paper 3's estimator's, and the creep force it estimates on the way."""
     snapshot_attributes = (
         "_xw",
@@ -430,7 +433,7 @@ class MassEkf(Observer):
 
     def _estimates(self) -> FloatArray:
         omega, v = float(self._xw[0]), float(self._xv[0])
-        return np.array([omega, self._radius * omega - v, v, v, self._creep_force_n()])
+        return np.array([omega, self._radius * omega - v, v, v, self._creep_force_n(), 0.0])
 
     def _settled(self) -> bool:
         return self._consistency.settled
@@ -444,7 +447,10 @@ class MassEkf(Observer):
         ``sigma_F`` from ``sigma_alpha``, the torque's noise and its latest step;
         ``sigma_v`` from ``P_v``,
         the creep and the model's drift over the rolling test's window; the slip's adds
-        both."""
+        both. With no reference speed the wheel's radius is never learnt: it is the
+        model's, to ``sigma_prior`` (``wheel_radius_std_rel``, published as the radius
+        correction, never valid), and the vehicle's speed from the wheel's turning, like
+        the force from its torque, is that much less sure."""
         factor = self._consistency.factor
         excess = float(self._consistency.excess[0])
         lag = self.settings.measurement_lag_s * self._measured_rates()[0]
@@ -458,13 +464,16 @@ class MassEkf(Observer):
         # follows: until then the step itself, T - T_fast, is what F may be off by.
         torque = math.hypot(self._tuning.torque_noise_nm, self._torque_nm - self._torque_fast_nm)
         force = math.hypot(self._inertia / self._radius * alpha, self._gear * torque / self._radius)
+        radius_std = self.settings.uncertainty.wheel_radius_std_rel
+        force = math.hypot(force, radius_std * self._creep_force_n())
         vehicle = math.hypot(
             math.sqrt(float(self._pv[0, 0])),
             self._creep_std_mps(self._radius * float(self._xw[0])),
             self._mass_drift_mps(),
+            radius_std * float(self._xv[0]),
         )
         slip = math.hypot(vehicle, self._radius * omega)
-        return np.array([omega, slip, vehicle, vehicle, force])
+        return np.array([omega, slip, vehicle, vehicle, force, radius_std])
 
     def _start_from(self, measurements: FloatArray, usable: np.ndarray) -> None:
         """After a restart only the wheel speed is known: the vehicle is taken to move at

@@ -102,6 +102,12 @@ class UncertaintySettings:
     """... or at most this share of the wheel load, near zero force (**assumed**)."""
     max_correction_std: float = field(default=0.05, metadata=bounds(gt=0))
     """A dimensionless correction (pad friction) is valid while ``sigma`` is at most this."""
+    max_radius_correction_std: float = field(default=5e-4, metadata=bounds(gt=0, le=0.1))
+    """A wheel's radius correction is valid (learnt) while ``sigma`` is at most this: within
+    0.1 % as ``2 sigma`` (:mod:`.radius`)."""
+    wheel_radius_std_rel: float = field(default=0.005, metadata=bounds(gt=0, le=0.1))
+    """``sigma_prior``: how far a wheel's radius may be off the model's until it is learnt
+    (**assumed**: +-1 % as ``2 sigma``, wear between two measurements of the wheel)."""
     running_rms_time_s: float = field(default=0.5, metadata=bounds(gt=0))
     """``T_c``: the time constant of every running RMS (**assumed**) ..."""
     sudden_change_time_s: float = field(default=0.05, metadata=bounds(gt=0))
@@ -542,7 +548,8 @@ def std_limits(
 
     The kind is read from the name: ``mu_*`` friction, ``*_n`` force, ``*_radps`` and
     ``*_mps`` speed, ``adhesion_*`` a utilised adhesion (no limit of its own: it is valid
-    while its force is, :mod:`.adhesion`), anything else a dimensionless correction.
+    while its force is, :mod:`.adhesion`), ``radius_correction_*`` a wheel's radius
+    (:mod:`.radius`), anything else a dimensionless correction.
     """
     floor, share = np.empty(len(names)), np.zeros(len(names))
     for i, name in enumerate(names):
@@ -550,6 +557,8 @@ def std_limits(
             floor[i] = settings.max_mu_std
         elif name.startswith("adhesion_"):
             floor[i] = math.inf
+        elif name.startswith("radius_correction_"):
+            floor[i] = settings.max_radius_correction_std
         elif name.endswith("_n"):
             floor[i] = settings.force_std_floor_share * wheel_load_n
             share[i] = settings.max_force_std_rel

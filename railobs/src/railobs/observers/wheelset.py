@@ -39,9 +39,11 @@ from railobs.arrays import FloatArray
 from railobs.config import bounds
 from railobs.observers.adhesion import with_adhesion
 from railobs.observers.base import Observer, ObserverSettings
+from railobs.observers.radius import RadiusCalibration, WheelRadii, radius_correction_name
 from railobs.observers.uncertainty import Consistency, FrictionConfidence, Spread
 from railobs.plants.base import Plant
 from railobs.plants.braked_wheelset import (
+    CONTACTS,
     INPUT_NAMES,
     STATE_NAMES,
     BrakedWheelsetParams,
@@ -52,15 +54,15 @@ from railobs.plants.braked_wheelset import (
     jacobian,
 )
 
-ESTIMATE_NAMES = with_adhesion(
-    (
-        *STATE_NAMES,
-        "creep_force_wheelset_n",
-        "mu_wheelset",
-        "pad_friction_correction",
-        "reference_speed_mps",
-    )
+CORE_NAMES = (
+    *STATE_NAMES,
+    "creep_force_wheelset_n",
+    "mu_wheelset",
+    "pad_friction_correction",
+    "reference_speed_mps",
 )
+ESTIMATE_NAMES = with_adhesion(CORE_NAMES)
+"""pe-pi's estimates: paper 2's, with the utilised adhesion."""
 
 
 @dataclass(frozen=True)
@@ -369,7 +371,7 @@ class DisturbanceKf(Observer):
     name = "disturbance-kf"
     input_names = INPUT_NAMES
     measurement_names = STATE_NAMES
-    estimate_names = ESTIMATE_NAMES
+    estimate_names = with_adhesion((*CORE_NAMES, *map(radius_correction_name, CONTACTS)))
     _H = np.hstack([np.eye(2), np.zeros((2, 2))])
 
     def __init__(
@@ -399,6 +401,20 @@ class DisturbanceKf(Observer):
             np.array([initial_mu0]), settings.uncertainty, returns_to_belief=False
         )
         self._dt_s = settings.period_s
+        self._radii_learnt = WheelRadii(
+            (0,), params.wheel_radius_m, settings.radius, settings.uncertainty.wheel_radius_std_rel
+        )
+        self._radius = self._radii_learnt.calibration
+
+    @property
+    def learnt_radii(self) -> tuple[tuple[str, ...], RadiusCalibration]:
+        return CONTACTS, self._radius
+
+    def restart(self) -> None:
+        """As every observer's, but the wheelset's radius learnt so far is kept."""
+        kept = self._radius.state
+        super().restart()
+        self._radius.state = kept
 
     def _predict(self, dt_s: float, inputs: FloatArray) -> None:
         before = self.ekf.x[:2].copy()
@@ -411,6 +427,10 @@ class DisturbanceKf(Observer):
         return self._rates
 
     def _correct(self, measurements: FloatArray, usable: np.ndarray) -> tuple[FloatArray, float]:
+        """The filter's update with the wheelset's speed at the model's radius, after learning
+        that radius from this step's samples (:meth:`_calibrate_radius`)."""
+        self._calibrate_radius(measurements, usable)
+        measurements = self._radii_learnt.at_model_radius(measurements)
         h = self._H[usable]
         r = self.ekf.R[np.ix_(usable, usable)]
         self.ekf.update(measurements[usable], HJacobian=lambda _x: h, Hx=lambda x: h @ x, R=r)
@@ -428,9 +448,36 @@ class DisturbanceKf(Observer):
         )
         return innovation, nis
 
+    def _calibrate_radius(self, measurements: FloatArray, usable: np.ndarray) -> None:
+        """The wheelset's radius against the roller's, while it rolls freely
+        (:mod:`~railobs.observers.radius`): the force its brake and inertia leave to the
+        contact, ``(-tau_B - J_W domega/dt) / r_W``, over the creep law's slope at no slip."""
+        if not usable[1]:
+            return
+        p = self.model.params
+        wheel, roller = float(measurements[0]), float(measurements[1])
+        v = p.roller_radius_m * roller
+        rolling = creep_force(np.array([v / p.wheel_radius_m, roller]), self.model.mu(0.0), p)
+        slope = max(float(rolling.d_slip_velocity[0]), 1e-9)
+        brake = brake_torque_nm(wheel, float(self.ekf.inputs[1]), p)
+        force = (-brake - p.wheelset_inertia_kgm2 * float(self._rates[0])) / p.wheel_radius_m
+        noise = np.diag(self.ekf.R)
+        variance = noise[0] / max(wheel * wheel, 1e-12) + noise[1] / max(roller * roller, 1e-12)
+        self._radii_learnt.take(
+            v,
+            measurements,
+            usable,
+            self.new_samples(),
+            np.array([force / slope]),
+            np.array([variance]),
+        )
+
     def _estimates(self) -> FloatArray:
+        """The wheelset's own speed (the filter's, at the model's radius, over ``1 + c``)."""
         x: FloatArray = self.ekf.x
-        return self.model.estimates(x[:2], (float(x[2]), float(x[3])))
+        values = self.model.estimates(x[:2], (float(x[2]), float(x[3])))
+        values[0] /= float(self._radius.scale[0])
+        return np.append(values, self._radius.correction)
 
     def _normal_forces_n(self) -> FloatArray:
         return self.model.normal_force_n()
@@ -442,7 +489,10 @@ class DisturbanceKf(Observer):
         """From ``P`` scaled by the consistency, the speeds' with the output error that is not
         noise; the friction's at least what the share of friction used lately allows (the
         filter's ``Q`` lets its friction variance grow by 3e-3 per second where the friction
-        is not observable, slower than a track's friction changes)."""
+        is not observable, slower than a track's friction changes). The radius correction's
+        ``sigma_c`` is a slip velocity's, ``r_W omega sigma_c``: the friction that carries the
+        same force moves by ``|dFx/domega| omega sigma_c / |dFx/dmu0|`` (at most
+        ``sigma_prior``)."""
         x: FloatArray = self.ekf.x
         p = self.ekf.P * self._consistency.factor**2
         corrections = (float(x[2]), float(x[3]))
@@ -462,15 +512,20 @@ class DisturbanceKf(Observer):
         prior = self.settings.uncertainty.mu_prior_std
         edge = self.model.edge_std(x[:2], corrections[0], 2.0 * slip_std_mps, prior)
         pad_std = math.sqrt(float(p[3, 3]))
-        return self.model.std(x[:2], corrections, speeds, (mu_std, pad_std), edge)
+        radius_std = float(self._radius.std[0])
+        radius = abs(float(g[0] * x[0]) * radius_std) / max(abs(d_mu), 1e-9)
+        mu_std = math.hypot(mu_std, min(radius, prior))
+        sigma = self.model.std(x[:2], corrections, speeds, (mu_std, pad_std), edge)
+        sigma[0] /= float(self._radius.scale[0])
+        return np.append(sigma, radius_std)
 
     def _snapshot(self) -> object:
-        extra = (self._consistency.state, self._friction_confidence.state)
+        extra = (self._consistency.state, self._friction_confidence.state, self._radius.state)
         return self.ekf.x.copy(), self.ekf.P.copy(), extra  # filterpy updates in place
 
     def _restore(self, snapshot: object) -> None:
         self.ekf.x, self.ekf.P, extra = cast(tuple[Any, ...], snapshot)
-        self._consistency.state, self._friction_confidence.state = extra
+        self._consistency.state, self._friction_confidence.state, self._radius.state = extra
 
 
 def _params_of(plant: Plant, observer: str) -> BrakedWheelsetParams:

@@ -122,6 +122,21 @@ def row_by_row(
     return np.array([single(row, m) for row, m in zip(x, mu0, strict=True)])
 
 
+def radius_correction_name(contact: str) -> str:
+    """The estimate of ``contact``'s wheel radius over the model's, less 1
+    (:mod:`railobs.observers.radius`)."""
+    return "radius_correction_" + contact
+
+
+def radius_corrections(
+    contacts: tuple[str, ...], radius_m: float, told_radius_m: float, x: FloatArray
+) -> dict[str, FloatArray]:
+    """Each contact's true radius correction over the series ``x``: its wheel's ``radius_m``
+    over the ``told_radius_m`` the observers believe, less 1."""
+    correction = np.full(np.shape(x)[0], radius_m / told_radius_m - 1.0)
+    return {radius_correction_name(contact): correction for contact in contacts}
+
+
 def level(x: FloatArray) -> FloatArray:
     """No grade's pull at any state of ``x``: a rig, or a level track."""
     return np.zeros(np.shape(x)[:-1])

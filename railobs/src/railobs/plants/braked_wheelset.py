@@ -34,7 +34,14 @@ from railobs.arrays import FloatArray
 from railobs.config import bounds
 from railobs.contact.polach import CreepForce, FullScaleContact
 from railobs.contact.polach_kernel import contact_point
-from railobs.plants.base import MAX_FRICTION, Plant, constant_per_contact, level, row_by_row
+from railobs.plants.base import (
+    MAX_FRICTION,
+    Plant,
+    constant_per_contact,
+    level,
+    radius_corrections,
+    row_by_row,
+)
 from railobs.plants.channels import PlantChannels
 
 STATE_NAMES = ("omega_wheelset_radps", "omega_roller_radps")
@@ -244,10 +251,15 @@ class BrakedWheelsetPlant:
     def true_corrections(self, x: FloatArray, told: Plant) -> dict[str, FloatArray]:
         """``Delta mu_BU``: the pads' friction over the one the observers are told, less 1, at
         the wheel's speed (the observers scale their pads' nominal friction by ``1 + Delta
-        mu_BU``; told no rise towards standstill, the rise is part of it)."""
+        mu_BU``; told no rise towards standstill, the rise is part of it); and the wheelset's
+        radius over the one told, less 1."""
         if not isinstance(told, BrakedWheelsetPlant):
             raise TypeError(f"a braked wheelset's observers are told a {told.name} plant")
         true_brake, told_brake = self.params.brake, told.params.brake
         wheel_mps = self.wheel_speed_mps(np.atleast_2d(x))[:, 0]
         pads = [true_brake.pad_friction(v) / told_brake.pad_friction(v) - 1.0 for v in wheel_mps]
-        return {"pad_friction_correction": np.array(pads)}
+        radius, told_radius = self.params.wheel_radius_m, told.params.wheel_radius_m
+        return {
+            "pad_friction_correction": np.array(pads),
+            **radius_corrections(CONTACTS, radius, told_radius, np.atleast_2d(x)),
+        }

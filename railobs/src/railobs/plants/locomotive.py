@@ -30,7 +30,14 @@ from railobs.arrays import FloatArray
 from railobs.config import bounds
 from railobs.contact.lugre import LuGreParams, lumped_contact
 from railobs.contact.polach import FullScaleContact, full_scale_coefficients
-from railobs.plants.base import MAX_FRICTION, Plant, constant_per_contact, level, row_by_row
+from railobs.plants.base import (
+    MAX_FRICTION,
+    Plant,
+    constant_per_contact,
+    level,
+    radius_corrections,
+    row_by_row,
+)
 from railobs.plants.channels import PlantChannels
 from railobs.plants.drive_kernel import envelope
 from railobs.resistance import DavisResistance
@@ -255,5 +262,8 @@ class LocomotivePlant:
         return np.array([speed_mps / self.params.wheel_radius_m, speed_mps, 0.0])
 
     def true_corrections(self, x: FloatArray, told: Plant) -> dict[str, FloatArray]:
-        """None: the locomotive's observers publish no correction."""
-        return {}
+        """The axle's wheel radius over the one the observers are told, less 1."""
+        if not isinstance(told, LocomotivePlant):
+            raise TypeError(f"a locomotive's observers are told a {told.name} plant")
+        radius, told_radius = self.params.wheel_radius_m, told.params.wheel_radius_m
+        return radius_corrections(CONTACTS, radius, told_radius, np.atleast_2d(x))

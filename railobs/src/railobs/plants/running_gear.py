@@ -34,7 +34,13 @@ from railobs.contact.polach import (
     creep_force,
     creep_force_with_partials,
 )
-from railobs.plants.base import MAX_FRICTION, Plant, constant_per_contact, level
+from railobs.plants.base import (
+    MAX_FRICTION,
+    Plant,
+    constant_per_contact,
+    level,
+    radius_corrections,
+)
 from railobs.plants.channels import PlantChannels
 from railobs.plants.running_gear_kernel import rates_and_jacobian
 
@@ -190,5 +196,8 @@ class RunningGearPlant:
         return np.array([wheel, wheel, wheel, wheel, speed_mps / self.params.roller_radius_m])
 
     def true_corrections(self, x: FloatArray, told: Plant) -> dict[str, FloatArray]:
-        """None: the running gear's observers estimate frictions, not corrections."""
-        return {}
+        """Each wheel's radius over the one the observers are told, less 1."""
+        if not isinstance(told, RunningGearPlant):
+            raise TypeError(f"the running gear's observers are told a {told.name} plant")
+        radius, told_radius = self.params.wheel_radius_m, told.params.wheel_radius_m
+        return radius_corrections(WHEELS, radius, told_radius, x)

@@ -1,0 +1,215 @@
+"""Each wheel's effective radius, learnt while it rolls freely (as wheel slide protection does).
+
+A wheel's radius is not the model's for long: it wears, and a reprofiled wheel is smaller. An
+error of 1 % in it is a slip of 1 %, which the creep law reads as a friction far off. Per wheel,
+the correction ``c = r / r_model - 1`` is learnt from samples taken while the wheel rolls
+freely above ``min_speed_mps``: while the force its torque and inertia leave to the contact,
+``F_k = (T - J domega/dt) / r``, would take a slip ratio of at most ``s_free`` in the creep
+law's linear part (whose slope at no slip, ``dF_x/dw``, does not depend on the friction):
+
+.. math::
+
+    c_k = \\frac{v_{ref} + w_k}{r_{model} \\, \\omega_k} - 1, \\qquad
+    \\sigma_k^2 = \\frac{\\sigma_\\omega^2}{\\omega_k^2} + \\frac{\\sigma_v^2}{v_{ref}^2},
+
+with ``v_ref`` the reference's surface speed (a roller rig's roller), ``w_k = F_k / (dF_x/dw)``
+the slip velocity of that force and ``sigma`` the encoders' learnt noise. The force is the
+wheel's own balance, not the filter's: with its radius wrong a filter's slip, and the force it
+gives at that slip, is off by as much as the radius. Two running
+sums of the samples' information weigh each by ``1 / sigma_k^2``, forgetting over
+``memory_s`` and ``check_s`` of free rolling (each new sample scales them by
+``lambda = exp(-gap / T)``):
+
+.. math::
+
+    I = \\sum \\lambda_k / \\sigma_k^2, \\quad S = \\sum \\lambda_k c_k / \\sigma_k^2, \\qquad
+    c = \\frac{S}{I + 1 / \\sigma_{prior}^2}, \\quad
+    \\sigma_c^2 = \\frac{1}{I + 1 / \\sigma_{prior}^2} + \\sigma_{floor}^2 .
+
+The long sum is the correction, from the prior ``N(0, sigma_prior^2)``: before a wheel has
+rolled freely its radius is the model's, to ``sigma_prior``. The short one checks it: where the
+two differ by more than ``check_sigmas`` of their combined deviation, the radius has changed (a
+wheel changed, a flat reprofiled, a calibration kept from another vehicle): both sums start
+again, the radius the prior's, flagged not valid, until the next samples have learnt it anew
+(a few hundred milliseconds of free rolling: a mix of the old radius and the new, taken over,
+would have been trusted). ``sigma_floor`` is what the samples cannot average away: the
+creep's share of ``w_k`` and the encoders' correlated errors.
+
+An observer scales its wheels' measured speeds by ``1 + c`` (the speed the model's radius would
+turn at) and publishes ``radius_correction_<wheel>`` with ``sigma_c``: valid once learnt to
+``max_radius_correction_std``. That and ``sigma_prior`` (``wheel_radius_std_rel``) are
+:class:`~railobs.observers.uncertainty.UncertaintySettings`. What depends on the radius (a slip,
+a friction, a speed over ground from the wheel) carries ``sigma_c`` in its own sigma.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from railobs.arrays import FloatArray
+from railobs.config import bounds
+from railobs.plants.base import radius_correction_name
+
+__all__ = ["RadiusCalibration", "RadiusSettings", "WheelRadii", "radius_correction_name"]
+
+RadiusState = tuple[FloatArray, FloatArray, FloatArray, FloatArray]
+"""The long and the short sums, ``(I_long, S_long, I_short, S_short)``: rebound, never mutated."""
+
+
+@dataclass(frozen=True)
+class RadiusSettings:
+    """How the wheels' radii are learnt (every value **assumed**)."""
+
+    floor_std: float = field(default=1e-4, metadata=bounds(ge=0, le=0.01))
+    """``sigma_floor``: what averaging the samples does not remove."""
+    free_slip: float = field(default=3e-4, metadata=bounds(gt=0, le=0.01))
+    """``s_free``: a wheel rolls freely while the slip its force would take in the creep law's
+    linear part, ``|w_k| / v_ref``, is at most this (the creep stiffness is not known to better
+    than ~30 %: what of ``w_k`` is off stays below ``sigma_floor``)."""
+    min_speed_mps: float = field(default=0.5, metadata=bounds(gt=0))
+    """Below this reference speed no sample is taken (the encoders' noise over the speed)."""
+    memory_s: float = field(default=60.0, metadata=bounds(gt=0))
+    """``T_long``: how long (of free rolling) the correction remembers."""
+    check_s: float = field(default=1.0, metadata=bounds(gt=0))
+    """``T_check``: the short sum's memory ..."""
+    check_sigmas: float = field(default=5.0, metadata=bounds(gt=0))
+    """... and how far off the long one it must be for the radius to have changed."""
+
+
+class RadiusCalibration:
+    """The radius corrections of ``wheels`` wheels, from ``N(0, prior_std^2)`` (module
+    docstring)."""
+
+    def __init__(self, wheels: int, settings: RadiusSettings, prior_std: float) -> None:
+        self.settings = settings
+        self._prior_information = 1.0 / prior_std**2
+        zeros = np.zeros(wheels)
+        self.state: RadiusState = (zeros, zeros, zeros, zeros)
+
+    @property
+    def state(self) -> RadiusState:
+        """For a snapshot (rebound, never mutated, by updates)."""
+        return self._state
+
+    @state.setter
+    def state(self, value: RadiusState) -> None:
+        self._state = value
+        information = value[0] + self._prior_information
+        self.correction: FloatArray = value[1] / information
+        """Per wheel, ``c = r / r_model - 1``."""
+        self.std: FloatArray = np.sqrt(1.0 / information + self.settings.floor_std**2)
+        """Per wheel, ``sigma_c``."""
+        self.scale: FloatArray = 1.0 + self.correction
+        """Per wheel, ``1 + c``: a measured wheel speed times this turns the model's radius."""
+
+    def update(
+        self, samples: FloatArray, variances: FloatArray, taken: np.ndarray, gaps_s: FloatArray
+    ) -> None:
+        """Take each wheel's sample ``c_k`` with variance ``sigma_k^2`` where ``taken``, the
+        time since its sample before being ``gaps_s``; the other wheels' sums are kept."""
+        if not taken.any():
+            return
+        s = self.settings
+        long_information, long_sum, short_information, short_sum = self._state
+        gaps = np.where(taken, gaps_s, 0.0)
+        weight = np.where(taken, 1.0 / np.where(taken, variances, 1.0), 0.0)
+        kept_long, kept_short = np.exp(-gaps / s.memory_s), np.exp(-gaps / s.check_s)
+        long_information = kept_long * long_information + weight
+        long_sum = kept_long * long_sum + weight * np.where(taken, samples, 0.0)
+        short_information = kept_short * short_information + weight
+        short_sum = kept_short * short_sum + weight * np.where(taken, samples, 0.0)
+        changed = self._changed(long_information, long_sum, short_information, short_sum)
+        if changed.any():  # learnt anew from the next samples, the prior's until then
+            kept = ~changed
+            long_information, long_sum = long_information * kept, long_sum * kept
+            short_information, short_sum = short_information * kept, short_sum * kept
+        self.state = (long_information, long_sum, short_information, short_sum)
+
+    def _changed(
+        self,
+        long_information: FloatArray,
+        long_sum: FloatArray,
+        short_information: FloatArray,
+        short_sum: FloatArray,
+    ) -> np.ndarray:
+        """Where the short sum, once it holds ``T_check`` worth of information at least as
+        much as the prior's, is off the long one by more than ``check_sigmas``."""
+        s = self.settings
+        floor = s.floor_std**2
+        long_information = long_information + self._prior_information
+        short_information = short_information + self._prior_information
+        off = short_sum / short_information - long_sum / long_information
+        variance = 1.0 / long_information + 1.0 / short_information + 2.0 * floor
+        full = short_information >= 2.0 * self._prior_information
+        return np.asarray(full & (off * off > s.check_sigmas**2 * variance))
+
+    def kept(self) -> tuple[FloatArray, FloatArray]:
+        """``(c, sigma_c)`` per wheel from one state, for another thread to keep: an update
+        rebinds the state, so this reads no half-updated one."""
+        information = self._state[0] + self._prior_information
+        return self._state[1] / information, np.sqrt(1.0 / information + self.settings.floor_std**2)
+
+    def load(self, correction: FloatArray, std: FloatArray) -> None:
+        """Start from a kept calibration: each wheel's ``c`` with ``sigma_c`` (at most the
+        prior's; a NaN keeps the prior)."""
+        known = np.isfinite(correction) & np.isfinite(std)
+        variance = np.maximum(np.square(np.where(known, std, 1.0)) - self.settings.floor_std**2, 0)
+        information = np.where(
+            known, np.maximum(1.0 / np.maximum(variance, 1e-30) - self._prior_information, 0.0), 0
+        )
+        total = information + self._prior_information
+        long_sum = np.where(known, np.where(known, correction, 0.0) * total, 0.0)
+        zeros = np.zeros_like(information)
+        self.state = (information, long_sum, zeros, zeros)
+
+
+class WheelRadii:
+    """The radius calibration of the wheels whose speeds are at ``wheels`` in an observer's
+    measurements, against a reference speed: what an observer needs of :mod:`.radius`."""
+
+    def __init__(
+        self, wheels: tuple[int, ...], radius_m: float, settings: RadiusSettings, prior_std: float
+    ) -> None:
+        self._wheels = list(wheels)
+        self._radius_m = radius_m
+        self.calibration = RadiusCalibration(len(wheels), settings, prior_std)
+
+    def take(
+        self,
+        reference_mps: float,
+        measurements: FloatArray,
+        usable: np.ndarray,
+        new_samples: tuple[np.ndarray, FloatArray],
+        slip_mps: FloatArray,
+        variance_rel: FloatArray,
+    ) -> None:
+        """Learn from this step's new samples of the wheels that roll freely: the reference's
+        surface speed (NaN: none now), the observer's measurements, which are usable and
+        :meth:`~railobs.observers.base.Observer.new_samples`, each wheel's slip velocity by
+        its force's linear creep and its sample's relative variance (module docstring)."""
+        s = self.calibration.settings
+        if not (math.isfinite(reference_mps) and abs(reference_mps) >= s.min_speed_mps):
+            return
+        wheels = self._wheels
+        surface_mps = self._radius_m * measurements[wheels]
+        new, gaps_s = new_samples
+        taken = (
+            usable[wheels]
+            & new[wheels]
+            & (np.abs(surface_mps) >= s.min_speed_mps)
+            & (np.abs(slip_mps) <= s.free_slip * abs(reference_mps))
+        )
+        if taken.any():
+            safe = np.where(taken, surface_mps, 1.0)
+            samples = (reference_mps + slip_mps) / safe - 1.0
+            self.calibration.update(samples, variance_rel, taken, gaps_s[wheels])
+
+    def at_model_radius(self, measurements: FloatArray) -> FloatArray:
+        """The measurements with each wheel's speed times ``1 + c``: the speed at which a wheel
+        of the model's radius would roll as it does."""
+        scaled = np.array(measurements, dtype=float)
+        scaled[self._wheels] *= self.calibration.scale
+        return scaled
