@@ -523,6 +523,7 @@ def test_ekf_mu_does_not_know_a_slips_sign_its_innovations_say_may_be_wrong() ->
                 radii,
                 (np.zeros(4), np.ones(4)),  # no wheel lost, none gripping
                 (3.0, 0.1),
+                np.zeros(4),  # the wheels' radii known
             )
         )
     force = abs(contacts[0, 0])

@@ -110,24 +110,31 @@ def test_a_kept_calibration_is_taken_back_as_it_was() -> None:
 
 def test_only_free_rolling_new_samples_above_the_least_speed_are_taken() -> None:
     """Wheel 0 rolls freely; 1 carries a force whose slip is 0.1 % of the speed, over
-    ``s_free``; 2's sample is old; 3 is below the least speed. Only 0 learns, and its
-    sample is the reference's speed plus its slip over the wheel's surface speed."""
-    radii = WheelRadii((0, 1, 2, 3), 0.1, SETTINGS, PRIOR)
+    ``s_free``; 2's sample is old; 3 is below the least speed; 4's force is small in slip
+    (a stiff creep) but half the least friction's, a contact that may be saturated; 5
+    slips 5 % (its measured speed), though its torque leaves its contact nothing (a slipping
+    wheel coasting back). Only 0 learns, and its sample is the reference's speed plus its
+    slip over the wheel's surface speed."""
+    radii = WheelRadii(tuple(range(6)), 0.1, SETTINGS, PRIOR)
     reference_mps = 5.0
-    wheels_radps = np.array([50.4, 50.0, 50.0, 3.0])
-    slip_mps = np.array([0.0005, 0.005, 0.0, 0.0])
-    new = np.array([True, True, False, True, True])
+    wheels_radps = np.array([50.4, 50.0, 50.0, 3.0, 50.0, 52.5])
+    slope = 1000.0  # N per m/s
+    force_n = np.array([0.2, 5.0, 0.0, 0.0, 0.85, 0.0])
+    saturated_n = np.array([1.7, 100.0, 1.7, 1.7, 1.7, 1.7])
+    new = np.array([True, True, False, True, True, True, True])
+    measured = np.append(wheels_radps, 27.8)
     for _ in range(1000):
         radii.take(
             reference_mps,
-            np.append(wheels_radps, 27.8),
-            np.ones(5, dtype=bool),
-            (new, np.full(5, 0.002)),
-            slip_mps,
-            np.full(4, 1e-5),
+            measured,
+            np.ones(7, dtype=bool),
+            (new, np.full(7, 0.002)),
+            force_n,
+            (slope, saturated_n),
+            np.full(6, 1e-5),
         )
     correction = radii.calibration.correction
-    assert correction[0] == pytest.approx((5.0005) / 5.04 - 1.0, rel=1e-3)
+    assert correction[0] == pytest.approx((5.0 + 0.2 / slope) / 5.04 - 1.0, rel=1e-3)
     assert not correction[1:].any()
-    scaled = radii.at_model_radius(np.append(wheels_radps, 27.8))
-    assert scaled[0] == pytest.approx(50.4 * (1.0 + correction[0])) and scaled[4] == 27.8
+    scaled = radii.at_model_radius(measured)
+    assert scaled[0] == pytest.approx(50.4 * (1.0 + correction[0])) and scaled[6] == 27.8

@@ -288,20 +288,23 @@ class EkfMu(Observer):
     def _calibrate_radii(self, measurements: FloatArray, usable: np.ndarray) -> None:
         """Each wheel's radius against the roller's, from its new samples while it rolls
         freely (:mod:`~railobs.observers.radius`): the force its torque and inertia leave to
-        the contact, ``(T - J_W domega/dt) / r_W``, over the creep law's slope at no slip."""
+        the contact, ``(T - J_W domega_R/dt r_R / r_W) / r_W``, the wheel accelerating with
+        the roller it rolls on."""
         if not usable[4]:
             return
         c = self._constants
         r_wheel, r_roller, j_wheel, fz = c[0], c[1], c[2], c[4]
         v = r_roller * measurements[4]
         slope = contact_point(0.0, v, fz, 0.3, (c[5], c[6], c[7], c[8], c[9], c[10]))[1]
-        force = (self._torques_nm - j_wheel * self._rates[:4]) / r_wheel
+        wheel_rate = self._rates[4] * r_roller / r_wheel
+        force = (self._torques_nm - j_wheel * wheel_rate) / r_wheel
         wheels = measurements[:4]
         variance = self._z[:4] / np.maximum(wheels * wheels, 1e-12) + self._z[4] / max(
             measurements[4] ** 2, 1e-12
         )
+        saturated = np.full(4, self.tuning.mu_min * fz)
         self._radii_learnt.take(
-            v, measurements, usable, self.new_samples(), force / max(slope, 1e-9), variance
+            v, measurements, usable, self.new_samples(), force, (slope, saturated), variance
         )
 
     def _at_model_radius(self, measurements: FloatArray) -> FloatArray:
@@ -386,9 +389,11 @@ class EkfMu(Observer):
         stood off by 3.7 deviations over ``T_lost``, short of the lost wheels' rule's 5.
         Compiled: :func:`~railobs.observers.ekf_mu_kernel.estimate_std`.
 
-        Each wheel's radius correction ``sigma_c`` (:mod:`~railobs.observers.radius`) is a
-        slip velocity's, ``r_W omega sigma_c``, which moves the friction that carries the
-        same force by ``|dFx/dw / dFx/dmu0| r_W omega sigma_c`` (at most 1)."""
+        Each wheel's radius correction's ``sigma_c`` (:mod:`~railobs.observers.radius`) is a
+        slip velocity's, ``r_W omega sigma_c``: part of the slip's deviation, so of where the
+        edge is looked for (a friction said to 0.018 at 0.31, 0.66 % of slip from a radius not
+        yet learnt, was 0.405: the wheel rolled inside it), and of the force's,
+        ``|dFx/dw| r_W omega sigma_c``."""
         sigma = kernel.estimate_std(
             self.p,
             self._consistency.factor,
@@ -403,14 +408,10 @@ class EkfMu(Observer):
             self._radii,
             self._lost,
             (self.tuning.grip_sigmas, self.settings.uncertainty.mu_prior_std),
+            self.plant.wheel_radius_m * np.abs(self.x[:4]) * self._radius.std,
         )
-        scale, radius_std = self._radius.scale, self._radius.std
-        sigma[:4] = sigma[:4] / scale
-        slip_std = self.plant.wheel_radius_m * np.abs(self.x[:4]) * radius_std
-        partial = np.abs(self._contacts[:, 1]) / np.maximum(np.abs(self._contacts[:, 3]), 1e-9)
-        friction = self._load_ratio * np.minimum(partial * slip_std, 1.0)
-        sigma[5:9] = np.hypot(sigma[5:9], friction)
-        return np.concatenate((sigma, radius_std))
+        sigma[:4] = sigma[:4] / self._radius.scale
+        return np.concatenate((sigma, self._radius.std))
 
     def _start_from(self, measurements: FloatArray, usable: np.ndarray) -> None:
         """The five speeds are measured directly: take them (the frictions start again

@@ -261,7 +261,7 @@ def _grips_beyond_its_limit(
 
 @compiled(
     *(MATRIX, F8, VECTOR, VECTOR, MATRIX, VECTOR, VECTOR, VECTOR, VECTOR, VECTOR),
-    *(types.UniTuple(F8, 2), types.UniTuple(VECTOR, 2), types.UniTuple(F8, 2)),
+    *(types.UniTuple(F8, 2), types.UniTuple(VECTOR, 2), types.UniTuple(F8, 2), VECTOR),
 )
 def estimate_std(
     p: FloatArray,
@@ -277,6 +277,7 @@ def estimate_std(
     radii: tuple[float, float],
     lost: LostState,
     grip: tuple[float, float],
+    radius_slip_std: FloatArray,
 ) -> FloatArray:
     """``sigma`` of every estimate (the equations: :meth:`railobs.observers.ekf_mu.EkfMu._std`):
     the five speeds, the four frictions, the four creep forces, the roller's surface speed;
@@ -286,7 +287,9 @@ def estimate_std(
     load's relative uncertainty; ``radii`` is ``(r_W, r_R)``; ``lost`` the lost wheels' rule's
     running means (:func:`reacquire`) and ``grip`` ``(sigmas, sigma_prior)``: a friction
     whose wheel grips beyond its limit (:func:`_grips_beyond_its_limit`) gains
-    ``sigma_prior``."""
+    ``sigma_prior``; ``radius_slip_std`` is the slip velocity each wheel's radius may be off
+    by, ``r_W omega sigma_c`` (:mod:`~railobs.observers.radius`), part of its slip's deviation
+    (so of the edge's shift) and of its force's, ``|dFx/dw|`` times it."""
     r_wheel, r_roller = radii
     grip_sigmas, prior = grip
     scale = consistency_factor * consistency_factor
@@ -298,7 +301,7 @@ def estimate_std(
         load = load_std_rel[i] * published
         slip, filtered_slip_std = slip_and_std(x, p, scale, i, radii)
         shown_slip = math.hypot(r_wheel * excess[i], r_roller * excess[4])
-        slip_std = math.hypot(filtered_slip_std, shown_slip)
+        slip_std = math.hypot(math.hypot(filtered_slip_std, shown_slip), radius_slip_std[i])
         shift = SLIP_SIGN_MARGIN * slip_std
         sign_known = abs(slip) > shift
         edge = _edge_std(x, contacts, constants, i, slip, shift) if sign_known else 1.0
@@ -318,7 +321,9 @@ def estimate_std(
         for a in range(3):
             for b in range(3):
                 variance += g[a] * p[index[a], index[b]] * scale * g[b]
-        shown = math.hypot(g[0] * excess[i], g[1] * excess[4])
+        shown = math.hypot(
+            math.hypot(g[0] * excess[i], g[1] * excess[4]), contacts[i, 1] * radius_slip_std[i]
+        )
         if not sign_known:  # near standstill: any force within +-|Fx|
             shown = math.hypot(shown, contacts[i, 0])
         sigma[9 + i] = math.sqrt(variance + shown * shown)

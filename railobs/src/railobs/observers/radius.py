@@ -4,18 +4,22 @@ A wheel's radius is not the model's for long: it wears, and a reprofiled wheel i
 error of 1 % in it is a slip of 1 %, which the creep law reads as a friction far off. Per wheel,
 the correction ``c = r / r_model - 1`` is learnt from samples taken while the wheel rolls
 freely above ``min_speed_mps``: while the force its torque and inertia leave to the contact,
-``F_k = (T - J domega/dt) / r``, would take a slip ratio of at most ``s_free`` in the creep
-law's linear part (whose slope at no slip, ``dF_x/dw``, does not depend on the friction):
+``F_k = (T - J domega/dt) / r`` (the wheel accelerating with the reference), is at most
+``u_free`` of the least friction's and would take a slip ratio of at most ``s_free``
+in the creep law's linear part (whose slope at no slip, ``dF_x/dw``, does not depend on the
+friction):
 
 .. math::
 
     c_k = \\frac{v_{ref} + w_k}{r_{model} \\, \\omega_k} - 1, \\qquad
     \\sigma_k^2 = \\frac{\\sigma_\\omega^2}{\\omega_k^2} + \\frac{\\sigma_v^2}{v_{ref}^2},
 
-with ``v_ref`` the reference's surface speed (a roller rig's roller), ``w_k = F_k / (dF_x/dw)``
-the slip velocity of that force and ``sigma`` the encoders' learnt noise. The force is the
-wheel's own balance, not the filter's: with its radius wrong a filter's slip, and the force it
-gives at that slip, is off by as much as the radius. Two running
+and while it rolls with the reference: its measured slip, at the radius learnt so far and over
+``rolling_s``, within ``rolling_slip`` of the speed. Here ``v_ref`` is the reference's surface
+speed (a roller rig's roller), ``w_k = F_k / (dF_x/dw)``
+the slip velocity of that force and ``sigma`` the encoders' learnt noise. The force is bounded
+from the wheel's torque and the reference's acceleration, not taken from the filter: with its
+radius wrong a filter's slip, and the force it gives at that slip, is off by as much. Two running
 sums of the samples' information weigh each by ``1 / sigma_k^2``, forgetting over
 ``memory_s`` and ``check_s`` of free rolling (each new sample scales them by
 ``lambda = exp(-gap / T)``):
@@ -65,10 +69,23 @@ class RadiusSettings:
 
     floor_std: float = field(default=1e-4, metadata=bounds(ge=0, le=0.01))
     """``sigma_floor``: what averaging the samples does not remove."""
+    free_utilisation: float = field(default=0.25, metadata=bounds(gt=0, le=1))
+    """``u_free``: a freely rolling wheel's force is at most this share of the least friction's
+    (``mu_min F_z``): whatever the friction, the contact is in its creep law's linear part,
+    not saturated at a friction too low to carry more (a wheel slipping on 0.03 at a small
+    torque would pass the slip's test alone)."""
     free_slip: float = field(default=3e-4, metadata=bounds(gt=0, le=0.01))
     """``s_free``: a wheel rolls freely while the slip its force would take in the creep law's
     linear part, ``|w_k| / v_ref``, is at most this (the creep stiffness is not known to better
     than ~30 %: what of ``w_k`` is off stays below ``sigma_floor``)."""
+    rolling_slip: float = field(default=0.02, metadata=bounds(gt=0, le=0.2))
+    """A wheel rolls with the reference only while its measured slip, over ``rolling_s``, is
+    at most this share of the reference's speed (four prior sigmas: more than a radius is
+    off, less than a wheel that slips; a wheel that slipped, coasting back to the reference's
+    speed at a torque of 0, passes every test of its force on its way) ..."""
+    rolling_s: float = field(default=0.05, metadata=bounds(gt=0))
+    """... the running mean's time constant (over the encoders' noise, not the sample's: a
+    sample's own noise would bias a test of it)."""
     min_speed_mps: float = field(default=0.5, metadata=bounds(gt=0))
     """Below this reference speed no sample is taken (the encoders' noise over the speed)."""
     memory_s: float = field(default=60.0, metadata=bounds(gt=0))
@@ -176,6 +193,9 @@ class WheelRadii:
         self._wheels = list(wheels)
         self._radius_m = radius_m
         self.calibration = RadiusCalibration(len(wheels), settings, prior_std)
+        self._slip_mps = np.full(len(wheels), np.nan)
+        """Each wheel's measured slip velocity's running mean over ``rolling_s`` (from its
+        first sample)."""
 
     def take(
         self,
@@ -183,24 +203,37 @@ class WheelRadii:
         measurements: FloatArray,
         usable: np.ndarray,
         new_samples: tuple[np.ndarray, FloatArray],
-        slip_mps: FloatArray,
+        force_n: FloatArray,
+        creep: tuple[float, FloatArray],
         variance_rel: FloatArray,
     ) -> None:
         """Learn from this step's new samples of the wheels that roll freely: the reference's
         surface speed (NaN: none now), the observer's measurements, which are usable and
-        :meth:`~railobs.observers.base.Observer.new_samples`, each wheel's slip velocity by
-        its force's linear creep and its sample's relative variance (module docstring)."""
+        :meth:`~railobs.observers.base.Observer.new_samples`, each wheel's force ``F_k``,
+        ``creep`` the creep law's slope at no slip (N per m/s) and each contact's least
+        saturated force ``mu_min F_z``, and each sample's relative variance (module
+        docstring)."""
         s = self.calibration.settings
         if not (math.isfinite(reference_mps) and abs(reference_mps) >= s.min_speed_mps):
             return
+        slope, saturated_n = creep
+        slip_mps = force_n / max(slope, 1e-9)
         wheels = self._wheels
         surface_mps = self._radius_m * measurements[wheels]
         new, gaps_s = new_samples
+        fresh = usable[wheels] & new[wheels]
+        measured_slip = surface_mps * self.calibration.scale - reference_mps
+        weight = np.where(fresh, 1.0 - np.exp(-np.where(fresh, gaps_s[wheels], 0) / s.rolling_s), 0)
+        slip_before = np.where(np.isfinite(self._slip_mps), self._slip_mps, measured_slip)
+        self._slip_mps = np.where(
+            fresh, slip_before + weight * (measured_slip - slip_before), self._slip_mps
+        )
         taken = (
-            usable[wheels]
-            & new[wheels]
+            fresh
             & (np.abs(surface_mps) >= s.min_speed_mps)
+            & (np.abs(force_n) <= s.free_utilisation * saturated_n)
             & (np.abs(slip_mps) <= s.free_slip * abs(reference_mps))
+            & (np.abs(self._slip_mps) <= s.rolling_slip * abs(reference_mps))
         )
         if taken.any():
             safe = np.where(taken, surface_mps, 1.0)

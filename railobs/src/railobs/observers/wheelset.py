@@ -40,7 +40,7 @@ from railobs.config import bounds
 from railobs.observers.adhesion import with_adhesion
 from railobs.observers.base import Observer, ObserverSettings
 from railobs.observers.radius import RadiusCalibration, WheelRadii, radius_correction_name
-from railobs.observers.uncertainty import Consistency, FrictionConfidence, Spread
+from railobs.observers.uncertainty import Consistency, FrictionConfidence, SensorNoise, Spread
 from railobs.plants.base import Plant
 from railobs.plants.braked_wheelset import (
     CONTACTS,
@@ -393,7 +393,10 @@ class DisturbanceKf(Observer):
         self.ekf.P = np.diag(
             [0.01, 0.01, tuning.initial_disturbance_variance, tuning.initial_disturbance_variance]
         )
-        self.ekf.R = np.diag(tuning.measurement_noise)
+        self._sensor_noise = SensorNoise(
+            np.array(tuning.measurement_noise), settings.uncertainty.usual_innovation_time_s
+        )
+        self.ekf.R = np.diag(self._sensor_noise.variance)
         self._rates = np.zeros(2)
         self.wheel_load_n = params.wheel_load_n
         self._consistency = Consistency(2, settings.uncertainty)
@@ -428,9 +431,15 @@ class DisturbanceKf(Observer):
 
     def _correct(self, measurements: FloatArray, usable: np.ndarray) -> tuple[FloatArray, float]:
         """The filter's update with the wheelset's speed at the model's radius, after learning
-        that radius from this step's samples (:meth:`_calibrate_radius`)."""
+        that radius from this step's samples (:meth:`_calibrate_radius`), and ``R`` the
+        encoders' noise as learnt from their samples
+        (:class:`~railobs.observers.uncertainty.SensorNoise`, at least ``measurement_noise``:
+        at five times the noise it assumes, its wheelset speed was beyond 3 sigma on up to 5.6 %
+        of its valid ticks)."""
         self._calibrate_radius(measurements, usable)
         measurements = self._radii_learnt.at_model_radius(measurements)
+        self._sensor_noise.update(measurements, self.measurement_ages_s, usable, self._dt_s)
+        self.ekf.R = np.diag(self._sensor_noise.variance)
         h = self._H[usable]
         r = self.ekf.R[np.ix_(usable, usable)]
         self.ekf.update(measurements[usable], HJacobian=lambda _x: h, Hx=lambda x: h @ x, R=r)
@@ -451,24 +460,28 @@ class DisturbanceKf(Observer):
     def _calibrate_radius(self, measurements: FloatArray, usable: np.ndarray) -> None:
         """The wheelset's radius against the roller's, while it rolls freely
         (:mod:`~railobs.observers.radius`): the force its brake and inertia leave to the
-        contact, ``(-tau_B - J_W domega/dt) / r_W``, over the creep law's slope at no slip."""
+        contact, ``(-tau_B - J_W domega_R/dt r_R / r_W) / r_W``, the wheelset accelerating
+        with the roller it rolls on."""
         if not usable[1]:
             return
         p = self.model.params
         wheel, roller = float(measurements[0]), float(measurements[1])
         v = p.roller_radius_m * roller
         rolling = creep_force(np.array([v / p.wheel_radius_m, roller]), self.model.mu(0.0), p)
-        slope = max(float(rolling.d_slip_velocity[0]), 1e-9)
+        slope = float(rolling.d_slip_velocity[0])
         brake = brake_torque_nm(wheel, float(self.ekf.inputs[1]), p)
-        force = (-brake - p.wheelset_inertia_kgm2 * float(self._rates[0])) / p.wheel_radius_m
+        wheel_rate = float(self._rates[1]) * p.roller_radius_m / p.wheel_radius_m
+        force = (-brake - p.wheelset_inertia_kgm2 * wheel_rate) / p.wheel_radius_m
         noise = np.diag(self.ekf.R)
         variance = noise[0] / max(wheel * wheel, 1e-12) + noise[1] / max(roller * roller, 1e-12)
+        saturated = self.model.mu_bounds[0] * self.model.normal_force_n()
         self._radii_learnt.take(
             v,
             measurements,
             usable,
             self.new_samples(),
-            np.array([force / slope]),
+            np.array([force]),
+            (slope, saturated),
             np.array([variance]),
         )
 
@@ -490,9 +503,9 @@ class DisturbanceKf(Observer):
         noise; the friction's at least what the share of friction used lately allows (the
         filter's ``Q`` lets its friction variance grow by 3e-3 per second where the friction
         is not observable, slower than a track's friction changes). The radius correction's
-        ``sigma_c`` is a slip velocity's, ``r_W omega sigma_c``: the friction that carries the
-        same force moves by ``|dFx/domega| omega sigma_c / |dFx/dmu0|`` (at most
-        ``sigma_prior``)."""
+        ``sigma_c`` is a slip velocity's, ``r_W omega sigma_c``: the force at a friction moves
+        by ``|dFx/domega| omega sigma_c``, and the friction that carries the same force by that
+        over ``|dFx/dmu0|`` (at most ``sigma_prior``)."""
         x: FloatArray = self.ekf.x
         p = self.ekf.P * self._consistency.factor**2
         corrections = (float(x[2]), float(x[3]))
@@ -513,19 +526,31 @@ class DisturbanceKf(Observer):
         edge = self.model.edge_std(x[:2], corrections[0], 2.0 * slip_std_mps, prior)
         pad_std = math.sqrt(float(p[3, 3]))
         radius_std = float(self._radius.std[0])
-        radius = abs(float(g[0] * x[0]) * radius_std) / max(abs(d_mu), 1e-9)
-        mu_std = math.hypot(mu_std, min(radius, prior))
+        slip_force = abs(float(g[0] * x[0]) * radius_std)
+        mu_std = math.hypot(mu_std, min(slip_force / max(abs(d_mu), 1e-9), prior))
         sigma = self.model.std(x[:2], corrections, speeds, (mu_std, pad_std), edge)
         sigma[0] /= float(self._radius.scale[0])
+        sigma[2] = math.hypot(sigma[2], slip_force)
         return np.append(sigma, radius_std)
 
     def _snapshot(self) -> object:
-        extra = (self._consistency.state, self._friction_confidence.state, self._radius.state)
+        extra = (
+            self._consistency.state,
+            self._friction_confidence.state,
+            self._radius.state,
+            self._sensor_noise.state,
+        )
         return self.ekf.x.copy(), self.ekf.P.copy(), extra  # filterpy updates in place
 
     def _restore(self, snapshot: object) -> None:
         self.ekf.x, self.ekf.P, extra = cast(tuple[Any, ...], snapshot)
-        self._consistency.state, self._friction_confidence.state, self._radius.state = extra
+        (
+            self._consistency.state,
+            self._friction_confidence.state,
+            self._radius.state,
+            self._sensor_noise.state,
+        ) = extra
+        self.ekf.R = np.diag(self._sensor_noise.variance)
 
 
 def _params_of(plant: Plant, observer: str) -> BrakedWheelsetParams:
