@@ -533,6 +533,47 @@ def test_ekf_mu_does_not_know_a_slips_sign_its_innovations_say_may_be_wrong() ->
     np.testing.assert_allclose(sigmas[1][10:13], sigmas[0][10:13])
 
 
+@pytest.mark.parametrize(("slip_mps", "observable_unlearnt"), [(0.02, False), (0.08, True)])
+def test_ekf_mu_a_radius_not_yet_learnt_hides_a_friction_the_slip_would_tell(
+    slip_mps: float, observable_unlearnt: bool
+) -> None:
+    """Wheels at 3 m/s on a friction of 0.31: slipping 0.02 m/s (89 % of the friction used)
+    the friction is known to 0.005 with the radius learnt, and not observable with it the
+    model's to 0.5 % (0.015 m/s of slip); slipping 0.08 m/s (saturated) it is observable
+    either way: there the force hardly depends on the slip."""
+    from railobs.observers import ekf_mu_kernel as kernel
+
+    params = load_plant("running-gear").params
+    radii = (params.wheel_radius_m, params.roller_radius_m)
+    x = np.array(
+        [(3.0 + slip_mps) / params.wheel_radius_m] * 4 + [3.0 / params.roller_radius_m] + [0.31] * 4
+    )
+    contacts = kernel.rates_and_jacobian(x[:5], np.zeros(4), x[5:], params.kernel_constants)[2]
+    sigmas = [
+        kernel.estimate_std(
+            np.diag([1e-5] * 9),
+            1.0,
+            np.zeros(5),
+            np.zeros(5),
+            contacts,
+            x,
+            x[5:].copy(),
+            params.kernel_constants,
+            np.ones(4),
+            np.full(4, 0.01),
+            radii,
+            (np.zeros(4), np.ones(4)),
+            (3.0, 0.1),
+            np.full(4, radius_slip_mps),
+        )
+        for radius_slip_mps in (0.0, params.wheel_radius_m * x[0] * 0.005)
+    ]
+    limit = ObserverSettings().uncertainty.max_mu_std
+    assert sigmas[0][5] < limit
+    assert (sigmas[1][5] <= limit) == observable_unlearnt
+    assert sigmas[1][9] >= sigmas[0][9]  # the force is no surer either
+
+
 FORCE_OBSERVERS = [
     ("ekf-pe", "running-gear"),
     ("ekf-mu", "running-gear"),
