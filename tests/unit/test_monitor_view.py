@@ -44,6 +44,22 @@ def test_the_view_shows_each_friction_with_its_sigma_and_the_unobservable_as_suc
     assert "stale RigRoller  overruns 2  lateness 40 us" in view
 
 
+def test_the_view_shows_each_wheels_learnt_radius_in_percent_and_the_unlearnt_as_such() -> None:
+    radii = EstimatePayload(
+        version=SCHEMA_VERSION,
+        t_s=1.0,
+        seq=1,
+        observer="ekf-mu",
+        health=0,
+        values={"radius_correction_lr": -0.0079, "radius_correction_ll": None},
+        valid={"radius_correction_lr": True, "radius_correction_ll": False},
+        std={"radius_correction_lr": 0.00016, "radius_correction_ll": 0.005},
+        units={"radius_correction_lr": "1", "radius_correction_ll": "1"},
+    )
+    view = render({f"{BASE}/status": STATUS, f"{BASE}/est/ekf-mu": radii})
+    assert "wheel radius off the model's, % (- not learnt): -0.79±0.02  -±0.50" in view
+
+
 def test_a_payload_goes_through_the_schema_unchanged() -> None:
     assert decode(f"{BASE}/est/ekf-pe", encode(ESTIMATE)) == ESTIMATE
     assert decode(f"{BASE}/status", encode(STATUS)) == STATUS

@@ -4,7 +4,7 @@ It subscribes to ``<key>`` (a key expression: ``railobs/**`` for every
 gateway, ``railobs/rig/gear1/**`` for one) and shows, per gateway, its
 status (primary observer, health, stale inputs, loop overruns and lateness,
 frame counters) and each observer's latest speeds, friction coefficients,
-creep forces and utilised adhesions (the friction is at least this).
+creep forces, utilised adhesions (the friction is at least this) and learnt wheel radii.
 ``--record`` writes every sample it takes as JSON lines, as it takes it;
 ``--plot`` draws the estimates of the last ``WINDOW_SAMPLES`` it took.
 
@@ -98,6 +98,10 @@ def _number(value: Any, digits: int = 3) -> str:
     return "-" if value is None else f"{value:.{digits}f}"
 
 
+def _percent(share: float | None) -> float | None:
+    return None if share is None else 100.0 * share
+
+
 def _with_std(value: Any, std: Any, digits: int = 3) -> str:
     """``value+-sigma``; a value flagged not valid shows as ``-`` beside its sigma."""
     return f"{_number(value, digits)}±{_number(std, digits)}"
@@ -141,6 +145,8 @@ def _estimate_lines(estimate: EstimatePayload) -> list[str]:
     mu = [_with_std(v, std.get(n)) for n, v in values.items() if n.startswith("mu_")]
     forces = [_number(v, 1) for n, v in values.items() if n.startswith("creep_force_")]
     bounds = [_with_std(v, std.get(n)) for n, v in values.items() if n.startswith("adhesion_")]
+    radii = [_with_std(_percent(v), _percent(std.get(n)), 2)
+             for n, v in values.items() if n.startswith("radius_correction_")]  # fmt: skip
     speed = _with_std(values.get("reference_speed_mps"), std.get("reference_speed_mps"))
     lines = [
         f"  {estimate.observer} t {_number(estimate.t_s, 2)} s  health {estimate.health}  "
@@ -153,6 +159,8 @@ def _estimate_lines(estimate: EstimatePayload) -> list[str]:
         lines.append(f"    creep force N: {'  '.join(forces)}")
     if bounds:
         lines.append(f"    friction at least (utilised adhesion): {'  '.join(bounds)}")
+    if radii:
+        lines.append(f"    wheel radius off the model's, % (- not learnt): {'  '.join(radii)}")
     return lines
 
 
