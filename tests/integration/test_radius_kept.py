@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import json
+import math
 import threading
 from pathlib import Path
 
@@ -73,3 +74,20 @@ def test_a_radius_learnt_live_is_kept_for_the_next_start(tmp_path: Path) -> None
     assert learnt is not None
     assert float(learnt[1].correction[0]) == pytest.approx(wheelset["correction"], rel=1e-9)
     assert float(learnt[1].std[0]) == pytest.approx(wheelset["std"], rel=1e-9)
+
+
+def test_a_rig_with_measured_wheels_says_how_well_it_knows_them(tmp_path: Path) -> None:
+    """``calibration.radius_std_rel`` is the prior every observer starts from: a radius
+    known to 0.05 % is, before any free rolling, uncertain by that (and the floor)."""
+    config = GatewayConfig(
+        observers=(ObserverEntry("ekf-mu"),),
+        zenoh=ZenohSettings(enabled=False),
+        calibration=CalibrationSettings(radius_std_rel=0.0005),
+    )
+    with can.Bus(interface="virtual", channel="radius-prior") as bus:
+        gateway = Gateway(config, bus)
+    learnt = gateway.parts.bank.primary.learnt_radii
+    assert learnt is not None
+    floor = learnt[1].settings.floor_std
+    assert learnt[1].std == pytest.approx([math.hypot(0.0005, floor)] * 4)
+    assert not tmp_path.exists() or not any(tmp_path.iterdir())  # no file named: none written

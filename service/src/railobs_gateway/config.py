@@ -171,6 +171,10 @@ class CalibrationSettings:
     """A JSON file, read at start-up and written atomically; none: learnt anew each start."""
     save_interval_s: float = field(default=10.0, metadata=bounds(gt=0, le=3600))
     """How often the radii are written while they change (and once when the gateway stops)."""
+    radius_std_rel: float = field(default=0.005, metadata=bounds(gt=0, le=0.1))
+    """How well the plant file's wheel radius is known until a wheel's is learnt, 1 sigma
+    (``UncertaintySettings.wheel_radius_std_rel``): a rig whose wheels are measured may say
+    0.0005; a vehicle's, worn between two measurements, the default's 0.5 %."""
 
 
 @dataclass(frozen=True)

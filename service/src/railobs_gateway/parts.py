@@ -27,6 +27,7 @@ from railobs.canbus.mapping import (
 )
 from railobs.config import ConfigError
 from railobs.observers import ObserverSettings
+from railobs.observers.uncertainty import UncertaintySettings
 from railobs.plants import Plant, load_plant
 from railobs_gateway.config import GatewayConfig
 from railobs_gateway.input_health import InputHealth
@@ -185,6 +186,7 @@ def observer_settings(config: GatewayConfig) -> ObserverSettings:
         max_input_age_s=loop.max_input_age_s,
         max_prediction_s=loop.max_prediction_s,
         measurement_lag_s=loop.measurement_lag_s,
+        uncertainty=UncertaintySettings(wheel_radius_std_rel=config.calibration.radius_std_rel),
     )
 
 
