@@ -76,7 +76,7 @@ def test_a_radius_learnt_live_is_kept_for_the_next_start(tmp_path: Path) -> None
     assert float(learnt[1].std[0]) == pytest.approx(wheelset["std"], rel=1e-9)
 
 
-def test_a_rig_with_measured_wheels_says_how_well_it_knows_them(tmp_path: Path) -> None:
+def test_a_rig_with_measured_wheels_says_how_well_it_knows_them() -> None:
     """``calibration.radius_std_rel`` is the prior every observer starts from: a radius
     known to 0.05 % is, before any free rolling, uncertain by that (and the floor)."""
     config = GatewayConfig(
@@ -90,4 +90,3 @@ def test_a_rig_with_measured_wheels_says_how_well_it_knows_them(tmp_path: Path) 
     assert learnt is not None
     floor = learnt[1].settings.floor_std
     assert learnt[1].std == pytest.approx([math.hypot(0.0005, floor)] * 4)
-    assert not tmp_path.exists() or not any(tmp_path.iterdir())  # no file named: none written
