@@ -32,7 +32,7 @@ def _observers() -> list[Observer]:
 def _learnt(observer: Observer, corrections: list[float]) -> None:
     learnt = observer.learnt_radii
     assert learnt is not None
-    learnt[1].load(np.array(corrections), np.full(len(corrections), 2e-4))
+    learnt[1].load(np.array(corrections), np.full(len(corrections), 4e-4))
 
 
 def test_the_radii_written_are_the_radii_read_back(tmp_path: Path) -> None:
@@ -49,7 +49,7 @@ def test_the_radii_written_are_the_radii_read_back(tmp_path: Path) -> None:
     learnt = after[0].learnt_radii
     assert learnt is not None
     np.testing.assert_allclose(learnt[1].correction, [-0.008, -0.004, 0.0, 0.003], atol=1e-12)
-    np.testing.assert_allclose(learnt[1].std, 2e-4, rtol=1e-9)
+    np.testing.assert_allclose(learnt[1].std, 4e-4, rtol=1e-9)
 
 
 @pytest.mark.parametrize(

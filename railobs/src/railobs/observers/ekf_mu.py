@@ -393,7 +393,10 @@ class EkfMu(Observer):
         slip velocity's, ``r_W omega sigma_c``: part of the slip's deviation, so of where the
         edge is looked for (a friction said to 0.018 at 0.31, 0.66 % of slip from a radius not
         yet learnt, was 0.405: the wheel rolled inside it), and of the force's,
-        ``|dFx/dw| r_W omega sigma_c``."""
+        ``|dFx/dw| r_W omega sigma_c``. A wheel's own speed, the filter's over ``1 + c``, is
+        as unsure as ``c`` where the model holds it to the roller's: ``omega sigma_c`` more
+        (a correction learnt 0.05 % off put a wheel's speed beyond 3 sigma on 16 % of its
+        valid ticks)."""
         sigma = kernel.estimate_std(
             self.p,
             self._consistency.factor,
@@ -410,7 +413,8 @@ class EkfMu(Observer):
             (self.tuning.grip_sigmas, self.settings.uncertainty.mu_prior_std),
             self.plant.wheel_radius_m * np.abs(self.x[:4]) * self._radius.std,
         )
-        sigma[:4] = sigma[:4] / self._radius.scale
+        wheels = np.abs(self.x[:4]) / self._radius.scale
+        sigma[:4] = np.hypot(sigma[:4] / self._radius.scale, wheels * self._radius.std)
         return np.concatenate((sigma, self._radius.std))
 
     def _start_from(self, measurements: FloatArray, usable: np.ndarray) -> None:

@@ -67,8 +67,9 @@ RadiusState = tuple[FloatArray, FloatArray, FloatArray, FloatArray]
 class RadiusSettings:
     """How the wheels' radii are learnt (every value **assumed**)."""
 
-    floor_std: float = field(default=1e-4, metadata=bounds(ge=0, le=0.01))
-    """``sigma_floor``: what averaging the samples does not remove."""
+    floor_std: float = field(default=3e-4, metadata=bounds(ge=0, le=0.01))
+    """``sigma_floor``: what averaging the samples does not remove (at 1e-4, the running gear's
+    learnt corrections lay 2-3 of their sigmas off on most ticks of the sweep's cases)."""
     free_utilisation: float = field(default=0.25, metadata=bounds(gt=0, le=1))
     """``u_free``: a freely rolling wheel's force is at most this share of the least friction's
     (``mu_min F_z``): whatever the friction, the contact is in its creep law's linear part,

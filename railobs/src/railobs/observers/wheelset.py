@@ -529,7 +529,8 @@ class DisturbanceKf(Observer):
         slip_force = abs(float(g[0] * x[0]) * radius_std)
         mu_std = math.hypot(mu_std, min(slip_force / max(abs(d_mu), 1e-9), prior))
         sigma = self.model.std(x[:2], corrections, speeds, (mu_std, pad_std), edge)
-        sigma[0] /= float(self._radius.scale[0])
+        scale = float(self._radius.scale[0])
+        sigma[0] = math.hypot(sigma[0] / scale, abs(float(x[0])) / scale * radius_std)
         sigma[2] = math.hypot(sigma[2], slip_force)
         return np.append(sigma, radius_std)
 
