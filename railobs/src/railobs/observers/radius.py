@@ -115,11 +115,8 @@ class RadiusCalibration:
     @state.setter
     def state(self, value: RadiusState) -> None:
         self._state = value
-        information = value[0] + self._prior_information
-        self.correction: FloatArray = value[1] / information
-        """Per wheel, ``c = r / r_model - 1``."""
-        self.std: FloatArray = np.sqrt(1.0 / information + self.settings.floor_std**2)
-        """Per wheel, ``sigma_c``."""
+        self.correction, self.std = self._estimate(value)
+        """Per wheel, ``c = r / r_model - 1`` and ``sigma_c``."""
         self.scale: FloatArray = 1.0 + self.correction
         """Per wheel, ``1 + c``: a measured wheel speed times this turns the model's radius."""
 
@@ -167,8 +164,12 @@ class RadiusCalibration:
     def kept(self) -> tuple[FloatArray, FloatArray]:
         """``(c, sigma_c)`` per wheel from one state, for another thread to keep: an update
         rebinds the state, so this reads no half-updated one."""
-        information = self._state[0] + self._prior_information
-        return self._state[1] / information, np.sqrt(1.0 / information + self.settings.floor_std**2)
+        return self._estimate(self._state)
+
+    def _estimate(self, state: RadiusState) -> tuple[FloatArray, FloatArray]:
+        """``(c, sigma_c)`` per wheel from the long sum and the prior (module docstring)."""
+        information = state[0] + self._prior_information
+        return state[1] / information, np.sqrt(1.0 / information + self.settings.floor_std**2)
 
     def load(self, correction: FloatArray, std: FloatArray) -> None:
         """Start from a kept calibration: each wheel's ``c`` with ``sigma_c`` (at most the
