@@ -1,11 +1,12 @@
-"""The README's library example runs as written and says what the README says it does."""
+"""The library example (docs/library.md, linked from the README) runs as written and says what
+the page says it does."""
 
 import contextlib
 import io
 import re
 from pathlib import Path
 
-README = Path(__file__).parents[2] / "README.md"
+README = Path(__file__).parents[2] / "docs" / "library.md"
 
 
 def test_the_readme_example_runs_and_flags_the_coasting_frictions() -> None:
