@@ -408,6 +408,56 @@ def test_ekf_mu_takes_again_a_wheel_it_has_lost_and_never_one_it_has_not() -> No
     assert np.array_equal(np.delete(x_new, 1), np.delete(x, 1))
 
 
+def test_ekf_mu_change_test_alarms_at_its_false_alarm_rate_and_on_a_lasting_shift() -> None:
+    """The change test over ``T_change`` on innovations whose answer is known: on 100 s of the
+    filter's own (white) innovations of the four wheels it alarms 0.07 times a wheel-second
+    (measured; 10^-3 of the windows, one every ``T_change / 7``); a wheel whose innovations
+    stand 0.6 sqrt(S) off 0 (a friction 0.04 below the filter's, braked at its limit) alarms
+    within 0.1 s, its friction's variance raised to the belief's and nothing else moved; the
+    roller's, every wheel's."""
+    from scipy.stats import chi2
+
+    from railobs.observers import ekf_mu_kernel as kernel
+    from railobs.observers.ekf_mu import EkfMuTuning
+    from railobs.observers.uncertainty import running_mean_weight
+
+    tuning = EkfMuTuning()
+    weight = running_mean_weight(0.002, tuning.change_time_s)
+    threshold = float(chi2.isf(tuning.change_false_alarm, 1))
+    rng = np.random.default_rng(5)
+    p = np.full((9, 9), 1e-6) + np.eye(9) * 1e-5
+    variance = np.full(5, 0.05)
+    wheels_only, every_speed = np.array([True] * 4 + [False]), np.ones(5, bool)
+
+    def test(window, shifted: int | None, usable):  # type: ignore[no-untyped-def]
+        innovation = rng.normal(0.0, np.sqrt(variance))
+        if shifted is not None:
+            innovation[shifted] += 0.6 * np.sqrt(variance[shifted])
+        return kernel.detect_changes(
+            p, window, innovation, variance, usable, weight, threshold, 0.01
+        )
+
+    window = (np.zeros(5), np.zeros(5))
+    alarms = 0
+    for _ in range(50_000):
+        _, window, changed = test(window, None, wheels_only)
+        alarms += int(changed.sum())
+    assert 0.03 <= alarms / (4 * 100.0) <= 0.15
+    for shifted, frictions in ((2, [7]), (4, [5, 6, 7, 8])):
+        window = (np.zeros(5), window[1])
+        steps = 0
+        while True:
+            steps += 1
+            p_new, window, changed = test(window, shifted, every_speed)
+            if changed.any():
+                break
+        assert steps * 0.002 <= 0.1
+        assert np.flatnonzero(changed).tolist() == [f - 5 for f in frictions]
+        raised = [9 * f + f for f in frictions]
+        assert np.all(p_new.ravel()[raised] == 0.01)
+        assert np.array_equal(np.delete(p_new.ravel(), raised), np.delete(p.ravel(), raised))
+
+
 def test_ekf_mu_publishes_its_friction_for_the_load_its_wheel_modules_measure() -> None:
     """The creep force depends on friction and load only as their product: told by its load
     cells that a wheel carries 0.9 of the nominal load, ekf-mu publishes that wheel's
@@ -524,6 +574,8 @@ def test_ekf_mu_does_not_know_a_slips_sign_its_innovations_say_may_be_wrong() ->
                 (np.zeros(4), np.ones(4)),  # no wheel lost, none gripping
                 (3.0, 0.1),
                 np.zeros(4),  # the wheels' radii known
+                np.zeros(4, dtype=bool),  # no change detected
+                np.zeros(4),  # the frictions still
             )
         )
     force = abs(contacts[0, 0])
@@ -565,6 +617,8 @@ def test_ekf_mu_a_radius_not_yet_learnt_hides_a_friction_the_slip_would_tell(
             (np.zeros(4), np.ones(4)),
             (3.0, 0.1),
             np.full(4, radius_slip_mps),
+            np.zeros(4, dtype=bool),
+            np.zeros(4),
         )
         for radius_slip_mps in (0.0, params.wheel_radius_m * x[0] * 0.005)
     ]

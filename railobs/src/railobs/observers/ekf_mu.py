@@ -57,6 +57,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.stats import chi2
 
 from railobs.arrays import FloatArray
 from railobs.config import bounds
@@ -108,6 +109,19 @@ class EkfMuTuning:
     smaller slip than the limit lets it by more than this many deviations grips beyond it:
     its friction is not observable now (one-sided, on noise alone 0.13 % of windows;
     **assumed**). See :meth:`EkfMu._std`."""
+    change_time_s: float = field(default=0.1, metadata=bounds(gt=0))
+    """``T_change``: the change test's window (**assumed**): a friction that moves under a
+    wheel at its limit faster than ``q_seen`` lets the filter follow leaves the wheel's
+    innovations off 0 by 1.5-3 of their deviations over ``T_lost``, for hundreds of
+    milliseconds, short of the lost wheels' rule; over ``T_change`` that is 3.5-7."""
+    friction_rate_time_s: float = field(default=0.25, metadata=bounds(gt=0))
+    """``T_rate``: over how long a friction's rate is taken for how far it may lag
+    (**assumed**; see :meth:`EkfMu._friction_lag`)."""
+    change_false_alarm: float = field(default=1e-3, metadata=bounds(gt=0, lt=1))
+    """The change test's false-alarm probability per window (**assumed**). On paper 1's cases
+    at a friction of 0.1 the share of ticks a friction is observable went 0.40 -> 0.38 with
+    the test; with 1e-3, to 0.40, but the flag went off up to 74 ms after a sudden drop of
+    0.04 under a braked wheel, against 54 ms. See :meth:`EkfMu._detect_changes`."""
     initial_speed_variance: float = field(default=0.1, metadata=bounds(gt=0))
     initial_friction_std: float = field(default=0.1, metadata=bounds(gt=0))
     """``sigma_prior``: how far the belief may be off (**assumed**: +-0.1)."""
@@ -137,8 +151,8 @@ class EkfMu(Observer):
     )
     snapshot_attributes = (
         *("x", "p", "_contacts", "_rates", "_consistency.state", "_passed_noise"),
-        *("_sensor_noise.state", "_lost", "_load_ratio", "_load_std_rel", "_mean_mu"),
-        *("_radius.state", "_torques_nm"),
+        *("_sensor_noise.state", "_lost", "_load_ratio", "_load_std_rel", "_mean_mu", "_recent_mu"),
+        *("_radius.state", "_torques_nm", "_change_windows", "_since_change_s"),
     )
 
     def __init__(
@@ -163,7 +177,13 @@ class EkfMu(Observer):
         )
         self._z = self._sensor_noise.variance
         self._lost = (np.zeros(4), np.zeros(4))
+        self._change_windows = ((np.zeros(SPEEDS), np.zeros(SPEEDS)),) * 2
+        """The change test's running means over ``T_lost`` and ``T_change``."""
+        self._since_change_s = np.full(4, math.inf)
+        self._change_threshold = float(chi2.isf(tuning.change_false_alarm, 1))
         self._mean_mu = np.full(4, initial_mu0)
+        self._recent_mu = np.full(4, initial_mu0)
+        """... and over ``T_rate``: how fast it moves now (:meth:`_friction_lag`)."""
         """Each friction's running mean over ``T_mu``: how far it has moved lately."""
         wheel = initial_speed_mps / plant.wheel_radius_m
         self.x = np.array(
@@ -188,7 +208,7 @@ class EkfMu(Observer):
             settings.uncertainty.wheel_load_std_rel,
         )
         self._weights_dt_s = math.nan
-        self._weights_at_dt = (0.0, 0.0)
+        self._weights_at_dt = (0.0, 0.0, 0.0, 0.0)
         self._radii_learnt = WheelRadii(
             (0, 1, 2, 3),
             plant.wheel_radius_m,
@@ -260,7 +280,7 @@ class EkfMu(Observer):
             self._mu_bounds,
             frictions_move,
         )
-        lost_weight, memory_weight = self._weights(self._dt_s)
+        lost_weight, memory_weight, _, rate_weight = self._weights(self._dt_s)
         full_innovation, variance = np.zeros(SPEEDS), np.ones(SPEEDS)
         full_innovation[used], variance[used] = innovation, variances
         self.x, self.p, self._lost, taken = kernel.reacquire(
@@ -278,8 +298,10 @@ class EkfMu(Observer):
         )
         if taken:
             self._contacts = self._contacts_at(self.x)
+        self._detect_changes(full_innovation, variance, usable)
         self._consistency.update(full_innovation, variance, usable, self._dt_s)
         self._mean_mu = self._mean_mu + memory_weight * (self.x[SPEEDS:] - self._mean_mu)
+        self._recent_mu = self._recent_mu + rate_weight * (self.x[SPEEDS:] - self._recent_mu)
         self._passed_noise = passed_noise(
             prior, self._z, lag_variance, self._consistency.usual_mean_square
         )
@@ -310,14 +332,74 @@ class EkfMu(Observer):
     def _at_model_radius(self, measurements: FloatArray) -> FloatArray:
         return self._radii_learnt.at_model_radius(measurements)
 
-    def _weights(self, dt_s: float) -> tuple[float, float]:
-        """A sample's weight in the running means over ``T_lost`` and ``T_mu`` at a step of
-        ``dt_s`` (the service period's, computed once)."""
+    def _detect_changes(
+        self, innovation: FloatArray, variance: FloatArray, usable: np.ndarray
+    ) -> None:
+        """The change test (compiled: :func:`~railobs.observers.ekf_mu_kernel.detect_changes`),
+        over ``T_lost`` for a sudden change and ``T_change`` for a slower one: a wheel whose
+        innovations' mean over either stands off 0 beyond the chi-square bound at
+        ``change_false_alarm`` (3.29 deviations at 1e-3) has seen its friction, load or radius
+        change; the roller's (it carries the sum of the four forces, and its encoder is twenty
+        times finer) says that of every wheel. Each such wheel's friction's variance goes
+        back to at least the belief's, so the filter follows the new one at once, and the
+        friction is not observable for ``T_change`` after the last alarm; then while its
+        ``P``, its move from its running mean and its rate say so (:meth:`_friction_lag`):
+        until it has re-converged.
+
+        Measured on paper 1's first case on a track of 0.1 with four sudden changes of 0.04
+        (``tests/accuracy/test_friction_change.py``): the flag went off 4-42 ms after each
+        change under every wheel observable at it (without the test, 24-92 ms), and every
+        valid friction more than 3 sigma off lay within those; with the wheels' windows
+        alone, up to 74 ms. On white innovations the test alarms 0.22 times a second over
+        ``T_lost`` and 0.07 over ``T_change`` per window (``test_observers``); on the same
+        case without changes, 0.3 times a wheel-second, and the friction was observable on
+        48 % of the ticks against 51 % without the test."""
+        changed = np.zeros(4, dtype=bool)
+        windows = []
+        weights = self._weights(self._dt_s)
+        for window, weight in zip(self._change_windows, (weights[0], weights[2]), strict=True):
+            self.p, window, alarms = kernel.detect_changes(
+                self.p,
+                window,
+                innovation,
+                variance,
+                usable,
+                weight,
+                self._change_threshold,
+                self.tuning.initial_friction_std**2,
+            )
+            windows.append(window)
+            changed |= alarms
+        self._change_windows = (windows[0], windows[1])
+        self._since_change_s = np.where(changed, 0.0, self._since_change_s + self._dt_s)
+
+    def _friction_lag(self) -> FloatArray:
+        """How far each friction may lag the track's, ``(mu - m_rate) T_mu / T_rate``, with
+        ``m_rate`` its running mean over ``T_rate``: its rate now times ``T_mu`` (a running
+        mean's lag behind a ramp is the ramp's rate times its time constant). A filter that
+        follows a friction moving faster than ``q_seen`` lets it follow lags it: braking at
+        its limit on a friction rising 0.35 a second, the filter's rose 0.14 a second and
+        stood 0.02-0.06 below, its force 1-3 N off against a deviation of 0.42 N, for 0.4 s.
+        Part of the friction's deviation and, along ``dFx/dmu0``, of the force's. Over 0.1 s
+        the rate's noise made a friction of 0.1 observable on 43 % of the ticks against 51 %
+        without (paper 1's first case on that track); over 0.25 s, 50 %, and 48 % with the
+        change test (:meth:`_detect_changes`); over 0.5 s a ramp's frictions were wrong
+        while observable again."""
+        return np.asarray(
+            (self.x[SPEEDS:] - self._recent_mu)
+            * (self.settings.uncertainty.mu_memory_s / self.tuning.friction_rate_time_s)
+        )
+
+    def _weights(self, dt_s: float) -> tuple[float, float, float, float]:
+        """A sample's weight in the running means over ``T_lost``, ``T_mu``, ``T_change`` and
+        ``T_rate`` at a step of ``dt_s`` (the service period's, computed once)."""
         if dt_s != self._weights_dt_s:
             self._weights_dt_s = dt_s
             self._weights_at_dt = (
                 running_mean_weight(dt_s, self.tuning.lost_wheel_time_s),
                 running_mean_weight(dt_s, self.settings.uncertainty.mu_memory_s),
+                running_mean_weight(dt_s, self.tuning.change_time_s),
+                running_mean_weight(dt_s, self.tuning.friction_rate_time_s),
             )
         return self._weights_at_dt
 
@@ -412,6 +494,8 @@ class EkfMu(Observer):
             self._lost,
             (self.tuning.grip_sigmas, self.settings.uncertainty.mu_prior_std),
             self.plant.wheel_radius_m * np.abs(self.x[:4]) * self._radius.std,
+            self._since_change_s < self.tuning.change_time_s,
+            self._friction_lag(),
         )
         wheels = np.abs(self.x[:4]) / self._radius.scale
         sigma[:4] = np.hypot(sigma[:4] / self._radius.scale, wheels * self._radius.std)

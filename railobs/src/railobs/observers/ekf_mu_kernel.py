@@ -216,6 +216,43 @@ def reacquire(
     return x_new, p_new, (mean, share), taken
 
 
+@compiled(*(MATRIX, types.UniTuple(VECTOR, 2), VECTOR, VECTOR, MASK, F8, F8, F8))
+def detect_changes(
+    p: FloatArray,
+    window: LostState,
+    innovation: FloatArray,
+    variance: FloatArray,
+    usable: np.ndarray,
+    weight: float,
+    threshold: float,
+    friction_variance: float,
+) -> tuple[FloatArray, LostState, np.ndarray]:
+    """The change test (:meth:`railobs.observers.ekf_mu.EkfMu._detect_changes`): per used
+    speed (the four wheels', the roller's), the running mean ``m`` of ``r / sqrt(S)`` with
+    ``weight`` and its variance per unit of the noise's, ``v``, as :func:`reacquire`'s;
+    ``m^2 / v`` is chi-square with one degree of freedom while the innovations are the
+    model's. Where it exceeds ``threshold``, the friction's variance of that wheel (of every
+    wheel, for the roller) is raised to at least ``friction_variance`` (the diagonal only:
+    ``P`` stays positive definite) and ``m`` starts again from 0. Returns the covariance, the
+    new running means and which wheels changed."""
+    mean, share = window[0].copy(), window[1].copy()
+    p_new = p.copy()
+    changed = np.zeros(4, dtype=np.bool_)
+    for i in range(SPEEDS):
+        if not usable[i]:
+            continue
+        mean[i] += weight * (innovation[i] / math.sqrt(variance[i]) - mean[i])
+        share[i] = (1.0 - weight) ** 2 * share[i] + weight * weight
+        if mean[i] * mean[i] <= threshold * share[i]:
+            continue
+        mean[i] = 0.0
+        for wheel in range(4) if i == 4 else range(i, i + 1):
+            friction = SPEEDS + wheel
+            p_new[friction, friction] = max(p_new[friction, friction], friction_variance)
+            changed[wheel] = True
+    return p_new, (mean, share), changed
+
+
 @compiled()
 def _edge_std(
     x: FloatArray,
@@ -261,7 +298,8 @@ def _grips_beyond_its_limit(
 
 @compiled(
     *(MATRIX, F8, VECTOR, VECTOR, MATRIX, VECTOR, VECTOR, VECTOR, VECTOR, VECTOR),
-    *(types.UniTuple(F8, 2), types.UniTuple(VECTOR, 2), types.UniTuple(F8, 2), VECTOR),
+    *(types.UniTuple(F8, 2), types.UniTuple(VECTOR, 2), types.UniTuple(F8, 2), VECTOR, MASK),
+    VECTOR,
 )
 def estimate_std(
     p: FloatArray,
@@ -278,6 +316,8 @@ def estimate_std(
     lost: LostState,
     grip: tuple[float, float],
     radius_slip_std: FloatArray,
+    changing: np.ndarray,
+    friction_lag: FloatArray,
 ) -> FloatArray:
     """``sigma`` of every estimate (the equations: :meth:`railobs.observers.ekf_mu.EkfMu._std`):
     the five speeds, the four frictions, the four creep forces, the roller's surface speed;
@@ -289,7 +329,11 @@ def estimate_std(
     whose wheel grips beyond its limit (:func:`_grips_beyond_its_limit`) gains
     ``sigma_prior``; ``radius_slip_std`` is the slip velocity each wheel's radius may be off
     by, ``r_W omega sigma_c`` (:mod:`~railobs.observers.radius`), part of its slip's deviation
-    (so of the edge's shift) and of its force's, ``|dFx/dw|`` times it."""
+    (so of the edge's shift) and of its force's, ``|dFx/dw|`` times it; a friction whose
+    wheel's change test fired within the hold (``changing``, :func:`detect_changes`) gains
+    ``sigma_prior`` too; ``friction_lag`` is how far each friction may lag the track's
+    (:meth:`railobs.observers.ekf_mu.EkfMu._friction_lag`), part of its deviation and, along
+    ``dFx/dmu0``, of the force's: at the limit the force is the friction's, lagging as far."""
     r_wheel, r_roller = radii
     grip_sigmas, prior = grip
     scale = consistency_factor * consistency_factor
@@ -306,8 +350,9 @@ def estimate_std(
         sign_known = abs(slip) > shift
         edge = _edge_std(x, contacts, constants, i, slip, shift) if sign_known else 1.0
         moved = x[SPEEDS + i] - mean_mu[i]
-        filtered = p[SPEEDS + i, SPEEDS + i] * scale + edge * edge + moved * moved
-        if _grips_beyond_its_limit(contacts, x, lost, i, slip, grip_sigmas):
+        lag = friction_lag[i]
+        filtered = p[SPEEDS + i, SPEEDS + i] * scale + edge * edge + moved * moved + lag * lag
+        if changing[i] or _grips_beyond_its_limit(contacts, x, lost, i, slip, grip_sigmas):
             filtered += prior * prior
         seen = load_ratio[i] * load_ratio[i] * filtered
         sigma[5 + i] = math.sqrt(seen + load * load)
@@ -324,6 +369,7 @@ def estimate_std(
         shown = math.hypot(
             math.hypot(g[0] * excess[i], g[1] * excess[4]), contacts[i, 1] * radius_slip_std[i]
         )
+        shown = math.hypot(shown, contacts[i, 3] * friction_lag[i])
         if not sign_known:  # near standstill: any force within +-|Fx|
             shown = math.hypot(shown, contacts[i, 0])
         sigma[9 + i] = math.sqrt(variance + shown * shown)
