@@ -25,7 +25,7 @@ TRACK = {
     "mu0": [0.1, 0.1, 0.06, 0.06, 0.1, 0.1, 0.06, 0.06, 0.1],
 }
 LATENCY_BOUND_S = 0.1
-"""``T_change``: measured, at most 42 ms over these changes and wheels (92 ms with no change
+"""``T_change``: measured, at most 38 ms over these changes and wheels (92 ms with no change
 test)."""
 
 

@@ -79,6 +79,7 @@ METRIC_KEYS = {
     "mu_max_err",
     "creep_force_err_norm",
     "brake_distance_err_m",
+    "brake_distance_err_pct",
     "vehicle_speed_max_err_kmh",
     "vehicle_speed_max_err_pct",
     "mu_mae_whole_run",

@@ -414,7 +414,8 @@ def test_ekf_mu_change_test_alarms_at_its_false_alarm_rate_and_on_a_lasting_shif
     (measured; 10^-3 of the windows, one every ``T_change / 7``); a wheel whose innovations
     stand 0.6 sqrt(S) off 0 (a friction 0.04 below the filter's, braked at its limit) alarms
     within 0.1 s, its friction's variance raised to the belief's and nothing else moved; the
-    roller's, every wheel's."""
+    roller's, every wheel's. Between the hold's bound and the raise's, the change is held and
+    ``P`` left alone."""
     from scipy.stats import chi2
 
     from railobs.observers import ekf_mu_kernel as kernel
@@ -429,13 +430,11 @@ def test_ekf_mu_change_test_alarms_at_its_false_alarm_rate_and_on_a_lasting_shif
     variance = np.full(5, 0.05)
     wheels_only, every_speed = np.array([True] * 4 + [False]), np.ones(5, bool)
 
-    def test(window, shifted: int | None, usable):  # type: ignore[no-untyped-def]
+    def test(window, shifted: int | None, usable, bounds=(threshold, threshold)):  # type: ignore[no-untyped-def]
         innovation = rng.normal(0.0, np.sqrt(variance))
         if shifted is not None:
             innovation[shifted] += 0.6 * np.sqrt(variance[shifted])
-        return kernel.detect_changes(
-            p, window, innovation, variance, usable, weight, threshold, 0.01
-        )
+        return kernel.detect_changes(p, window, innovation, variance, usable, weight, bounds, 0.01)
 
     window = (np.zeros(5), np.zeros(5))
     alarms = 0
@@ -443,8 +442,9 @@ def test_ekf_mu_change_test_alarms_at_its_false_alarm_rate_and_on_a_lasting_shif
         _, window, changed = test(window, None, wheels_only)
         alarms += int(changed.sum())
     assert 0.03 <= alarms / (4 * 100.0) <= 0.15
+    settled = window[1]
     for shifted, frictions in ((2, [7]), (4, [5, 6, 7, 8])):
-        window = (np.zeros(5), window[1])
+        window = (np.zeros(5), settled)
         steps = 0
         while True:
             steps += 1
@@ -456,6 +456,12 @@ def test_ekf_mu_change_test_alarms_at_its_false_alarm_rate_and_on_a_lasting_shif
         raised = [9 * f + f for f in frictions]
         assert np.all(p_new.ravel()[raised] == 0.01)
         assert np.array_equal(np.delete(p_new.ravel(), raised), np.delete(p.ravel(), raised))
+    standoff = np.sqrt(threshold * settled[2]) * 1.01
+    window = (np.array([0.0, 0.0, standoff, 0.0, 0.0]) / (1.0 - weight), settled)
+    held = kernel.detect_changes(
+        p, window, np.zeros(5), variance, wheels_only, weight, (threshold, 4 * threshold), 0.01
+    )
+    assert held[2].tolist() == [False, False, True, False] and np.array_equal(held[0], p)
 
 
 def test_ekf_mu_publishes_its_friction_for_the_load_its_wheel_modules_measure() -> None:

@@ -13,7 +13,8 @@ sensors) leaves unknown series NaN, and the metrics that need them are None.
 - ``creep_force_err_norm``: paper 2's ``int |dFx| dt / (t_end mean|Fx|)``,
   averaged over contacts.
 - ``brake_distance_err_m``: ``|int v_hat dt - int v dt|`` from the last maximum
-  of the reference speed to the end, when the run brakes to a stop.
+  of the reference speed to the end, when the run brakes to a stop;
+  ``brake_distance_err_pct`` the same as a share of the true distance, ``int v dt``.
 - ``vehicle_speed_max_err_kmh``, ``vehicle_speed_max_err_pct``: the largest
   reference (vehicle or roller) speed error while the truth is above 10 km/h.
 - ``mu_mae_whole_run``: the friction coefficient's mean error over every tick,
@@ -65,6 +66,7 @@ class Metrics:
     mu_max_err: float | None
     creep_force_err_norm: float | None
     brake_distance_err_m: float | None
+    brake_distance_err_pct: float | None
     vehicle_speed_max_err_kmh: float | None
     vehicle_speed_max_err_pct: float | None
     mu_mae_whole_run: float | None
@@ -92,7 +94,7 @@ def evaluate(run: Run, estimates: EstimateSeries, observer: str) -> Metrics:
     speed = _speed_error(run, estimates, truth)
     mu_mae, mu_max = _friction_error(run, estimates, truth)
     force = _force_error(run, estimates, truth)
-    distance = _brake_distance_error(run, estimates, truth)
+    distance, distance_pct = _brake_distance_error(run, estimates, truth)
     vehicle_kmh, vehicle_pct = _vehicle_speed_error(run, estimates, truth)
     truths = {
         name: truth(series)
@@ -112,6 +114,7 @@ def evaluate(run: Run, estimates: EstimateSeries, observer: str) -> Metrics:
         mu_max_err=mu_max,
         creep_force_err_norm=force,
         brake_distance_err_m=distance,
+        brake_distance_err_pct=distance_pct,
         vehicle_speed_max_err_kmh=vehicle_kmh,
         vehicle_speed_max_err_pct=vehicle_pct,
         mu_mae_whole_run=float(np.mean(mu_errors)) if mu_errors else None,
@@ -239,18 +242,21 @@ def _force_error(run: Run, estimates: EstimateSeries, truth: AtTicks) -> float |
     return float(np.mean(scores)) if scores else None
 
 
-def _brake_distance_error(run: Run, estimates: EstimateSeries, truth: AtTicks) -> float | None:
+def _brake_distance_error(
+    run: Run, estimates: EstimateSeries, truth: AtTicks
+) -> tuple[float | None, float | None]:
+    """The braking distance's error, in m and in % of the true distance."""
     speed = run.reference_speed_mps
     if not _known(speed) or "reference_speed_mps" not in estimates.names or speed[-1] > STOPPED_MPS:
-        return None
+        return None, None
     start_s = float(run.time_s[int(np.argmax(speed))])
     braking = estimates.time_s >= start_s
     if braking.sum() < 2:
-        return None
+        return None, None
     t = estimates.time_s[braking]
-    actual = truth(speed)[braking]
-    estimated = estimates.column("reference_speed_mps")[braking]
-    return abs(float(np.trapezoid(estimated, t)) - float(np.trapezoid(actual, t)))
+    actual = float(np.trapezoid(truth(speed)[braking], t))
+    error = abs(float(np.trapezoid(estimates.column("reference_speed_mps")[braking], t)) - actual)
+    return error, (100.0 * error / actual if actual > 0.0 else None)
 
 
 def _vehicle_speed_error(

@@ -135,8 +135,8 @@ class AxlesEkfTuning:
     max_bias_std_mps2: float = field(default=0.01, metadata=bounds(gt=0))
     """The accelerometer's bias is valid while ``sigma`` is at most this."""
     max_mass_std_rel: float = field(default=0.025, metadata=bounds(gt=0, le=0.5))
-    """The mass is valid while ``sigma`` is at most this share of it (a tenth of its prior
-    +-20 % band, as ``2 sigma``)."""
+    """The mass is valid while ``sigma`` is at most this share of it (a fifth of its prior's,
+    ``mass_std_rel``)."""
 
 
 @dataclass

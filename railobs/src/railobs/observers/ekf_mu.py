@@ -118,10 +118,12 @@ class EkfMuTuning:
     """``T_rate``: over how long a friction's rate is taken for how far it may lag
     (**assumed**; see :meth:`EkfMu._friction_lag`)."""
     change_false_alarm: float = field(default=1e-3, metadata=bounds(gt=0, lt=1))
-    """The change test's false-alarm probability per window (**assumed**). On paper 1's cases
-    at a friction of 0.1 the share of ticks a friction is observable went 0.40 -> 0.38 with
-    the test; with 1e-3, to 0.40, but the flag went off up to 74 ms after a sudden drop of
-    0.04 under a braked wheel, against 54 ms. See :meth:`EkfMu._detect_changes`."""
+    """The change test's false-alarm probability per window (**assumed**): an alarm holds the
+    friction, and its force at the limit, not known for ``T_change`` ..."""
+    sudden_change_false_alarm: float = field(default=1e-4, metadata=bounds(gt=0, lt=1))
+    """... and over ``T_lost`` raises the friction's variance too only at this one (**assumed**:
+    each raise lets the encoders' noise into the friction and the speeds; at 1e-3 the design
+    sweep's worst speed RMS went 0.497 -> 0.508 %). See :meth:`EkfMu._detect_changes`."""
     initial_speed_variance: float = field(default=0.1, metadata=bounds(gt=0))
     initial_friction_std: float = field(default=0.1, metadata=bounds(gt=0))
     """``sigma_prior``: how far the belief may be off (**assumed**: +-0.1)."""
@@ -180,7 +182,11 @@ class EkfMu(Observer):
         self._change_windows = ((np.zeros(SPEEDS), np.zeros(SPEEDS)),) * 2
         """The change test's running means over ``T_lost`` and ``T_change``."""
         self._since_change_s = np.full(4, math.inf)
-        self._change_threshold = float(chi2.isf(tuning.change_false_alarm, 1))
+        held = float(chi2.isf(tuning.change_false_alarm, 1))
+        reset = float(chi2.isf(tuning.sudden_change_false_alarm, 1))
+        self._change_thresholds = ((held, reset), (held, held))
+        """Per window (``T_lost``, ``T_change``), the chi-square bounds beyond which a change
+        is held and beyond which the friction's variance is raised too."""
         self._mean_mu = np.full(4, initial_mu0)
         self._recent_mu = np.full(4, initial_mu0)
         """... and over ``T_rate``: how fast it moves now (:meth:`_friction_lag`)."""
@@ -340,24 +346,27 @@ class EkfMu(Observer):
         innovations' mean over either stands off 0 beyond the chi-square bound at
         ``change_false_alarm`` (3.29 deviations at 1e-3) has seen its friction, load or radius
         change; the roller's (it carries the sum of the four forces, and its encoder is twenty
-        times finer) says that of every wheel. Each such wheel's friction's variance goes
-        back to at least the belief's, so the filter follows the new one at once, and the
-        friction is not observable for ``T_change`` after the last alarm; then while its
-        ``P``, its move from its running mean and its rate say so (:meth:`_friction_lag`):
-        until it has re-converged.
+        times finer) says that of every wheel. Such a wheel's friction is not observable, and
+        at its limit its force not known (both gain ``sigma_prior``, the force along
+        ``dFx/dmu0``), for ``T_change`` after the last alarm; then while its ``P``, its move
+        from its running mean and its rate say so (:meth:`_friction_lag`): until it has
+        re-converged. Over ``T_change``, and over ``T_lost`` beyond the bound at
+        ``sudden_change_false_alarm``, the friction's variance goes back to at least the
+        belief's too, so the filter follows the new one at once.
 
         Measured on paper 1's first case on a track of 0.1 with four sudden changes of 0.04
-        (``tests/accuracy/test_friction_change.py``): the flag went off 4-42 ms after each
-        change under every wheel observable at it (without the test, 24-92 ms), and every
-        valid friction more than 3 sigma off lay within those; with the wheels' windows
-        alone, up to 74 ms. On white innovations the test alarms 0.22 times a second over
-        ``T_lost`` and 0.07 over ``T_change`` per window (``test_observers``); on the same
-        case without changes, 0.3 times a wheel-second, and the friction was observable on
-        48 % of the ticks against 51 % without the test."""
+        (``tests/accuracy/test_friction_change.py``): the flag went off 4-38 ms after each
+        change under every wheel observable at it (24-92 ms without the test), every valid
+        friction more than 3 sigma off lay within those, and each force's valid ticks beyond
+        3 sigma were 0.1-1.2 % (2.2-2.7 % without). On the same case without changes the
+        friction was observable on 48 % of the ticks and the forces valid on 61 % (51 and
+        68 % without the test). On white innovations the test alarms 0.22 times a
+        wheel-second over ``T_lost`` and 0.07 over ``T_change`` (``test_observers``)."""
         changed = np.zeros(4, dtype=bool)
         windows = []
         weights = self._weights(self._dt_s)
-        for window, weight in zip(self._change_windows, (weights[0], weights[2]), strict=True):
+        pairs = zip(self._change_windows, (weights[0], weights[2]), strict=True)
+        for (window, weight), threshold in zip(pairs, self._change_thresholds, strict=True):
             self.p, window, alarms = kernel.detect_changes(
                 self.p,
                 window,
@@ -365,7 +374,7 @@ class EkfMu(Observer):
                 variance,
                 usable,
                 weight,
-                self._change_threshold,
+                threshold,
                 self.tuning.initial_friction_std**2,
             )
             windows.append(window)

@@ -216,7 +216,7 @@ def reacquire(
     return x_new, p_new, (mean, share), taken
 
 
-@compiled(*(MATRIX, types.UniTuple(VECTOR, 2), VECTOR, VECTOR, MASK, F8, F8, F8))
+@compiled(*(MATRIX, types.UniTuple(VECTOR, 2), VECTOR, VECTOR, MASK, F8, types.UniTuple(F8, 2), F8))
 def detect_changes(
     p: FloatArray,
     window: LostState,
@@ -224,17 +224,18 @@ def detect_changes(
     variance: FloatArray,
     usable: np.ndarray,
     weight: float,
-    threshold: float,
+    thresholds: tuple[float, float],
     friction_variance: float,
 ) -> tuple[FloatArray, LostState, np.ndarray]:
     """The change test (:meth:`railobs.observers.ekf_mu.EkfMu._detect_changes`): per used
     speed (the four wheels', the roller's), the running mean ``m`` of ``r / sqrt(S)`` with
     ``weight`` and its variance per unit of the noise's, ``v``, as :func:`reacquire`'s;
     ``m^2 / v`` is chi-square with one degree of freedom while the innovations are the
-    model's. Where it exceeds ``threshold``, the friction's variance of that wheel (of every
-    wheel, for the roller) is raised to at least ``friction_variance`` (the diagonal only:
-    ``P`` stays positive definite) and ``m`` starts again from 0. Returns the covariance, the
-    new running means and which wheels changed."""
+    model's. Where it exceeds ``thresholds[0]`` that wheel (every wheel, for the roller) has
+    changed; where it exceeds ``thresholds[1]`` too, their frictions' variances are raised
+    to at least ``friction_variance`` (the diagonal only: ``P`` stays positive definite) and
+    ``m`` starts again from 0. Returns the covariance, the new running means and which
+    wheels changed."""
     mean, share = window[0].copy(), window[1].copy()
     p_new = p.copy()
     changed = np.zeros(4, dtype=np.bool_)
@@ -243,13 +244,17 @@ def detect_changes(
             continue
         mean[i] += weight * (innovation[i] / math.sqrt(variance[i]) - mean[i])
         share[i] = (1.0 - weight) ** 2 * share[i] + weight * weight
-        if mean[i] * mean[i] <= threshold * share[i]:
+        standoff = mean[i] * mean[i] / max(share[i], 1e-300)
+        if standoff <= thresholds[0]:
             continue
-        mean[i] = 0.0
+        reset = standoff > thresholds[1]
+        if reset:
+            mean[i] = 0.0
         for wheel in range(4) if i == 4 else range(i, i + 1):
-            friction = SPEEDS + wheel
-            p_new[friction, friction] = max(p_new[friction, friction], friction_variance)
             changed[wheel] = True
+            if reset:
+                friction = SPEEDS + wheel
+                p_new[friction, friction] = max(p_new[friction, friction], friction_variance)
     return p_new, (mean, share), changed
 
 
@@ -331,7 +336,7 @@ def estimate_std(
     by, ``r_W omega sigma_c`` (:mod:`~railobs.observers.radius`), part of its slip's deviation
     (so of the edge's shift) and of its force's, ``|dFx/dw|`` times it; a friction whose
     wheel's change test fired within the hold (``changing``, :func:`detect_changes`) gains
-    ``sigma_prior`` too; ``friction_lag`` is how far each friction may lag the track's
+    ``sigma_prior`` too, and its force ``sigma_prior`` along ``dFx/dmu0``; ``friction_lag`` is how far each friction may lag the track's
     (:meth:`railobs.observers.ekf_mu.EkfMu._friction_lag`), part of its deviation and, along
     ``dFx/dmu0``, of the force's: at the limit the force is the friction's, lagging as far."""
     r_wheel, r_roller = radii
@@ -370,6 +375,8 @@ def estimate_std(
             math.hypot(g[0] * excess[i], g[1] * excess[4]), contacts[i, 1] * radius_slip_std[i]
         )
         shown = math.hypot(shown, contacts[i, 3] * friction_lag[i])
+        if changing[i]:
+            shown = math.hypot(shown, contacts[i, 3] * prior)
         if not sign_known:  # near standstill: any force within +-|Fx|
             shown = math.hypot(shown, contacts[i, 0])
         sigma[9 + i] = math.sqrt(variance + shown * shown)

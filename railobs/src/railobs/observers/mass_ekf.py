@@ -2,7 +2,7 @@
 learnt while the wheels roll and used while they slip.
 
 Paper 3's ``robust-lmi`` follows its model with the mass it was synthesised for:
-with a mass it is not told (a train's varies by +-20 % with its load) its speed
+with a mass it is not told (a train's varies by +-25 % with its load) its speed
 drifts. What a wheel and its motor can tell, whatever the mass:
 
 - **The creep force**, from the wheel alone. A linear Kalman filter on

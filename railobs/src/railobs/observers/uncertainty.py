@@ -135,9 +135,10 @@ class UncertaintySettings:
     measured_load_std_rel: float = field(default=0.01, metadata=bounds(ge=0, le=0.5))
     """... and a wheel load its wheel module's load cell measures (**assumed**: calibrated to
     1 % of its load)."""
-    mass_std_rel: float = field(default=0.1, metadata=bounds(ge=0, le=0.5))
-    """``sigma_M / M``: the vehicle mass's relative uncertainty (**assumed**: +-20 % with its
-    load, as ``2 sigma``)."""
+    mass_std_rel: float = field(default=0.125, metadata=bounds(ge=0, le=0.5))
+    """``sigma_M / M``: the vehicle mass's relative uncertainty (**assumed**: +-25 % with its
+    load, as ``2 sigma``; at +-20 %, trains 21 and 25 % lighter than the model's, slipping
+    from the start, had their vehicle speed covered on 19 and 57 % of the run)."""
     resistance_std_mps2: float = field(default=0.005, metadata=bounds(ge=0))
     """``epsilon_0``: the running resistance's uncertainty as a deceleration (**assumed**)."""
 
@@ -517,7 +518,7 @@ def friction_std(
 def mass_ratio_std(mass_std_rel: float) -> float:
     """``sigma_theta`` for ``theta = M_0 / M`` with ``M`` within ``+-2 sigma_M``: the band
     ``[1 / (1 + 2 sigma_M), 1 / (1 - 2 sigma_M)]`` reaches ``2 sigma_M / (1 - 2 sigma_M)``
-    above 1 (a train 20 % lighter accelerates 25 % faster)."""
+    above 1 (a train 25 % lighter accelerates 33 % faster)."""
     return mass_std_rel / max(1.0 - 2.0 * mass_std_rel, 0.05)
 
 

@@ -302,7 +302,7 @@ def _paper3(tuned: dict[str, Any], figures: Path) -> str:
         "",
         "`mass-ekf` (ours) learns the train's mass while its wheels roll and uses it while "
         "they slip (`railobs/observers/mass_ekf.py`). In case 1 the wheels slip from the "
-        "first second and never roll again, so the mass it is not sure of (+-20 %) is never "
+        "first second and never roll again, so the mass it is not sure of (+-25 %) is never "
         "learnt: its speed is close, but it cannot say so and flags it not valid throughout. "
         "Off these cases, with the mass not told, see [sweep.md](sweep.md). "
         "`open-loop` integrates the plant itself with the true parameters: it is not "

@@ -50,6 +50,7 @@ SUMMARY_METRICS = (
     "mu_mae_observable",
     "creep_force_err_norm",
     "brake_distance_err_m",
+    "brake_distance_err_pct",
     "vehicle_speed_max_err_pct",
 )
 
