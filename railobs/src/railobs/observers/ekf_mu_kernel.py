@@ -336,7 +336,8 @@ def estimate_std(
     by, ``r_W omega sigma_c`` (:mod:`~railobs.observers.radius`), part of its slip's deviation
     (so of the edge's shift) and of its force's, ``|dFx/dw|`` times it; a friction whose
     wheel's change test fired within the hold (``changing``, :func:`detect_changes`) gains
-    ``sigma_prior`` too, and its force ``sigma_prior`` along ``dFx/dmu0``; ``friction_lag`` is how far each friction may lag the track's
+    ``sigma_prior`` too, and its force ``sigma_prior`` along ``dFx/dmu0``; ``friction_lag``
+    is how far each friction may lag the track's
     (:meth:`railobs.observers.ekf_mu.EkfMu._friction_lag`), part of its deviation and, along
     ``dFx/dmu0``, of the force's: at the limit the force is the friction's, lagging as far."""
     r_wheel, r_roller = radii
