@@ -170,3 +170,20 @@ def test_check_mapping_prints_the_resolved_table_and_the_bus_load(tmp_path: Path
 
 def test_the_installed_mapping_is_the_repositorys() -> None:
     assert SHIPPED.read_bytes() == (ROOT / "dbc" / "railobs.mapping.toml").read_bytes()
+
+
+@pytest.mark.parametrize("dbc", sorted(ROOT.glob("dbc/**/*.dbc")), ids=lambda p: p.name)
+def test_every_observer_has_one_code_for_its_mode_and_its_selection(dbc: Path) -> None:
+    """``GwStatus.Mode`` says which observer the frames carry and ``GwCommand.SelectObserver``
+    picks one by the same code: both tables name every observer, with the same codes."""
+    import cantools
+
+    from railobs.observers import OBSERVERS
+
+    database = cantools.database.load_file(str(dbc))
+    mode = database.get_message_by_name("GwStatus").get_signal_by_name("Mode").choices
+    select = database.get_message_by_name("GwCommand").get_signal_by_name("SelectObserver")
+    modes = {int(code): str(name) for code, name in mode.items() if int(code) != 0}
+    selections = {int(code): str(name) for code, name in select.choices.items() if int(code)}
+    assert modes == selections
+    assert sorted(modes.values()) == sorted(OBSERVERS)
