@@ -25,12 +25,14 @@ def _drive(
     duration_s: float,
     start_speed_mps: float = 20.0,
     believed_speed_mps: float | None = None,
+    last: list[np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Each tick's true vehicle speed, estimate, its sigma and valid flag.
 
     The wheel runs ``slip_mps(t)`` ahead of the vehicle; the creep force is what the
     wheel's torque balance leaves: with ``R omega = v + s``,
-    ``a = (n_w n_g T / R - n_w J ds/dt / R^2 - F_R) / (M + n_w J / R^2)``.
+    ``a = (n_w n_g T / R - n_w J ds/dt / R^2 - F_R) / (M + n_w J / R^2)``. ``last``, if
+    given, gets the last tick's values and sigmas.
     """
     r, j, n_w = PARAMS.wheel_radius_m, PARAMS.wheel_inertia_kgm2(), PARAMS.axles
     n_g = PARAMS.gear_ratio
@@ -62,6 +64,8 @@ def _drive(
         estimate.append(step.values[i])
         sigma.append(step.std[i])
         valid.append(bool(step.valid[i]))
+    if last is not None:
+        last += [step.values, step.std]
     return np.array(truth), np.array(estimate), np.array(sigma), np.array(valid)
 
 
@@ -76,6 +80,25 @@ def test_a_mass_it_is_not_told_is_learnt_while_the_wheel_rolls() -> None:
     late = slice(int(5.0 * RATE_HZ), None)
     assert valid[late].all()
     assert np.max(np.abs(estimate[late] - v[late]) / v[late]) < 0.005
+
+
+def test_the_utilised_adhesion_is_over_the_load_of_the_mass_learnt() -> None:
+    """The axle's load is the train's weight: once the mass is learnt, the load the adhesion
+    is taken over (``|F| / adhesion``) is the true one, 15 % over the model's, within its
+    two sigmas; before this the model's load stood for it."""
+    last: list[np.ndarray] = []
+    _drive(_braking_steps, lambda t: 0.0, 10.0, last=last)
+    values, std = last
+    names = build_observer(
+        "mass-ekf", PLANT, settings=ObserverSettings(rate_hz=RATE_HZ), tuning=None,
+        initial_speed_mps=20.0, initial_mu0=0.3,
+    ).estimate_names  # fmt: skip
+    force, adhesion = (values[names.index(n)] for n in ("creep_force_axle_n", "adhesion_axle"))
+    load_n = abs(force) / adhesion
+    true_load_n = PARAMS.axle_load_n() * TRUE_MASS_KG / PARAMS.mass_kg
+    relative = std[names.index("adhesion_axle")] / adhesion
+    assert abs(load_n / true_load_n - 1.0) <= 2.0 * relative
+    assert abs(load_n - true_load_n) < 0.25 * abs(PARAMS.axle_load_n() - true_load_n)
 
 
 def test_a_slide_after_rolling_is_bridged_on_the_learnt_mass() -> None:

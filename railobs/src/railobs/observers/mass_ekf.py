@@ -438,6 +438,22 @@ class MassEkf(Observer):
     def _settled(self) -> bool:
         return self._consistency.settled
 
+    def _normal_forces_n(self) -> FloatArray:
+        """The axle's load is the train's weight over its axles: the model's over ``theta``,
+        the mass as learnt (``M = M_0 / theta``). Taken as the model's with an untold load's
+        ``epsilon_Fz``, a train 25 % lighter had its utilised adhesion covered on 84 % of
+        the run."""
+        return np.array([self.wheel_load_n / self._theta()])
+
+    def _normal_force_std_rel(self) -> FloatArray:
+        """... as sure as the mass: ``sigma_theta / theta``."""
+        return np.array([math.sqrt(float(self._pv[1, 1])) / self._theta()])
+
+    def _theta(self) -> float:
+        """``theta = M_0 / M``, kept within ``[0.5, 2]`` for a load (**assumed**: a train
+        that is not half or twice the model's)."""
+        return min(max(float(self._xv[1]), 0.5), 2.0)
+
     def _std(self) -> FloatArray:
         """``sigma_omega`` and ``sigma_alpha`` from ``P_w`` scaled by the consistency, with
         the output error that is not noise, the encoder's noise beyond ``Z`` the estimate
