@@ -110,10 +110,11 @@ class EkfMuTuning:
     its friction is not observable now (one-sided, on noise alone 0.13 % of windows;
     **assumed**). See :meth:`EkfMu._std`."""
     change_time_s: float = field(default=0.1, metadata=bounds(gt=0))
-    """``T_change``: the change test's window (**assumed**): a friction that moves under a
-    wheel at its limit faster than ``q_seen`` lets the filter follow leaves the wheel's
+    """``T_change``: the change test's longer window (**assumed**): a friction that moves under
+    a wheel at its limit faster than ``q_seen`` lets the filter follow leaves the wheel's
     innovations off 0 by 1.5-3 of their deviations over ``T_lost``, for hundreds of
-    milliseconds, short of the lost wheels' rule; over ``T_change`` that is 3.5-7."""
+    milliseconds, short of the lost wheels' rule; an offset that lasts stands out
+    ``sqrt(T_change / T_lost)``, 2.2 times, more over ``T_change``."""
     friction_rate_time_s: float = field(default=0.25, metadata=bounds(gt=0))
     """``T_rate``: over how long a friction's rate is taken for how far it may lag
     (**assumed**; see :meth:`EkfMu._friction_lag`)."""
@@ -188,9 +189,9 @@ class EkfMu(Observer):
         """Per window (``T_lost``, ``T_change``), the chi-square bounds beyond which a change
         is held and beyond which the friction's variance is raised too."""
         self._mean_mu = np.full(4, initial_mu0)
+        """Each friction's running mean over ``T_mu``: how far it has moved lately ..."""
         self._recent_mu = np.full(4, initial_mu0)
         """... and over ``T_rate``: how fast it moves now (:meth:`_friction_lag`)."""
-        """Each friction's running mean over ``T_mu``: how far it has moved lately."""
         wheel = initial_speed_mps / plant.wheel_radius_m
         self.x = np.array(
             [wheel] * 4 + [initial_speed_mps / plant.roller_radius_m] + [initial_mu0] * 4
