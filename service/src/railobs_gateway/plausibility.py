@@ -31,46 +31,55 @@ SLACK_FLOOR = 0.5
 
 
 class SpeedPlausibility:
-    """A speed that changed faster than the plant can move it, over a gateway's channel store."""
+    """A speed that changed faster than the plant can move it, over a gateway's channel store.
+
+    Judged on plain floats, a channel at a time: on the five to ten speeds a plant has, NumPy's
+    per-call cost was most of the check (75 us a tick on paper 1's rig, 12 with floats)."""
 
     def __init__(self, plant: Plant, channels: Sequence[str]) -> None:
         """``channels``: the store's channel names, in its order."""
         self._plant = plant
-        checked = [i for i, name in enumerate(channels) if name in plant.state_names]
-        self._checked = np.array(checked, dtype=np.intp)
-        self._state_of = np.array([plant.state_names.index(channels[i]) for i in checked],
-                                  dtype=np.intp)  # fmt: skip
-        inputs = [channels.index(n) if n in channels else -1 for n in plant.input_names]
-        self._input_at = np.array([max(i, 0) for i in inputs], dtype=np.intp)
-        self._input_missing = np.array([i < 0 for i in inputs], dtype=bool)
+        self._checked = [i for i, name in enumerate(channels) if name in plant.state_names]
+        self._state_of = [plant.state_names.index(channels[i]) for i in self._checked]
+        self._states_at = np.array(self._state_of, dtype=np.intp)
+        self._input_at = [channels.index(n) if n in channels else -1 for n in plant.input_names]
         self._x = plant.initial_state(0.0)
-        self._taken = np.full(len(channels), np.nan)
-        self._taken_at_s = np.full(len(channels), -math.inf)
-        self._refused_at_s = np.full(len(channels), np.nan)
+        self._taken = [math.nan] * len(channels)
+        self._taken_at_s = [-math.inf] * len(channels)
+        self._refused_at_s = [math.nan] * len(channels)
         self.refused = 0
         """Samples refused since start."""
 
     def __call__(self, values: FloatArray, ages_s: FloatArray, t_s: float) -> list[int]:
         """The channels (store indices) whose value this tick moved too fast; ``ages_s`` and
         ``t_s`` in plant seconds. Each is counted once per sample."""
-        checked = self._checked
-        value, sampled_s = values[checked], t_s - ages_s[checked]
-        usable = np.isfinite(value) & np.isfinite(sampled_s)
+        all_values, all_ages = values.tolist(), ages_s.tolist()
+        value = [all_values[i] for i in self._checked]
+        bounds = self._bounds(all_values, value)
+        too_fast = []
+        for i, v, state in zip(self._checked, value, self._state_of, strict=True):
+            sampled_s = t_s - all_ages[i]
+            if not (math.isfinite(v) and math.isfinite(sampled_s)):
+                continue
+            taken = self._taken[i]
+            if bounds is not None and math.isfinite(taken):
+                # an unbounded rate (inf) over no time is NaN: judged not too fast
+                allowed = bounds[state] * (sampled_s - self._taken_at_s[i])
+                if abs(v - taken) > allowed + SLACK_SHARE * abs(taken) + SLACK_FLOOR:
+                    too_fast.append(i)
+                    if self._refused_at_s[i] != sampled_s:
+                        self.refused += 1
+                        self._refused_at_s[i] = sampled_s
+                    continue
+            self._taken[i], self._taken_at_s[i] = v, sampled_s
+        return too_fast
+
+    def _bounds(self, all_values: list[float], value: list[float]) -> list[float] | None:
+        """Each state's largest rate at the measured speeds and torques; None without every
+        torque (then no speed is judged)."""
+        u = [all_values[i] if i >= 0 else math.nan for i in self._input_at]
+        if not all(map(math.isfinite, u)):
+            return None
         x = self._x.copy()
-        x[self._state_of] = np.where(np.isfinite(value), value, 0.0)
-        u = np.where(self._input_missing, np.nan, values[self._input_at])
-        taken = self._taken[checked]
-        too_fast = np.zeros(len(checked), dtype=bool)
-        if np.isfinite(u).all():  # without every torque, no speed is judged
-            bounds = self._plant.max_rates(x, u)[self._state_of]
-            with np.errstate(invalid="ignore"):  # never taken yet: NaN, judged not too fast
-                allowed = bounds * (sampled_s - self._taken_at_s[checked])
-                slack = allowed + SLACK_SHARE * np.abs(taken) + SLACK_FLOOR
-                too_fast = usable & np.isfinite(taken) & (np.abs(value - taken) > slack)
-        new = too_fast & (self._refused_at_s[checked] != sampled_s)
-        self.refused += int(new.sum())
-        self._refused_at_s[checked[new]] = sampled_s[new]
-        good = usable & ~too_fast
-        self._taken[checked[good]] = value[good]
-        self._taken_at_s[checked[good]] = sampled_s[good]
-        return [int(i) for i in checked[too_fast]]
+        x[self._states_at] = [v if math.isfinite(v) else 0.0 for v in value]
+        return self._plant.max_rates(x, np.array(u)).tolist()

@@ -40,6 +40,7 @@ from cantools.database.errors import DecodeError
 from railobs.canbus.channels import ChannelMap, Conversion
 from railobs.canbus.database import VALID_SUFFIX
 from railobs.canbus.multiplex import pages_of
+from railobs.canbus.packer import Packer
 from railobs.canbus.protection import RAILOBS, Protection
 
 COUNTER_MODULUS = 16
@@ -270,8 +271,8 @@ class FrameEncoder:
         self._database = database
         self._protections = protections or {}
         self._counters: dict[str, int] = {}
-        self._ranges: dict[str, tuple[dict[str, tuple[float, float]], bool]] = {}
-        """Per frame: each signal's :func:`encodable_range`, and whether they are checked here."""
+        self._frames: dict[str, tuple[Packer, dict[str, tuple[float, float]]]] = {}
+        """Per frame: its packer and each signal's :func:`encodable_range`."""
 
     def message(self, name: str) -> Message:
         return self._database.get_message_by_name(name)
@@ -279,40 +280,43 @@ class FrameEncoder:
     def encode(self, name: str, values: Mapping[str, float]) -> tuple[int, bytes]:
         """``(frame id, data)`` of frame ``name`` carrying ``values`` (every payload signal).
 
-        Each value is checked against what its signal can carry (:func:`encodable_range`)
-        here, before cantools packs it unchecked: its own checks (``strict``) took 70 % of a
-        frame's encoding, and the gateway encodes a dozen frames in one tick. A frame with a
-        value table is left to cantools' checks."""
-        message = self.message(name)
-        known = self._ranges.get(name)
+        Each value is checked here against what its signal can carry (:func:`encodable_range`),
+        or is one of its value table's codes, as cantools' own check (``strict``) would; then
+        packed unchecked (:class:`~railobs.canbus.packer.Packer`): cantools' checks and codec
+        walk took three quarters of a frame's encoding, and the gateway encodes a dozen frames
+        in one tick."""
+        known = self._frames.get(name)
         if known is None:
-            known = self._ranges[name] = (
+            message = self.message(name)
+            known = self._frames[name] = (
+                Packer(message),
                 {s.name: encodable_range(s) for s in message.signals},
-                not any(s.conversion.choices for s in message.signals),
             )
-        ranges, checked_here = known
+        packer, ranges = known
         for signal, value in values.items():
             if not math.isfinite(value):
                 raise EncodeError(f"{name}.{signal}: {value} is not a number the bus can carry")
             low, high = ranges.get(signal, (math.nan, math.nan))
-            if checked_here and not low <= value <= high:
+            if not low <= value <= high and not _is_code(packer, signal, value):
                 raise EncodeError(f"{name}.{signal}: {value} is outside [{low}, {high}]")
         protection = self._protections.get(name, RAILOBS)
         counter = self._counters.get(name, 0)
         owned = {protection.counter: counter, protection.checksum: 0}
         try:
-            data = bytearray(
-                message.encode(
-                    {**values, **{k: v for k, v in owned.items() if k is not None}},
-                    scaling=True,
-                    strict=not checked_here,  # a value table's codes may lie outside the range
-                )
-            )
-        except Exception as error:  # cantools raises EncodeError, KeyError and others
-            raise EncodeError(f"{name}: {error}") from error
+            data = packer.pack({**values, **{k: v for k, v in owned.items() if k is not None}})
+        except Exception as error:  # a signal left out (KeyError), a code its bits cannot hold
+            raise EncodeError(f"{name}: {error!r}") from error
         if protection.counter is not None:
             self._counters[name] = (counter + 1) % COUNTER_MODULUS
-        return message.frame_id, protection.signed(message.frame_id, data)
+        frame_id = packer.message.frame_id
+        return frame_id, protection.signed(frame_id, data)
+
+
+def _is_code(packer: Packer, signal: str, value: float) -> bool:
+    """Whether ``value`` is one of ``signal``'s value-table codes (which may lie outside its
+    range, as cantools allows)."""
+    codes = packer.codes.get(signal)
+    return codes is not None and packer.raw(signal, value) in codes
 
 
 @dataclass(frozen=True)
