@@ -31,7 +31,6 @@ import enum
 import math
 from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass
-from typing import cast
 
 import numpy as np
 from cantools.database.can import Database, Message, Signal
@@ -39,8 +38,8 @@ from cantools.database.errors import DecodeError
 
 from railobs.canbus.channels import ChannelMap, Conversion
 from railobs.canbus.database import VALID_SUFFIX
+from railobs.canbus.layout import FrameLayout
 from railobs.canbus.multiplex import pages_of
-from railobs.canbus.packer import Packer
 from railobs.canbus.protection import RAILOBS, Protection
 
 COUNTER_MODULUS = 16
@@ -142,6 +141,7 @@ class _RxPage:
 @dataclass(frozen=True)
 class _RxFrame:
     message: Message
+    layout: FrameLayout
     resync_s: float
     protection: Protection
     multiplexer: str | None
@@ -178,6 +178,7 @@ class FrameDecoder:
             pages = pages_of(message)
             self._frames[(message.frame_id, bool(message.is_extended_frame))] = _RxFrame(
                 message=message,
+                layout=FrameLayout(message),
                 resync_s=RESYNC_CYCLES * cycle_s if cycle_s else EVENT_RESYNC_S,
                 protection=channel_map.protection(message.name),
                 multiplexer=next(iter(pages[0].selector), None),
@@ -215,10 +216,7 @@ class FrameDecoder:
                 f"checksum 0x{data[protection.checksum_byte]:02X}, computed 0x{expected:02X}",
             )
         try:
-            decoded = cast(
-                "Mapping[str, float]",
-                message.decode_simple(data, decode_choices=False, scaling=True),
-            )
+            decoded = frame.layout.unpack(data)
         except DecodeError as error:  # a multiplexer value the DBC does not define
             return Rejection(Reject.OUT_OF_RANGE, message.name, str(error))
         page = frame.pages[0 if frame.multiplexer is None else int(decoded[frame.multiplexer])]
@@ -271,7 +269,7 @@ class FrameEncoder:
         self._database = database
         self._protections = protections or {}
         self._counters: dict[str, int] = {}
-        self._frames: dict[str, tuple[Packer, dict[str, tuple[float, float]]]] = {}
+        self._frames: dict[str, tuple[FrameLayout, dict[str, tuple[float, float]]]] = {}
         """Per frame: its packer and each signal's :func:`encodable_range`."""
 
     def message(self, name: str) -> Message:
@@ -282,14 +280,14 @@ class FrameEncoder:
 
         Each value is checked here against what its signal can carry (:func:`encodable_range`),
         or is one of its value table's codes, as cantools' own check (``strict``) would; then
-        packed unchecked (:class:`~railobs.canbus.packer.Packer`): cantools' checks and codec
+        packed unchecked (:class:`~railobs.canbus.layout.FrameLayout`): cantools' checks and codec
         walk took three quarters of a frame's encoding, and the gateway encodes a dozen frames
         in one tick."""
         known = self._frames.get(name)
         if known is None:
             message = self.message(name)
             known = self._frames[name] = (
-                Packer(message),
+                FrameLayout(message),
                 {s.name: encodable_range(s) for s in message.signals},
             )
         packer, ranges = known
@@ -312,7 +310,7 @@ class FrameEncoder:
         return frame_id, protection.signed(frame_id, data)
 
 
-def _is_code(packer: Packer, signal: str, value: float) -> bool:
+def _is_code(packer: FrameLayout, signal: str, value: float) -> bool:
     """Whether ``value`` is one of ``signal``'s value-table codes (which may lie outside its
     range, as cantools allows)."""
     codes = packer.codes.get(signal)
