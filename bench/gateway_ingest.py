@@ -23,6 +23,7 @@ import os
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
+import functools
 import multiprocessing
 import threading
 import time
@@ -34,6 +35,7 @@ from gateway_processes import (
     GROUP,
     Run,
     bare_loop,
+    bus_environment,
     describe_bare,
     describe_gateway,
     gateway_config,
@@ -47,8 +49,9 @@ from railobs.canbus.busload import SATURATED_FPS
 FLOOD_FPS = 2.0 * SATURATED_FPS
 RATE_HZ = 1000.0
 SCENARIO = "paper1-case1"
-LEAD_S = 1.5
-"""How long before the flood a receiver starts (a gateway builds its observers first)."""
+LEAD_S = 4.0
+"""How long before the flood a receiver starts (a gateway builds its observers first, and a
+receiver process imports and opens its socket)."""
 TAIL_S = 0.5
 """How long after the flood a receiver goes on (what the socket still holds)."""
 CHANNEL = GROUP.format(50)
@@ -139,12 +142,15 @@ def bare_receiver(until_s: float, results: Any) -> None:
     results.put(bare_loop(RATE_HZ, until_s - time.monotonic()))
 
 
-def gateway_receiver(until_s: float, results: Any) -> None:
-    """The gateway at 1 kHz with ekf-pe, receiving in its loop, its drain's CPU time kept."""
+def gateway_receiver(until_s: float, results: Any, kind: str = "loop") -> None:
+    """The gateway at 1 kHz with ekf-pe, receiving in its loop (its drain's CPU time kept) or
+    in a receiver process (``kind``: ``process``; its receiving is the child's CPU, not
+    timed here)."""
     from railobs_gateway.gateway import Gateway
     from railobs_gateway.receiver import Receiver
 
-    config = gateway_config(Run("loop", RATE_HZ, CHANNEL))
+    config = gateway_config(Run(kind, RATE_HZ, CHANNEL, port=PORT))
+    os.environ.update(bus_environment(PORT))  # where a receiver process opens the bus
     drained = {"frames": 0, "cpu_s": 0.0}
     drain = Receiver.drain
 
@@ -219,17 +225,29 @@ def main() -> None:
     lost = flood["sent"] - gw["received"]  # every frame received is the flood's
     gw_us = 1e6 * gw["cpu_s"] / max(gw["drained"], 1)
     print(
-        f"  gateway, ekf-pe at {RATE_HZ:.0f} Hz receiving in its loop: {flood['sent']} sent "
-        f"({flood['sent'] / flood['wall_s']:,.0f} frames/s achieved), {gw['received']} received"
-        f" (used {gw['used']}, ignored {gw['ignored']}, rejected {gw['rejected'] or 0}; adds up:"
-        f" {gw['added_up']}), {lost} lost, within the {gw['dropped']} the socket dropped (the "
-        f"gateway's own frames, which multicast echoes back, among them)"
+        f"  gateway, ekf-pe at {RATE_HZ:.0f} Hz receiving in its loop: {accounted(gw, flood)}, "
+        f"{lost} lost, within the {gw['dropped']} the socket dropped (the gateway's own frames, "
+        "which multicast echoes back, among them)"
     )
     print(
         f"    receiving (socket, checks, store): {gw_us:.1f} us CPU a frame, "
         f"{gw_us / base_us:.2f}x python-can + cantools'"
     )
     print(f"    loop: {describe_gateway(gw, bare, RATE_HZ)}")
+    child, flood = beside_a_flood(frames, functools.partial(gateway_receiver, kind="process"))
+    print(
+        f"  gateway, ekf-pe at {RATE_HZ:.0f} Hz, a receiver process: {accounted(child, flood)}, "
+        f"{flood['sent'] - child['received']} lost"
+    )
+    print(f"    loop: {describe_gateway(child, bare, RATE_HZ)}")
+
+
+def accounted(gw: dict[str, Any], flood: dict[str, Any]) -> str:
+    return (
+        f"{flood['sent']} sent ({flood['sent'] / flood['wall_s']:,.0f} frames/s achieved), "
+        f"{gw['received']} received (used {gw['used']}, ignored {gw['ignored']}, rejected "
+        f"{gw['rejected'] or 0}; adds up: {gw['added_up']})"
+    )
 
 
 if __name__ == "__main__":

@@ -41,7 +41,7 @@ from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -54,6 +54,7 @@ KINDS = {
     "thread": "receive thread",
     "loop": "receiving in the loop",
     "fifo": "receiving in the loop, SCHED_FIFO",
+    "process": "a receiver process",
 }
 WHEEL_FRAME = "RigWheelSpeed12"
 """Slot 1 of it is a wheel's speed on each plant."""
@@ -112,7 +113,14 @@ def bare_loop(rate_hz: float, seconds: float) -> dict[str, float]:
 def gateway_config(run: Run) -> Any:
     """The gateway's config for ``run``: its plant, its observers (each with its tuned file
     where ``docs/tuned`` has one, and the scenario's beliefs), no Zenoh."""
-    from railobs_gateway.config import GatewayConfig, LoopSettings, ObserverEntry, PlantSettings
+    from railobs_gateway.config import (
+        BusSettings,
+        GatewayConfig,
+        LoopSettings,
+        ObserverEntry,
+        PlantSettings,
+        Receiving,
+    )
     from railobs_gateway.zenoh_settings import ZenohSettings
     from railobs_sim.scenario import load_scenario
 
@@ -128,16 +136,18 @@ def gateway_config(run: Run) -> Any:
                 initial_mu0=scenario.observer_initial_mu0(),
             )
         )
+    receiver = {"thread": Receiving.THREAD, "process": Receiving.PROCESS}.get(run.kind)
     return GatewayConfig(
+        bus=BusSettings(interface="udp_multicast", channel=run.group),
         plant=PlantSettings(name=scenario.plant.name),
-        loop=LoopSettings(rate_hz=run.rate_hz, receive_in_loop=run.kind != "thread"),
+        loop=LoopSettings(rate_hz=run.rate_hz, receiver=receiver or Receiving.LOOP),
         observers=tuple(entries),
         zenoh=ZenohSettings(enabled=False),
     )
 
 
 @contextmanager
-def stamped_gateway(wheel_frame: str) -> Iterator[dict[str, list[Any]]]:
+def stamped_gateway(wheel_frame: str) -> Iterator[dict[str, Any]]:
     """The gateway's classes stamping, while inside (``CLOCK_MONOTONIC``): each tick's
     lateness; when each tick woke, began its observers' work and ended; when each
     ``wheel_frame`` reached the socket (the kernel's receive stamp) and when the receiver took
@@ -149,9 +159,12 @@ def stamped_gateway(wheel_frame: str) -> Iterator[dict[str, list[Any]]]:
     from railobs_gateway.core import GatewayCore, TickOutput
     from railobs_gateway.ratekeeper import RateKeeper
     from railobs_gateway.receiver import Receiver
+    from railobs_gateway.receiver_process import SharedStore
 
     wheel_id = load_database().get_message_by_name(wheel_frame).frame_id
-    stamps: dict[str, list[Any]] = {"lateness": [], "woke": [], "arrivals": [], "ticks": []}
+    stamps: dict[str, Any] = {
+        "lateness": [], "woke": [], "arrivals": [], "ticks": [], "last_arrival": None,
+    }  # fmt: skip
 
     class StampingKeeper(RateKeeper):
         def wait(self, idle: Callable[[float], object] | None = None) -> float:
@@ -173,7 +186,20 @@ def stamped_gateway(wheel_frame: str) -> Iterator[dict[str, list[Any]]]:
         started = time.monotonic()
         out = step(self, tick, now)
         stamps["ticks"].append((stamps["woke"][-1], started, time.monotonic()))
+        if isinstance(self.store, SharedStore):  # a receiver process: its arrival stamps
+            arrived_s = wheel_arrival(self)
+            if arrived_s != stamps["last_arrival"]:
+                stamps["arrivals"].append((arrived_s, started))
+                stamps["last_arrival"] = arrived_s
         return out
+
+    def wheel_arrival(core: GatewayCore) -> float:
+        """When the wheel frame this tick used arrived (the receiver process's stamp)."""
+        parts = core.parts
+        channel = next(c for (f, _), c in parts.channel_map.inputs.items() if f == wheel_frame)
+        store = cast(SharedStore, core.store)
+        _, ages = store.snapshot(0.0)
+        return float(-ages[parts.store.channels.index(channel)])
 
     keeper = live_module.RateKeeper
     live_module.RateKeeper = StampingKeeper  # type: ignore[misc]
@@ -187,7 +213,7 @@ def stamped_gateway(wheel_frame: str) -> Iterator[dict[str, list[Any]]]:
         GatewayCore.step = step  # type: ignore[method-assign]
 
 
-def tick_figures(stamps: dict[str, list[Any]], rate_hz: float) -> dict[str, float]:
+def tick_figures(stamps: dict[str, Any], rate_hz: float) -> dict[str, float]:
     """From ``stamps``: each tick's work from its wake-up to its end (µs: receiving in the
     loop, the observers, the frames; p50, p99, max, and p99 as a share of the period) and
     each wheel frame's causal latency (ms), from its arrival in the socket to the end of the

@@ -90,13 +90,15 @@ def run_attacks(
     return report  # type: ignore[no-any-return]
 
 
-@pytest.fixture(scope="module")
-def attacked(tmp_path_factory: pytest.TempPathFactory) -> dict:  # type: ignore[type-arg]
+@pytest.fixture(scope="module", params=["loop", "process"])
+def attacked(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> dict:  # type: ignore[type-arg]
+    """The attacks on a gateway receiving in its loop, and on one with a receiver process
+    (whose second-sender table, counts and commands cross to the loop in shared memory)."""
     return run_attacks(
-        tmp_path_factory.mktemp("attack"),
+        tmp_path_factory.mktemp(f"attack-{request.param}"),
         _namespace_prefix(),
         'interface = "udp_multicast"\nchannel = "239.74.163.2"\n',
-        "rate_hz = 500.0\n",
+        f'rate_hz = 500.0\nreceiver = "{request.param}"\n',
         [],
     )
 

@@ -45,10 +45,12 @@ def _namespace_prefix() -> list[str]:
     return prefix
 
 
-@pytest.fixture(scope="module")
-def pair(tmp_path_factory: pytest.TempPathFactory) -> dict:  # type: ignore[type-arg]
+@pytest.fixture(scope="module", params=["loop", "process"])
+def pair(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> dict:  # type: ignore[type-arg]
+    """The two processes' run, the gateway receiving in its loop or in a receiver process of
+    its own (a third process, beside the loop's)."""
     prefix = _namespace_prefix()
-    tmp = tmp_path_factory.mktemp("udp")
+    tmp = tmp_path_factory.mktemp(f"udp-{request.param}")
     document = tomllib.loads(resolve("paper1-case1").read_text(encoding="utf-8"))
     text = resolve("paper1-case1").read_text(encoding="utf-8")
     cut = re.sub(r"(?m)^duration_s = .*$", f"duration_s = {SIMULATED_S}", text, count=1)
@@ -58,7 +60,7 @@ def pair(tmp_path_factory: pytest.TempPathFactory) -> dict:  # type: ignore[type
     config = tmp / "gateway.toml"
     config.write_text(
         '[bus]\ninterface = "udp_multicast"\nchannel = "239.74.163.2"\n'
-        "[loop]\nrate_hz = 500.0\n[zenoh]\nenabled = false\n",
+        f'[loop]\nrate_hz = 500.0\nreceiver = "{request.param}"\n[zenoh]\nenabled = false\n',
         encoding="utf-8",
     )
     out = tmp / "pair.json"

@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import enum
 import logging
 import os
 from collections.abc import Mapping
@@ -100,6 +101,24 @@ class PlantSettings:
     """A plant parameter file (``railobs params``' format); the bundled one if absent."""
 
 
+class Receiving(enum.Enum):
+    """Where the gateway receives (``loop.receiver``)."""
+
+    LOOP = "loop"
+    """On the loop's own thread, while it waits for a tick and at the tick's start: no second
+    thread contends for the interpreter's lock with the loop, and a frame is decoded as it
+    comes, not in the tick's critical path (the default). At 1 kHz beside the rig
+    (``bench/gateway_processes.py``, five pairs): overruns 0.06 % against 0.24-0.48 % with
+    the thread, a wheel frame's p99 latency to its estimate 1.41 ms against 2.8-3.1 ms."""
+    THREAD = "thread"
+    """A receive thread."""
+    PROCESS = "process"
+    """A process of its own (:mod:`~railobs_gateway.receiver_process`), which hands the
+    latest values and its counts to the loop through shared memory: a flood of frames
+    costs the loop a copy a tick. Needs a bus that another process can open (SocketCAN,
+    UDP multicast; not python-can's in-process virtual bus)."""
+
+
 @dataclass(frozen=True)
 class LoopSettings:
     rate_hz: float = field(default=500.0, metadata=bounds(ge=100.0, le=2000.0))
@@ -108,13 +127,8 @@ class LoopSettings:
     max_prediction_s: float = field(default=0.2, metadata=bounds(gt=0, le=10))
     measurement_lag_s: float = field(default=0.002, metadata=bounds(ge=0, le=0.1))
     """Half the encoders' counting window: how much older a speed is than its frame."""
-    receive_in_loop: bool = True
-    """Receive on the loop's own thread, while it waits for a tick and at the tick's start,
-    instead of a receive thread: no second thread contends for the interpreter's lock with
-    the loop, and a frame is decoded as it comes, not in the tick's critical path. At 1 kHz
-    beside the rig (``bench/gateway_processes.py``, five pairs): overruns 0.06 % against
-    0.24-0.48 % with the thread, a wheel frame's p99 latency to its estimate 1.41 ms against
-    2.8-3.1 ms."""
+    receiver: Receiving = Receiving.LOOP
+    """Where the frames are received and checked (:class:`Receiving`)."""
     time_scale: float = field(default=1.0, metadata=bounds(gt=0, le=1))
     """Plant seconds per wall second: 1 on a real rig; an emulated rig run slower
     (``railobs-sim rig --speed``) needs the same here. The observers then run at
@@ -281,3 +295,8 @@ def _check(config: GatewayConfig, source: str) -> None:
     if len(set(names)) != len(names):
         raise ConfigError(source, "observers", "each observer may run once")
     check_zenoh(config.zenoh, source)
+    if config.loop.receiver is Receiving.PROCESS and config.bus.interface == "virtual":
+        raise ConfigError(
+            source, "loop.receiver", "a receiver process needs a bus another process can open; "
+            "python-can's virtual bus is one process's (use socketcan or udp_multicast)",
+        )  # fmt: skip

@@ -54,6 +54,12 @@ class LoopTiming(Protocol):
     def take_max_lateness(self) -> float: ...
 
 
+class Snapshots(Protocol):
+    """The latest value of every channel and its age, at a tick (:class:`~.store.LatestValues`)."""
+
+    def snapshot(self, now_s: float) -> tuple[np.ndarray, np.ndarray]: ...
+
+
 class NoTiming:
     """The timing of a loop that keeps no deadlines (replay): never late."""
 
@@ -98,6 +104,9 @@ class GatewayCore:
         self.zenoh = zenoh
         """Whether :meth:`step` builds the Zenoh payloads due; a driver with no session
         clears it."""
+        self.store: Snapshots = parts.store
+        """Where each tick's snapshot comes from: the parts' store, or the receiver
+        process's (:mod:`.receiver_process`), which the live driver sets."""
         self._clock = clock
         self._scale = parts.config.loop.time_scale
         self._estimate_encoder = parts.estimate_encoder()
@@ -127,7 +136,7 @@ class GatewayCore:
         self, now: float, t_s: float
     ) -> tuple[dict[str, Estimate], list[float], list[str]]:
         parts, health = self.parts, self.parts.health
-        values, ages = parts.store.snapshot(now)
+        values, ages = self.store.snapshot(now)
         index = parts.frames
         # A frame is as old as its oldest channel: a multiplexed frame's pages come in turn.
         frame_ages_s = np.maximum.reduceat(ages[index.age_channels], index.age_starts).tolist()

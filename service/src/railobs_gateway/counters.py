@@ -51,19 +51,19 @@ class Counters:
     can (:mod:`.plausibility`): values, not frames, so beside the sum."""
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False, compare=False)
 
-    def count_frame(self, outcome: str) -> None:
-        """One received frame and what became of it: :data:`USED`, :data:`COMMAND`,
-        :data:`IGNORED` or the reason it was rejected."""
+    def count_frame(self, outcome: str, frames: int = 1) -> None:
+        """``frames`` received frames and what became of them: :data:`USED`,
+        :data:`COMMAND`, :data:`IGNORED` or the reason they were rejected."""
         with self._lock:
-            self.received += 1
+            self.received += frames
             if outcome == USED:
-                self.used += 1
+                self.used += frames
             elif outcome == COMMAND:
-                self.commands += 1
+                self.commands += frames
             elif outcome == IGNORED:
-                self.ignored += 1
+                self.ignored += frames
             else:
-                self.rejected[outcome] += 1
+                self.rejected[outcome] += frames
 
     def received_add_up(self) -> bool:
         with self._lock:

@@ -1,11 +1,12 @@
 """The live driver: the core on a real bus at a fixed rate, in the caller's thread.
 
 The loop wakes on monotonic deadlines (:class:`~.ratekeeper.RateKeeper`), takes what the
-socket holds into the latest-value store (``loop.receive_in_loop``, the default; else a
-receive thread fills it), steps the core, and hands its frames and payloads to the CAN and
-Zenoh publishers, which send from their own threads (as the learnt wheel radii are kept in
-``calibration.file``, :mod:`~.radius_file`). Under systemd it says when it is ready
-and feeds the watchdog from the loop, so a stalled loop starves it.
+socket holds into the latest-value store (``loop.receiver``: in the loop, the default; a
+receive thread; or a process of its own, :mod:`~.receiver_process`), steps the core, and
+hands its frames and payloads to the CAN and Zenoh publishers, which send from their own
+threads (as the learnt wheel radii are kept in ``calibration.file``, :mod:`~.radius_file`).
+Under systemd it says when it is ready and feeds the watchdog from the loop, so a stalled
+loop starves it.
 """
 
 from __future__ import annotations
@@ -19,15 +20,18 @@ from pathlib import Path
 from typing import Any
 
 import can
+from can.interfaces.socketcan import SocketcanBus, constants
 
 from railobs.canbus.busload import SATURATED_FPS
 from railobs.observers import Estimate
+from railobs_gateway.config import Receiving
 from railobs_gateway.core import GatewayCore, TickOutput
 from railobs_gateway.counters import Counters
-from railobs_gateway.publishers import CanPublisher, ZenohPublisher
+from railobs_gateway.publishers import CanPublisher, SentFrames, ZenohPublisher
 from railobs_gateway.radius_file import RadiusKeeper
 from railobs_gateway.ratekeeper import RateKeeper
 from railobs_gateway.receiver import Receiver, kernel_filters
+from railobs_gateway.receiver_process import ReceiverProcess
 from railobs_gateway.systemd import Notifier
 
 DRAIN_BUS_SHARE = 4.0
@@ -54,18 +58,25 @@ def run_live(
 ) -> Counters:
     """Run until ``stop`` is set; the publishers send what they hold before this returns."""
     parts, counters, rate_hz = core.parts, core.counters, core.parts.config.loop.rate_hz
-    bus.set_filters(kernel_filters(parts.received_ids()))
-    receiver = Receiver(
-        bus, parts.decoder, parts.store, counters, core.command, clock, stop,
-        parts.config.loop.time_scale, parts.second,
-    )  # fmt: skip
-    can_out = CanPublisher(bus, counters, parts.second.sent, LATE_PERIODS / rate_hz)
-    zenoh_out = None if zenoh_session is None else ZenohPublisher(zenoh_session, counters)
-    in_loop = parts.config.loop.receive_in_loop
+    receiving = parts.config.loop.receiver
     most = max(DRAIN_MIN_FRAMES, math.ceil(DRAIN_BUS_SHARE * SATURATED_FPS / rate_hz))
-    if not in_loop:
-        receiver.start()
-    idle = functools.partial(receiver.receive_until, most=most) if in_loop else None
+    receiver = child = None
+    if receiving is Receiving.PROCESS:
+        child = _receiver_process(core, bus)
+        sent: SentFrames = child.sent
+    else:
+        bus.set_filters(kernel_filters(parts.received_ids()))
+        receiver = Receiver(
+            bus, parts.decoder, parts.store, counters, core.command, clock, stop,
+            parts.config.loop.time_scale, parts.second,
+        )  # fmt: skip
+        sent = parts.second.sent
+        if receiving is Receiving.THREAD:
+            receiver.start()
+    in_loop = receiver is not None and receiving is Receiving.LOOP
+    idle = functools.partial(receiver.receive_until, most=most) if in_loop and receiver else None
+    can_out = CanPublisher(bus, counters, sent, LATE_PERIODS / rate_hz)
+    zenoh_out = None if zenoh_session is None else ZenohPublisher(zenoh_session, counters)
     can_out.start()
     if zenoh_out is not None:
         zenoh_out.start()
@@ -85,8 +96,10 @@ def run_live(
     try:
         while not stop.is_set():
             now = keeper.wait(idle)
-            if in_loop:  # what came in the last moments of the wait
+            if in_loop and receiver:  # what came in the last moments of the wait
                 receiver.drain(most)
+            elif child is not None:
+                child.update(counters, parts.second, core.command)
             _hand_out(core.step(keeper.tick, now), on_estimates, can_out, zenoh_out)
             watchdog_s = systemd.watchdog_interval_s
             if watchdog_s is not None and now - fed_s >= watchdog_s:
@@ -95,10 +108,12 @@ def run_live(
     finally:
         systemd.notify("STOPPING=1")
         stop.set()
-        if in_loop:  # what the kernel still holds arrived before the stop: count it too
+        if child is not None:  # it takes what the kernel still holds, then its counts
+            child.close(counters, second=parts.second, on_command=core.command)
+        elif in_loop and receiver:  # what the kernel still holds arrived before the stop
             while receiver.drain(most):
                 pass
-        else:
+        elif receiver is not None:
             receiver.join(timeout=5.0)
         can_out.close()
         if zenoh_out is not None:
@@ -108,6 +123,21 @@ def run_live(
         counters.overruns = keeper.overruns
         gc.unfreeze()
     return counters
+
+
+def _receiver_process(core: GatewayCore, bus: can.BusABC) -> ReceiverProcess:
+    """The receiver in a process of its own, the core reading the store it fills; the
+    loop's own socket only sends (on SocketCAN it takes nothing in; elsewhere what it is
+    handed goes unread)."""
+    parts = core.parts
+    child = ReceiverProcess(
+        parts.config, parts.store.channels, parts.channel_map.input_frames,
+        parts.second.own_ids, parts.received_ids(), bool(getattr(bus, "fd", False)),
+    )  # fmt: skip
+    core.store = child.store
+    if isinstance(bus, SocketcanBus):  # no filter at all: the kernel hands it nothing
+        bus.socket.setsockopt(constants.SOL_CAN_RAW, constants.CAN_RAW_FILTER, b"")
+    return child
 
 
 def _radius_keeper(core: GatewayCore) -> RadiusKeeper | None:

@@ -49,6 +49,13 @@ COMMAND_SIGNALS = {
 """``GwCommand``'s signals, decoded as channels of their own beside the plant's."""
 
 
+def receive_decoder(database: Database, channel_map: ChannelMap) -> FrameDecoder:
+    """The decoder of the plant's input frames and of ``GwCommand``."""
+    return FrameDecoder(
+        database, replace(channel_map, inputs={**channel_map.inputs, **COMMAND_SIGNALS})
+    )
+
+
 def bus_mapping(config: GatewayConfig) -> BusMapping:
     """The mapping the config names (``bus.mapping``), or the shipped rig's."""
     return load_mapping(Path(config.bus.mapping)) if config.bus.mapping else shipped_mapping()
@@ -133,7 +140,6 @@ def build_parts(config: GatewayConfig, mapping: BusMapping | None = None) -> Par
     )
     channel_map = checked_plant_map(mapping, plant.name)
     _check_bus_load(mapping, plant.name, config.bus.bitrate or DEFAULT_BITRATE_BPS)
-    receive_map = replace(channel_map, inputs={**channel_map.inputs, **COMMAND_SIGNALS})
     channels = sorted(set(channel_map.inputs.values()))
     store = LatestValues(channels)
     loop = config.loop
@@ -162,7 +168,7 @@ def build_parts(config: GatewayConfig, mapping: BusMapping | None = None) -> Par
         database=database,
         plant=plant,
         channel_map=channel_map,
-        decoder=FrameDecoder(database, receive_map),
+        decoder=receive_decoder(database, channel_map),
         store=store,
         speed_plausibility=SpeedPlausibility(plant, channels),
         bank=bank,

@@ -14,7 +14,7 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable
-from typing import Any
+from typing import Any, Protocol
 
 import can
 import zenoh
@@ -25,18 +25,24 @@ from railobs_gateway.payload import Payload, encode
 QUEUE_LENGTH = 512
 
 
+class SentFrames(Protocol):
+    """Where the publisher notes each frame before it sends it (``(id, data)``)."""
+
+    def append(self, frame: tuple[int, bytes], /) -> None: ...
+
+
 class CanPublisher(threading.Thread):
     def __init__(
         self,
         bus: can.BusABC,
         counters: Counters,
-        sent: deque[tuple[int, bytes]] | None = None,
+        sent: SentFrames | None = None,
         max_latency_s: float = float("inf"),
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
         super().__init__(name="can-publish", daemon=True)
         self._bus, self._counters = bus, counters
-        self._sent = deque(maxlen=1) if sent is None else sent
+        self._sent: SentFrames = deque(maxlen=1) if sent is None else sent
         self._max_latency_s, self._clock = max_latency_s, clock
         self._queue: queue.Queue[tuple[float, list[tuple[int, bytes]]] | None] = queue.Queue(
             QUEUE_LENGTH

@@ -9,7 +9,8 @@ import math
 import threading
 import time
 from collections import deque
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Container, MutableMapping, Sequence
+from typing import Protocol
 
 import can
 from can.interfaces.udp_multicast import UdpMulticastBus
@@ -17,13 +18,13 @@ from can.typechecking import CanFilter
 
 from railobs.canbus.codec import FrameDecoder, Reading, Reject
 from railobs.canbus.ingest import ingest
-from railobs_gateway.counters import COMMAND, IGNORED, USED, Counters
+from railobs_gateway.counters import COMMAND, IGNORED, USED
 from railobs_gateway.kernel_drops import DropCountingReader
-from railobs_gateway.store import LatestValues
 
 COMMAND_FRAME = "GwCommand"
 RECEIVE_TIMEOUT_S = 0.05
 FOREIGN_SENDER_REASON = "foreign-sender"
+BUS_ERROR = "bus-error"
 ECHO_MEMORY = 512
 """Frames the gateway remembers having sent: far more than it sends while an echo is in flight."""
 
@@ -52,22 +53,49 @@ def kernel_filters(frames: Sequence[tuple[int, bool]]) -> list[CanFilter]:
     ]
 
 
+class ValueStore(Protocol):
+    """Where the receiver puts what it accepted (:class:`~.store.LatestValues`)."""
+
+    def put(self, reading: Reading, arrived_s: float) -> None: ...
+
+
+class FrameCounts(Protocol):
+    """What the receiver counts (:class:`~.counters.Counters`)."""
+
+    kernel_dropped: int
+    kernel_counted: bool
+
+    def count_frame(self, outcome: str) -> None: ...
+
+
+class SenderLog(Protocol):
+    """What the receiver reads and writes of the second senders (:class:`SecondSenders`)."""
+
+    own_ids: frozenset[int]
+    on_outputs_s: float
+
+    @property
+    def on_inputs_s(self) -> MutableMapping[str, float]: ...
+    @property
+    def sent(self) -> Container[tuple[int, bytes]]: ...
+
+
 class Receiver(threading.Thread):
     def __init__(
         self,
         bus: can.BusABC,
         decoder: FrameDecoder,
-        store: LatestValues,
-        counters: Counters,
+        store: ValueStore,
+        counters: FrameCounts,
         on_command: Callable[[Reading], str | None],
         clock: Callable[[], float],
         stop: threading.Event,
         time_scale: float = 1.0,
-        second_senders: SecondSenders | None = None,
+        second_senders: SenderLog | None = None,
     ) -> None:
         super().__init__(name="can-receive", daemon=True)
         self._time_scale = time_scale
-        self._second = SecondSenders() if second_senders is None else second_senders
+        self._second: SenderLog = SecondSenders() if second_senders is None else second_senders
         self._bus, self._decoder, self._store = bus, decoder, store
         self._reader = DropCountingReader(bus) if DropCountingReader.suits(bus) else None
         counters.kernel_counted = self._reader is not None
@@ -117,7 +145,7 @@ class Receiver(threading.Thread):
                 message = self._reader.recv(timeout_s)
                 self._counters.kernel_dropped = self._reader.dropped
         except can.CanError:
-            self._counters.count_frame("bus-error")
+            self._counters.count_frame(BUS_ERROR)
             return True
         if message is None:
             return False

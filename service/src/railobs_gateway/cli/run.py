@@ -24,10 +24,11 @@ import can
 from railobs.config import ConfigError, positive_seconds
 from railobs.exit_status import EXIT_BAD_INPUT
 from railobs.stopping import stop_on_signals
+from railobs_gateway.bus import open_bus
 from railobs_gateway.config import GatewayConfig, load_config
 from railobs_gateway.errors import StartError
 from railobs_gateway.gateway import Gateway
-from railobs_gateway.launch import open_bus, run_with_zenoh
+from railobs_gateway.launch import run_with_zenoh
 from railobs_gateway.parts import bus_mapping
 
 log = logging.getLogger("railobs_gateway")
