@@ -23,8 +23,11 @@ import os
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
+import contextlib
 import functools
+import json
 import multiprocessing
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -205,7 +208,9 @@ def beside_a_flood(
     return figures, flood
 
 
-def main() -> None:
+def main() -> dict[str, Any]:
+    """The flood's figures, printed for people; returned for ``--json``: the receiver
+    process's at the top (the figures a flood is judged by), receiving in the loop beside."""
     frames = recorded_frames()
     seconds = len(frames) / FLOOD_FPS
     print(
@@ -222,6 +227,7 @@ def main() -> None:
     bare, _ = beside_a_flood(frames, bare_receiver)
     print(f"  bare loop at {RATE_HZ:.0f} Hz beside the flood: {describe_bare(bare)}")
     gw, flood = beside_a_flood(frames, gateway_receiver)
+    flood_in_loop = flood
     lost = flood["sent"] - gw["received"]  # every frame received is the flood's
     gw_us = 1e6 * gw["cpu_s"] / max(gw["drained"], 1)
     print(
@@ -240,6 +246,25 @@ def main() -> None:
         f"{flood['sent'] - child['received']} lost"
     )
     print(f"    loop: {describe_gateway(child, bare, RATE_HZ)}")
+    return {
+        "frames_per_s": FLOOD_FPS,
+        "rate_hz": RATE_HZ,
+        **flood_figures(child, flood, "process"),
+        "bare_overruns_pct": 100 * bare["overruns"] / bare["ticks"],
+        "in_loop": flood_figures(gw, flood_in_loop, "loop"),
+    }
+
+
+def flood_figures(gw: dict[str, Any], flood: dict[str, Any], receiver: str) -> dict[str, Any]:
+    return {
+        "receiver": receiver,
+        "overruns_pct": 100 * gw["overruns"] / gw["ticks"],
+        "frames_sent": flood["sent"],
+        "frames_accounted": gw["received"] if gw["added_up"] else None,
+        "frames_lost": flood["sent"] - gw["received"],
+        "tick_work_p50_us": gw["work_p50_us"],
+        "tick_work_p99_us": gw["work_p99_us"],
+    }
 
 
 def accounted(gw: dict[str, Any], flood: dict[str, Any]) -> str:
@@ -251,4 +276,11 @@ def accounted(gw: dict[str, Any], flood: dict[str, Any]) -> str:
 
 
 if __name__ == "__main__":
-    main()
+    if sys.argv[1:] not in ([], ["--json"]):
+        sys.exit(f"usage: {sys.argv[0]} [--json]")
+    if sys.argv[1:] == ["--json"]:  # the text for people on stderr, one JSON object on stdout
+        with contextlib.redirect_stdout(sys.stderr):
+            result = main()
+        print(json.dumps(result))
+    else:
+        main()

@@ -30,6 +30,7 @@ import os
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
+import contextlib
 import json
 import multiprocessing
 import subprocess
@@ -383,10 +384,10 @@ def several_observers(group: str) -> None:
     print(f"    gateway: {describe_gateway(figures['loop'], figures['bare'], rate)}")
 
 
-def three_plants(group_base: int) -> None:
+def three_plants(group_base: int) -> dict[str, dict[str, Any]]:
     """Each plant with its observers at its own rate beside its rig, first alone (each beside
     a bare loop of its own), then the three at once: three rigs and three gateways, and then
-    three bare loops beside the same three rigs."""
+    three bare loops beside the same three rigs. Returns each plant's figures at once."""
     gateways = [
         Run("loop", rate, GROUP.format(group_base + k), scenario, observers, PORT + 1 + k)
         for k, (scenario, observers, rate) in enumerate(PLANTS)
@@ -404,8 +405,18 @@ def three_plants(group_base: int) -> None:
         gateway_figures = children(gateways)
     with rigs(placed):
         bare_figures = children([replace(run, kind="bare") for run in gateways])
+    at_once = {}
     for run, gw, bare in zip(gateways, gateway_figures, bare_figures, strict=True):
         _report_plant(run, gw, bare)
+        at_once[run.scenario] = {
+            "observers": list(run.observers),
+            "rate_hz": run.rate_hz,
+            "overruns_pct": 100 * gw["overruns"] / gw["ticks"],
+            "bare_overruns_pct": 100 * bare["overruns"] / bare["ticks"],
+            "tick_work_p50_us": gw["work_p50_us"],
+            "tick_work_p99_us": gw["work_p99_us"],
+        }
+    return at_once
 
 
 def _report_plant(run: Run, gw: dict[str, float], bare: dict[str, float]) -> None:
@@ -419,24 +430,42 @@ TARGET_PAIRS = 5
 one bare loop's p99 moves 110-630 us from run to run on this host, so one ratio says little."""
 
 
-def target_pairs(group: str) -> None:
+def target_pairs(group: str) -> dict[str, Any]:
     """The headline figures: ekf-pe at 1 kHz receiving in the loop on an idle host, against
     the bare loop, :data:`TARGET_PAIRS` pairs one after the other; each pair's ratios and
-    their median."""
-    rate, ratios, overruns, latencies = 1000.0, [], [], []
+    their median (returned)."""
+    rate = 1000.0
+    pairs: dict[str, list[float]] = {
+        "lateness_ratio": [], "overruns_pct": [], "latency_p99_ms": [], "tick_work_p50_us": [],
+        "tick_work_p99_us": [], "bare_overruns_pct": [],
+    }  # fmt: skip
     for _ in range(TARGET_PAIRS):
         figures = measure(rate, group, ("loop",))
         bare, gw = figures["bare"], figures["loop"]
-        ratios.append(gw["p99_us"] / max(bare["p99_us"], 1.0))
-        overruns.append(100 * gw["overruns"] / gw["ticks"])
-        latencies.append(gw["latency_p99_ms"])
+        pairs["lateness_ratio"].append(gw["p99_us"] / max(bare["p99_us"], 1.0))
+        pairs["overruns_pct"].append(100 * gw["overruns"] / gw["ticks"])
+        pairs["bare_overruns_pct"].append(100 * bare["overruns"] / bare["ticks"])
+        pairs["latency_p99_ms"].append(gw["latency_p99_ms"])
+        pairs["tick_work_p50_us"].append(gw["work_p50_us"])
+        pairs["tick_work_p99_us"].append(gw["work_p99_us"])
         print(f"    bare p99 {bare['p99_us']:.0f} us; gateway {describe_gateway(gw, bare, rate)}")
+    medians = {f"{name}_median": float(np.median(v)) for name, v in pairs.items()}
+    ranges = {f"{name}_range": [min(v), max(v)] for name, v in pairs.items()}
+    ratios, overruns, latencies = (
+        pairs["lateness_ratio"],
+        pairs["overruns_pct"],
+        pairs["latency_p99_ms"],
+    )
+    work50, work99 = pairs["tick_work_p50_us"], pairs["tick_work_p99_us"]
     print(
         f"  over {TARGET_PAIRS} pairs: lateness p99 ratio median {np.median(ratios):.2f} (range "
         f"{min(ratios):.2f}-{max(ratios):.2f}; target <= 1.5), overruns median "
         f"{np.median(overruns):.2f} % (worst {max(overruns):.2f}; target < 0.5 %), latency p99 "
-        f"median {np.median(latencies):.2f} ms (worst {max(latencies):.2f}; target <= 1.5 ms)"
+        f"median {np.median(latencies):.2f} ms (worst {max(latencies):.2f}; target <= 1.5 ms), "
+        f"tick work p50 median {np.median(work50):.0f} us (target <= 100), p99 median "
+        f"{np.median(work99):.0f} us (target <= 250)"
     )
+    return {**medians, **ranges, "pairs": TARGET_PAIRS}
 
 
 def four_axle(group_base: int) -> None:
@@ -455,14 +484,17 @@ def four_axle(group_base: int) -> None:
         print(f"    gateway: {describe_gateway(figures['loop'], figures['bare'], rate)}")
 
 
-SECTIONS = ("target", "ekf-pe", "observers", "four-axle")
+SECTIONS = ("target", "ekf-pe", "observers", "plants", "four-axle")
 """What ``main`` measures (the command line may name some): the target pairs; ekf-pe
 alone at 500 Hz and 1 kHz, idle and loaded, with a receive thread too; several observers in
-one gateway and the three plants alone and at once; axles-ekf beside the four-axle rig."""
+one gateway; the three plants alone and at once; axles-ekf beside the four-axle rig."""
 
 
-def main(sections: Sequence[str]) -> None:
+def main(sections: Sequence[str]) -> dict[str, Any]:
+    """Measure ``sections``, print the figures for people; return the sections' figures a
+    machine reads (``--json``): ``target`` and ``plants`` so far."""
     cores = os.cpu_count() or 1
+    figures: dict[str, Any] = {"cores": cores, "seconds_each": SECONDS}
     print(
         f"gateway and rig as separate processes over udp_multicast on loopback, "
         f"{SECONDS:.0f} s each, {cores} cores; the baseline is a bare loop on the same deadlines "
@@ -471,7 +503,7 @@ def main(sections: Sequence[str]) -> None:
     if "target" in sections:
         print(f" the default gateway (ekf-pe, receiving in its loop) at 1 kHz, idle host, "
               f"{TARGET_PAIRS} pairs:")  # fmt: skip
-        target_pairs(GROUP.format(5))
+        figures["target"] = target_pairs(GROUP.format(5))
     if "ekf-pe" in sections:
         fifo = ("fifo",) if fifo_allowed() else ()
         if not fifo:
@@ -485,10 +517,13 @@ def main(sections: Sequence[str]) -> None:
     if "observers" in sections:
         print(" several observers:")
         several_observers(GROUP.format(30))
-        three_plants(40)
+    if "plants" in sections:
+        print(" the three plants:")
+        figures["plants"] = three_plants(40)
     if "four-axle" in sections:
         print(" the four-axle vehicle:")
         four_axle(50)
+    return figures
 
 
 if __name__ == "__main__":
@@ -500,7 +535,17 @@ if __name__ == "__main__":
         )
         Path(out).write_text(json.dumps(figures))
     else:
-        unknown = set(sys.argv[1:]) - set(SECTIONS)
+        arguments = sys.argv[1:]
+        as_json = "--json" in arguments
+        named = [a for a in arguments if a != "--json"]
+        unknown = set(named) - set(SECTIONS)
         if unknown:
-            sys.exit(f"usage: {sys.argv[0]} [{' '.join(SECTIONS)}]: not {', '.join(unknown)}")
-        main(sys.argv[1:] or SECTIONS)
+            sys.exit(
+                f"usage: {sys.argv[0]} [--json] [{' '.join(SECTIONS)}]: not {', '.join(unknown)}"
+            )
+        if as_json:  # the text for people on stderr, one JSON object on stdout
+            with contextlib.redirect_stdout(sys.stderr):
+                result = main(named or SECTIONS)
+            print(json.dumps(result))
+        else:
+            main(named or SECTIONS)
