@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.installed
 SCENARIO ?= paper1-case1
 RUN_DIR  := runs
 
-.PHONY: demo test system-test mf4-test test-under-load test-repeat docker-check lint typecheck bench report sweep figures clean
+.PHONY: demo test system-test mf4-test test-under-load test-repeat docker-check lint typecheck bench soak report sweep figures clean
 
 $(STAMP): pyproject.toml railobs/pyproject.toml sim/pyproject.toml service/pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -84,6 +84,12 @@ bench: $(STAMP)
 	$(BIN)/python bench/gateway_loop.py
 	$(BIN)/python bench/gateway_processes.py
 	$(BIN)/python bench/gateway_ingest.py
+
+## soak: the default gateway, the rig and the terminal monitor as processes for SOAK_MINUTES
+##       (default 10): overruns and CAN frames dropped as late over the whole run
+SOAK_MINUTES ?= 10
+soak: $(STAMP)
+	$(BIN)/python bench/soak.py --minutes $(SOAK_MINUTES)
 
 ## report: every observer on every shipped scenario, beside the papers' numbers (docs/results.md)
 report: $(STAMP)
