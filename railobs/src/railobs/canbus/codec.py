@@ -421,7 +421,8 @@ class EstimateEncoder:
         """The output frames (all, or those named in ``only``) for one step's ``values``,
         ``valid`` and ``std`` (estimate order). Only what is encoded advances its frame's
         counter."""
-        frames = self._value_frames(values, valid, only)
+        frames = self._value_frames(values.tolist(), valid.tolist(), only)
+        sigmas = std.tolist()  # plain floats: indexing an array a value at a time costs more
         for frame in self._std_frames:
             if only is not None and frame.name not in only:
                 continue
@@ -434,13 +435,13 @@ class EstimateEncoder:
                 frame.factors,
                 strict=True,
             ):
-                sigma = float(std[position]) / factor if position >= 0 else math.inf
+                sigma = sigmas[position] / factor if position >= 0 else math.inf
                 payload[signal] = min(max(sigma, 0.0), below_top) if math.isfinite(sigma) else top
             frames.append(self._encoder.encode(frame.name, payload))
         return frames
 
     def _value_frames(
-        self, values: np.ndarray, valid: np.ndarray, only: Collection[str] | None
+        self, values: list[float], valid: list[bool], only: Collection[str] | None
     ) -> list[tuple[int, bytes]]:
         frames = []
         for frame in self._frames:
@@ -450,8 +451,8 @@ class EstimateEncoder:
             for signal, position, (low, high), conversion in zip(
                 frame.signals, frame.positions, frame.ranges, frame.conversions, strict=True
             ):
-                value = conversion.to_signal(float(values[position])) if position >= 0 else math.nan
-                usable = position >= 0 and bool(valid[position]) and low <= value <= high
+                value = conversion.to_signal(values[position]) if position >= 0 else math.nan
+                usable = position >= 0 and valid[position] and low <= value <= high
                 payload[signal] = value if usable else 0.0
                 payload[f"{signal}{VALID_SUFFIX}"] = 1.0 if usable else 0.0
             frames.append(self._encoder.encode(frame.name, payload))

@@ -25,8 +25,10 @@ from __future__ import annotations
 
 import abc
 import copy
+import functools
 import math
 import operator
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import cast
 
@@ -377,7 +379,7 @@ class Observer(abc.ABC):
     def _snapshot(self) -> object:
         """Whatever :meth:`_restore` needs to undo a rejected step (by default the
         :attr:`snapshot_attributes`)."""
-        return tuple(operator.attrgetter(path)(self) for path in self.snapshot_attributes)
+        return _attributes_getter(type(self))(self)
 
     def _restore(self, snapshot: object) -> None:
         """Return to the state of ``snapshot``."""
@@ -424,6 +426,19 @@ class Observer(abc.ABC):
     def _validity(self, recently_measured: bool) -> np.ndarray:
         """Which estimates are valid; by default all, while measurements are recent enough."""
         return self._all_valid if recently_measured else self._none_valid
+
+
+@functools.cache
+def _attributes_getter(kind: type[Observer]) -> Callable[[Observer], tuple[object, ...]]:
+    """One getter of every :attr:`~Observer.snapshot_attributes` path of ``kind``, built once
+    per observer class rather than a getter per path each step."""
+    paths = kind.snapshot_attributes
+    if len(paths) == 1:
+        one = operator.attrgetter(paths[0])
+        return lambda observer: (one(observer),)
+    if not paths:
+        return lambda observer: ()
+    return operator.attrgetter(*paths)
 
 
 def _fresh_and_finite(
