@@ -12,7 +12,8 @@ A tick:
 3. steps every observer at plant time :math:`t = s\\,(now - t_0)` (``s``: the time scale);
 4. encodes the primary observer's estimate frames due, ``GwStatus`` when due or when its
    stale mask or alarms change, ``GwInputHealth`` likewise, ``GwCounters`` when due;
-5. builds the Zenoh payloads due (:mod:`.payload`).
+5. takes the Zenoh payloads due (:mod:`.payload`): the status whole, each observer's estimates
+   as lists, made into their payload by the Zenoh publisher's thread.
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ from railobs_gateway.keys import estimate_key, status_key
 from railobs_gateway.parts import Parts
 from railobs_gateway.payload import (
     SCHEMA_VERSION,
-    EstimatePayload,
+    EstimateSample,
     InfoPayload,
     LoopStatus,
     Payload,
@@ -81,8 +82,9 @@ class TickOutput:
     """Every observer's, in the config's order."""
     frames: list[Frame]
     """CAN frames to send, ``(id, data)``."""
-    payloads: list[tuple[str, Payload]]
-    """Zenoh samples to put, ``(key, payload)``: empty unless the core publishes on Zenoh."""
+    payloads: list[tuple[str, Payload | EstimateSample]]
+    """Zenoh samples to put, ``(key, payload)``, an estimate's still to be made a payload
+    (:meth:`~.payload.EstimateSample.payload`): empty unless the core publishes on Zenoh."""
 
 
 class GatewayCore:
@@ -114,6 +116,7 @@ class GatewayCore:
         self._pending_select: int | None = None
         self._latest: dict[str, Estimate] = {}
         self._sequence = 0
+        self._units: dict[str, dict[str, str]] = {}
 
     @property
     def primary(self) -> str:
@@ -186,39 +189,29 @@ class GatewayCore:
             frames.append(parts.status_codec.counters(*self.counters.frames()))
         return frames
 
-    def _payloads(self, tick: int, t_s: float) -> list[tuple[str, Payload]]:
+    def _payloads(self, tick: int, t_s: float) -> list[tuple[str, Payload | EstimateSample]]:
         base, schedule = self.parts.config.zenoh.base_key, self.parts.schedule
-        payloads: list[tuple[str, Payload]] = []
+        payloads: list[tuple[str, Payload | EstimateSample]] = []
         if schedule.estimates_due(tick):
             self._sequence += 1
             payloads += [
-                (estimate_key(base, name), self._estimate_payload(name, estimate, t_s))
+                (estimate_key(base, name), self._estimate_sample(name, estimate, t_s))
                 for name, estimate in self._latest.items()
             ]
         if schedule.status_due(tick):
             payloads.append((status_key(base), self.status()))
         return payloads
 
-    def _estimate_payload(self, name: str, estimate: Estimate, t_s: float) -> EstimatePayload:
+    def _estimate_sample(self, name: str, estimate: Estimate, t_s: float) -> EstimateSample:
+        """The tick's part of an estimate payload: its lists, the rest off the loop's thread."""
         names = self.estimate_names(name)
-        values, valid = estimate.values.tolist(), estimate.valid.tolist()
-        return EstimatePayload(
-            version=SCHEMA_VERSION,
-            t_s=t_s,
-            seq=self._sequence,
-            observer=name,
-            health=int(estimate.health),
-            values={
-                n: (v if ok and math.isfinite(v) else None)
-                for n, v, ok in zip(names, values, valid, strict=True)
-            },
-            valid=dict(zip(names, map(bool, valid), strict=True)),
-            std={
-                n: (sigma if math.isfinite(sigma) else None)
-                for n, sigma in zip(names, estimate.std.tolist(), strict=True)
-            },
-            units={n: unit_symbol(n) for n in names},
-        )
+        units = self._units.get(name)
+        if units is None:
+            units = self._units[name] = {n: unit_symbol(n) for n in names}
+        return EstimateSample(
+            t_s, self._sequence, name, int(estimate.health), names, estimate.values.tolist(),
+            estimate.valid.tolist(), estimate.std.tolist(), units,
+        )  # fmt: skip
 
     def status(self) -> StatusPayload:
         health, now = self.parts.health, self._clock()

@@ -10,7 +10,8 @@ reader does not know are ignored, so a field added within a version breaks no re
 
 from __future__ import annotations
 
-from typing import Annotated, Any
+import math
+from typing import Annotated, Any, NamedTuple
 
 import msgspec
 
@@ -102,6 +103,46 @@ class InfoPayload(msgspec.Struct, kw_only=True, frozen=True):
 
 
 Payload = EstimatePayload | StatusPayload | InfoPayload
+
+
+class EstimateSample(NamedTuple):
+    """One observer's estimates at one tick as the tick leaves them (plain lists), made into
+    an :class:`EstimatePayload` by :meth:`payload` off the loop's thread: the payload took
+    ~50 µs of the tick for ekf-mu's 22 estimates (``docs/performance.md``'s host), the
+    sample takes a few."""
+
+    t_s: float
+    seq: int
+    observer: str
+    health: int
+    names: tuple[str, ...]
+    values: list[float]
+    valid: list[bool]
+    std: list[float]
+    units: dict[str, str]
+
+    def payload(self) -> EstimatePayload:
+        """An invalid or non-finite value is ``null``; a non-finite sigma too (unknown)."""
+        names = self.names
+        return EstimatePayload(
+            version=SCHEMA_VERSION,
+            t_s=self.t_s,
+            seq=self.seq,
+            observer=self.observer,
+            health=self.health,
+            values={
+                n: (v if ok and math.isfinite(v) else None)
+                for n, v, ok in zip(names, self.values, self.valid, strict=True)
+            },
+            valid=dict(zip(names, map(bool, self.valid), strict=True)),
+            std={
+                n: (sigma if math.isfinite(sigma) else None)
+                for n, sigma in zip(names, self.std, strict=True)
+            },
+            units=self.units,
+        )
+
+
 _ENCODER = msgspec.json.Encoder()
 
 

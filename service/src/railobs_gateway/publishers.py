@@ -20,7 +20,7 @@ import can
 import zenoh
 
 from railobs_gateway.counters import Counters
-from railobs_gateway.payload import Payload, encode
+from railobs_gateway.payload import EstimateSample, Payload, encode
 
 QUEUE_LENGTH = 512
 
@@ -86,9 +86,13 @@ class ZenohPublisher(threading.Thread):
         super().__init__(name="zenoh-publish", daemon=True)
         self._session, self._counters = session, counters
         self._publishers: dict[str, Any] = {}
-        self._queue: queue.Queue[tuple[str, Payload] | None] = queue.Queue(QUEUE_LENGTH)
+        self._queue: queue.Queue[tuple[str, Payload | EstimateSample] | None] = queue.Queue(
+            QUEUE_LENGTH
+        )
 
-    def publish(self, key: str, payload: Payload) -> None:
+    def publish(self, key: str, payload: Payload | EstimateSample) -> None:
+        """Queue ``payload`` for ``key`` (an estimate sample is made a payload here, in the
+        publisher's thread)."""
         try:
             self._queue.put_nowait((key, payload))
         except queue.Full:
@@ -102,7 +106,8 @@ class ZenohPublisher(threading.Thread):
 
     def run(self) -> None:
         while (item := self._queue.get()) is not None:
-            key, payload = item
+            key, taken = item
+            payload = taken.payload() if isinstance(taken, EstimateSample) else taken
             publisher = self._publishers.get(key)
             if publisher is None:
                 publisher = self._publishers[key] = self._session.declare_publisher(

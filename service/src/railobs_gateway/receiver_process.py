@@ -34,9 +34,11 @@ its own when the gateway's process is gone.
 
 from __future__ import annotations
 
+import logging
 import math
 import multiprocessing
 import os
+import sys
 import time
 from collections.abc import Callable, Iterator, MutableMapping, Sequence
 from dataclasses import dataclass
@@ -50,13 +52,16 @@ from railobs.arrays import FloatArray
 from railobs.canbus.codec import Reading, Reject
 from railobs_gateway.config import GatewayConfig
 from railobs_gateway.counters import COMMAND, IGNORED, USED, Counters
+from railobs_gateway.errors import StartError
 from railobs_gateway.receiver import (
     BUS_ERROR,
     FOREIGN_SENDER_REASON,
     Receiver,
+    SecondSenders,
     kernel_filters,
 )
 
+log = logging.getLogger("railobs_gateway")
 OUTCOMES = (USED, IGNORED, BUS_ERROR, FOREIGN_SENDER_REASON, *(r.value for r in Reject))
 """Every outcome the child counts (a command's is the loop's)."""
 MAX_RETRIES = 64
@@ -64,7 +69,8 @@ MAX_RETRIES = 64
 START_TIMEOUT_S = 30.0
 """How long the child may take to import, open its socket and say it is ready."""
 ORPHAN_CHECK_S = 0.5
-"""How often the child looks whether the gateway's process is still there."""
+"""How often the child looks whether the gateway's process is still there, and the loop
+whether the child is."""
 MAX_FRAME_BYTES = 64
 SENT_MEMORY = 4096
 """Frames the ring remembers the gateway sent: two seconds of them at 1 kHz, however far the
@@ -364,15 +370,20 @@ class ReceiverProcess:
         self._child.start()
         child_end.close()
         self._counted = np.zeros(len(OUTCOMES))
+        self._looked_s = time.monotonic()
+        self._gone_told = False
         if not ready.wait(START_TIMEOUT_S) or not self._child.is_alive():
             self.close()
-            raise RuntimeError(
-                f"the receiver process did not start within {START_TIMEOUT_S:.0f} s "
-                f"(exit code {self._child.exitcode})"
+            raise StartError(
+                f"the receiver process did not start within {START_TIMEOUT_S:.0f} s (exit code "
+                f"{self._child.exitcode}; its reason, if it gave one, is above)"
             )
 
     def update(
-        self, counters: Counters, second: Any, on_command: Callable[[Reading], str | None]
+        self,
+        counters: Counters,
+        second: SecondSenders,
+        on_command: Callable[[Reading], str | None],
     ) -> None:
         """Take into the loop's ``counters`` and second-sender table (``second``) what the
         child counted and saw since the last call, and obey or refuse the commands it passed."""
@@ -388,6 +399,7 @@ class ReceiverProcess:
         for frame, at_s in zip(layout.inputs, seen.tolist(), strict=True):
             if math.isfinite(at_s):
                 second.on_inputs_s[frame] = at_s
+        self._tell_if_gone()
         while self._commands.poll():
             try:
                 reading = self._commands.recv()
@@ -395,6 +407,20 @@ class ReceiverProcess:
                 break
             refused = on_command(reading)
             counters.count_frame(COMMAND if refused is None else refused)
+
+    def _tell_if_gone(self) -> None:
+        """Every :data:`ORPHAN_CHECK_S`: a child that has died is logged, once (its inputs then
+        go stale and are flagged so, tick by tick)."""
+        now = time.monotonic()
+        if now - self._looked_s < ORPHAN_CHECK_S or self._gone_told:
+            return
+        self._looked_s = now
+        if not self._child.is_alive():
+            self._gone_told = True
+            log.error(
+                "railobs-gateway: the receiver process exited (code %s); no frame is received",
+                self._child.exitcode,
+            )
 
     def close(self, counters: Counters | None = None, **update: Any) -> None:
         """Stop the child (it takes what the kernel still holds first), take its last counts
@@ -414,6 +440,9 @@ def _child_main(spec: _ChildSpec, stop: Any, ready: Any, commands: Connection) -
     """The receiver process: open the bus, receive until ``stop`` (or the gateway is gone)."""
     import threading
 
+    import can
+
+    from railobs.exit_status import EXIT_BAD_INPUT
     from railobs_gateway.bus import open_bus
     from railobs_gateway.parts import bus_mapping, receive_decoder
     from railobs_gateway.status_codec import checked_plant_map
@@ -433,7 +462,16 @@ def _child_main(spec: _ChildSpec, stop: Any, ready: Any, commands: Connection) -
             if stop.wait(ORPHAN_CHECK_S) or os.getppid() != spec.parent_pid:
                 done.set()
 
-    with open_bus(config, spec.fd) as bus:
+    try:
+        bus = open_bus(config, spec.fd)
+    except (can.CanError, OSError, ValueError) as error:
+        print(
+            f"railobs-gateway: the receiver process cannot open {config.bus.interface} channel "
+            f"{config.bus.channel}: {error}",
+            file=sys.stderr,
+        )
+        sys.exit(EXIT_BAD_INPUT)
+    with bus:
         bus.set_filters(kernel_filters(list(spec.received_ids)))
         receiver = Receiver(
             bus, decoder, shared, _ChildCounts(shared), send_command,
