@@ -28,6 +28,15 @@ def open_bus(config: GatewayConfig, fd: bool = False) -> can.BusABC:
     return bus
 
 
+OPEN_ERRORS = (can.CanError, OSError, ValueError)
+"""What python-can raises for a bus it cannot open."""
+
+
+def cannot_open(config: GatewayConfig, error: Exception) -> str:
+    """The one line that says why the configured bus did not open."""
+    return f"cannot open {config.bus.interface} channel {config.bus.channel}: {error}"
+
+
 def _size_receive_buffer(bus: can.BusABC, size: int) -> None:
     """Room for bursts (python-can #657) on a bus read through a socket (SocketCAN, UDP
     multicast): ``SO_RCVBUF`` on a duplicate of its descriptor, which is the same socket."""

@@ -440,10 +440,8 @@ def _child_main(spec: _ChildSpec, stop: Any, ready: Any, commands: Connection) -
     """The receiver process: open the bus, receive until ``stop`` (or the gateway is gone)."""
     import threading
 
-    import can
-
     from railobs.exit_status import EXIT_BAD_INPUT
-    from railobs_gateway.bus import open_bus
+    from railobs_gateway.bus import OPEN_ERRORS, cannot_open, open_bus
     from railobs_gateway.parts import bus_mapping, receive_decoder
     from railobs_gateway.status_codec import checked_plant_map
 
@@ -464,12 +462,8 @@ def _child_main(spec: _ChildSpec, stop: Any, ready: Any, commands: Connection) -
 
     try:
         bus = open_bus(config, spec.fd)
-    except (can.CanError, OSError, ValueError) as error:
-        print(
-            f"railobs-gateway: the receiver process cannot open {config.bus.interface} channel "
-            f"{config.bus.channel}: {error}",
-            file=sys.stderr,
-        )
+    except OPEN_ERRORS as error:
+        print(f"railobs-gateway: receiver process: {cannot_open(config, error)}", file=sys.stderr)
         sys.exit(EXIT_BAD_INPUT)
     with bus:
         bus.set_filters(kernel_filters(list(spec.received_ids)))

@@ -19,12 +19,10 @@ import sys
 import threading
 from pathlib import Path
 
-import can
-
 from railobs.config import ConfigError, positive_seconds
 from railobs.exit_status import EXIT_BAD_INPUT
 from railobs.stopping import stop_on_signals
-from railobs_gateway.bus import open_bus
+from railobs_gateway.bus import OPEN_ERRORS, cannot_open, open_bus
 from railobs_gateway.config import GatewayConfig, load_config
 from railobs_gateway.errors import StartError
 from railobs_gateway.gateway import Gateway
@@ -82,12 +80,8 @@ def run(args: argparse.Namespace) -> int:
         return EXIT_BAD_INPUT
     try:
         bus = open_bus(config, mapping.carries_fd)
-    except (can.CanError, OSError, ValueError) as error:
-        print(
-            f"railobs-gateway: cannot open {config.bus.interface} channel {config.bus.channel}: "
-            f"{error}",
-            file=sys.stderr,
-        )
+    except OPEN_ERRORS as error:
+        print(f"railobs-gateway: {cannot_open(config, error)}", file=sys.stderr)
         return EXIT_BAD_INPUT
     stop = threading.Event()
     stop_on_signals(stop, "railobs-gateway")
