@@ -73,8 +73,8 @@ def run_live(
         sent = parts.second.sent
         if receiving is Receiving.THREAD:
             receiver.start()
-    in_loop = receiver is not None and receiving is Receiving.LOOP
-    idle = functools.partial(receiver.receive_until, most=most) if in_loop and receiver else None
+    in_loop = receiver if receiving is Receiving.LOOP else None
+    idle = None if in_loop is None else functools.partial(in_loop.receive_until, most=most)
     can_out = CanPublisher(bus, counters, sent, LATE_PERIODS / rate_hz)
     zenoh_out = None if zenoh_session is None else ZenohPublisher(zenoh_session, counters)
     can_out.start()
@@ -96,8 +96,8 @@ def run_live(
     try:
         while not stop.is_set():
             now = keeper.wait(idle)
-            if in_loop and receiver:  # what came in the last moments of the wait
-                receiver.drain(most)
+            if in_loop is not None:  # what came in the last moments of the wait
+                in_loop.drain(most)
             elif child is not None:
                 child.update(counters, parts.second, core.command)
             _hand_out(core.step(keeper.tick, now), on_estimates, can_out, zenoh_out)
@@ -110,8 +110,8 @@ def run_live(
         stop.set()
         if child is not None:  # it takes what the kernel still holds, then its counts
             child.close(counters, second=parts.second, on_command=core.command)
-        elif in_loop and receiver:  # what the kernel still holds arrived before the stop
-            while receiver.drain(most):
+        elif in_loop is not None:  # what the kernel still holds arrived before the stop
+            while in_loop.drain(most):
                 pass
         elif receiver is not None:
             receiver.join(timeout=5.0)

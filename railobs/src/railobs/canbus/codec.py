@@ -270,7 +270,7 @@ class FrameEncoder:
         self._protections = protections or {}
         self._counters: dict[str, int] = {}
         self._frames: dict[str, tuple[FrameLayout, dict[str, tuple[float, float]]]] = {}
-        """Per frame: its packer and each signal's :func:`encodable_range`."""
+        """Per frame: its layout and each signal's :func:`encodable_range`."""
 
     def message(self, name: str) -> Message:
         return self._database.get_message_by_name(name)
@@ -290,31 +290,31 @@ class FrameEncoder:
                 FrameLayout(message),
                 {s.name: encodable_range(s) for s in message.signals},
             )
-        packer, ranges = known
+        layout, ranges = known
         for signal, value in values.items():
             if not math.isfinite(value):
                 raise EncodeError(f"{name}.{signal}: {value} is not a number the bus can carry")
             low, high = ranges.get(signal, (math.nan, math.nan))
-            if not low <= value <= high and not _is_code(packer, signal, value):
+            if not low <= value <= high and not _is_code(layout, signal, value):
                 raise EncodeError(f"{name}.{signal}: {value} is outside [{low}, {high}]")
         protection = self._protections.get(name, RAILOBS)
         counter = self._counters.get(name, 0)
         owned = {protection.counter: counter, protection.checksum: 0}
         try:
-            data = packer.pack({**values, **{k: v for k, v in owned.items() if k is not None}})
+            data = layout.pack({**values, **{k: v for k, v in owned.items() if k is not None}})
         except Exception as error:  # a signal left out (KeyError), a code its bits cannot hold
             raise EncodeError(f"{name}: {error!r}") from error
         if protection.counter is not None:
             self._counters[name] = (counter + 1) % COUNTER_MODULUS
-        frame_id = packer.message.frame_id
+        frame_id = layout.message.frame_id
         return frame_id, protection.signed(frame_id, data)
 
 
-def _is_code(packer: FrameLayout, signal: str, value: float) -> bool:
+def _is_code(layout: FrameLayout, signal: str, value: float) -> bool:
     """Whether ``value`` is one of ``signal``'s value-table codes (which may lie outside its
     range, as cantools allows)."""
-    codes = packer.codes.get(signal)
-    return codes is not None and packer.raw(signal, value) in codes
+    codes = layout.codes.get(signal)
+    return codes is not None and layout.raw(signal, value) in codes
 
 
 @dataclass(frozen=True)
