@@ -6,6 +6,8 @@
     railobs-gateway monitor [--key 'railobs/**'] [--connect tcp/127.0.0.1:7447] [--duration S]
                     [--mode peer|client] [--zenoh-config ZENOH.json5]
                     [--record FILE.jsonl] [--plot FILE.png]
+    railobs-gateway dashboard [--key 'railobs/**'] [--host 127.0.0.1] [--port 8050]
+                    [--mode peer|client] [--connect E] [--zenoh-config Z.json5] [--window-s 30]
     railobs-gateway self-check [--config gateway.toml]
     railobs-gateway replay LOG [--config gateway.toml] [--csv ESTIMATES.csv] [--mf4 EST.mf4]
     railobs-gateway health [--config gateway.toml]
@@ -23,6 +25,7 @@ from collections.abc import Sequence
 from railobs.cli.dispatch import dispatch
 from railobs_gateway.cli import (
     check_mapping,
+    dashboard,
     health,
     monitor,
     replay,
@@ -34,6 +37,7 @@ from railobs_gateway.cli import (
 COMMANDS = {
     "run": run,
     "monitor": monitor,
+    "dashboard": dashboard,
     "self-check": self_check,
     "replay": replay,
     "health": health,
