@@ -63,6 +63,11 @@ class ObserverTrack:
         for name, valid in payload.valid.items():
             self.steady[name] = self.steady.get(name, True) and valid
 
+    def windows(self) -> dict[str, list[Point]]:
+        """Each estimate's window, one for every estimate of the latest sample."""
+        names = list(self.latest.values)[:MAX_ESTIMATES]
+        return {name: list(self.points.get(name, ())) for name in names}
+
     def due(self, now_s: float, interval_s: float) -> bool:
         """Whether a point is due: a sample since the last one, which was an interval ago."""
         return self.fresh and now_s - self.emitted_s >= interval_s
@@ -216,7 +221,7 @@ class Fleet:
                     entry["status"] = msgspec.to_builtins(view.status)
                 entry["observers"] = {
                     name: _observer_entry(
-                        track, {n: list(p) for n, p in track.points.items()}, track.emitted_seq
+                        track, track.windows(), track.emitted_seq
                     )
                     for name, track in view.observers.items()
                 }
