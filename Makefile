@@ -22,7 +22,8 @@ demo: $(STAMP)
 	mkdir -p $(RUN_DIR)
 	$(BIN)/python scripts/demo.py $(SCENARIO) --out $(RUN_DIR) $(DEMO_ARGS)
 
-## test: lint, type-check, the unit, integration and accuracy tiers, then the system tests on
+## test: lint, type-check, the unit tier, Debian's chromium (for the dashboard's browser test),
+##       the integration and accuracy tiers, then the system tests on
 ##       real vcan (natively where the kernel has vcan, else in a cached qemu VM: tests/system/vm/);
 ##       each tier says how long it took. The unit and accuracy tiers run on TEST_JOBS
 ##       pytest-xdist workers (default: one per core), a file to a worker (a file's cached
@@ -36,6 +37,7 @@ test: $(STAMP)
 	@scripts/tier.sh lint $(MAKE) --no-print-directory lint
 	@scripts/tier.sh typecheck $(MAKE) --no-print-directory typecheck
 	@scripts/tier.sh unit $(BIN)/pytest $(PARALLEL) tests/unit
+	@scripts/tier.sh browser scripts/browser.sh
 	@scripts/tier.sh integration $(BIN)/pytest tests/integration
 	@scripts/tier.sh accuracy $(BIN)/pytest $(PARALLEL) tests/accuracy
 	@scripts/tier.sh system $(MAKE) --no-print-directory system-test

@@ -2,8 +2,10 @@
 drawn where it was not, memory bounded by construction, slow browsers dropped, not waited on."""
 
 import asyncio
+import collections
 import itertools
 import json
+import math
 
 import pytest
 from aiohttp.test_utils import TestClient, TestServer
@@ -16,7 +18,7 @@ from railobs_gateway.dashboard.fleet import (
     WINDOW_POINTS,
     Fleet,
 )
-from railobs_gateway.dashboard.server import BROWSER_QUEUE, Browser, Dashboard
+from railobs_gateway.dashboard.server import BROWSER_QUEUE, Browser, Dashboard, next_slot
 from railobs_gateway.payload import (
     SCHEMA_VERSION,
     EstimateSample,
@@ -52,7 +54,7 @@ def _status() -> bytes:
 
 
 def _live_fleet() -> Fleet:
-    fleet = Fleet(INTERVAL_S)
+    fleet = Fleet()
     fleet.token(BASE, True)
     return fleet
 
@@ -83,24 +85,21 @@ def test_an_estimate_not_valid_for_one_sample_of_an_interval_is_not_drawn_there(
     assert point[3] and point[4]
 
 
-def test_however_often_it_is_flushed_no_estimate_gets_more_than_a_point_an_interval() -> None:
-    fleet = _live_fleet()
-    points_at = []
-    now_s = 0.0
-    for k in range(2000):  # a sample and a flush every 10 ms, as a late loop catching up would
-        now_s = k * 0.01
-        fleet.take(KEY, _estimate(now_s, k + 1), received_s=now_s)
-        if "observers" in fleet.flush(now_s)["gateways"][BASE]:
-            points_at.append(now_s)
-    gaps = [b - a for a, b in itertools.pairwise(points_at)]
-    assert len(points_at) > 300
-    assert min(gaps) >= INTERVAL_S - 1e-9
-    per_second = max(sum(1 for t in points_at if s <= t < s + 1) for s in range(19))
-    assert per_second <= round(1 / INTERVAL_S)
+def test_a_late_loop_skips_the_slots_it_missed_and_never_sends_two_in_one() -> None:
+    slots, slot = [], 0
+    elapsed_s = 0.0
+    for late_s in [0.0] * 50 + [0.37] + [0.0] * 50 + [2.0] + [0.001] * 30:
+        slot = next_slot(slot, elapsed_s, INTERVAL_S)
+        elapsed_s = max(elapsed_s, slot * INTERVAL_S) + late_s  # the flush ran this late
+        slots.append(slot)
+    assert all(b > a for a, b in itertools.pairwise(slots))  # one flush a slot, at most
+    assert slots[50] - slots[49] == 1 and slots[51] - slots[50] == 7  # 0.37 s late: 7 missed
+    per_second = collections.Counter(math.floor(s * INTERVAL_S + 1e-9) for s in slots)
+    assert max(per_second.values()) == round(1 / INTERVAL_S)
 
 
 def test_memory_is_bounded_by_construction_however_much_arrives() -> None:
-    fleet = Fleet(INTERVAL_S)
+    fleet = Fleet()
     many = tuple(f"e{k}" for k in range(MAX_ESTIMATES + 1))
     for g in range(MAX_GATEWAYS + 5):
         for o in range(MAX_OBSERVERS + 2):
@@ -147,7 +146,7 @@ def test_a_browser_that_does_not_read_loses_frames_counted_and_holds_up_nothing(
     dashboard.browsers |= {stalled, reading}
     for k in range(BROWSER_QUEUE + 7):
         dashboard.fleet.take(KEY, _estimate(k, k + 1), received_s=0.0)
-        dashboard.broadcast()
+        dashboard.broadcast(k)
         reading.queue.get_nowait()
     assert (stalled.dropped, reading.dropped, dashboard.browser_drops) == (7, 0, 7)
 
@@ -162,7 +161,7 @@ def test_the_page_its_files_and_the_websocket_are_served() -> None:
             script = await client.get("/static/uPlot.iife.min.js")
             socket = await client.ws_connect("/ws")
             messages = [json.loads(await socket.receive_bytes()) for _ in range(2)]
-            dashboard.broadcast()
+            dashboard.broadcast(1)
             messages.append(json.loads(await socket.receive_bytes()))
             await socket.close()
         return messages, page, script.status

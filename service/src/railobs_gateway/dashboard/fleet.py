@@ -2,9 +2,9 @@
 per observer and estimate, a window of decimated points.
 
 Zenoh's callback threads call :meth:`Fleet.token` and :meth:`Fleet.take`; the server's loop
-calls :meth:`Fleet.flush` once per decimation interval and :meth:`Fleet.history` for a browser
-that connects. One lock guards it all, held for a decode's worth of work and never across I/O,
-so a browser, however slow, cannot stall the subscriber.
+calls :meth:`Fleet.flush` once per decimation interval (a *slot*) and :meth:`Fleet.history`
+for a browser that connects. One lock guards it all, held for a decode's worth of work and
+never across I/O, so a browser, however slow, cannot stall the subscriber.
 
 Decimation. A plot of ``window_s`` seconds is ``WINDOW_POINTS`` pixels wide, so a point every
 ``interval_s = window_s / WINDOW_POINTS`` is all it can draw (one per pixel column, Grafana's
@@ -23,7 +23,6 @@ estimate holds at most ~120 KB and ekf-mu's 22 estimates ~2.6 MB a gateway.
 
 from __future__ import annotations
 
-import math
 import threading
 from collections import deque
 from dataclasses import dataclass, field
@@ -50,7 +49,6 @@ class ObserverTrack:
 
     latest: EstimatePayload
     fresh: bool = True
-    emitted_s: float = -math.inf
     emitted_seq: int = 0
     steady: dict[str, bool] = field(default_factory=dict)
     points: dict[str, deque[Point]] = field(default_factory=dict)
@@ -68,11 +66,7 @@ class ObserverTrack:
         names = list(self.latest.values)[:MAX_ESTIMATES]
         return {name: list(self.points.get(name, ())) for name in names}
 
-    def due(self, now_s: float, interval_s: float) -> bool:
-        """Whether a point is due: a sample since the last one, which was an interval ago."""
-        return self.fresh and now_s - self.emitted_s >= interval_s
-
-    def point(self, now_s: float) -> dict[str, Point]:
+    def point(self) -> dict[str, Point]:
         """The point of each estimate since the last one, added to its window."""
         latest, emitted = self.latest, {}
         for name in list(latest.values)[:MAX_ESTIMATES]:
@@ -87,7 +81,7 @@ class ObserverTrack:
             self.points.setdefault(name, deque(maxlen=WINDOW_POINTS)).append(point)
             emitted[name] = point
         self.steady.clear()
-        self.fresh, self.emitted_s, self.emitted_seq = False, now_s, latest.seq
+        self.fresh, self.emitted_seq = False, latest.seq
         return emitted
 
 
@@ -121,11 +115,9 @@ class GatewayView:
 
 
 class Fleet:
-    """Every gateway heard under the dashboard's key expression, thread-safe; a point per
-    estimate at most every ``interval_s`` of the server's clock."""
+    """Every gateway heard under the dashboard's key expression, thread-safe."""
 
-    def __init__(self, interval_s: float) -> None:
-        self.interval_s = interval_s
+    def __init__(self) -> None:
         self.lock = threading.Lock()
         self.gateways: dict[str, GatewayView] = {}
         self.taken = 0
@@ -191,9 +183,7 @@ class Fleet:
 
     def flush(self, now_s: float) -> dict[str, Any]:
         """What changed since the last flush: per gateway its header, its status if a new
-        one came, and one point per estimate of each observer that published and whose last
-        point is ``interval_s`` old: however late a flush runs, no estimate gets more than
-        ``1 / interval_s`` points in any second (``sent_s`` stamps them)."""
+        one came, and one point per estimate of each observer that published since."""
         with self.lock:
             gateways = {}
             for base, view in self.gateways.items():
@@ -202,14 +192,14 @@ class Fleet:
                     entry["status"] = msgspec.to_builtins(view.status)
                     view.status_fresh = False
                 observers = {
-                    name: _observer_entry(track, track.point(now_s), track.latest.seq)
+                    name: _observer_entry(track, track.point(), track.latest.seq)
                     for name, track in view.observers.items()
-                    if track.due(now_s, self.interval_s)
+                    if track.fresh
                 }
                 if observers:
                     entry["observers"] = observers
                 gateways[base] = entry
-            return {"type": "frame", "sent_s": now_s, "gateways": gateways, **self._counts()}
+            return {"type": "frame", "gateways": gateways, **self._counts()}
 
     def history(self, now_s: float) -> dict[str, Any]:
         """Everything a browser that connects now draws: each window and the latest status."""
@@ -220,9 +210,7 @@ class Fleet:
                 if view.status is not None:
                     entry["status"] = msgspec.to_builtins(view.status)
                 entry["observers"] = {
-                    name: _observer_entry(
-                        track, track.windows(), track.emitted_seq
-                    )
+                    name: _observer_entry(track, track.windows(), track.emitted_seq)
                     for name, track in view.observers.items()
                 }
                 gateways[base] = entry

@@ -3,23 +3,27 @@
 aiohttp is one well-kept package that is the HTTP server, the WebSocket and the event loop's
 glue at once; Starlette would need uvicorn and a WebSocket library beside it for the same.
 
-Every ``interval_s`` the server takes :meth:`Fleet.flush` once, encodes it once and hands
-it to each browser's queue. A queue holds ``BROWSER_QUEUE`` frames; a browser that does not
+Time is cut into slots of ``interval_s``; the server takes :meth:`Fleet.flush` once a slot
+(never twice, however late the loop runs: :func:`next_slot`), encodes it once and hands it to
+each browser's queue, so no estimate gets more than ``ceil(points_per_s)`` points in any
+second of slots. A queue holds ``BROWSER_QUEUE`` frames; a browser that does not
 keep up loses the frames that find its queue full, and the drops are counted and shown, so
 a stalled page costs the others and the Zenoh subscriber nothing.
 
 The WebSocket's messages (JSON):
 
-- ``hello``: ``window_s``, ``interval_s``, ``points_per_s`` (the most points per estimate
-  per second it will ever send), ``window_points``;
+- ``hello``: ``window_s``, ``interval_s``, ``points_per_s`` (the most points an estimate
+  gets in any second of slots), ``window_points``;
 - ``history``: on connecting, every gateway's windows (:meth:`Fleet.history`);
-- ``frame``: each interval, what changed (:meth:`Fleet.flush`), and ``browser_drops``.
+- ``frame``: each slot, what changed (:meth:`Fleet.flush`), its ``slot`` number and
+  ``browser_drops``.
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
+import math
 import time
 from dataclasses import dataclass, field
 from importlib import resources
@@ -53,7 +57,7 @@ class Dashboard:
     def __init__(self, window_s: float) -> None:
         self.window_s = window_s
         self.interval_s = window_s / WINDOW_POINTS
-        self.fleet = Fleet(self.interval_s)
+        self.fleet = Fleet()
         self.browsers: set[Browser] = set()
         self.browser_drops = 0
         self.frames_sent = 0
@@ -63,7 +67,7 @@ class Dashboard:
             "type": "hello",
             "window_s": self.window_s,
             "interval_s": self.interval_s,
-            "points_per_s": 1.0 / self.interval_s,
+            "points_per_s": math.ceil(round(1.0 / self.interval_s, 9)),
             "window_points": WINDOW_POINTS,
         }
 
@@ -113,9 +117,10 @@ class Dashboard:
             while True:
                 await socket.send_bytes(await browser.queue.get())
 
-    def broadcast(self) -> None:
-        """One frame to every browser; one whose queue is full loses it, counted."""
+    def broadcast(self, slot: int) -> None:
+        """Slot ``slot``'s frame to every browser; one whose queue is full loses it, counted."""
         frame = self.fleet.flush(time.monotonic())
+        frame["slot"] = slot
         frame["browser_drops"] = self.browser_drops
         encoded = _ENCODER.encode(frame)
         self.frames_sent += 1
@@ -127,9 +132,16 @@ class Dashboard:
                 self.browser_drops += 1
 
     async def broadcast_forever(self) -> None:
-        """:meth:`broadcast` every ``interval_s``, on a schedule that does not drift."""
-        next_s = time.monotonic()
+        """:meth:`broadcast` once a slot, at or after its start, on a schedule that does not
+        drift."""
+        start_s, slot = time.monotonic(), 0
         while True:
-            next_s += self.interval_s
-            await asyncio.sleep(max(0.0, next_s - time.monotonic()))
-            self.broadcast()
+            slot = next_slot(slot, time.monotonic() - start_s, self.interval_s)
+            await asyncio.sleep(max(0.0, start_s + slot * self.interval_s - time.monotonic()))
+            self.broadcast(slot)
+
+
+def next_slot(slot: int, elapsed_s: float, interval_s: float) -> int:
+    """The slot after ``slot``, or, when the loop is later than that, the one running now:
+    slots a late loop missed are skipped, never sent in a burst."""
+    return max(slot + 1, math.floor(elapsed_s / interval_s))

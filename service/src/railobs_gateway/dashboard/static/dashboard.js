@@ -64,7 +64,7 @@
       stats.browserDrops = message.browser_drops;
     }
     for (const [base, entry] of Object.entries(message.gateways)) {
-      update(base, entry, message.type === "history", message.sent_s);
+      update(base, entry, message.type === "history", message.slot);
     }
     document.getElementById("counts").textContent =
       `samples ${message.taken}, malformed ${message.malformed}, foreign ${message.foreign}, ` +
@@ -76,7 +76,7 @@
     }
   }
 
-  function update(base, entry, isHistory, sentS) {
+  function update(base, entry, isHistory, slot) {
     const panel = panels.get(base) || newPanel(base);
     panel.section.dataset.state = entry.state;
     panel.mark.dataset.state = entry.state;
@@ -102,15 +102,15 @@
         }
       } else {
         push(view, observer.points);
-        count(`${base}|${name}`, sentS);
+        count(`${base}|${name}`, slot);
       }
       showLatest(view, observer);
     }
   }
 
-  // The most points any estimate got in one second of the server's clock.
-  function count(series, sentS) {
-    const second = Math.floor(sentS);
+  // The most points any estimate got in one second of the server's slots.
+  function count(series, slot) {
+    const second = Math.floor(slot * stats.hello.interval_s + 1e-9);
     const seen = perSecond.get(series);
     const points = seen && seen[0] === second ? seen[1] + 1 : 1;
     perSecond.set(series, [second, points]);
