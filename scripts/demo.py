@@ -1,13 +1,16 @@
-"""``make demo``: the rig emulator, the gateway and the live monitor on the embedded defaults.
+"""``make demo``: the rig emulator, the gateway, the live monitor and the browser dashboard on
+the embedded defaults.
 
 One process hosts the rig emulator and the gateway on python-can's virtual
 bus (an in-process bus; ``-i socketcan -c vcan0`` puts them on a real one);
-the monitor is a second process that watches the gateway over Zenoh (peer
-mode on loopback). At the end: the gateway's estimation errors against the
-simulated truth (the offline run of the same scenario: the rig steps the
-plant exactly as the offline simulator does) and a figure.
+the terminal monitor and the dashboard (``http://127.0.0.1:8050/``, its URL printed first)
+are processes of their own that watch the gateway over Zenoh (peer mode on loopback). At
+the end: the gateway's estimation errors against the simulated truth (the offline run of
+the same scenario: the rig steps the plant exactly as the offline simulator does) and
+figures.
 
     python scripts/demo.py [SCENARIO] [-i virtual] [-c railobs-demo] [--out runs]
+                           [--dashboard-port 8050]
 """
 
 from __future__ import annotations
@@ -38,6 +41,8 @@ from railobs_sim.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 MONITOR_START_S = 3.0
+DASHBOARD_HOLD_S = 5.0
+"""How long the dashboard keeps serving after the rig's run."""
 
 
 class Recorder:
@@ -66,12 +71,32 @@ class Recorder:
         )
 
 
+def open_dashboard(port: int, duration_s: float) -> subprocess.Popen[str] | None:
+    """The dashboard, serving from now for ``duration_s``; its URL printed. None, with its
+    reason printed, where it cannot serve (a port in use, no aiohttp): the demo goes on."""
+    dashboard = subprocess.Popen(
+        [sys.executable, "-m", "railobs_gateway.cli", "dashboard", "--port", str(port),
+         "--duration", str(duration_s)],
+        stdout=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    assert dashboard.stdout is not None
+    line = dashboard.stdout.readline().strip()
+    if not line:
+        dashboard.wait(timeout=60)
+        print("demo: no dashboard (its reason is above); the terminal monitor still runs")
+        return None
+    print(f"\n  {line}: open it in a browser while the rig runs\n", flush=True)
+    time.sleep(2.0)  # read before the monitor's view takes the screen
+    return dashboard
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("scenario", nargs="?", default="paper1-case1")
     parser.add_argument("-i", "--interface", default="virtual")
     parser.add_argument("-c", "--channel", default="railobs-demo")
     parser.add_argument("--out", type=Path, default=Path("runs"))
+    parser.add_argument("--dashboard-port", type=int, default=8050, help="0: any free port")
     args = parser.parse_args()
     scenario = load_scenario(args.scenario)
     settings = observer_settings(scenario)
@@ -99,6 +124,7 @@ def main() -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     recorder = Recorder(observer)
     duration = scenario.settings.scenario.duration_s
+    dashboard = open_dashboard(args.dashboard_port, duration + MONITOR_START_S + DASHBOARD_HOLD_S)
     monitor = subprocess.Popen(
         [sys.executable, "-m", "railobs_gateway.cli", "monitor", "--duration",
          str(duration + MONITOR_START_S + 1.0), "--record", str(args.out / "demo-monitor.jsonl"),
@@ -124,6 +150,9 @@ def main() -> int:
         threading.Thread(target=run_rig, daemon=True).start()
         counters = run_with_zenoh(gateway, config, stop)
     monitor.wait(timeout=60)
+    if dashboard is not None:
+        dashboard.terminate()
+        dashboard.wait(timeout=60)
     print(f"gateway: {counters.summary()}")
     offline = simulate(scenario)
     names = gateway.estimate_names(observer)

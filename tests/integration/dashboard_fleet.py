@@ -3,6 +3,8 @@ Chromium; ``test_dashboard.py`` judges what this writes.
 
     unshare --net [--map-root-user] python dashboard_fleet.py OUT.json SCREENSHOT.png
 
+SCREENSHOT is the whole page; beside it, ``<stem>-panel.png`` is the first gateway's panel.
+
 Run inside a network namespace whose only interface is loopback (``udp_pair.py``). Here:
 
 - a Zenoh router (this process's session, which also subscribes to every estimate as a
@@ -165,6 +167,8 @@ def main(out: str, screenshot: str) -> None:
             time.sleep(SCREENSHOT_AFTER_S)
             report["rig_running_at_screenshot"] = rig.poll() is None
             page.screenshot(path=screenshot, full_page=True)
+            panel = Path(screenshot).with_name(f"{Path(screenshot).stem}-panel.png")
+            page.locator(f'section[data-key="{BASES[0]}"]').screenshot(path=panel)
             stale = f'section[data-key="{BASES[0]}"] .stale'
             report["stale_before_kill"] = page.get_attribute(stale, "data-stale")
             rig.send_signal(signal.SIGKILL)

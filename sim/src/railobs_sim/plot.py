@@ -20,6 +20,7 @@ import numpy as np
 from matplotlib.axes import Axes
 
 from railobs.evaluation import EstimateSeries
+from railobs.families import LOWER_BOUNDS, drawable, families_of
 from railobs.plants import PLANTS
 from railobs.runfile import Run
 from railobs.units import KMH_PER_MPS
@@ -27,6 +28,9 @@ from railobs_sim.sweep import CaseResult, labels_of, metric_values
 
 if TYPE_CHECKING:
     from railobs_sim.brake_test import BrakeRun
+
+NOT_VALID_BAR = 0.025
+"""The height of a not-valid bar, as a share of the panel's height."""
 
 
 def plot_run(run: Run, path: Path) -> None:
@@ -88,38 +92,35 @@ def _plot_inputs(ax: Axes, run: Run) -> None:
 
 
 def plot_estimates(run: Run, estimates: EstimateSeries, path: Path) -> None:
-    """An observer's estimates against the truth: speeds, friction and creep forces."""
+    """Every estimate the observer publishes against the truth, a panel a family
+    (:mod:`railobs.families`): each solid where it was valid, in its ±2 sigma band, the
+    truth dotted where the run knows it, and along each panel's foot a bar in the estimate's
+    colour over the stretches it was not valid (not drawn there)."""
     t = estimates.time_s
-    panels = [
-        ("speed [rad/s]", [n for n in run.state_names if n.endswith("_radps")], run.state_of),
-        (
-            "friction [-]",
-            [f"mu_{c}" for c in run.contact_names],
-            lambda n: _contact_truth(run, run.mu0, n),
-        ),
-        (
-            "creep force [N]",
-            [f"creep_force_{c}_n" for c in run.contact_names],
-            lambda n: _contact_truth(run, run.creep_force_n, n),
-        ),
-    ]
-    panels = [p for p in panels if any(name in estimates.names for name in p[1])]
+    groups = families_of(estimates.names)
     fig, axes = plt.subplots(
-        len(panels),
-        1,
-        sharex=True,
-        figsize=(10.5, 3 * len(panels)),
-        constrained_layout=True,
-        squeeze=False,
+        len(groups), 1, sharex=True, figsize=(10.5, 2.4 * len(groups) + 0.6),
+        constrained_layout=True, squeeze=False,
+    )  # fmt: skip
+    fig.suptitle(
+        f"{run.meta.get('scenario', '')}: estimates (solid, ±2σ band) against truth (dotted); "
+        "bars along each foot: not valid",
+        fontsize=10,
     )
-    fig.suptitle(f"{run.meta.get('scenario', '')}: estimates (solid) against truth (dashed)")
-    for ax, (label, names, truth_of) in zip(axes[:, 0], panels, strict=True):
-        for name in names:
-            if name not in estimates.names:
-                continue
-            line = ax.plot(t, estimates.column(name), lw=1, label=name)[0]
-            ax.plot(run.time_s, truth_of(name), "--", lw=1, color=line.get_color())
-        ax.set_ylabel(label)
+    for ax, (family, names) in zip(axes[:, 0], groups, strict=True):
+        for k, name in enumerate(names):
+            column = estimates.names.index(name)
+            shown = drawable(t, estimates.column(name), estimates.std_of(name),
+                             estimates.valid[:, column])  # fmt: skip
+            style = "--" if name.startswith(LOWER_BOUNDS) else "-"
+            (line,) = ax.plot(t, shown.line, style, lw=1, label=name)
+            colour = line.get_color()
+            ax.fill_between(t, shown.low, shown.high, color=colour, alpha=0.2, lw=0)
+            truth = _truth(run, name)
+            if truth is not None:
+                ax.plot(run.time_s, truth, ":", lw=1.2, color=colour)
+            mark_not_valid(ax, shown.not_valid, k, colour)
+        ax.set_title(family.title, fontsize=9, loc="left")
         ax.grid(True, alpha=0.3)
         ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7)
     axes[-1, 0].set_xlabel("time [s]")
@@ -128,9 +129,33 @@ def plot_estimates(run: Run, estimates: EstimateSeries, path: Path) -> None:
     plt.close(fig)
 
 
-def _contact_truth(run: Run, series: np.ndarray, name: str) -> np.ndarray:
-    contact = next(c for c in run.contact_names if f"_{c}" in name)
-    return series[:, run.contact_names.index(contact)]
+def mark_not_valid(ax: Axes, stretches: list[tuple[float, float]], row: int, colour: str) -> None:
+    """A bar along the panel's foot, row ``row`` from the bottom, over each stretch."""
+    bars = [(start, max(end - start, 1e-9)) for start, end in stretches]
+    height = NOT_VALID_BAR
+    ax.broken_barh(bars, (row * height, 0.8 * height), color=colour,
+                   transform=ax.get_xaxis_transform())  # fmt: skip
+
+
+def _truth(run: Run, name: str) -> np.ndarray | None:
+    """The run's truth of estimate ``name``, where it has one."""
+    if name in run.state_names:
+        return run.state_of(name)
+    if name in ("reference_speed_mps", "vehicle_speed_mps"):
+        return run.reference_speed_mps
+    contact = next(
+        (c for c in run.contact_names if name.endswith(f"_{c}") or f"_{c}_" in name), None
+    )
+    if contact is None:
+        return None
+    column = run.contact_names.index(contact)
+    if name.startswith("mu_"):
+        return run.mu0[:, column]
+    if name.startswith("creep_force_"):
+        return run.creep_force_n[:, column]
+    if name.startswith("adhesion_"):
+        return np.abs(run.creep_force_n[:, column] / run.normal_force_n[:, column])
+    return None
 
 
 def plot_sweep(cases: list[CaseResult], metric: str, path: Path) -> None:

@@ -6,7 +6,10 @@ status (primary observer, health, stale inputs, loop overruns and lateness,
 frame counters) and each observer's latest speeds, friction coefficients,
 creep forces, utilised adhesions (the friction is at least this) and learnt wheel radii.
 ``--record`` writes every sample it takes as JSON lines, as it takes it;
-``--plot`` draws the estimates of the last ``WINDOW_SAMPLES`` it took.
+``--plot`` draws every estimate of the last ``WINDOW_SAMPLES`` of each observer, as the
+dashboard and the offline figures do (:mod:`railobs.families`). Only then does it keep a
+window, of the numbers it will draw: at most ``WINDOW_KEYS`` observers'
+``WINDOW_SAMPLES x (1 + 3 estimates)`` floats (10.7 MB for ekf-mu's 22 estimates).
 
 A sample that is not what a gateway publishes (not JSON, a missing field, a
 field of the wrong type, another schema version: :func:`~.payload.decode`) is
@@ -22,21 +25,23 @@ control's to say (``--zenoh-config``, ``docs/zenoh-security.md``).
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import threading
 import time
-from collections import deque
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from pathlib import Path
 from typing import IO, Any
 
 import msgspec
+import numpy as np
 import zenoh
 
 from railobs.config import ConfigError, positive_seconds
 from railobs.exit_status import EXIT_BAD_INPUT
+from railobs.families import LOWER_BOUNDS, Drawable, drawable, families_of
 from railobs.stopping import stop_on_signals
-from railobs_gateway.keys import base_of, is_estimate, is_status, observer_of, status_key
+from railobs_gateway.keys import base_of, is_estimate, is_status, status_key
 from railobs_gateway.payload import EstimatePayload, PayloadError, StatusPayload, decode
 from railobs_gateway.zenoh_session import session_config, zenoh_reason
 
@@ -46,16 +51,51 @@ TOKEN_QUERY_S = 2.0
 Drawn = EstimatePayload | StatusPayload
 """The payloads the view and the plot draw."""
 WINDOW_SAMPLES = 20_000
-"""Samples kept for ``--plot``: memory stays bounded however long the monitor runs."""
+"""Samples of each observer kept for ``--plot``: memory stays bounded however long it runs."""
+WINDOW_KEYS = 16
+"""Observers kept for ``--plot``; a sample of another is shown, not drawn."""
+
+
+class EstimateWindow:
+    """One observer's last ``WINDOW_SAMPLES`` samples as the plot draws them: a ring of rows
+    ``(t_s, values..., sigmas..., valid...)``, NaN where a value is null."""
+
+    def __init__(self, names: tuple[str, ...]) -> None:
+        self.names = names
+        self.rows = np.empty((WINDOW_SAMPLES, 1 + 3 * len(names)))
+        self.count = 0
+
+    def add(self, payload: EstimatePayload) -> None:
+        if tuple(payload.values) != self.names:
+            return  # another observer's names under the same key: not this window's
+        n = len(self.names)
+        row = self.rows[self.count % WINDOW_SAMPLES]
+        row[0] = payload.t_s
+        row[1 : 1 + n] = [_nan_if_none(v) for v in payload.values.values()]
+        row[1 + n : 1 + 2 * n] = [_nan_if_none(payload.std.get(k)) for k in self.names]
+        row[1 + 2 * n :] = [payload.valid.get(k, False) for k in self.names]
+        self.count += 1
+
+    def ordered(self) -> np.ndarray:
+        """The rows, oldest first."""
+        if self.count <= WINDOW_SAMPLES:
+            return self.rows[: self.count]
+        split = self.count % WINDOW_SAMPLES
+        return np.concatenate((self.rows[split:], self.rows[:split]))
+
+
+def _nan_if_none(value: float | None) -> float:
+    return math.nan if value is None else value
 
 
 class Seen:
-    """What was taken, by key: the latest payload per key for the view, a bounded window for
-    the plot, each sample written to ``record`` as it is taken; malformed ones counted, and
-    those under no live gateway's token counted as foreign."""
+    """What was taken, by key: the latest payload per key for the view, with ``window`` a
+    bounded window of each observer's numbers for the plot, each sample written to ``record``
+    as it is taken; malformed ones counted, and those under no live gateway's token counted
+    as foreign."""
 
-    def __init__(self, record: IO[str] | None = None) -> None:
-        self.samples: deque[tuple[float, str, Drawn]] = deque(maxlen=WINDOW_SAMPLES)
+    def __init__(self, record: IO[str] | None = None, window: bool = False) -> None:
+        self.windows: dict[str, EstimateWindow] | None = {} if window else None
         self.latest: dict[str, Drawn] = {}
         self.alive: set[str] = set()
         self.taken = 0
@@ -63,6 +103,13 @@ class Seen:
         self.foreign = 0
         self.lock = threading.Lock()
         self._record = record
+
+    def _window(self, key: str, payload: EstimatePayload) -> None:
+        window = self.windows.get(key) if self.windows is not None else None
+        if window is None and self.windows is not None and len(self.windows) < WINDOW_KEYS:
+            window = self.windows[key] = EstimateWindow(tuple(payload.values))
+        if window is not None:
+            window.add(payload)
 
     def token(self, sample: zenoh.Sample) -> None:
         """A gateway's liveliness token appeared (PUT) or went (DELETE)."""
@@ -87,8 +134,9 @@ class Seen:
             live = base_of(key) in self.alive
             self.taken += 1
             self.foreign += not live
-            self.samples.append((received_s, key, payload))
             self.latest[key] = payload
+            if self.windows is not None and isinstance(payload, EstimatePayload):
+                self._window(key, payload)
             if self._record is not None:
                 line = {"received_s": received_s, "key": key, "live": live, "payload": payload}
                 self._record.write(msgspec.json.encode(line).decode() + "\n")
@@ -184,7 +232,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"railobs-gateway monitor: --record {args.record}: {error.strerror}", file=sys.stderr)
         return EXIT_BAD_INPUT
     try:
-        return _monitor(args, Seen(record))
+        return _monitor(args, Seen(record, window=args.plot is not None))
     finally:
         if record is not None:
             record.close()
@@ -231,42 +279,47 @@ def _monitor(args: argparse.Namespace, seen: Seen) -> int:
         print(f"monitor: {seen.taken} samples from {keys} keys, {seen.malformed} malformed "
               f"skipped, {seen.foreign} foreign (no liveliness token)",
               file=sys.stderr)  # fmt: skip
-        samples = list(seen.samples)
+        windows = {k: (w.names, w.ordered().copy()) for k, w in (seen.windows or {}).items()}
     if args.plot is not None:
-        plot(samples, args.plot)
+        plot(windows, args.plot)
     return 0
 
 
-def plot(samples: Sequence[tuple[float, str, Drawn]], path: Path) -> None:
+def plot(windows: Mapping[str, tuple[tuple[str, ...], np.ndarray]], path: Path) -> None:
+    """Each observer's window, a panel a family of estimates: solid where valid, in its
+    ±2 sigma band, and a bar along the panel's foot where not valid."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    series: dict[str, dict[str, list[tuple[float, float]]]] = {}
-    for _, key, payload in samples:
-        if not isinstance(payload, EstimatePayload):
-            continue
-        for name, value in payload.values.items():
-            if value is not None:
-                series.setdefault(key, {}).setdefault(name, []).append((payload.t_s, value))
-    panels = (
-        ("speeds, rad/s", "_radps"),
-        ("friction coefficient", "mu_"),
-        ("creep force, N", "creep_force_"),
-    )
-    figure, axes = plt.subplots(len(panels), 1, figsize=(10, 8), sharex=True)
-    for axis, (title, pattern) in zip(axes, panels, strict=True):
-        for key, by_name in series.items():
-            for name, points in by_name.items():
-                if pattern in name:
-                    t, v = zip(*points, strict=True)
-                    axis.plot(t, v, label=f"{observer_of(key)} {name}", linewidth=0.8)
-        axis.set_ylabel(title)
-        if axis.lines:
-            axis.legend(fontsize=6, loc="center left", bbox_to_anchor=(1.0, 0.5))
-    axes[-1].set_xlabel("gateway time, s")
-    figure.tight_layout()
+    panels: dict[str, list[tuple[str, str, Drawable]]] = {}
+    times: dict[str, np.ndarray] = {}
+    for key, (names, rows) in windows.items():
+        n = len(names)
+        times[key] = t = rows[:, 0]
+        for family, members in families_of(names):
+            for name in members:
+                k = names.index(name)
+                shown = drawable(t, rows[:, 1 + k], rows[:, 1 + n + k], rows[:, 1 + 2 * n + k] > 0)
+                panels.setdefault(family.title, []).append((key, name, shown))
+    figure, axes = plt.subplots(
+        max(len(panels), 1), 1, figsize=(10, 2.4 * max(len(panels), 1) + 0.6), sharex=True,
+        squeeze=False, constrained_layout=True,
+    )  # fmt: skip
+    figure.suptitle("what the monitor saw: solid where valid, ±2σ band; bars: not valid")
+    for axis, (title, series) in zip(axes[:, 0], panels.items(), strict=False):
+        for row, (key, name, shown) in enumerate(series):
+            t = times[key]
+            style = "--" if name.startswith(LOWER_BOUNDS) else "-"
+            (line,) = axis.plot(t, shown.line, style, label=f"{key} {name}", linewidth=0.8)
+            axis.fill_between(t, shown.low, shown.high, color=line.get_color(), alpha=0.2, lw=0)
+            bars = [(start, max(end - start, 1e-9)) for start, end in shown.not_valid]
+            axis.broken_barh(bars, (row * 0.025, 0.02), color=line.get_color(),
+                             transform=axis.get_xaxis_transform())  # fmt: skip
+        axis.set_title(title, fontsize=9, loc="left")
+        axis.legend(fontsize=6, loc="center left", bbox_to_anchor=(1.0, 0.5))
+    axes[-1, 0].set_xlabel("gateway time, s")
     path.parent.mkdir(parents=True, exist_ok=True)
     figure.savefig(path, dpi=110)
     plt.close(figure)

@@ -13,7 +13,8 @@ a stalled page costs the others and the Zenoh subscriber nothing.
 The WebSocket's messages (JSON):
 
 - ``hello``: ``window_s``, ``interval_s``, ``points_per_s`` (the most points an estimate
-  gets in any second of slots), ``window_points``;
+  gets in any second of slots), ``window_points``, and the ``families`` of estimates a plot
+  each (:mod:`railobs.families`) with the ``lower_bounds`` drawn dashed;
 - ``history``: on connecting, every gateway's windows (:meth:`Fleet.history`);
 - ``frame``: each slot, what changed (:meth:`Fleet.flush`), its ``slot`` number and
   ``browser_drops``.
@@ -33,6 +34,7 @@ from typing import Any
 import msgspec
 from aiohttp import WSMsgType, web
 
+from railobs.families import FAMILIES, LOWER_BOUNDS
 from railobs_gateway.dashboard.fleet import WINDOW_POINTS, Fleet
 
 BROWSER_QUEUE = 16
@@ -69,6 +71,11 @@ class Dashboard:
             "interval_s": self.interval_s,
             "points_per_s": math.ceil(round(1.0 / self.interval_s, 9)),
             "window_points": WINDOW_POINTS,
+            "families": [
+                {"title": f.title, "prefixes": f.prefixes, "suffixes": f.suffixes}
+                for f in FAMILIES
+            ],
+            "lower_bounds": LOWER_BOUNDS,
         }
 
     def app(self) -> web.Application:

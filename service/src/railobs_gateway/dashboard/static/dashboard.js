@@ -3,13 +3,6 @@
 // server's WebSocket (railobs_gateway/dashboard/server.py describes its messages).
 "use strict";
 (() => {
-  const GROUPS = [
-    { title: "wheel and roller speeds, rad/s", test: (n) => n.endsWith("_radps") },
-    { title: "speeds, m/s", test: (n) => n.endsWith("_mps") },
-    { title: "friction coefficient (dashed: utilised adhesion)",
-      test: (n) => n.startsWith("mu_") || n.startsWith("adhesion_") },
-    { title: "creep forces, N", test: (n) => n.startsWith("creep_force_") },
-  ];
   const COLOURS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b",
     "#e377c2", "#17becf"];
   const PLOT_HEIGHT_PX = 170;
@@ -169,8 +162,9 @@
     const table = element("table", { class: "estimates" });
     const cells = new Map();
     const colour = new Map();
-    for (const group of GROUPS) {
-      names.filter(group.test).forEach((n, k) => colour.set(n, COLOURS[k % COLOURS.length]));
+    const families = familiesOf(names);
+    for (const [, members] of families) {
+      members.forEach((n, k) => colour.set(n, COLOURS[k % COLOURS.length]));
     }
     table.append(element("caption", {}, `${name}: latest, ±2σ`));
     for (const estimate of names) {
@@ -189,14 +183,32 @@
     const plots = element("div", { class: "plots" });
     const view = { names, t: [], series: new Map(), plots: [], cells, windowS: 0 };
     for (const estimate of names) view.series.set(estimate, { v: [], lo: [], hi: [], bad: [] });
-    for (const group of GROUPS) {
-      const members = names.filter(group.test);
-      if (members.length) view.plots.push(newPlot(plots, group.title, members, colour, view));
+    for (const [title, members] of families) {
+      view.plots.push(newPlot(plots, title, members, colour, view));
     }
     box.append(element("h3", {}, name), plots, table);
     panel.section.append(box);
     panel.observers.set(name, view);
     return view;
+  }
+
+  // The families of estimates, a plot each, as the server defines them (railobs.families):
+  // every estimate in the first family that holds it, one no family holds in a plot of its own.
+  function familiesOf(names) {
+    const placed = new Set();
+    const drawn = [];
+    for (const family of stats.hello.families) {
+      const members = names.filter((n) => !placed.has(n) &&
+        (family.prefixes.some((p) => n.startsWith(p)) ||
+         family.suffixes.some((s) => n.endsWith(s))));
+      members.forEach((n) => placed.add(n));
+      if (members.length) drawn.push([family.title, members]);
+    }
+    return drawn.concat(names.filter((n) => !placed.has(n)).map((n) => [n, [n]]));
+  }
+
+  function isLowerBound(name) {
+    return stats.hello.lower_bounds.some((prefix) => name.startsWith(prefix));
   }
 
   function newPlot(parent, title, members, colour, view) {
@@ -206,7 +218,7 @@
       const stroke = colour.get(estimate);
       const base = series.length;
       series.push({ label: estimate, stroke, width: 1.5, spanGaps: false, points: { show: false },
-        dash: estimate.startsWith("adhesion_") ? [5, 4] : undefined });
+        dash: isLowerBound(estimate) ? [5, 4] : undefined });
       series.push({ label: `${estimate} -2σ`, stroke: "transparent", points: { show: false } });
       series.push({ label: `${estimate} +2σ`, stroke: "transparent", points: { show: false } });
       bands.push({ series: [base + 2, base + 1], fill: `${stroke}2e` });
