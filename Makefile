@@ -86,6 +86,7 @@ bench: $(STAMP)
 	$(BIN)/python bench/gateway_loop.py
 	$(BIN)/python bench/gateway_processes.py
 	$(BIN)/python bench/gateway_ingest.py
+	$(BIN)/python bench/dashboard.py
 
 ## soak: the default gateway, the rig and the terminal monitor as processes for SOAK_MINUTES
 ##       (default 10): overruns and CAN frames dropped as late over the whole run
