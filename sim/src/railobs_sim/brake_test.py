@@ -28,6 +28,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from railobs.arrays import FloatArray
+from railobs.evaluation import EstimateSeries
 from railobs.plants import Plant
 from railobs.plants.locomotive import GRAVITY_MPS2
 from railobs.runfile import Run
@@ -70,6 +71,8 @@ class BrakeRun:
     """The vehicle speed the control acted on (NaN where it was not valid)."""
     reference_std_mps: FloatArray
     """Its published standard deviation (NaN for a reference that publishes none)."""
+    estimates: EstimateSeries | None = None
+    """Every estimate the observer published, for the reference that is one."""
 
 
 def with_reference(scenario: Scenario, source: str) -> Scenario:
@@ -108,7 +111,19 @@ def as_json(results: dict[str, BrakeResult]) -> dict[str, dict[str, float | None
 
 def _run(scenario: Scenario) -> BrakeRun:
     run, reference = simulate_in_loop(scenario)
-    return BrakeRun(run, *_reference_series(reference, run))
+    estimates = None
+    if isinstance(reference, EstimatedReference) and reference.log:
+        log = reference.log
+        estimates = EstimateSeries(
+            reference.observer.estimate_names,
+            np.array([e.time_s for e in log]),
+            np.array([e.values for e in log]),
+            np.array([e.std for e in log]),
+            np.array([e.valid for e in log]),
+            np.array([e.health for e in log]),
+            np.array([e.nis for e in log]),
+        )
+    return BrakeRun(run, *_reference_series(reference, run), estimates=estimates)
 
 
 def _reference_series(reference: Reference, run: Run) -> tuple[FloatArray, FloatArray, FloatArray]:

@@ -211,10 +211,15 @@ def plot_brake_test(runs: Mapping[str, BrakeRun], path: Path, title: str) -> Non
         speed_ax, slip_ax, torque_ax, friction_ax = axes[:, column]
         speed_ax.set_title(source, fontsize=10)
         speed_ax.plot(t, run.reference_speed_mps * KMH_PER_MPS, "k", lw=1.2, label="vehicle")
-        speed_ax.plot(
-            braked.reference_time_s, braked.reference_speed_mps * KMH_PER_MPS, "C3--", lw=1,
-            label="reference (gaps: not valid)",
+        reference = drawable(
+            braked.reference_time_s, braked.reference_speed_mps * KMH_PER_MPS,
+            braked.reference_std_mps * KMH_PER_MPS, np.isfinite(braked.reference_speed_mps),
         )  # fmt: skip
+        speed_ax.plot(braked.reference_time_s, reference.line, "C3--", lw=1,
+                      label="reference, ±2σ (bar: not valid)")  # fmt: skip
+        speed_ax.fill_between(braked.reference_time_s, reference.low, reference.high,
+                              color="C3", alpha=0.2, lw=0)  # fmt: skip
+        mark_not_valid(speed_ax, reference.not_valid, 0, "C3")
         slip = run.wheel_speed_mps - run.reference_speed_mps[:, None]
         for c, contact in enumerate(run.contact_names):
             slip_ax.plot(t, slip[:, c] * KMH_PER_MPS, lw=0.8, label=contact)

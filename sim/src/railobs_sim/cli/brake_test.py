@@ -2,6 +2,9 @@
 
     railobs brake-test SCENARIO [--json] [--plot FILE.png]
 
+``--plot`` draws the three stops side by side, and beside it (``FILE-estimates.png``) every
+estimate the observer published in the stop on ``estimates``, as ``railobs eval --plot``.
+
 It prints, per reference, the stopping distance, the adhesion utilisation, the stopping
 distance's extension against the truth's, the longest wheel lock, and how often the
 reference speed was valid and its largest error (:mod:`railobs_sim.brake_test`).
@@ -11,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 from railobs_sim.brake_test import as_json, brake_test
@@ -39,7 +43,13 @@ def run(args: argparse.Namespace) -> int:
             )
             print(f"{key:36s}{cells}")
     if args.plot is not None:
-        from railobs_sim.plot import plot_brake_test
+        from railobs_sim.plot import plot_brake_test, plot_estimates
 
         plot_brake_test(runs, args.plot, scenario.name)
+        estimated = runs["estimates"]
+        if estimated.estimates is not None:
+            every = args.plot.with_name(f"{args.plot.stem}-estimates{args.plot.suffix}")
+            plot_estimates(estimated.run, estimated.estimates, every)
+            print(f"railobs brake-test: {args.plot}, and every estimate of the stop on "
+                  f"estimates in {every}", file=sys.stderr)  # fmt: skip
     return 0
