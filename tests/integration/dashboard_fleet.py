@@ -18,8 +18,9 @@ Run inside a network namespace whose only interface is loopback (``udp_pair.py``
 - a foreign peer putting well-formed estimates under a base with no liveliness token.
 
 Then the rig is killed (its inputs must show stale) and the first gateway too (its panel
-must show it gone, the second's stay live). Every step waits on what the page shows; the
-timeouts guard against a hang only.
+must show it gone, the second's stay live); the gateway is started again (its panel must come
+back live by itself), and so is the dashboard server (the page must reconnect by itself).
+Every step waits on what the page shows; the timeouts guard against a hang only.
 """
 
 from __future__ import annotations
@@ -46,6 +47,7 @@ ROUTER = "tcp/127.0.0.1:17520"
 GROUP = "239.74.163.2"
 BASES = ("railobs/rig/gear1", "railobs/rig/gear2")
 GHOST = "railobs/ghost/gear9"
+DASHBOARD_PORT = 8050
 BIN = Path(sys.executable).parent
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_FLAGS = [
@@ -109,6 +111,23 @@ def forge(stop: threading.Event) -> None:
             session.put(f"{GHOST}/est/ekf-mu", encode(sample.payload()))
 
 
+def start_gateway(config: Path) -> subprocess.Popen[str]:
+    return subprocess.Popen(
+        [str(BIN / "railobs-gateway"), "--config", str(config), "--log-json"],
+        stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+
+
+def start_dashboard() -> tuple[subprocess.Popen[str], str]:
+    """The dashboard on ``DASHBOARD_PORT`` (a restarted one takes it again), and its URL."""
+    dashboard = subprocess.Popen(
+        [str(BIN / "railobs-gateway"), "dashboard", "--mode", "client", "--connect", ROUTER,
+         "--port", str(DASHBOARD_PORT)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    assert dashboard.stdout is not None
+    return dashboard, dashboard.stdout.readline().split()[1]
+
+
 def state_of(page: Any, base: str) -> str | None:
     return page.evaluate(  # type: ignore[no-any-return]
         '([b]) => document.querySelector(`section[data-key="${b}"]`)?.dataset.state ?? null',
@@ -132,17 +151,11 @@ def main(out: str, screenshot: str) -> None:
     with zenoh.open(router_config) as router:
         router.declare_subscriber("railobs/**", heard.take)
         buses = (f'interface = "udp_multicast"\nchannel = "{GROUP}"', 'interface = "virtual"')
-        for unit, bus in zip(("gear1", "gear2"), buses, strict=True):
-            processes[unit] = subprocess.Popen(
-                [str(BIN / "railobs-gateway"), "--config", str(gateway_config(folder, unit, bus)),
-                 "--log-json"], stderr=subprocess.PIPE, text=True,
-            )  # fmt: skip
-        processes["dashboard"] = subprocess.Popen(
-            [str(BIN / "railobs-gateway"), "dashboard", "--mode", "client", "--connect", ROUTER,
-             "--port", "0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        )  # fmt: skip
-        assert processes["dashboard"].stdout is not None
-        url = processes["dashboard"].stdout.readline().split()[1]
+        configs = [
+            gateway_config(folder, u, b) for u, b in zip(("gear1", "gear2"), buses, strict=True)
+        ]
+        processes["gear1"], processes["gear2"] = map(start_gateway, configs)
+        processes["dashboard"], url = start_dashboard()
         report["url"] = url
         assert until(lambda: all(heard.samples[b] for b in BASES), START_S), "no estimates"
         forger = threading.Thread(target=forge, args=(stop_forging,), daemon=True)
@@ -181,11 +194,31 @@ def main(out: str, screenshot: str) -> None:
             report["gone_after_gateway_killed"] = until(
                 lambda: state_of(page, BASES[0]) == "gone", START_S
             )
+            report["updates"] = page.evaluate("window.updates")
+            with heard.lock:  # before its restart publishes its seqs again
+                report["heard"] = dict(heard.samples[BASES[0]])
+            processes["gear1 killed"] = processes.pop("gear1")
+            processes["gear1"] = start_gateway(configs[0])
+            report["live_after_gateway_restarted"] = until(
+                lambda: state_of(page, BASES[0]) == "live", START_S
+            )
+            processes["dashboard"].send_signal(signal.SIGTERM)
+            processes["dashboard"].wait(timeout=60)
+            report["page_saw_server_go"] = until(
+                lambda: not page.evaluate("window.railobsDashboard.connected"), START_S
+            )
+            processes["dashboard restarted"], _ = start_dashboard()
+            report["page_reconnected"] = until(
+                lambda: (
+                    page.evaluate("window.railobsDashboard.connected")
+                    and all(state_of(page, b) == "live" for b in BASES)
+                ),
+                START_S,
+            )
             report["other_still_live"] = state_of(page, BASES[1]) == "live"
             report["stale_without_rig"] = page.get_attribute(
                 f'section[data-key="{BASES[1]}"] .stale', "data-stale"
             )
-            report["updates"] = page.evaluate("window.updates")
             report["page"] = page.evaluate("window.railobsDashboard")
             report["page_errors"] = errors
             browser.close()
@@ -197,8 +230,6 @@ def main(out: str, screenshot: str) -> None:
             _, said = process.communicate(timeout=60)
             report[f"{name}_exit"] = process.returncode
             report[f"{name}_stderr"] = said[-4000:]
-    with heard.lock:
-        report["heard"] = {seq: sample for seq, sample in heard.samples[BASES[0]].items()}
     Path(out).write_text(json.dumps(report), encoding="utf-8")
 
 

@@ -47,9 +47,9 @@ def fleet(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
 
 
 def test_every_process_ends_as_it_should_and_the_page_raises_nothing(fleet: dict) -> None:  # type: ignore[type-arg]
-    assert fleet["dashboard_exit"] == 0, fleet["dashboard_stderr"]
-    assert fleet["gear2_exit"] == 0, fleet["gear2_stderr"]
-    assert fleet["gear1_exit"] == -9  # killed by the test
+    for process in ("dashboard", "dashboard restarted", "gear1", "gear2"):
+        assert fleet[f"{process}_exit"] == 0, fleet[f"{process}_stderr"]
+    assert fleet["gear1 killed_exit"] == -9  # killed by the test
     assert fleet["page_errors"] == []
     assert fleet["rig_running_at_screenshot"]
     assert fleet["screenshot"].stat().st_size > 20_000
@@ -98,3 +98,11 @@ def test_a_killed_rig_shows_as_stale_inputs_and_a_killed_gateway_as_gone(fleet: 
     assert fleet["gone_after_gateway_killed"]
     assert fleet["other_still_live"]
     assert "RigRoller" in fleet["stale_without_rig"].split(",")  # the gateway with no rig
+
+
+def test_a_gateway_that_comes_back_and_a_restarted_server_reconnect_by_themselves(
+    fleet: dict,  # type: ignore[type-arg]
+) -> None:
+    assert fleet["live_after_gateway_restarted"]
+    assert fleet["page_saw_server_go"]
+    assert fleet["page_reconnected"]
