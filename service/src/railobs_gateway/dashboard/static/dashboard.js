@@ -228,7 +228,8 @@
     const options = {
       title, width: stats.hello ? stats.hello.window_points : 600, height: PLOT_HEIGHT_PX,
       legend: { show: false }, scales: { x: { time: false } }, series, bands,
-      axes: [{ label: "gateway time, s", size: 34 }, { size: 56 }],
+      axes: [{ label: "gateway time, s", size: 34 },
+        { size: 64, values: (u, ticks) => ticks.map((v) => String(+v.toPrecision(3))) }],
       hooks: { draw: [(u) => stripes(u, members, colour, view)] },
     };
     return { members, plot: new uPlot(options, [[]], holder) };
