@@ -13,10 +13,12 @@ import shutil
 import subprocess
 import sys
 import threading
+import urllib.request
 from collections.abc import Iterator
 from pathlib import Path
 
 import zenoh
+from waiting import until
 
 from railobs_gateway.config import GatewayConfig
 from railobs_gateway.zenoh_session import session_config
@@ -129,6 +131,47 @@ def test_only_the_certified_watcher_in_the_acl_receives_and_nobody_may_publish(
     assert "Traceback" not in said
     assert (tmp_path / "nocert.jsonl").read_text() == ""
     assert len(forged) > 10  # the forger linked and put, and the gateway dropped every put
+
+
+def _dashboard(folder: Path, who: str, endpoint: str) -> tuple[subprocess.Popen[str], str]:
+    """A dashboard with ``who``'s certificate, and the address it serves."""
+    dashboard = subprocess.Popen(
+        [str(BIN / "railobs-gateway"), "dashboard", "--mode", "client", "--connect", endpoint,
+         "--zenoh-config", f"{who}-zenoh.json5", "--port", "0", "--duration", "60"],
+        cwd=folder, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    assert dashboard.stdout is not None
+    return dashboard, dashboard.stdout.readline().split()[1]
+
+
+def _state(url: str) -> dict:  # type: ignore[type-arg]
+    with urllib.request.urlopen(f"{url}state.json", timeout=10) as answer:
+        return json.loads(answer.read())  # type: ignore[no-any-return]
+
+
+def test_the_dashboard_sees_the_gateway_with_the_monitors_certificate_and_not_with_another(
+    tmp_path: Path,
+) -> None:
+    endpoint = _example(tmp_path)
+    with _gateway(tmp_path):
+        (watcher, watcher_url), (intruder, intruder_url) = (
+            _dashboard(tmp_path, who, endpoint) for who in ("monitor", "intruder")
+        )
+        try:
+            base = "railobs/rig/gear1"
+            seen = until(
+                lambda: _state(watcher_url)["gateways"].get(base, {}).get("samples", 0) > 10
+            )
+            watched = _state(watcher_url)["gateways"][base]
+            intruded = _state(intruder_url)  # as long after its start as the watcher's
+        finally:
+            for dashboard in (watcher, intruder):
+                dashboard.terminate()
+                dashboard.communicate(timeout=60)
+    assert seen and watched["state"] == "live"
+    assert watched["observers"][DEFAULT_OBSERVER]["points"]
+    assert intruded["gateways"] == {} and intruded["taken"] == 0
+    assert watcher.returncode == 0 and intruder.returncode == 0
 
 
 def _usrpwd(folder: Path, user: str, password: str, *, dictionary: bool = False) -> str:
