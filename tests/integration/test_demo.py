@@ -7,20 +7,15 @@ import json
 import re
 import subprocess
 import sys
-import urllib.request
 from pathlib import Path
 
+from dashboard_state import dashboard_state
 from waiting import until
 
 from railobs_sim.scenario import resolve
 
 ROOT = Path(__file__).resolve().parents[2]
 SIMULATED_S = 4.0
-
-
-def _state(url: str) -> dict:  # type: ignore[type-arg]
-    with urllib.request.urlopen(f"{url}state.json", timeout=10) as answer:
-        return json.loads(answer.read())  # type: ignore[no-any-return]
 
 
 def test_the_demo_serves_its_dashboard_while_the_rig_runs_and_draws_what_it_saw(
@@ -44,7 +39,10 @@ def test_the_demo_serves_its_dashboard_while_the_rig_runs_and_draws_what_it_saw(
     assert address, (first, demo.stderr.read() if demo.poll() is not None else "")
     url = address.group(1)
     served = until(
-        lambda: _state(url)["gateways"].get("railobs/rig/gear1", {}).get("state") == "live", 120
+        lambda: (
+            dashboard_state(url)["gateways"].get("railobs/rig/gear1", {}).get("state") == "live"
+        ),
+        120,
     )
     stdout, stderr = demo.communicate(timeout=300)
     assert demo.returncode == 0, stderr

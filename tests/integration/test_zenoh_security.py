@@ -13,11 +13,11 @@ import shutil
 import subprocess
 import sys
 import threading
-import urllib.request
 from collections.abc import Iterator
 from pathlib import Path
 
 import zenoh
+from dashboard_state import dashboard_state
 from waiting import until
 
 from railobs_gateway.config import GatewayConfig
@@ -144,11 +144,6 @@ def _dashboard(folder: Path, who: str, endpoint: str) -> tuple[subprocess.Popen[
     return dashboard, dashboard.stdout.readline().split()[1]
 
 
-def _state(url: str) -> dict:  # type: ignore[type-arg]
-    with urllib.request.urlopen(f"{url}state.json", timeout=10) as answer:
-        return json.loads(answer.read())  # type: ignore[no-any-return]
-
-
 def test_the_dashboard_sees_the_gateway_with_the_monitors_certificate_and_not_with_another(
     tmp_path: Path,
 ) -> None:
@@ -160,10 +155,12 @@ def test_the_dashboard_sees_the_gateway_with_the_monitors_certificate_and_not_wi
         try:
             base = "railobs/rig/gear1"
             seen = until(
-                lambda: _state(watcher_url)["gateways"].get(base, {}).get("samples", 0) > 10
+                lambda: (
+                    dashboard_state(watcher_url)["gateways"].get(base, {}).get("samples", 0) > 10
+                )
             )
-            watched = _state(watcher_url)["gateways"][base]
-            intruded = _state(intruder_url)  # as long after its start as the watcher's
+            watched = dashboard_state(watcher_url)["gateways"][base]
+            intruded = dashboard_state(intruder_url)  # as long after its start as the watcher's
         finally:
             for dashboard in (watcher, intruder):
                 dashboard.terminate()

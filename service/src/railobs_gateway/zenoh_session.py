@@ -8,12 +8,17 @@ from __future__ import annotations
 
 import json
 import re
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import zenoh
 
-from railobs.config import read_text_file
+from railobs.config import ConfigError, read_text_file
+
+LOCAL_PEER = "tcp/127.0.0.1:7447"
+"""Where a watcher connects unless told: a gateway's default listening endpoint."""
+TOKEN_QUERY_S = 2.0
+"""How long a watcher waits at start for the liveliness tokens alive now."""
 
 
 def session_config(
@@ -47,3 +52,43 @@ def session_config(
 def zenoh_reason(error: zenoh.ZError) -> str:
     """Zenoh's message without the Rust source location it ends with."""
     return re.sub(r" at \S+\.rs:\d+\.?$", "", str(error))
+
+
+class SessionRefusedError(Exception):
+    """A watcher's session that would not open; the message is the line to print."""
+
+
+def open_watcher(
+    mode: str, connect: Sequence[str] | None, config_file: Path | None
+) -> zenoh.Session:
+    """The session of a program that watches gateways (the monitor, the dashboard): ``mode``,
+    connecting to ``connect`` (:data:`LOCAL_PEER` when none), over ``config_file``'s settings
+    (TLS, access control). Raises :class:`SessionRefusedError`."""
+    endpoints = list(connect or [LOCAL_PEER])
+    file = None if config_file is None else str(config_file)
+    try:
+        return zenoh.open(session_config(mode, [], endpoints, False, file))
+    except ConfigError as error:
+        raise SessionRefusedError(f"--zenoh-config {error}") from None
+    except zenoh.ZError as error:
+        raise SessionRefusedError(
+            f"cannot open a {mode} Zenoh session connecting to {', '.join(endpoints)}: "
+            f"{zenoh_reason(error)}"
+        ) from None
+
+
+def follow_gateways(
+    session: zenoh.Session, key: str, on_token: Callable[[str, bool], None]
+) -> zenoh.Subscriber[None]:
+    """Call ``on_token(base, alive)`` for each gateway's liveliness token under ``key`` that
+    is alive now (asked first, so that a gateway's first samples cannot beat the subscriber's
+    history and look foreign), then as each appears or goes; the subscriber, to undeclare."""
+    subscriber = session.liveliness().declare_subscriber(
+        key,
+        lambda sample: on_token(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT),
+        history=True,
+    )
+    for reply in session.liveliness().get(key, timeout=TOKEN_QUERY_S):
+        if reply.ok is not None:
+            on_token(str(reply.ok.key_expr), True)
+    return subscriber

@@ -24,12 +24,10 @@ from pathlib import Path
 
 import zenoh
 
-from railobs.config import ConfigError, positive_seconds
+from railobs.config import positive_seconds
 from railobs.exit_status import EXIT_BAD_INPUT
-from railobs_gateway.zenoh_session import session_config, zenoh_reason
+from railobs_gateway.zenoh_session import SessionRefusedError, follow_gateways, open_watcher
 
-TOKEN_QUERY_S = 2.0
-"""How long it waits at start for the liveliness tokens alive now."""
 NEEDS = "the dashboard needs aiohttp: pip install 'railobs-gateway[dashboard]'"
 
 
@@ -54,16 +52,10 @@ def run(args: argparse.Namespace) -> int:
     except ImportError:
         print(f"railobs-gateway dashboard: {NEEDS}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    connect = args.connect or ["tcp/127.0.0.1:7447"]
-    zenoh_file = None if args.zenoh_config is None else str(args.zenoh_config)
     try:
-        session = zenoh.open(session_config(args.mode, [], connect, False, zenoh_file))
-    except ConfigError as error:
-        print(f"railobs-gateway dashboard: --zenoh-config {error}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except zenoh.ZError as error:
-        print(f"railobs-gateway dashboard: cannot open a {args.mode} Zenoh session connecting "
-              f"to {', '.join(connect)}: {zenoh_reason(error)}", file=sys.stderr)  # fmt: skip
+        session = open_watcher(args.mode, args.connect, args.zenoh_config)
+    except SessionRefusedError as refused:
+        print(f"railobs-gateway dashboard: {refused}", file=sys.stderr)
         return EXIT_BAD_INPUT
     with session:
         return asyncio.run(_serve(args, session))
@@ -76,16 +68,7 @@ async def _serve(args: argparse.Namespace, session: zenoh.Session) -> int:
 
     dashboard = Dashboard(args.window_s)
     fleet = dashboard.fleet
-    liveliness = session.liveliness()
-    tokens = liveliness.declare_subscriber(
-        args.key,
-        lambda s: fleet.token(str(s.key_expr), s.kind == zenoh.SampleKind.PUT),
-        history=True,
-    )
-    # The tokens alive now, before the first sample, which could otherwise look foreign.
-    for reply in liveliness.get(args.key, timeout=TOKEN_QUERY_S):
-        if reply.ok is not None:
-            fleet.token(str(reply.ok.key_expr), True)
+    tokens = follow_gateways(session, args.key, fleet.token)
     subscriber = session.declare_subscriber(
         args.key, lambda s: fleet.take(str(s.key_expr), s.payload.to_bytes(), time.monotonic())
     )

@@ -37,17 +37,15 @@ import msgspec
 import numpy as np
 import zenoh
 
-from railobs.config import ConfigError, positive_seconds
+from railobs.config import positive_seconds
 from railobs.exit_status import EXIT_BAD_INPUT
 from railobs.families import LOWER_BOUNDS, Drawable, drawable, families_of
 from railobs.stopping import stop_on_signals
 from railobs_gateway.keys import base_of, is_estimate, is_status, status_key
 from railobs_gateway.payload import EstimatePayload, PayloadError, StatusPayload, decode
-from railobs_gateway.zenoh_session import session_config, zenoh_reason
+from railobs_gateway.zenoh_session import SessionRefusedError, follow_gateways, open_watcher
 
 REFRESH_S = 0.5
-TOKEN_QUERY_S = 2.0
-"""How long the monitor waits at start for the liveliness tokens alive now."""
 Drawn = EstimatePayload | StatusPayload
 """The payloads the view and the plot draw."""
 WINDOW_SAMPLES = 20_000
@@ -111,13 +109,13 @@ class Seen:
         if window is not None:
             window.add(payload)
 
-    def token(self, sample: zenoh.Sample) -> None:
-        """A gateway's liveliness token appeared (PUT) or went (DELETE)."""
+    def token(self, base: str, alive: bool) -> None:
+        """A gateway's liveliness token appeared (``alive``) or went."""
         with self.lock:
-            if sample.kind == zenoh.SampleKind.PUT:
-                self.alive.add(str(sample.key_expr))
+            if alive:
+                self.alive.add(base)
             else:
-                self.alive.discard(str(sample.key_expr))
+                self.alive.discard(base)
 
     def take(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)
@@ -239,27 +237,16 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _monitor(args: argparse.Namespace, seen: Seen) -> int:
-    connect = args.connect or ["tcp/127.0.0.1:7447"]
     stop = threading.Event()
     stop_on_signals(stop, "railobs-gateway monitor")
     interactive = sys.stdout.isatty()
-    zenoh_file = None if args.zenoh_config is None else str(args.zenoh_config)
     try:
-        session = zenoh.open(session_config(args.mode, [], connect, False, zenoh_file))
-    except ConfigError as error:
-        print(f"railobs-gateway monitor: --zenoh-config {error}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except zenoh.ZError as error:
-        print(f"railobs-gateway monitor: cannot open a {args.mode} Zenoh session connecting to "
-              f"{', '.join(connect)}: {zenoh_reason(error)}", file=sys.stderr)  # fmt: skip
+        session = open_watcher(args.mode, args.connect, args.zenoh_config)
+    except SessionRefusedError as refused:
+        print(f"railobs-gateway monitor: {refused}", file=sys.stderr)
         return EXIT_BAD_INPUT
     with session:
-        tokens = session.liveliness().declare_subscriber(args.key, seen.token, history=True)
-        # The tokens alive now, before the first sample: the subscriber's history comes
-        # asynchronously, and a gateway's first samples could beat it and look foreign.
-        for reply in session.liveliness().get(args.key, timeout=TOKEN_QUERY_S):
-            if reply.ok is not None:
-                seen.token(reply.ok)
+        tokens = follow_gateways(session, args.key, seen.token)
         subscriber = session.declare_subscriber(args.key, seen.take)
         started = time.monotonic()
         while not stop.wait(REFRESH_S if interactive else 1.0):

@@ -72,8 +72,7 @@ class Dashboard:
             "points_per_s": math.ceil(round(1.0 / self.interval_s, 9)),
             "window_points": WINDOW_POINTS,
             "families": [
-                {"title": f.title, "prefixes": f.prefixes, "suffixes": f.suffixes}
-                for f in FAMILIES
+                {"title": f.title, "prefixes": f.prefixes, "suffixes": f.suffixes} for f in FAMILIES
             ],
             "lower_bounds": LOWER_BOUNDS,
         }
