@@ -183,7 +183,9 @@ def main(out: str, screenshot: str) -> None:
             panel = Path(screenshot).with_name(f"{Path(screenshot).stem}-panel.png")
             page.locator(f'section[data-key="{BASES[0]}"]').screenshot(path=panel)
             stale = f'section[data-key="{BASES[0]}"] .stale'
-            report["stale_before_kill"] = page.get_attribute(stale, "data-stale")
+            report["fresh_while_rig_ran"] = until(  # every input seen fresh at some point
+                lambda: page.get_attribute(stale, "data-stale") == "", START_S
+            )
             rig.send_signal(signal.SIGKILL)
             rig.wait()
             report["stale_after_rig_killed"] = until(

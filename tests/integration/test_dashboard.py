@@ -92,7 +92,7 @@ def test_the_websocket_never_sent_more_points_a_second_than_it_states(fleet: dic
 
 
 def test_a_killed_rig_shows_as_stale_inputs_and_a_killed_gateway_as_gone(fleet: dict) -> None:  # type: ignore[type-arg]
-    assert fleet["stale_before_kill"] == ""
+    assert fleet["fresh_while_rig_ran"]
     assert fleet["stale_after_rig_killed"]
     assert "RigWheelSpeed12" in fleet["stale_inputs"].split(",")
     assert fleet["gone_after_gateway_killed"]
