@@ -292,7 +292,7 @@ def test_the_gateway_refuses_a_bus_it_cannot_send_its_own_frames_on(
         pytest.raises(ConfigError) as caught,
     ):
         Gateway(config, bus)
-    assert caught.value.key in ("dbc", "plants") and words in caught.value.message
+    assert caught.value.key.split(".")[0] in ("dbc", "plants") and words in caught.value.message
 
 
 def test_cantools_decodes_the_vehicle_bus_into_the_values_we_read() -> None:

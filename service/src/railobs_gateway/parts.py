@@ -8,6 +8,7 @@ and gives the observers the wheel radii kept in ``calibration.file``.
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -18,6 +19,7 @@ from railobs.arrays import IndexArray
 from railobs.canbus.busload import DEFAULT_BITRATE_BPS, LOAD_BUDGET
 from railobs.canbus.channels import ChannelMap
 from railobs.canbus.codec import EstimateEncoder, FrameDecoder, FrameEncoder
+from railobs.canbus.gateway_bus import COMMAND_FRAME, check_gateway_bus
 from railobs.canbus.mapping import (
     STATUS_FRAMES_SENT,
     BusMapping,
@@ -34,11 +36,13 @@ from railobs_gateway.input_health import InputHealth
 from railobs_gateway.observer_bank import ObserverBank
 from railobs_gateway.plausibility import SpeedPlausibility
 from railobs_gateway.radius_file import load_radii
-from railobs_gateway.receiver import COMMAND_FRAME, SecondSenders
+from railobs_gateway.receiver import SecondSenders
 from railobs_gateway.schedule import OutputSchedule
 from railobs_gateway.secoc import SecOcGuard, read_key_file
-from railobs_gateway.status_codec import StatusCodec, checked_plant_map
+from railobs_gateway.status_codec import StatusCodec
 from railobs_gateway.store import LatestValues
+
+log = logging.getLogger(__name__)
 
 COMMAND_SIGNALS = {
     (COMMAND_FRAME, "Reset"): "command.reset",
@@ -138,7 +142,11 @@ def build_parts(config: GatewayConfig, mapping: BusMapping | None = None) -> Par
         overrides_source="gateway config",
         overrides_prefix="plant.params",
     )
-    channel_map = checked_plant_map(mapping, plant.name)
+    channel_map, warnings = check_gateway_bus(
+        mapping, plant.name, [entry.name for entry in config.observers]
+    )
+    for warning in warnings:
+        log.warning("railobs-gateway: %s: %s", mapping.source, warning)
     _check_bus_load(mapping, plant.name, config.bus.bitrate or DEFAULT_BITRATE_BPS)
     channels = sorted(set(channel_map.inputs.values()))
     store = LatestValues(channels)

@@ -17,11 +17,11 @@ from can.interfaces.udp_multicast import UdpMulticastBus
 from can.typechecking import CanFilter
 
 from railobs.canbus.codec import FrameDecoder, Reading, Reject
+from railobs.canbus.gateway_bus import COMMAND_FRAME
 from railobs.canbus.ingest import ingest
 from railobs_gateway.counters import COMMAND, IGNORED, USED
 from railobs_gateway.kernel_drops import DropCountingReader
 
-COMMAND_FRAME = "GwCommand"
 RECEIVE_TIMEOUT_S = 0.05
 FOREIGN_SENDER_REASON = "foreign-sender"
 BUS_ERROR = "bus-error"

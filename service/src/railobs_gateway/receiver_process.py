@@ -440,14 +440,14 @@ def _child_main(spec: _ChildSpec, stop: Any, ready: Any, commands: Connection) -
     """The receiver process: open the bus, receive until ``stop`` (or the gateway is gone)."""
     import threading
 
+    from railobs.canbus.gateway_bus import check_gateway_bus
     from railobs.exit_status import EXIT_BAD_INPUT
     from railobs_gateway.bus import OPEN_ERRORS, cannot_open, open_bus
     from railobs_gateway.parts import bus_mapping, receive_decoder
-    from railobs_gateway.status_codec import checked_plant_map
 
     config = spec.config
     mapping = bus_mapping(config)
-    decoder = receive_decoder(mapping.database, checked_plant_map(mapping, config.plant.name))
+    decoder = receive_decoder(mapping.database, check_gateway_bus(mapping, config.plant.name)[0])
     shared = SharedInputs.attach(spec.memory, spec.layout)
     shared.index = {name: k for k, name in enumerate(spec.channels)}
     done = threading.Event()

@@ -150,8 +150,10 @@ class RigEmulator:
             pages = [self._page(message, page, channel_map) for page in pages_of(message)]
             if not any(channel for _, channels in pages for channel in channels):
                 continue
-            cycle_s = cycle_time_s(database, name)
-            assert cycle_s is not None, f"{name} has no cycle time"
+            # An event frame (no cycle time; the mapping gives it a timeout): twice a timeout.
+            cycle_s = cycle_time_s(database, name) or channel_map.timeouts_s[name] / (
+                2 * len(pages)
+            )
             self._cycles_s[name] = cycle_s
             for k, (page, channels) in enumerate(pages):
                 signals = page.signals

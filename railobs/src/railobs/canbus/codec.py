@@ -317,6 +317,29 @@ def _is_code(layout: FrameLayout, signal: str, value: float) -> bool:
     return codes is not None and layout.raw(signal, value) in codes
 
 
+def spare_signals(message: Message, channel_map: ChannelMap) -> list[Signal]:
+    """The signals of an output frame that are neither an estimate slot (a signal with its
+    ``Valid`` sibling), such a sibling, nor the protection's."""
+    names = {s.name for s in message.signals}
+    slots = {n for n in names if f"{n}{VALID_SUFFIX}" in names}
+    taken = (
+        slots
+        | {f"{n}{VALID_SUFFIX}" for n in slots}
+        | set(channel_map.protection(message.name).signals)
+    )
+    return [s for s in message.signals if s.name not in taken]
+
+
+def default_value(signal: Signal) -> float:
+    """What a spare signal carries: its DBC initial value (``GenSigStartValue``), else 0
+    where its range holds 0, else its minimum."""
+    if signal.raw_initial is not None:
+        return float(signal.raw_initial) * float(signal.scale) + float(signal.offset)
+    low = signal.minimum if signal.minimum is not None else 0.0
+    high = signal.maximum if signal.maximum is not None else 0.0
+    return 0.0 if low <= 0.0 <= high else float(low)
+
+
 @dataclass(frozen=True)
 class _TxFrame:
     name: str
@@ -326,6 +349,8 @@ class _TxFrame:
     ranges: tuple[tuple[float, float], ...]
     conversions: tuple[Conversion, ...]
     """Each signal's channel value to the signal's (the mapping's, inverted)."""
+    defaults: Mapping[str, float]
+    """What each spare signal carries (:func:`spare_signals`)."""
 
 
 @dataclass(frozen=True)
@@ -359,7 +384,8 @@ class EstimateEncoder:
     """An observer's estimates and their standard deviations to the gateway's output frames.
 
     A value the observer flags invalid, a non-finite value or one outside its
-    signal's range goes out as 0 with its valid flag cleared. A standard
+    signal's range goes out as 0 with its valid flag cleared; a spare signal (no estimate
+    slot) as its DBC initial value. A standard
     deviation goes out as it is up to its signal's last code but one, as that
     code ("this or more") beyond it, and as the top code (``NotObservable``)
     when it is infinite or the plant has no such estimate.
@@ -383,6 +409,9 @@ class EstimateEncoder:
                     conversions=tuple(
                         channel_map.conversion((frame_name, s.name)) for s in flagged
                     ),
+                    defaults={
+                        s.name: default_value(s) for s in spare_signals(message, channel_map)
+                    },
                 )
             )
         self._std_frames = []
@@ -447,7 +476,7 @@ class EstimateEncoder:
         for frame in self._frames:
             if only is not None and frame.name not in only:
                 continue
-            payload: dict[str, float] = {}
+            payload: dict[str, float] = dict(frame.defaults)
             for signal, position, (low, high), conversion in zip(
                 frame.signals, frame.positions, frame.ranges, frame.conversions, strict=True
             ):

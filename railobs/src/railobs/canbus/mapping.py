@@ -130,6 +130,14 @@ def load_mapping(path: Path | None = None, dbc: Path | None = None) -> BusMappin
     used = {f for m in plants.values() for f in _frames_of(m)}
     protections = _protections(document.get("frames", {}), database, used, source)
     timeouts = _timeouts(document.get("frames", {}), database, source)
+    for plant, channel_map in plants.items():
+        for (frame, _), channel in channel_map.inputs.items():
+            if not timeouts[frame]:
+                raise ConfigError(
+                    source, f"plants.{plant}.inputs.{channel}", f"{frame} has no cycle time "
+                    f"(GenMsgCycleTime) and no [frames.{frame}] timeout_ms: the gateway times "
+                    "an input's channels out by it, and the rig sends it by it",
+                )  # fmt: skip
     plants = {
         name: replace(
             m,
@@ -246,11 +254,10 @@ def _protection(message: Any, entry: object, key: str, source: str) -> Protectio
         raise ConfigError(source, f"{key}.counter", f"{counter.name} has {counter.length} bits; "
                           "the counter counts modulo 16 in 4")  # fmt: skip
     if profile == "railobs":
-        at = (8 * (message.length - 1), 8)
-        if (checksum.start, checksum.length) != at:
+        if occupied_bits(checksum) != byte_bits(message.length - 1):
             raise ConfigError(source, f"{key}.checksum", f"{checksum.name} must be the last byte")
         return Protection("railobs", counter.name, checksum.name)
-    if (checksum.start, checksum.length) != (0, 8) or (counter.start, counter.length) != (8, 4):
+    if occupied_bits(checksum) != byte_bits(0) or occupied_bits(counter) != set(range(8, 12)):
         raise ConfigError(source, key, "profile2 puts its CRC in byte 0 and its counter in the "
                           "low nibble of byte 1 (bits 0-7 and 8-11)")  # fmt: skip
     data_ids = entry.get("data_ids")
@@ -262,6 +269,23 @@ def _protection(message: Any, entry: object, key: str, source: str) -> Protectio
     ):  # fmt: skip
         raise ConfigError(source, f"{key}.data_ids", f"profile2 needs {DATA_IDS} data ids, 0-255")
     return Protection("profile2", counter.name, checksum.name, tuple(data_ids))
+
+
+def occupied_bits(signal: Any) -> set[int]:
+    """The bits a signal occupies, numbered ``8 * byte + bit`` (bit 0 the byte's least
+    significant), whichever its byte order. A big-endian (Motorola, ``@0``) signal's start is
+    its most significant bit; it runs down its byte, then on from bit 7 of the next."""
+    if signal.byte_order == "little_endian":
+        return set(range(signal.start, signal.start + signal.length))
+    bits, bit = set(), signal.start
+    for _ in range(signal.length):
+        bits.add(bit)
+        bit = bit + 15 if bit % 8 == 0 else bit - 1
+    return bits
+
+
+def byte_bits(index: int) -> set[int]:
+    return set(range(8 * index, 8 * index + 8))
 
 
 def _channel_map(
@@ -418,25 +442,30 @@ def plant_bus_load(mapping: BusMapping, plant: str, bitrate_bps: float) -> float
 
 
 def resolved_table(mapping: BusMapping) -> list[str]:
-    """The mapping as ``check-mapping`` prints it: per plant, each channel's frame (id, cycle,
-    CAN FD; an input's timeout), signal, the signal's unit and the conversion to the
-    channel's."""
+    """The mapping as ``check-mapping`` prints it: per plant, each channel's frame (id and its
+    width, cycle, CAN FD, pages of a multiplexed frame, protection; an input's timeout),
+    signal, the signal's unit and the conversion to the channel's; an estimate's sigma
+    signal, where it has one."""
     lines = [f"mapping {mapping.source}", "status frames (InputStale bits): " + ", ".join(
         f"{bit} {name}" for bit, name in enumerate(mapping.status_frames))]  # fmt: skip
     for plant, channel_map in mapping.plants.items():
         lines.append(f"\n{plant}")
-        lines.append(f"  {'kind':8} {'channel':24} {'frame':22} {'id':>10} {'cycle':>10} "
-                     f"{'timeout':>8}  {'signal':24} {'unit':6} conversion")  # fmt: skip
+        lines.append(f"  {'kind':8} {'channel':24} {'frame':22} {'id':>14} {'cycle':>13} "
+                     f"{'e2e':8} {'timeout':>8}  {'signal':24} {'unit':6} conversion")  # fmt: skip
         rows = [
             *(("input", channel, signal) for signal, channel in channel_map.inputs.items()),
             *(("output", name, signal) for name, signal in channel_map.outputs.items()),
             *(("command", name, signal) for name, signal in channel_map.commands.items()),
         ]
+        std = channel_map.std_outputs
         for kind, channel, (frame, signal) in rows:
             message = mapping.database.get_message_by_name(frame)
             unit = message.get_signal_by_name(signal).unit or ""
+            width = 29 if message.is_extended_frame else 11
             cycle = f"{message.cycle_time} ms" if message.cycle_time else "event"
             cycle += " FD" if message.is_fd else ""
+            pages = page_count(message)
+            cycle += f" x{pages}" if pages > 1 else ""
             timeout_s = channel_map.timeouts_s.get(frame) if kind == "input" else None
             timeout = "-" if timeout_s is None else f"{1000 * timeout_s:g} ms"
             conversion = channel_map.conversion((frame, signal))
@@ -445,8 +474,12 @@ def resolved_table(mapping: BusMapping) -> list[str]:
                 if conversion == Conversion()
                 else f"x {conversion.factor:.6g} + {conversion.offset:g} {unit_symbol(channel)}"
             )
+            if kind == "output":
+                where = std.get(channel)
+                converted += f"; sigma {where[0]}.{where[1]}" if where else "; no sigma"
             lines.append(
-                f"  {kind:8} {channel:24} {frame:22} {message.frame_id:#10x} {cycle:>10} "
-                f"{timeout:>8}  {signal:24} {unit:6} {converted}"
+                f"  {kind:8} {channel:24} {frame:22} {message.frame_id:#10x} ({width}) "
+                f"{cycle:>13} {channel_map.protection(frame).profile:8} {timeout:>8}  "
+                f"{signal:24} {unit:6} {converted}"
             )
     return lines

@@ -3,8 +3,11 @@
     railobs-gateway check-mapping [--config gateway.toml] [--mapping MAPPING.toml]
 
 The mapping is the config's (``bus.mapping``) unless ``--mapping`` names one; the bus load of
-each plant's cyclic frames is against the config's bit rate. Exit status 2 for a mistake or a
-plant over the 60 % budget.
+each plant's cyclic frames is against the config's bit rate. It runs the checks the gateway,
+the rig and ``railobs eval`` run (:func:`~railobs.canbus.mapping.load_mapping`,
+:func:`~railobs.canbus.gateway_bus.check_gateway_bus`), for every plant the mapping maps, so
+what they would refuse it refuses first; what the gateway would run on but not publish fully
+is a warning line. Exit status 2 for a mistake or a plant over the 60 % budget.
 """
 
 from __future__ import annotations
@@ -25,16 +28,28 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from railobs.canbus.busload import DEFAULT_BITRATE_BPS, LOAD_BUDGET
+    from railobs.canbus.gateway_bus import check_gateway_bus
     from railobs.canbus.mapping import load_mapping, plant_bus_load, resolved_table
 
     try:
         config = load_config(args.config)
         path = args.mapping or (Path(config.bus.mapping) if config.bus.mapping else None)
         mapping = load_mapping(path)
+        observers = [entry.name for entry in config.observers]
+        warnings = [
+            warning
+            for plant in mapping.plants
+            for warning in check_gateway_bus(
+                mapping, plant, observers if plant == config.plant.name else ()
+            )[1]
+        ]
     except (ConfigError, ValueError, OSError) as error:
         print(f"railobs-gateway check-mapping: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
     print("\n".join(resolved_table(mapping)))
+    for warning in dict.fromkeys(warnings):
+        print(f"railobs-gateway check-mapping: {mapping.source}: warning: {warning}",
+              file=sys.stderr)  # fmt: skip
     bitrate = config.bus.bitrate or DEFAULT_BITRATE_BPS
     over = []
     for plant in mapping.plants:
