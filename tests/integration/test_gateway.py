@@ -390,7 +390,11 @@ def test_the_replay_command_writes_the_estimates(tmp_path: Path) -> None:
     assert done.returncode == 0, done.stderr
     assert "rejected 0" in done.stdout
     rows = csv.read_text().splitlines()
-    assert rows[0].startswith("t_s,omega_lr_radps") and len(rows) > 400
+    header = rows[0].split(",")
+    assert header[:2] == ["t_s", "omega_lr_radps"] and len(rows) > 400
+    assert {"omega_lr_radps_valid", "omega_lr_radps_std"} <= set(header)
+    last = dict(zip(header, rows[-1].split(","), strict=True))
+    assert last["omega_lr_radps_valid"] in {"0", "1"} and float(last["omega_lr_radps_std"]) > 0
 
 
 def test_a_killed_rig_goes_stale_its_speeds_invalid_and_a_restarted_one_recovers() -> None:

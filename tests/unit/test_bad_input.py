@@ -193,6 +193,10 @@ def _both_readers(path: Path) -> list[int]:
     [
         ("garbage.blf", b"garbage, not a BLF", "not a readable CAN log"),
         ("empty.blf", b"", "not a readable CAN log"),
+        ("random.blf", bytes(range(256)) * 12, "not a readable CAN log"),
+        ("random.asc", bytes(range(256)) * 12, "not a readable CAN log"),
+        ("random.log", bytes(range(256)) * 12, "not a readable CAN log"),
+        ("empty.log", b"", "holds no CAN frame"),
         ("backwards.log", "\n".join(_candump_lines(3)[::-1]) + "\n", "frame 2: its time 1.002"),
         (
             "jump.log",
@@ -360,3 +364,20 @@ def test_a_config_error_crosses_a_process_boundary_whole() -> None:
     assert (error.source, error.key, str(error)) == (
         "case.toml", "track.mu0", "case.toml: track.mu0: must be > 0",
     )  # fmt: skip
+
+
+def test_a_config_files_paths_are_its_own_folders_and_a_missing_one_is_named(
+    tmp_path: Path,
+) -> None:
+    folder = tmp_path / "rig"
+    folder.mkdir()
+    (folder / "bus.mapping.toml").write_bytes(
+        (Path(__file__).resolve().parents[2] / "dbc" / "railobs.mapping.toml").read_bytes()
+    )
+    config = folder / "gateway.toml"
+    config.write_text('[bus]\nmapping = "bus.mapping.toml"\n', encoding="utf-8")
+    assert load_config(config).bus.mapping == str(folder / "bus.mapping.toml")
+    config.write_text('[bus]\nmapping = "elsewhere.toml"\n', encoding="utf-8")
+    with pytest.raises(ConfigError) as caught:
+        load_config(config)
+    assert caught.value.key == "bus.mapping" and "no such file" in caught.value.message

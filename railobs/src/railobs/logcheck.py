@@ -27,7 +27,15 @@ MAX_LOG_GAP_S = 60.0
 """The longest silence between two frames of one recording (**assumed**): a longer one is two
 recordings put together, or a clock that jumped, and would size an evaluation by it."""
 TEXT_LOGS = (".log", ".asc")
-PARSE_ERRORS = (ValueError, IndexError, KeyError, struct.error, zlib.error, EOFError, OSError)
+PARSE_ERRORS: tuple[type[Exception], ...] = (
+    ValueError,
+    IndexError,
+    KeyError,
+    struct.error,
+    zlib.error,
+    EOFError,
+    OSError,
+)
 """What python-can's readers raise on a file that is not (or no longer) what its name says."""
 
 
@@ -42,13 +50,20 @@ class LogError(ValueError):
     """A log that cannot be evaluated as it is; the message names the file and the frame."""
 
 
-def checked_frames(open_reader: Callable[[], Iterable[F]], path: Path) -> Iterator[F]:
-    """The frames ``open_reader()`` reads from ``path``, checked (see the module's text)."""
+def checked_frames(
+    open_reader: Callable[[], Iterable[F]],
+    path: Path,
+    reader_errors: tuple[type[Exception], ...] = (),
+) -> Iterator[F]:
+    """The frames ``open_reader()`` reads from ``path``, checked (see the module's text);
+    ``reader_errors``: what the reader raises of its own beside :data:`PARSE_ERRORS`
+    (python-can's ``BLFParseError``). A file with no frame at all is a :class:`LogError`."""
+    errors: tuple[type[Exception], ...] = (*PARSE_ERRORS, *reader_errors)
     try:
         frames = iter(open_reader())
     except NotImplementedError as error:  # a reader whose optional dependency is missing
         raise LogError(f"{path}: cannot be read here ({error})") from None
-    except PARSE_ERRORS as error:
+    except errors as error:
         raise LogError(f"{path}: not a readable CAN log ({error})") from None
     previous: float | None = None
     index = 0
@@ -56,8 +71,12 @@ def checked_frames(open_reader: Callable[[], Iterable[F]], path: Path) -> Iterat
         try:
             frame = next(frames)
         except StopIteration:
+            if index == 0:
+                raise LogError(f"{path}: holds no CAN frame") from None
             return
-        except PARSE_ERRORS as error:
+        except errors as error:
+            if index == 0:
+                raise LogError(f"{path}: not a readable CAN log ({error})") from None
             if _ends_in_a_cut_line(path):
                 log.warning("%s: the last line is cut mid-write: skipped (%s)", path, error)
                 return

@@ -28,7 +28,7 @@ unknown observer or an impossible value stops start-up with the key named.
 
     [[observers]]             # paper 1's estimator beside it, on Zenoh
     name = "ekf-pe"
-    tuning = "docs/tuned/ekf-pe.toml"
+    tuning = "docs/tuned/ekf-pe.toml"  # a path relative to this file
 
     [zenoh]
     mode = "peer"
@@ -218,7 +218,7 @@ def load_config(
 
     ``overrides`` are dotted keys (``{"bus.channel": "vcan1"}``) from the command line.
     """
-    document: dict[str, Any] = {} if path is None else load_toml(path)
+    document: dict[str, Any] = {} if path is None else _paths_from(load_toml(path), path.parent)
     source = str(path) if path is not None else "defaults"
     env = os.environ if environment is None else environment
     for variable in sorted(v for v in env if v.startswith("RAILOBS_")):
@@ -264,6 +264,43 @@ def _build_and_check(document: dict[str, Any], source: str) -> GatewayConfig:
     return config
 
 
+PATH_KEYS = (
+    ("bus", "mapping"),
+    ("plant", "parameter_file"),
+    ("commands", "key_file"),
+    ("commands", "freshness_file"),
+    ("calibration", "file"),
+    ("zenoh", "config_file"),
+)
+"""The file paths a config file may give, each relative to that file (as are the observers'
+``tuning``); given by the environment or the command line, relative to the working folder."""
+READ_KEYS = ("bus.mapping", "plant.parameter_file", "commands.key_file", "zenoh.config_file")
+"""The files read at start-up: one that is not there is an error naming its key."""
+
+
+def _paths_from(document: dict[str, Any], folder: Path) -> dict[str, Any]:
+    """``document`` with each relative path of :data:`PATH_KEYS` made ``folder``'s."""
+
+    def rooted(value: Any) -> Any:
+        return str(folder / value) if isinstance(value, str) and value else value
+
+    resolved = {key: dict(table) if isinstance(table, Mapping) else table
+                for key, table in document.items()}  # fmt: skip
+    for table, key in PATH_KEYS:
+        section = resolved.get(table)
+        if isinstance(section, dict) and key in section:
+            section[key] = rooted(section[key])
+    observers = resolved.get("observers")
+    if isinstance(observers, list):
+        resolved["observers"] = [
+            {**entry, "tuning": rooted(entry["tuning"])}
+            if isinstance(entry, Mapping) and "tuning" in entry
+            else entry
+            for entry in observers
+        ]
+    return resolved
+
+
 def _nest(dotted: str, value: Any) -> dict[str, Any]:
     head, _, rest = dotted.partition(".")
     return {head: _nest(rest, value) if rest else value}
@@ -295,6 +332,14 @@ def _check(config: GatewayConfig, source: str) -> None:
     if len(set(names)) != len(names):
         raise ConfigError(source, "observers", "each observer may run once")
     check_zenoh(config.zenoh, source)
+    for key in READ_KEYS:
+        table, _, name = key.partition(".")
+        value = getattr(getattr(config, table), name)
+        if value is not None and not Path(value).is_file():
+            raise ConfigError(source, key, f"{value}: no such file")
+    for index, entry in enumerate(config.observers):
+        if entry.tuning is not None and not Path(entry.tuning).is_file():
+            raise ConfigError(source, f"observers[{index}].tuning", f"{entry.tuning}: no such file")
     if config.loop.receiver is Receiving.PROCESS and config.bus.interface == "virtual":
         raise ConfigError(
             source, "loop.receiver", "a receiver process needs a bus another process can open; "

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import can
 import numpy as np
+from can.io.blf import BLFParseError
 
 import railobs
 from railobs.canbus.codec import FrameDecoder, Reading
@@ -59,7 +60,7 @@ def read_log(path: Path, plant: str, mapping: BusMapping | None = None) -> CanLo
     log = CanLog({})
     start: float | None = None
     try:
-        for message in checked_frames(lambda: can.LogReader(path), path):
+        for message in checked_frames(lambda: can.LogReader(path), path, (BLFParseError,)):
             log.received += 1
             start = message.timestamp if start is None else start
             result = ingest(decoder, message, message.timestamp - start)

@@ -3,8 +3,8 @@
     railobs-gateway replay LOG [--config gateway.toml] [--csv ESTIMATES.csv] [--mf4 EST.mf4]
 
 ``Gateway.replay``: the log's frames through the receiver's checks, the loop's ticks on the
-log's own clock; the primary observer's estimates to CSV or MDF4 (with units, validity and
-sigma; MDF4 needs asammdf).
+log's own clock; the primary observer's estimates to CSV (each value, its valid flag and its
+sigma: :func:`write_csv`) or MDF4 (with units, validity and sigma; MDF4 needs asammdf).
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ from typing import Any
 
 import can
 import numpy as np
+from can.io.blf import BLFParseError
 
 from railobs.config import ConfigError
 from railobs.exit_status import EXIT_BAD_INPUT
@@ -48,7 +49,9 @@ def run(args: argparse.Namespace) -> int:
                     kept.append((t_s, estimate))
 
             gateway = Gateway(config, bus, on_estimates=keep)
-            counters = gateway.replay(checked_frames(lambda: can.LogReader(args.log), args.log))
+            counters = gateway.replay(
+                checked_frames(lambda: can.LogReader(args.log), args.log, (BLFParseError,))
+            )
         names = gateway.estimate_names(primary)
         if args.mf4 is not None:
             from railobs_gateway.mf4_estimates import write_estimates_mf4
@@ -62,8 +65,24 @@ def run(args: argparse.Namespace) -> int:
         print(f"railobs-gateway replay: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
     if args.csv is not None:
-        rows = [",".join([f"{t:.6f}", *(f"{v:.9g}" for v in e.values)]) for t, e in kept]
-        header = ",".join(["t_s", *names])
-        args.csv.write_text("\n".join([header, *rows]) + "\n", encoding="utf-8")
+        write_csv(args.csv, names, kept)
     print(f"railobs-gateway replay: {args.log}: {counters.summary()}")
     return 0
+
+
+def write_csv(path: Path, names: tuple[str, ...], kept: list[tuple[float, Any]]) -> None:
+    """``t_s``, each estimate, then each one's ``<name>_valid`` (1 or 0) and ``<name>_std``
+    (in its unit; ``inf`` where the observer cannot say)."""
+    header = ["t_s", *names, *(f"{n}_valid" for n in names), *(f"{n}_std" for n in names)]
+    rows = [
+        ",".join(
+            [
+                f"{t:.6f}",
+                *(f"{v:.9g}" for v in e.values),
+                *("1" if ok else "0" for ok in e.valid),
+                *(f"{sigma:.6g}" for sigma in e.std),
+            ]
+        )
+        for t, e in kept
+    ]
+    path.write_text("\n".join([",".join(header), *rows]) + "\n", encoding="utf-8")
