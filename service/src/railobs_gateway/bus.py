@@ -13,7 +13,6 @@ from railobs_gateway.config import GatewayConfig
 
 log = logging.getLogger("railobs_gateway")
 SO_RCVBUFFORCE = getattr(socket, "SO_RCVBUFFORCE", 33)
-log = logging.getLogger("railobs_gateway")
 
 
 def open_bus(config: GatewayConfig, fd: bool = False) -> can.BusABC:

@@ -29,6 +29,9 @@ def run_with_zenoh(gateway: Gateway, config: GatewayConfig, stop: threading.Even
         f"{config.zenoh.mode} {config.zenoh.base_key}" if config.zenoh.enabled else "off",
         extra={"fields": {"event": "start"}},
     )
+    if config.bus.interface == "virtual":
+        threading.Thread(target=_silence_on_virtual, args=(gateway, config, stop),
+                         daemon=True).start()  # fmt: skip
     if not config.zenoh.enabled:
         _apply_realtime(config)
         return gateway.run(stop)
@@ -41,3 +44,20 @@ def _apply_realtime(config: GatewayConfig) -> None:
     applied = realtime.apply(config.realtime)
     if applied:
         log.info("railobs-gateway: real-time: %s", ", ".join(applied))
+
+
+VIRTUAL_SILENCE_S = 5.0
+"""How long a gateway on python-can's virtual bus waits for a first frame before it says why
+none may come."""
+
+
+def _silence_on_virtual(gateway: Gateway, config: GatewayConfig, stop: threading.Event) -> None:
+    if not stop.wait(VIRTUAL_SILENCE_S) and gateway.counters.received == 0:
+        log.warning(
+            "railobs-gateway: no frame in %g s on python-can's virtual bus %s: it is this "
+            "process's own, so a rig or a sensor in another process never reaches it (use "
+            "socketcan, or udp_multicast across processes)",
+            VIRTUAL_SILENCE_S,
+            config.bus.channel,
+            extra={"fields": {"event": "virtual-silence"}},
+        )
