@@ -136,6 +136,9 @@ class _RxPage:
     channels: tuple[str, ...]
     conversions: tuple[Conversion, ...]
     """Each channel signal's value to its channel's (the mapping's unit and scale)."""
+    missing: tuple[tuple[str, tuple[float, ...], float], ...] = ()
+    """Each signal with "not available" or "error" codes: the codes as decoded values, and
+    half its scale (how near a decoded value is to a code)."""
 
 
 @dataclass(frozen=True)
@@ -156,6 +159,9 @@ def _rx_page(message: Message, signals: Sequence[str], channel_map: ChannelMap) 
         for signal in signals
         if (message.name, signal) in channel_map.inputs
     ]
+    coded = {
+        s.name: s for s in message.signals if (message.name, s.name) in channel_map.missing_codes
+    }
     return _RxPage(
         ranges=tuple(
             (s.name, *_decoded_range(s))
@@ -165,7 +171,42 @@ def _rx_page(message: Message, signals: Sequence[str], channel_map: ChannelMap) 
         channel_signals=tuple(signal for signal, _ in mapped),
         channels=tuple(channel for _, channel in mapped),
         conversions=tuple(channel_map.conversion((message.name, s)) for s, _ in mapped),
+        missing=tuple(
+            (
+                name,
+                tuple(
+                    float(code) * float(signal.scale) + float(signal.offset)
+                    for code in channel_map.missing_codes[(message.name, name)]
+                ),
+                abs(float(signal.scale)) / 2.0,
+            )
+            for name, signal in coded.items()
+            if name in signals
+        ),
     )
+
+
+def _coded(page: _RxPage, decoded: Mapping[str, float]) -> tuple[str, ...]:
+    """The signals of ``page`` that carry a "not available" or "error" code."""
+    return tuple(
+        name
+        for name, codes, near in page.missing
+        if any(abs(float(decoded[name]) - code) <= near for code in codes)
+    )
+
+
+def _read(
+    page: _RxPage, decoded: Mapping[str, float], missing: tuple[str, ...]
+) -> tuple[tuple[str, ...], tuple[float, ...]]:
+    """The channels ``page`` carries and their values, but those ``missing``."""
+    pairs = [
+        (channel, conversion.to_channel(float(decoded[signal])))
+        for signal, channel, conversion in zip(
+            page.channel_signals, page.channels, page.conversions, strict=True
+        )
+        if signal not in missing
+    ]
+    return tuple(c for c, _ in pairs), tuple(v for _, v in pairs)
 
 
 class FrameDecoder:
@@ -220,26 +261,26 @@ class FrameDecoder:
         except DecodeError as error:  # a multiplexer value the DBC does not define
             return Rejection(Reject.OUT_OF_RANGE, message.name, str(error))
         page = frame.pages[0 if frame.multiplexer is None else int(decoded[frame.multiplexer])]
+        # The sequence first: a frame whose checksum holds was sent, in its place in the
+        # sequence, whatever its values; judged after them, one bad value would make the
+        # next good frame look like a jump.
+        if protection.counter is not None:
+            rejection = self._check_sequence(frame, int(decoded[protection.counter]), time_s)
+            if rejection is not None:
+                return rejection
+        missing = _coded(page, decoded) if page.missing else ()
         for name, low, high in page.ranges:
             value = float(decoded[name])
-            if not low <= value <= high:
+            if not low <= value <= high and name not in missing:
                 return Rejection(
                     Reject.OUT_OF_RANGE,
                     message.name,
                     f"{name} = {value:g} outside [{low:g}, {high:g}]",
                 )
-        if protection.counter is not None:
-            rejection = self._check_sequence(frame, int(decoded[protection.counter]), time_s)
-            if rejection is not None:
-                return rejection
         return Reading(
             message.name,
             time_s,
-            page.channels,
-            tuple(
-                conversion.to_channel(float(decoded[signal]))
-                for signal, conversion in zip(page.channel_signals, page.conversions, strict=True)
-            ),
+            *_read(page, decoded, missing),
         )
 
     def _check_sequence(self, frame: _RxFrame, counter: int, time_s: float) -> Rejection | None:

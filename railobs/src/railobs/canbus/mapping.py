@@ -19,6 +19,7 @@ mapping (TOML, ``docs/mapping.md``), checked against its DBC at start-up::
     omega_lr_radps = { frame = "RigWheelSpeed12", signal = "Wheel1Speed" }
     [plants.locomotive.inputs]
     omega_wheel_radps = { frame = "WheelSpeed", signal = "AxleRpm", scale = -0.2 }
+    motor_torque_nm = { frame = "Drive", signal = "Torque", not_available = 0xFFFF }
     [plants.running-gear.outputs]        # estimate = where it goes
     [plants.running-gear.commands]       # plant input = the command signal that sets it
 
@@ -63,7 +64,10 @@ MAPPING_NAME = "railobs.mapping.toml"
 CLASSIC_BYTES = 8
 """The most a classic CAN frame carries."""
 KINDS = ("inputs", "outputs", "commands")
-ENTRY_KEYS = {"frame", "signal", "scale", "offset"}
+ENTRY_KEYS = {"frame", "signal", "scale", "offset", "not_available", "error"}
+MISSING_KEYS = ("not_available", "error")
+"""An input's raw codes that say its sensor has no value now: the frame is used, that
+channel is not."""
 FRAME_KEYS = {"e2e", "counter", "checksum", "data_ids", "timeout_ms"}
 
 UNIT_FACTORS: Mapping[str, Mapping[str, float]] = {
@@ -312,6 +316,7 @@ def _channel_map(
         "commands": set(model.input_names),
     }
     parsed: dict[str, dict[str, tuple[Signal, Conversion]]] = {}
+    missing_codes: dict[Signal, tuple[int, ...]] = {}
     for kind in KINDS:
         entries = table.get(kind, {})
         if not isinstance(entries, Mapping):
@@ -325,6 +330,9 @@ def _channel_map(
                     f"{', '.join(sorted(known[kind]))}",
                 )  # fmt: skip
             parsed[kind][channel] = _entry(channel, entry, database, kind, key, source)
+            codes = _missing_codes(entry, database, parsed[kind][channel][0], kind, key, source)
+            if codes:
+                missing_codes[parsed[kind][channel][0]] = codes
     inputs = {signal: channel for channel, (signal, _) in parsed["inputs"].items()}
     output_frames = {signal[0] for signal, _ in parsed["outputs"].values()}
     for channel, (signal, _) in parsed["inputs"].items():
@@ -347,7 +355,35 @@ def _channel_map(
         conversions=conversions,
         std_frames=std_frames,
         frame_order=tuple(m.name for m in sorted(database.messages, key=lambda m: m.frame_id)),
+        missing_codes=missing_codes,
     )
+
+
+def _missing_codes(
+    entry: Mapping[str, Any], database: Database, signal: Signal, kind: str, key: str, source: str
+) -> tuple[int, ...]:
+    """An input's ``not_available`` and ``error`` raw codes (an integer or a list of them),
+    each one its signal's raw bits can carry."""
+    codes: list[int] = []
+    found = database.get_message_by_name(signal[0]).get_signal_by_name(signal[1])
+    bits = found.length
+    low, high = (-(2 ** (bits - 1)), 2 ** (bits - 1) - 1) if found.is_signed else (0, 2**bits - 1)
+    for name in MISSING_KEYS:
+        if name not in entry:
+            continue
+        if kind != "inputs":
+            raise ConfigError(source, f"{key}.{name}", f"only inputs have {name} codes")
+        given = entry[name]
+        values = given if isinstance(given, list) else [given]
+        for value in values:
+            if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+                raise ConfigError(
+                    source, f"{key}.{name}", f"expected raw codes of {signal[0]}.{signal[1]} "
+                    f"({bits} bits{', signed' if found.is_signed else ''}: {low} to {high}), "
+                    f"got {value!r}",
+                )  # fmt: skip
+            codes.append(value)
+    return tuple(codes)
 
 
 def _check_frame_kind(message: Any, kind: str, key: str, source: str) -> None:

@@ -56,6 +56,15 @@ class ObserverSettings:
     """An input older than this is stale: the observer predicts with its last good value."""
     max_prediction_s: float = field(default=0.2, metadata=bounds(gt=0))
     """How long estimates stay valid on prediction alone, with no measurement at all."""
+    max_unmeasured_s: float = field(default=0.01, metadata=bounds(gt=0))
+    """How long the estimates one measurement rests on (a wheel's speed and its contact's
+    friction, force and slip: :func:`measured_estimates`) stay valid once that measurement
+    alone is too old to use (**assumed**: a wheel of paper 1's case 1 whose sensor said "not
+    available" from 3 s, as it began to slip: ekf-mu's speed of it was 1.6 sigma off 10 ms
+    after its last use, 3 sigma off 25 ms after, 3.9 sigma when it came back)."""
+    regain_settle_s: float = field(default=0.05, metadata=bounds(ge=0, le=1.0))
+    """After such a gap, how long they stay not valid while the filter takes the measurement
+    in again (**assumed**: in that case 40 ms brought the wheel's speed within 0.5 sigma)."""
     measurement_lag_s: float = field(default=0.0, metadata=bounds(ge=0, le=0.1))
     """How much older a measured value is than its sample: an encoder counting pulses
     over a window ``T_w`` reports the mean speed over it, ``T_w / 2`` late."""
@@ -117,6 +126,31 @@ class Estimate:
     used_inputs: np.ndarray
 
 
+def measured_estimates(
+    measurement_names: tuple[str, ...], estimate_names: tuple[str, ...]
+) -> list[np.ndarray]:
+    """Per measurement, the estimates that rest on it: the estimate of the same name (a wheel's
+    speed), and for a wheel's speed ``omega_<c>_radps`` every estimate of contact ``c``
+    (its friction, creep force, adhesion, slip, radius: ``<c>`` a word of their names)."""
+    dependents = []
+    for name in measurement_names:
+        words = name.split("_")
+        contact = (
+            words[1] if len(words) == 3 and words[0] == "omega" and words[2] == "radps" else None
+        )
+        dependents.append(
+            np.array(
+                [
+                    k
+                    for k, estimate in enumerate(estimate_names)
+                    if estimate == name or (contact is not None and contact in estimate.split("_"))
+                ],
+                dtype=int,
+            )
+        )
+    return dependents
+
+
 class Observer(abc.ABC):
     """The base of every observer; subclasses implement ``_predict`` and ``_correct``."""
 
@@ -164,6 +198,12 @@ class Observer(abc.ABC):
             dtype=bool,
         )
         names = self.estimate_names
+        self._measured_estimates = measured_estimates(self.measurement_names, names)
+        self._last_used_s = np.full(len(self.measurement_names), -math.inf)
+        self._regained_s = np.full(len(self.measurement_names), -math.inf)
+        """When each measurement was last used, and when it came back after a gap: an estimate
+        it measures is not valid from ``max_unmeasured_s`` after the one until
+        ``regain_settle_s`` after the other (:func:`measured_estimates`)."""
         self._adhesion_forces = np.array(
             [i for i, name in enumerate(names) if adhesion_name(name) in names], dtype=int
         )
@@ -243,6 +283,10 @@ class Observer(abc.ABC):
         else:
             health |= Health.NO_MEASUREMENT
             innovation = np.full(len(self.measurement_names), np.nan)
+        back = usable & (time_s - self._last_used_s > self.settings.max_unmeasured_s)
+        if back.any():
+            self._regained_s[back] = time_s
+        self._last_used_s[usable] = time_s
         if usable.any() or not usable.size:  # an observer without measurements is never stale
             self._last_measured_s = time_s
             if self._first_measured_s is None:
@@ -272,6 +316,13 @@ class Observer(abc.ABC):
             if not certain.all():
                 valid = valid & certain
                 health |= Health.UNCERTAIN
+            unmeasured = (time_s - self._last_used_s > self.settings.max_unmeasured_s) | (
+                time_s - self._regained_s < self.settings.regain_settle_s
+            )
+            if unmeasured.any():  # a wheel whose sensor is or was just silent: guesses
+                valid = valid.copy()
+                for k in np.flatnonzero(unmeasured):
+                    valid[self._measured_estimates[k]] = False
             if self._adhesion_forces.size:  # valid exactly while its force is
                 valid = valid.copy()
                 valid[self._adhesion_at :] = valid[self._adhesion_forces]
@@ -306,6 +357,7 @@ class Observer(abc.ABC):
         self._first_measured_s = None
         self._converged = False
         self.measurement_ages_s = self._last_ages_s = np.full(len(self.measurement_names), np.inf)
+        self._last_used_s[:] = self._regained_s[:] = -math.inf
         self._start_pending = True
 
     @property
