@@ -91,7 +91,9 @@ def test_railobs_protection_under_other_signal_names_and_a_frame_without_any() -
     frame_id, data = encoder.encode(
         "VehTorques", {**torques, "LeftRearTorque": 0.001, "RightRearTorque": 0.0}
     )
-    assert data[-1] == frame_checksum(frame_id, data)  # the last of its 16 bytes (CAN FD)
+    # the last of its 16 bytes (CAN FD), over its whole 29-bit id
+    assert data[-1] == frame_checksum(frame_id, data, extended=True)
+    assert data[-1] != frame_checksum(frame_id & 0xFFFF, data)
     reading = decoder.decode(frame_id, data, 0.0)
     assert isinstance(reading, Reading)
     values = dict(zip(reading.channels, reading.values, strict=True))
@@ -122,8 +124,10 @@ def _edited(tmp_path: Path, old: str, new: str) -> Path:
         ('e2e = "none"', 'e2e = "crc16"', "frames.VehRoller.e2e", "railobs, profile2, none"),
         ('counter = "FrontCounter"', 'counter = "FrontAlive"', "frames.VehWheelSpeedFront.counter",
          "no signal 'FrontAlive'"),
-        ('checksum = "FrontCrc"', 'checksum = "FrontCounter"', "frames.VehWheelSpeedFront",
-         "byte 0"),
+        ('checksum = "FrontCrc"', 'checksum = "FrontCounter"',
+         "frames.VehWheelSpeedFront.counter", "is the checksum too"),
+        ('counter = "FrontCounter"', 'counter = "FrontCounter"\nmax_delta_counter = 16',
+         "frames.VehWheelSpeedFront.max_delta_counter", "a step of 1 to 15"),
         ("data_ids = [0x31, 0x47, ", "data_ids = [", "frames.VehWheelSpeedFront.data_ids",
          "16 data ids"),
         ("data_ids = [0x31,", "data_ids = [0x131,", "frames.VehWheelSpeedFront.data_ids",
@@ -133,7 +137,7 @@ def _edited(tmp_path: Path, old: str, new: str) -> Path:
         ("[frames.VehRoller]", "[frames.VehRollerX]", "frames.VehRollerX", "not in the DBC"),
         ('e2e = "none"', 'e2e = "none"\ncrc = 1', "frames.VehRoller.crc", "unknown key"),
         ('counter = "TorqueAlive"', 'counter = "TorqueCrc"', "frames.VehTorques.counter",
-         "8 bits"),
+         "is the checksum too"),
     ],
 )  # fmt: skip
 def test_a_mistake_in_a_frames_protection_is_a_named_error(
@@ -142,3 +146,47 @@ def test_a_mistake_in_a_frames_protection_is_a_named_error(
     with pytest.raises(ConfigError) as caught:
         load_mapping(_edited(tmp_path, old, new))
     assert caught.value.key == key and words in caught.value.message, caught.value
+
+
+def test_a_max_delta_counter_takes_that_many_frames_lost_and_no_more(tmp_path: Path) -> None:
+    """AUTOSAR E2E's MaxDeltaCounter: 3 lets two frames in a row be lost."""
+    mapping = load_mapping(
+        _edited(
+            tmp_path, 'counter = "FrontCounter"', 'counter = "FrontCounter"\nmax_delta_counter = 3'
+        )
+    )
+    gear = mapping.plants["running-gear"]
+    encoder = FrameEncoder(mapping.database, gear.protections)
+    decoder = FrameDecoder(mapping.database, gear)
+    sent = [encoder.encode("VehWheelSpeedFront", WHEELS) for _ in range(10)]
+    outcomes = [
+        decoder.decode(frame_id, data, 0.002 * k, extended=True)
+        for k, (frame_id, data) in enumerate(sent)
+        if k not in (1, 2, 5, 6, 7)  # two lost, then three lost
+    ]
+    kinds = [o.reason if isinstance(o, Rejection) else "read" for o in outcomes]
+    assert kinds == ["read", "read", "read", Reject.COUNTER_JUMP, "read"]
+
+
+def test_an_8_bit_counter_counts_modulo_256(tmp_path: Path) -> None:
+    dbc = (ROOT / "dbc" / "railobs.dbc").read_text(encoding="utf-8")
+    old = ' SG_ Counter : 48|4@1+ (1,0) [0|15] "" GATEWAY\n SG_ Checksum : 56|8@1+'
+    assert old in dbc
+    (tmp_path / "railobs.dbc").write_text(
+        dbc.replace(old, old.replace("48|4@1+ (1,0) [0|15]", "48|8@1+ (1,0) [0|255]"), 1),
+        encoding="utf-8",
+    )
+    mapping_file = tmp_path / "railobs.mapping.toml"
+    mapping_file.write_bytes((ROOT / "dbc" / "railobs.mapping.toml").read_bytes())
+    mapping = load_mapping(mapping_file)
+    gear = mapping.plants["running-gear"]
+    encoder = FrameEncoder(mapping.database, gear.protections)
+    decoder = FrameDecoder(mapping.database, gear)
+    values = {"Wheel1Speed": 1.0, "Wheel2Speed": 2.0}
+    read = [
+        decoder.decode(*encoder.encode("RigWheelSpeed12", values), 0.002 * k) for k in range(300)
+    ]
+    assert all(isinstance(r, Reading) for r in read)  # through 16 and round 256, no jump
+    counter = mapping.database.get_message_by_name("RigWheelSpeed12")
+    _, data = encoder.encode("RigWheelSpeed12", values)
+    assert counter.decode(data)["Counter"] == 300 % 256

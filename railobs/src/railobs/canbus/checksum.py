@@ -53,6 +53,8 @@ def crc8h2f(data: bytes) -> int:
     return _crc(data, H2F)
 
 
-def frame_checksum(frame_id: int, data: bytes) -> int:
-    """The checksum of a frame whose last byte is the checksum (``data`` is the whole payload)."""
-    return crc8(bytes((frame_id & 0xFF, (frame_id >> 8) & 0xFF)) + data[:-1])
+def frame_checksum(frame_id: int, data: bytes, extended: bool = False) -> int:
+    """The checksum of a frame whose last byte is the checksum (``data`` is the whole payload):
+    over its id, little-endian (two bytes; four, the whole 29 bits, for an extended id), then
+    the bytes before the checksum."""
+    return crc8(frame_id.to_bytes(4 if extended else 2, "little") + data[:-1])

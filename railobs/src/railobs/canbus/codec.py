@@ -42,7 +42,6 @@ from railobs.canbus.layout import FrameLayout
 from railobs.canbus.multiplex import pages_of
 from railobs.canbus.protection import RAILOBS, Protection
 
-COUNTER_MODULUS = 16
 RESYNC_CYCLES = 10
 EVENT_RESYNC_S = 1.0
 """Silence after which an event frame's counter starts a new sequence."""
@@ -249,7 +248,7 @@ class FrameDecoder:
                 f"{len(data)} bytes, the DBC says {message.length}",
             )
         protection = frame.protection
-        expected = protection.expected(frame_id, data)
+        expected = protection.expected(frame_id, data, extended)
         if expected is not None and data[protection.checksum_byte] != expected:
             return Rejection(
                 Reject.BAD_CHECKSUM,
@@ -289,9 +288,11 @@ class FrameDecoder:
         sequence.last_counter, sequence.last_time_s = counter, time_s
         if previous is None or silent_s > frame.resync_s:
             return None
-        if counter == previous:
+        protection = frame.protection
+        step = (counter - previous) % protection.counter_modulus
+        if step == 0:
             return Rejection(Reject.COUNTER_REPEAT, frame.message.name, f"counter {counter} again")
-        if counter != (previous + 1) % COUNTER_MODULUS:
+        if step > protection.max_delta_counter:
             return Rejection(
                 Reject.COUNTER_JUMP,
                 frame.message.name,
@@ -346,9 +347,11 @@ class FrameEncoder:
         except Exception as error:  # a signal left out (KeyError), a code its bits cannot hold
             raise EncodeError(f"{name}: {error!r}") from error
         if protection.counter is not None:
-            self._counters[name] = (counter + 1) % COUNTER_MODULUS
-        frame_id = layout.message.frame_id
-        return frame_id, protection.signed(frame_id, data)
+            self._counters[name] = (counter + 1) % protection.counter_modulus
+        message = layout.message
+        return message.frame_id, protection.signed(
+            message.frame_id, data, bool(message.is_extended_frame)
+        )
 
 
 def _is_code(layout: FrameLayout, signal: str, value: float) -> bool:

@@ -14,6 +14,7 @@ mapping (TOML, ``docs/mapping.md``), checked against its DBC at start-up::
     counter = "WheelCounter"             # the counter's and checksum's signals
     checksum = "WheelCrc"
     data_ids = [0x10, 0x11, ...]         # profile2: DataIDList, 16 bytes
+    max_delta_counter = 2                # the counter may skip one frame (default 1)
 
     [plants.running-gear.inputs]         # channel = where it arrives
     omega_lr_radps = { frame = "RigWheelSpeed12", signal = "Wheel1Speed" }
@@ -68,7 +69,7 @@ ENTRY_KEYS = {"frame", "signal", "scale", "offset", "not_available", "error"}
 MISSING_KEYS = ("not_available", "error")
 """An input's raw codes that say its sensor has no value now: the frame is used, that
 channel is not."""
-FRAME_KEYS = {"e2e", "counter", "checksum", "data_ids", "timeout_ms"}
+FRAME_KEYS = {"e2e", "counter", "checksum", "data_ids", "timeout_ms", "max_delta_counter"}
 
 UNIT_FACTORS: Mapping[str, Mapping[str, float]] = {
     "rad/s": {"rad/s": 1.0, "rpm": math.pi / 30.0, "1/min": math.pi / 30.0,
@@ -254,13 +255,21 @@ def _protection(message: Any, entry: object, key: str, source: str) -> Protectio
                               f"{name!r} (its {profile} {role})")  # fmt: skip
         chosen[role] = signals[name]
     counter, checksum = chosen["counter"], chosen["checksum"]
-    if counter.length != 4:
+    if counter.name == checksum.name:
+        raise ConfigError(source, f"{key}.counter", f"{counter.name} is the checksum too")
+    lengths = (4,) if profile == "profile2" else (4, 8)
+    if counter.length not in lengths:
         raise ConfigError(source, f"{key}.counter", f"{counter.name} has {counter.length} bits; "
-                          "the counter counts modulo 16 in 4")  # fmt: skip
+                          f"a {profile} counter has {' or '.join(map(str, lengths))}")  # fmt: skip
+    modulus = 2**counter.length
+    delta = entry.get("max_delta_counter", 1)
+    if isinstance(delta, bool) or not isinstance(delta, int) or not 1 <= delta < modulus:
+        raise ConfigError(source, f"{key}.max_delta_counter", f"expected a step of 1 to "
+                          f"{modulus - 1}, got {delta!r}")  # fmt: skip
     if profile == "railobs":
         if occupied_bits(checksum) != byte_bits(message.length - 1):
             raise ConfigError(source, f"{key}.checksum", f"{checksum.name} must be the last byte")
-        return Protection("railobs", counter.name, checksum.name)
+        return Protection("railobs", counter.name, checksum.name, (), modulus, delta)
     if occupied_bits(checksum) != byte_bits(0) or occupied_bits(counter) != set(range(8, 12)):
         raise ConfigError(source, key, "profile2 puts its CRC in byte 0 and its counter in the "
                           "low nibble of byte 1 (bits 0-7 and 8-11)")  # fmt: skip
@@ -272,7 +281,7 @@ def _protection(message: Any, entry: object, key: str, source: str) -> Protectio
                    for i in data_ids)
     ):  # fmt: skip
         raise ConfigError(source, f"{key}.data_ids", f"profile2 needs {DATA_IDS} data ids, 0-255")
-    return Protection("profile2", counter.name, checksum.name, tuple(data_ids))
+    return Protection("profile2", counter.name, checksum.name, tuple(data_ids), modulus, delta)
 
 
 def occupied_bits(signal: Any) -> set[int]:
