@@ -15,7 +15,7 @@ import pytest
 from railobs.canbus.codec import EstimateEncoder, FrameDecoder, FrameEncoder, Reading
 from railobs.canbus.mapping import load_mapping, shipped_mapping, shipped_mapping_path
 from railobs.config import ConfigError
-from railobs.plants import PLANTS
+from railobs.plants import PLANTS, load_plant
 
 ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = shipped_mapping_path()
@@ -187,3 +187,35 @@ def test_every_observer_has_one_code_for_its_mode_and_its_selection(dbc: Path) -
     selections = {int(code): str(name) for code, name in select.choices.items() if int(code)}
     assert modes == selections
     assert sorted(modes.values()) == sorted(OBSERVERS)
+
+
+@pytest.mark.parametrize(
+    ("entry", "radius_m"),
+    [("", None), (", radius_m = 0.25", 0.25)],  # the plant's roller radius, then the mapping's
+)
+def test_a_speed_in_km_per_h_feeds_a_rad_per_s_channel_through_a_radius(
+    tmp_path: Path, entry: str, radius_m: float | None
+) -> None:
+    line = 'omega_roller_radps = { frame = "RigRoller", signal = "RollerSpeed" }'
+    path = _user_mapping(
+        tmp_path, line, line.replace(" }", f"{entry} }}"),
+        dbc_edit=('RollerSpeed : 0|24@1- (0.001,0) [-400|400] "rad/s"',
+                  'RollerSpeed : 0|24@1- (0.001,0) [-400|400] "km/h"'),
+    )  # fmt: skip
+    mapping = load_mapping(path)
+    if radius_m is None:
+        radius_m = load_plant("running-gear").params.roller_radius_m
+    channel_map = mapping.plants["running-gear"]
+    decoder = FrameDecoder(mapping.database, channel_map)
+    encoder = FrameEncoder(mapping.database)
+    frame_id, data = encoder.encode("RigRoller", {"RollerSpeed": 36.0, "RollerTorque": 0.0})
+    reading = decoder.decode(frame_id, data, 0.0)
+    assert isinstance(reading, Reading)
+    speed = dict(zip(reading.channels, reading.values, strict=True))["omega_roller_radps"]
+    assert speed == pytest.approx(10.0 / radius_m)  # 36 km/h = 10 m/s
+
+
+def test_a_radius_where_none_turns_is_a_named_error(tmp_path: Path) -> None:
+    line = 'omega_roller_radps = { frame = "RigRoller", signal = "RollerSpeed" }'
+    error = _rejection(_user_mapping(tmp_path, line, line.replace(" }", ", radius_m = 0.3 }")))
+    assert error.key.endswith("omega_roller_radps.radius_m") and "km/h or m/s" in error.message

@@ -15,7 +15,7 @@ from railobs.observers import (
     load_tuned_file,
     load_tuning_for,
 )
-from railobs.observers.base import Observer
+from railobs.observers.base import Observer, measured_estimates
 from railobs.observers.ekf_pe import EkfPe, EkfPeTuning
 from railobs.observers.uncertainty import std_limits
 from railobs.plants import load_plant
@@ -94,9 +94,17 @@ def test_a_50_ms_gap_is_flagged_and_recovered(name: str, plant: str) -> None:
         assert all(e.health & Health.INPUT_STALE for e in in_gap)
     if observer.measurement_names:
         assert all(e.health & Health.NO_MEASUREMENT for e in in_gap)
-    if observer.measurement_names:  # 50 ms of prediction is still an estimate ...
-        assert all(e.valid.any() for e in in_gap)
-    for e in in_gap:  # ... valid where it can say it is close enough
+    if observer.measurement_names:  # what a silent measurement rests on is a guess ...
+        resting = np.zeros(len(observer.estimate_names), dtype=bool)
+        for dependents in measured_estimates(observer.measurement_names, observer.estimate_names):
+            resting[dependents] = True
+        late = [
+            e
+            for t, e in zip(ticks, estimates, strict=True)
+            if 2.0 + observer.settings.max_unmeasured_s + 0.004 < t <= 2.05
+        ]
+        assert late and not any(e.valid[resting].any() for e in late)
+    for e in in_gap:  # ... the rest is valid where it can say it is close enough
         assert not (e.valid & ~_within_limits(observer, e)).any()
     with_gap = _speed_error(run, observer, ticks, estimates)
     undisturbed, _ = _observer(name, plant)

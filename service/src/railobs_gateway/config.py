@@ -125,6 +125,8 @@ class LoopSettings:
     max_input_age_s: float = field(default=0.05, metadata=bounds(gt=0, le=1))
     max_measurement_age_s: float = field(default=0.02, metadata=bounds(gt=0, le=1))
     max_prediction_s: float = field(default=0.2, metadata=bounds(gt=0, le=10))
+    max_unmeasured_s: float = field(default=0.01, metadata=bounds(gt=0, le=1))
+    """How long what one measurement rests on stays valid once it alone is too old to use."""
     measurement_lag_s: float = field(default=0.002, metadata=bounds(ge=0, le=0.1))
     """Half the encoders' counting window: how much older a speed is than its frame."""
     receiver: Receiving = Receiving.LOOP

@@ -199,6 +199,7 @@ def observer_settings(config: GatewayConfig) -> ObserverSettings:
         max_measurement_age_s=loop.max_measurement_age_s,
         max_input_age_s=loop.max_input_age_s,
         max_prediction_s=loop.max_prediction_s,
+        max_unmeasured_s=loop.max_unmeasured_s,
         measurement_lag_s=loop.measurement_lag_s,
         uncertainty=UncertaintySettings(wheel_radius_std_rel=config.calibration.radius_std_rel),
     )

@@ -33,8 +33,10 @@ A channel's unit is its name's suffix (``_radps``, ``_mps``, ``_nm``, ``_n``,
 
 with ``k_unit`` the unit conversion (rpm to rad/s, km/h to m/s, kN to N, ...),
 ``scale`` the gear ratio and sign (default 1) and ``offset`` in the channel's
-unit (default 0); outputs are converted the other way. Every mistake is a
-:class:`~railobs.config.ConfigError` naming the file and the key: a frame or
+unit (default 0); outputs are converted the other way. A speed in km/h or m/s for
+a rad/s channel turns through a radius: ``k_unit = k_{m/s} / r``, ``r`` the entry's
+``radius_m`` or the plant's (the roller's for ``omega_roller_radps``, a wheel's else).
+Every mistake is a :class:`~railobs.config.ConfigError` naming the file and the key: a frame or
 signal not in the DBC, a unit that does not convert, a channel the plant does
 not have, an input frame that is also an output frame, a protection whose signals the
 frame lacks or that sit where its profile does not put them
@@ -65,7 +67,7 @@ MAPPING_NAME = "railobs.mapping.toml"
 CLASSIC_BYTES = 8
 """The most a classic CAN frame carries."""
 KINDS = ("inputs", "outputs", "commands")
-ENTRY_KEYS = {"frame", "signal", "scale", "offset", "not_available", "error"}
+ENTRY_KEYS = {"frame", "signal", "scale", "offset", "not_available", "error", "radius_m"}
 MISSING_KEYS = ("not_available", "error")
 """An input's raw codes that say its sensor has no value now: the frame is used, that
 channel is not."""
@@ -338,7 +340,9 @@ def _channel_map(
                     source, key, f"plant {plant!r} has no such channel; it has "
                     f"{', '.join(sorted(known[kind]))}",
                 )  # fmt: skip
-            parsed[kind][channel] = _entry(channel, entry, database, kind, key, source)
+            parsed[kind][channel] = _entry(
+                channel, entry, database, kind, key, source, _radius_of(model, channel)
+            )
             codes = _missing_codes(entry, database, parsed[kind][channel][0], kind, key, source)
             if codes:
                 missing_codes[parsed[kind][channel][0]] = codes
@@ -424,8 +428,22 @@ def _check_frame_kind(message: Any, kind: str, key: str, source: str) -> None:
                           "frames")  # fmt: skip
 
 
+def _radius_of(model: Any, channel: str) -> float | None:
+    """The plant's radius of what an angular-speed channel turns (the roller's for
+    ``omega_roller_radps``, a wheel's else), for a speed the bus gives in km/h or m/s."""
+    name = "roller_radius_m" if channel == "omega_roller_radps" else "wheel_radius_m"
+    radius = getattr(model.params, name, None)
+    return None if radius is None else float(radius)
+
+
 def _entry(
-    channel: str, entry: object, database: Database, kind: str, key: str, source: str
+    channel: str,
+    entry: object,
+    database: Database,
+    kind: str,
+    key: str,
+    source: str,
+    plant_radius_m: float | None = None,
 ) -> tuple[Signal, Conversion]:
     if not isinstance(entry, Mapping):
         raise ConfigError(source, key, "expected { frame = ..., signal = ... }")
@@ -462,6 +480,11 @@ def _entry(
     wanted = unit_symbol(channel)
     unit = (found.unit or "").strip()
     factor = UNIT_FACTORS[wanted].get(unit)
+    if factor is None and wanted == "rad/s" and unit in UNIT_FACTORS["m/s"]:
+        factor = UNIT_FACTORS["m/s"][unit] / _radius(entry, plant_radius_m, key, source)
+    elif "radius_m" in entry:
+        raise ConfigError(source, f"{key}.radius_m", "only a speed in km/h or m/s for a rad/s "
+                          "channel goes through a radius")  # fmt: skip
     if factor is None:
         raise ConfigError(
             source, f"{key}.signal",
@@ -475,6 +498,18 @@ def _entry(
 
 STATUS_FRAMES_SENT = ("GwStatus", "GwInputHealth", "GwCounters")
 """The gateway's own cyclic frames, on every bus it runs on."""
+
+
+def _radius(entry: Mapping[str, Any], plant_radius_m: float | None, key: str, source: str) -> float:
+    """The radius a linear speed turns into an angular one through: the entry's ``radius_m``,
+    else the plant's."""
+    radius = entry.get("radius_m", plant_radius_m)
+    if radius is None:
+        raise ConfigError(source, f"{key}.radius_m", "a speed in km/h or m/s for a rad/s channel "
+                          "needs the radius it turns through (the plant gives none)")  # fmt: skip
+    if isinstance(radius, bool) or not isinstance(radius, int | float) or not radius > 0:
+        raise ConfigError(source, f"{key}.radius_m", f"expected metres above 0, got {radius!r}")
+    return float(radius)
 
 
 def plant_bus_load(mapping: BusMapping, plant: str, bitrate_bps: float) -> float:
