@@ -260,27 +260,37 @@ class FrameDecoder:
         except DecodeError as error:  # a multiplexer value the DBC does not define
             return Rejection(Reject.OUT_OF_RANGE, message.name, str(error))
         page = frame.pages[0 if frame.multiplexer is None else int(decoded[frame.multiplexer])]
-        # The sequence first: a frame whose checksum holds was sent, in its place in the
-        # sequence, whatever its values; judged after them, one bad value would make the
-        # next good frame look like a jump.
-        if protection.counter is not None:
-            rejection = self._check_sequence(frame, int(decoded[protection.counter]), time_s)
-            if rejection is not None:
-                return rejection
         missing = _coded(page, decoded) if page.missing else ()
         for name, low, high in page.ranges:
             value = float(decoded[name])
             if not low <= value <= high and name not in missing:
+                if protection.counter is not None:  # the sender's own, in its sequence: the
+                    # next good frame follows it (a foreign one leaves the sequence alone)
+                    self._follow(frame, int(decoded[protection.counter]), time_s)
                 return Rejection(
                     Reject.OUT_OF_RANGE,
                     message.name,
                     f"{name} = {value:g} outside [{low:g}, {high:g}]",
                 )
+        if protection.counter is not None:
+            rejection = self._check_sequence(frame, int(decoded[protection.counter]), time_s)
+            if rejection is not None:
+                return rejection
         return Reading(
             message.name,
             time_s,
             *_read(page, decoded, missing),
         )
+
+    def _follow(self, frame: _RxFrame, counter: int, time_s: float) -> None:
+        """Take ``counter`` as the sequence's last where it follows it: a frame refused for
+        its values, but its sender's, in order, must not make the next one a jump."""
+        sequence = self._sequences[(frame.message.frame_id, bool(frame.message.is_extended_frame))]
+        previous = sequence.last_counter
+        if previous is not None:
+            step = (counter - previous) % frame.protection.counter_modulus
+            if 1 <= step <= frame.protection.max_delta_counter:
+                sequence.last_counter, sequence.last_time_s = counter, time_s
 
     def _check_sequence(self, frame: _RxFrame, counter: int, time_s: float) -> Rejection | None:
         sequence = self._sequences[(frame.message.frame_id, bool(frame.message.is_extended_frame))]
