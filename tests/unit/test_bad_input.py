@@ -381,3 +381,20 @@ def test_a_config_files_paths_are_its_own_folders_and_a_missing_one_is_named(
     with pytest.raises(ConfigError) as caught:
         load_config(config)
     assert caught.value.key == "bus.mapping" and "no such file" in caught.value.message
+
+
+def test_a_gateway_on_the_virtual_bus_that_hears_nothing_says_why(
+    monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    import threading
+
+    from railobs_gateway import launch
+
+    class Silent:
+        class counters:  # noqa: N801 - the gateway's attribute
+            received = 0
+
+    monkeypatch.setattr(launch, "VIRTUAL_SILENCE_S", 0.01)
+    with caplog.at_level(logging.WARNING):
+        launch._silence_on_virtual(Silent(), load_config(None), threading.Event())  # type: ignore[arg-type]
+    assert "virtual bus" in caplog.text and "this process's own" in caplog.text

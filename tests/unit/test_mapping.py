@@ -156,7 +156,9 @@ def test_check_mapping_prints_the_resolved_table_and_the_bus_load(tmp_path: Path
         [str(BIN / "railobs-gateway"), "check-mapping"], capture_output=True, text=True, timeout=60
     )
     assert shown.returncode == 0, shown.stderr
-    assert "RigWheelSpeed12" in shown.stdout and "0x100" in shown.stdout
+    assert "RigWheelSpeed12" in shown.stdout and "0x100 (11)" in shown.stdout
+    assert "; sigma GwSpeedStd.EstWheel1SpeedStd" in shown.stdout  # each estimate's sigma
+    assert " railobs " in shown.stdout  # each frame's protection
     assert "running-gear: bus load" in shown.stdout
     broken = _user_mapping(tmp_path, LINE, LINE.replace("Wheel1Speed", "Wheel9Speed"))
     refused = subprocess.run(
