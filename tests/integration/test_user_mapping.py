@@ -272,8 +272,8 @@ def test_the_example_vehicle_bus_carries_what_the_rig_bus_does() -> None:
     ("old", "new", "words"),
     [
         ("BO_ 529 GwCounters:", "BO_ 529 GwCountersX:", "lacks the gateway's own frame GwCounters"),
-        ("BO_ 512 GwSpeed12:", f"BO_ {0x80000000 | 0x200} GwSpeed12:",
-         "GwSpeed12 has an extended id"),
+        ("BO_ 512 GwSpeed12:", f"BO_ {0x80000000 | 0x201} GwSpeed12:",
+         "have one id, 0x201"),
     ],
 )  # fmt: skip
 def test_the_gateway_refuses_a_bus_it_cannot_send_its_own_frames_on(

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import argparse
 import shutil
+import threading
+import time
 from pathlib import Path
 
 import can
@@ -60,9 +62,9 @@ def _gateway(mapping: Path) -> Gateway:
 
 
 MISTAKES = {
-    "an extended id on an output frame": (
-        [("BO_ 512 GwSpeed12:", f"BO_ {0x80000000 | 0x200} GwSpeed12:")],
-        "GwSpeed12 has an extended id",
+    "two output frames under one id number": (
+        [("BO_ 512 GwSpeed12:", f"BO_ {0x80000000 | 0x201} GwSpeed12:")],
+        "have one id, 0x201",
     ),
     "a DBC without GwStatus": (
         [("BO_ 528 GwStatus:", "BO_ 528 GwState:")],
@@ -199,3 +201,57 @@ def test_the_estimate_encoder_sends_a_spare_signal_at_its_initial_value(tmp_path
     speed_id = mapping.database.get_message_by_name("GwSpeed12").frame_id
     data = next(d for i, d in frames if i == speed_id)
     assert mapping.database.decode_message(speed_id, data)["SpdSpare"] == 2
+
+
+FD_FRAME = 0x18FF0200
+FD_EDITS = [
+    ("BO_ 512 GwSpeed12: 8 GATEWAY", f"BO_ {0x80000000 | FD_FRAME} GwSpeed12: 12 GATEWAY"),
+    ('BA_ "GenMsgCycleTime" BO_ 512 10;', f'BA_ "GenMsgCycleTime" BO_ {0x80000000 | FD_FRAME} 10;\n'
+     f'BA_ "VFrameFormat" BO_ {0x80000000 | FD_FRAME} 15;'),
+    ('BA_DEF_ BO_ "GenMsgSendType"', 'BA_DEF_ BO_ "VFrameFormat" ENUM "StandardCAN","ExtendedCAN",'
+     '"reserved","reserved","reserved","reserved","reserved","reserved","reserved","reserved",'
+     '"reserved","reserved","reserved","reserved","StandardCAN_FD","ExtendedCAN_FD";\n'
+     'BA_DEF_ BO_ "GenMsgSendType"'),
+    ("CM_ SG_ 512 ", f"CM_ SG_ {0x80000000 | FD_FRAME} "),
+]  # fmt: skip
+"""GwSpeed12 as a 29-bit CAN FD frame of 12 bytes, its checksum in the last (bits 88-95)."""
+
+
+def test_estimates_go_out_in_a_29_bit_can_fd_frame_as_the_dbc_says(tmp_path: Path) -> None:
+    text = DBC.read_text(encoding="utf-8")
+    block = text[text.index("BO_ 512 GwSpeed12:") :]
+    block = block[: block.index("\n\n")]
+    edits = [(block, block.replace("Checksum : 56|8@1+", "Checksum : 88|8@1+")), *FD_EDITS]
+    mapping_path = _bus(tmp_path, edits)
+    mapping = load_mapping(mapping_path)
+    assert mapping.carries_fd  # the gateway opens its bus for CAN FD
+    config = GatewayConfig(
+        bus=BusSettings(interface="virtual", channel="fd-out", mapping=str(mapping_path)),
+        zenoh=ZenohSettings(enabled=False),
+    )
+    heard: list[can.Message] = []
+    with (
+        can.Bus(interface="virtual", channel="fd-out") as bus,
+        can.Bus(interface="virtual", channel="fd-out") as tap,
+    ):
+        gateway = Gateway(config, bus)
+        stop = threading.Event()
+        runner = threading.Thread(target=lambda: gateway.run(stop))
+        runner.start()
+        try:
+            deadline = time.monotonic() + 30.0
+            while time.monotonic() < deadline and len(heard) < 3:
+                message = tap.recv(0.1)
+                if message is not None and message.arbitration_id == FD_FRAME:
+                    heard.append(message)
+        finally:
+            stop.set()
+            runner.join()
+    assert len(heard) == 3 and all(m.is_extended_id and m.is_fd for m in heard)
+    decoder = FrameDecoder(
+        mapping.database, mapping.plants["running-gear"].outputs_as_inputs()
+    )  # as a controller reads them: checksum, counter and ranges
+    read = [decoder.decode(m.arbitration_id, bytes(m.data), 0.01 * k, True)
+            for k, m in enumerate(heard)]  # fmt: skip
+    assert all(isinstance(r, Reading) for r in read), read
+    assert gateway.counters.can_send_failures == 0

@@ -117,9 +117,9 @@ COMMAND = 'motor_torque_lr_nm = { frame = "CtrlTorqueCommand12", signal = "Motor
     [
         (('e2e = "none"', 'e2e = "none"\ntimeout_ms = 0'), ("", ""),
          "frames.VehRoller.timeout_ms", "above 0"),
-        ((ESTIMATE, ESTIMATE.replace("GwSpeed12", "VehTorques").replace(
-            "EstWheel1Speed", "RightFrontTorque")), ("", ""),
-         "plants.running-gear.outputs.omega_lr_radps.frame", "classic CAN frames"),
+        ((ESTIMATE, ESTIMATE.replace("GwSpeed12", "VehRoller").replace(
+            "EstWheel1Speed", "RollerSpeed")), ("", ""),
+         "plants.running-gear.outputs.omega_lr_radps.frame", "multiplexed"),
         ((COMMAND, COMMAND.replace("CtrlTorqueCommand12", "VehRoller").replace(
             "Motor1TorqueCommand", "RollerSpeed")), ("", ""),
          "plants.running-gear.commands.motor_torque_lr_nm.frame", "multiplexed"),

@@ -75,7 +75,7 @@ def run_live(
             receiver.start()
     in_loop = receiver if receiving is Receiving.LOOP else None
     idle = None if in_loop is None else functools.partial(in_loop.receive_until, most=most)
-    can_out = CanPublisher(bus, counters, sent, LATE_PERIODS / rate_hz)
+    can_out = CanPublisher(bus, counters, sent, LATE_PERIODS / rate_hz, kinds=parts.output_kinds())
     zenoh_out = None if zenoh_session is None else ZenohPublisher(zenoh_session, counters)
     can_out.start()
     if zenoh_out is not None:

@@ -124,9 +124,18 @@ class Parts:
         hear a second sender)."""
         names = [*self.channel_map.input_frames, COMMAND_FRAME]
         messages = [self.database.get_message_by_name(n) for n in names]
-        return [(m.frame_id, bool(m.is_extended_frame)) for m in messages] + [
-            (i, False) for i in sorted(self.second.own_ids)
-        ]
+        return [(m.frame_id, bool(m.is_extended_frame)) for m in messages] + sorted(
+            self.second.own_ids
+        )
+
+    def output_kinds(self) -> dict[int, tuple[bool, bool]]:
+        """Each output frame's id to ``(extended, CAN FD)``, as the publisher sends it (an id
+        is one frame's: :func:`~railobs.canbus.gateway_bus.check_gateway_bus`)."""
+        return {
+            m.frame_id: (bool(m.is_extended_frame), bool(m.is_fd))
+            for m in self.database.messages
+            if (m.frame_id, bool(m.is_extended_frame)) in self.second.own_ids
+        }
 
 
 def build_parts(config: GatewayConfig, mapping: BusMapping | None = None) -> Parts:
@@ -159,7 +168,10 @@ def build_parts(config: GatewayConfig, mapping: BusMapping | None = None) -> Par
     modes = {str(name): int(code) for code, name in (mode_choices or {}).items()}
     outputs = [*channel_map.outputs.values(), *channel_map.std_outputs.values()]
     own_outputs = [*sorted({frame for frame, _ in outputs}), *STATUS_FRAMES_SENT]
-    second = SecondSenders(frozenset(database.get_message_by_name(n).frame_id for n in own_outputs))
+    sent_messages = [database.get_message_by_name(n) for n in own_outputs]
+    second = SecondSenders(
+        frozenset((m.frame_id, bool(m.is_extended_frame)) for m in sent_messages)
+    )
     # Overdue after its timeout in wall seconds: an emulated rig slowed down sends slower.
     watched = {
         name: channel_map.timeouts_s[name] / loop.time_scale

@@ -13,7 +13,7 @@ import queue
 import threading
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any, Protocol
 
 import can
@@ -39,9 +39,12 @@ class CanPublisher(threading.Thread):
         sent: SentFrames | None = None,
         max_latency_s: float = float("inf"),
         clock: Callable[[], float] = time.monotonic,
+        kinds: Mapping[int, tuple[bool, bool]] | None = None,
     ) -> None:
+        """``kinds``: a frame id to ``(extended, CAN FD)`` (absent: an 11-bit classic frame)."""
         super().__init__(name="can-publish", daemon=True)
         self._bus, self._counters = bus, counters
+        self._kinds = kinds or {}
         self._sent: SentFrames = deque(maxlen=1) if sent is None else sent
         self._max_latency_s, self._clock = max_latency_s, clock
         self._queue: queue.Queue[tuple[float, list[tuple[int, bytes]]] | None] = queue.Queue(
@@ -67,7 +70,10 @@ class CanPublisher(threading.Thread):
                 continue
             for frame_id, data in frames:
                 self._sent.append((frame_id, data))  # before it can echo back
-                message = can.Message(arbitration_id=frame_id, data=data, is_extended_id=False)
+                extended, fd = self._kinds.get(frame_id, (False, False))
+                message = can.Message(
+                    arbitration_id=frame_id, data=data, is_extended_id=extended, is_fd=fd
+                )
                 try:
                     self._bus.send(message, timeout=0.01)
                 except can.CanError:

@@ -34,8 +34,9 @@ class SecondSenders:
     own output ids (it never receives its own frames back), and on each input frame, as a
     repeated rolling counter. Written by the receiver, read by the loop."""
 
-    def __init__(self, own_ids: frozenset[int] = frozenset()) -> None:
+    def __init__(self, own_ids: frozenset[tuple[int, bool]] = frozenset()) -> None:
         self.own_ids = own_ids
+        """The gateway's output frames, ``(id, extended)``."""
         self.on_outputs_s = -math.inf
         self.on_inputs_s: dict[str, float] = {}
         self.sent: deque[tuple[int, bytes]] = deque(maxlen=ECHO_MEMORY)
@@ -71,7 +72,7 @@ class FrameCounts(Protocol):
 class SenderLog(Protocol):
     """What the receiver reads and writes of the second senders (:class:`SecondSenders`)."""
 
-    own_ids: frozenset[int]
+    own_ids: frozenset[tuple[int, bool]]
     on_outputs_s: float
 
     @property
@@ -165,7 +166,7 @@ class Receiver(threading.Thread):
 
     def _outcome(self, message: can.Message, arrival_s: float) -> str | None:
         """What became of ``message`` (None: our own frame heard back, not received)."""
-        own = message.arbitration_id in self._second.own_ids and not message.is_extended_id
+        own = (message.arbitration_id, message.is_extended_id) in self._second.own_ids
         if own and (message.arbitration_id, bytes(message.data)) in self._second.sent:
             return None
         if own and not (message.is_error_frame or message.is_remote_frame):

@@ -264,7 +264,7 @@ class _ChildSenders:
     """The child's view of the second senders (what :class:`~.receiver.Receiver` reads and
     writes), in the shared block."""
 
-    def __init__(self, shared: SharedInputs, own_ids: frozenset[int]) -> None:
+    def __init__(self, shared: SharedInputs, own_ids: frozenset[tuple[int, bool]]) -> None:
         self.own_ids = own_ids
         self._shared = shared
         self.on_inputs_s = _InputTimes(shared)
@@ -312,7 +312,7 @@ class _ChildSpec:
     memory: str
     layout: _Layout
     channels: tuple[str, ...]
-    own_ids: frozenset[int]
+    own_ids: frozenset[tuple[int, bool]]
     received_ids: tuple[tuple[int, bool], ...]
     fd: bool
     parent_pid: int
@@ -348,7 +348,7 @@ class ReceiverProcess:
         config: GatewayConfig,
         channels: Sequence[str],
         inputs: Sequence[str],
-        own_ids: frozenset[int],
+        own_ids: frozenset[tuple[int, bool]],
         received_ids: Sequence[tuple[int, bool]],
         fd: bool,
     ) -> None:

@@ -6,7 +6,7 @@ frame, the signal and what was expected) for what the gateway cannot run on:
 
 - a DBC without the gateway's own frames (``GwStatus``, ``GwInputHealth``, ``GwCounters``,
   ``GwCommand``), or one of them without its ``Counter`` and ``Checksum``;
-- an extended (29-bit) id on a frame the gateway sends: it sends 11-bit ids (it reads both);
+- two frames the gateway sends under one id number (an 11-bit one and a 29-bit one);
 - an estimate signal without its ``<signal>Valid`` sibling in the same frame;
 - more status frames than ``GwStatus.InputStale`` has bits.
 
@@ -57,12 +57,16 @@ def check_gateway_bus(
     channel_map = mapping.plants[plant]
     sent = {*STATUS_FRAMES_SENT, *(f for f, _ in channel_map.outputs.values())}
     sent |= {f for f, _ in channel_map.std_outputs.values()}
+    numbers: dict[int, str] = {}
     for frame in sorted(sent):
-        if database.get_message_by_name(frame).is_extended_frame:
+        frame_id = database.get_message_by_name(frame).frame_id
+        if frame_id in numbers:
             raise ConfigError(
-                source, f"plants.{plant}.outputs", f"{frame} has an extended id: the gateway "
-                "sends 11-bit ids only (it reads both)",
+                source, f"plants.{plant}.outputs", f"{frame} and {numbers[frame_id]} have one "
+                f"id, {frame_id:#x} (one 11-bit, one 29-bit): the gateway sends each of its "
+                "frames under an id of its own",
             )  # fmt: skip
+        numbers[frame_id] = frame
     for name, (frame, signal) in channel_map.outputs.items():
         frame_signals = {s.name for s in database.get_message_by_name(frame).signals}
         if f"{signal}{VALID_SUFFIX}" not in frame_signals:

@@ -98,8 +98,8 @@ class BusMapping:
 
     @property
     def carries_fd(self) -> bool:
-        """Whether a plant reads a CAN FD frame: its bus must be opened for CAN FD."""
-        frames = {f for channel_map in self.plants.values() for f in channel_map.input_frames}
+        """Whether a plant reads or publishes a CAN FD frame: its bus must be opened for it."""
+        frames = {f for channel_map in self.plants.values() for f in _frames_of(channel_map)}
         return any(self.database.get_message_by_name(f).is_fd for f in frames)
 
 
@@ -401,8 +401,8 @@ def _missing_codes(
 
 def _check_frame_kind(message: Any, kind: str, key: str, source: str) -> None:
     """Inputs may arrive in any frame railobs reads (classic or CAN FD, one multiplexer);
-    the gateway sends its estimates, and a controller its commands, in classic frames of
-    one page."""
+    the gateway sends its estimates in frames of one page (classic or CAN FD, 11- or 29-bit),
+    and a controller its commands in classic frames of one page."""
     try:
         pages = pages_of(message)
     except MultiplexError as error:
@@ -417,7 +417,7 @@ def _check_frame_kind(message: Any, kind: str, key: str, source: str) -> None:
                           f"frame carries one of {', '.join(map(str, FD_LENGTHS))}")  # fmt: skip
     if kind == "inputs":
         return
-    if message.length > CLASSIC_BYTES or message.is_fd:
+    if kind == "commands" and (message.length > CLASSIC_BYTES or message.is_fd):
         raise ConfigError(
             source, key, f"{message.name} is {message.length} bytes"
             f"{' (CAN FD)' if message.is_fd else ''}: {kind} go in classic CAN frames of at "
