@@ -10,32 +10,17 @@ from __future__ import annotations
 import argparse
 import re
 import shutil
-import threading
-import tomllib
 from pathlib import Path
 
-import can
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from replay_and_eval import replayed_and_evaluated
 
 from railobs.canbus.database import load_database
-from railobs.canbus.mapping import load_mapping, shipped_mapping_path
+from railobs.canbus.mapping import shipped_mapping_path
 from railobs_gateway.cli import check_mapping
-from railobs_gateway.config import (
-    BusSettings,
-    GatewayConfig,
-    LoopSettings,
-    ObserverEntry,
-    ZenohSettings,
-)
-from railobs_gateway.gateway import Gateway
-from railobs_sim.canlog import read_log, reference_run
-from railobs_sim.evaluate import build_for, score
-from railobs_sim.observer_settings import observer_settings
-from railobs_sim.rig import RigEmulator
-from railobs_sim.scenario import parse_scenario, resolve
 
 ROOT = Path(__file__).resolve().parents[2]
 SECONDS = 1.0
@@ -113,48 +98,6 @@ def test_an_accepted_mapping_runs_the_rig_and_replays_as_it_evaluates(
     status = check_mapping.run(argparse.Namespace(config=None, mapping=path))
     said = capsys.readouterr().err
     assert status == 0, said  # every draw is a bus the gateway can run on
-    mapping = load_mapping(path)
-    scenario_path = resolve("paper1-case1")
-    text = scenario_path.read_text(encoding="utf-8")
-    scenario = parse_scenario(
-        tomllib.loads(re.sub(r"(?m)^duration_s = .*$", f"duration_s = {SECONDS}", text, count=1)),
-        source=str(scenario_path),
-    )
-    log = folder / "rig.log"
-    with (
-        can.Bus(interface="virtual", channel=f"drawn-{folder.name}") as bus,
-        can.Logger(log) as logger,
-    ):
-        RigEmulator(scenario, bus, speed=50.0, mapping=mapping, listener=logger).run(
-            threading.Event()
-        )
-    recorded = reference_run(read_log(log, "running-gear", mapping), scenario, str(log))
-    _, offline = score(build_for("ekf-pe", scenario, recorded, None), recorded)
-    config = GatewayConfig(
-        bus=BusSettings(interface="virtual", channel="drawn-replay", mapping=str(path)),
-        loop=LoopSettings(
-            rate_hz=500.0, measurement_lag_s=observer_settings(scenario).measurement_lag_s
-        ),
-        observers=(
-            ObserverEntry(
-                "ekf-pe",
-                initial_speed_mps=scenario.observer_initial_speed_mps(),
-                initial_mu0=scenario.observer_initial_mu0(),
-            ),
-        ),
-        zenoh=ZenohSettings(enabled=False),
-    )
-    replayed: dict[float, np.ndarray] = {}
-    with can.Bus(interface="virtual", channel="drawn-replay") as bus:
-        gateway = Gateway(
-            config, bus, on_estimates=lambda t, _, e: replayed.__setitem__(round(t, 6), e.values)
-        )
-        counters = gateway.replay(can.LogReader(log))
-    assert counters.received_add_up() and not counters.rejected, counters
-    common = [k for k, t in enumerate(offline.time_s) if round(float(t), 6) in replayed]
-    assert len(common) > 0.95 * len(offline.time_s)
-    for k in common:
-        np.testing.assert_allclose(
-            replayed[round(float(offline.time_s[k]), 6)], offline.values[k], atol=1e-9
-        )
+    _, replayed, evaluated = replayed_and_evaluated(path, folder, SECONDS)
+    np.testing.assert_allclose(replayed, evaluated, atol=1e-9, rtol=0)
     shutil.rmtree(folder)

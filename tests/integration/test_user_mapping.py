@@ -14,6 +14,7 @@ from pathlib import Path
 import can
 import numpy as np
 import pytest
+from replay_and_eval import replayed_and_evaluated
 
 from railobs.canbus.codec import FrameDecoder, FrameEncoder, Reading
 from railobs.canbus.mapping import BusMapping, load_mapping, shipped_mapping, shipped_mapping_path
@@ -30,6 +31,7 @@ from railobs_sim.scenario import parse_scenario
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
 VEHICLE = ROOT / "dbc" / "examples" / "vehicle.mapping.toml"
+VEHICLE_FD = ROOT / "dbc" / "examples" / "vehicle-fd.mapping.toml"
 ID_SHIFT = 0x40
 """The other bus's rig frames sit this far above the rig's."""
 MIRRORED = ("Wheel1Speed", "Wheel2Speed", "Wheel3Speed", "Wheel4Speed", "RollerSpeed")
@@ -174,7 +176,7 @@ def test_the_rig_emits_through_another_mapping_the_values_it_emits_through_the_s
     assert raw["Wheel1Speed"] < 0  # on that bus a forward wheel counts negative
 
 
-@pytest.mark.parametrize("bus", ["mirrored", "example vehicle"])
+@pytest.mark.parametrize("bus", ["mirrored", "example vehicle", "example vehicle, CAN FD out"])
 def test_the_gateway_estimates_through_another_mapping_what_it_does_through_the_shipped(
     tmp_path: Path, bus: str
 ) -> None:
@@ -183,7 +185,8 @@ def test_the_gateway_estimates_through_another_mapping_what_it_does_through_the_
     load cells: its frictions and utilised adhesions are published for the nominal load, the
     shipped rig's for the load its cells measure (the nominal one here, read to +-0.2 N of
     85 N), so those agree to 1 %."""
-    path = _mirrored_bus(tmp_path) if bus == "mirrored" else VEHICLE
+    path = {"mirrored": None, "example vehicle": VEHICLE}.get(bus, VEHICLE_FD)
+    path = _mirrored_bus(tmp_path) if path is None else path
     ours = _rig_frames(shipped_mapping(), 2.0)
     theirs = _transcoded(ours, shipped_mapping(), load_mapping(path))
     shipped_rows, other_rows = _replayed(ours, None), _replayed(theirs, path)
@@ -337,3 +340,16 @@ def test_a_bus_too_slow_for_the_mapped_frames_is_refused_at_start_up() -> None:
     ):
         Gateway(config, bus)
     assert caught.value.key == "plants" and "the budget is 60 %" in caught.value.message
+
+
+def test_the_can_fd_vehicle_bus_replays_as_it_evaluates_its_estimates_in_29_bit_fd_frames(
+    tmp_path: Path,
+) -> None:
+    gateway, replayed, evaluated = replayed_and_evaluated(VEHICLE_FD, tmp_path, 5.0)
+    np.testing.assert_allclose(replayed, evaluated, atol=1e-9, rtol=0)
+    speeds = load_mapping(VEHICLE_FD).database.get_message_by_name("GwSpeed12")
+    assert speeds.is_extended_frame and speeds.is_fd
+    sent = [data for _, frame_id, data in gateway.replayed_frames if frame_id == speeds.frame_id]
+    assert len(sent) > 400 and all(len(data) == 12 for data in sent)
+    decoded = [speeds.decode(data) for data in sent]  # cantools reads them; the wheels turn
+    assert sum(d["EstWheel1SpeedValid"] for d in decoded) > 0.1 * len(decoded)  # once they spin
