@@ -144,13 +144,15 @@ def _motorola(text: str, old: str, new: str) -> str:
 
 
 @pytest.mark.parametrize(
-    ("folder", "dbc", "edits", "frame", "values"),
+    ("folder", "mapping_name", "dbc", "edits", "frame", "values"),
     [
-        (ROOT / "dbc", "railobs.dbc",  # railobs': the checksum in the last byte
+        # railobs': the checksum in the last byte
+        (ROOT / "dbc", "railobs.mapping.toml", "railobs.dbc",
          [(" SG_ Counter : 48|4@1+ (1,0) [0|15] \"\" GATEWAY\n SG_ Checksum : 56|8@1+",
            " SG_ Counter : 51|4@0+ (1,0) [0|15] \"\" GATEWAY\n SG_ Checksum : 63|8@0+")],
          "RigWheelSpeed12", {"Wheel1Speed": 12.5, "Wheel2Speed": -3.25}),
-        (VEHICLE, "vehicle.dbc",  # AUTOSAR profile 2: the CRC in byte 0, the counter in byte 1
+        # AUTOSAR profile 2: the CRC in byte 0, the counter in byte 1
+        (VEHICLE, "vehicle.mapping.toml", "vehicle.dbc",
          [(" SG_ FrontCounter : 8|4@1+", " SG_ FrontCounter : 11|4@0+"),
           (" SG_ FrontCrc : 0|8@1+", " SG_ FrontCrc : 7|8@0+")],
          "VehWheelSpeedFront", {"RightFrontSpeed": 12.5, "LeftFrontSpeed": -3.25}),
@@ -159,12 +161,12 @@ def _motorola(text: str, old: str, new: str) -> str:
 def test_protection_signals_in_motorola_notation_are_taken_where_they_occupy_the_right_bytes(
     tmp_path: Path,
     folder: Path,
+    mapping_name: str,
     dbc: str,
     edits: list[tuple[str, str]],
     frame: str,
     values: dict[str, float],
 ) -> None:
-    mapping_name = next(p.name for p in folder.glob("*.mapping.toml"))
     text = (folder / dbc).read_text(encoding="utf-8")
     for old, new in edits:
         text = _motorola(text, old, new)
@@ -255,3 +257,39 @@ def test_estimates_go_out_in_a_29_bit_can_fd_frame_as_the_dbc_says(tmp_path: Pat
             for k, m in enumerate(heard)]  # fmt: skip
     assert all(isinstance(r, Reading) for r in read), read
     assert gateway.counters.can_send_failures == 0
+
+
+MUX_SPEEDS = """BO_ 512 GwSpeed12: 8 GATEWAY
+ SG_ SpeedPage M : 54|2@1+ (1,0) [0|1] "" CONTROLLER
+ SG_ EstWheel1Speed m0 : 0|24@1- (0.001,0) [-400|400] "rad/s" CONTROLLER
+ SG_ EstWheel1SpeedValid m0 : 52|1@1+ (1,0) [0|1] "" CONTROLLER
+ SG_ EstWheel2Speed m1 : 0|24@1- (0.001,0) [-400|400] "rad/s" CONTROLLER
+ SG_ EstWheel2SpeedValid m1 : 52|1@1+ (1,0) [0|1] "" CONTROLLER
+ SG_ Counter : 48|4@1+ (1,0) [0|15] "" CONTROLLER
+ SG_ Checksum : 56|8@1+ (1,0) [0|255] "" CONTROLLER
+"""
+"""GwSpeed12 as two pages: wheel 1's speed on page 0, wheel 2's on page 1, in the same bits."""
+
+
+def test_estimates_in_a_multiplexed_frame_go_out_a_page_each_time(tmp_path: Path) -> None:
+    text = DBC.read_text(encoding="utf-8")
+    block = text[text.index("BO_ 512 GwSpeed12:") :]
+    block = block[: block.index("\n\n") + 1]
+    mapping = load_mapping(_bus(tmp_path, [(block, MUX_SPEEDS)]))
+    channel_map = mapping.plants["running-gear"]
+    names = ("omega_lr_radps", "omega_ll_radps")
+    encoder = EstimateEncoder(FrameEncoder(mapping.database), channel_map, names)
+    decoder = FrameDecoder(mapping.database, channel_map.outputs_as_inputs())
+    speeds_id = mapping.database.get_message_by_name("GwSpeed12").frame_id
+    read = []
+    for k in range(4):
+        frames = encoder.encode(
+            np.array([10.0, 20.0]), np.ones(2, bool), np.zeros(2), {"GwSpeed12"}
+        )
+        ((frame_id, data),) = frames
+        assert frame_id == speeds_id
+        reading = decoder.decode(frame_id, data, 0.01 * k)
+        assert isinstance(reading, Reading)
+        read.append(dict(zip(reading.channels, reading.values, strict=True)))
+    assert read[0] == read[2] == {"omega_lr_radps": 10.0, "omega_lr_radps_valid": 1.0}
+    assert read[1] == read[3] == {"omega_ll_radps": 20.0, "omega_ll_radps_valid": 1.0}

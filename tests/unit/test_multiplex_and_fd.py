@@ -119,7 +119,7 @@ COMMAND = 'motor_torque_lr_nm = { frame = "CtrlTorqueCommand12", signal = "Motor
          "frames.VehRoller.timeout_ms", "above 0"),
         ((ESTIMATE, ESTIMATE.replace("GwSpeed12", "VehRoller").replace(
             "EstWheel1Speed", "RollerSpeed")), ("", ""),
-         "plants.running-gear.outputs.omega_lr_radps.frame", "multiplexed"),
+         "plants.running-gear.inputs.omega_roller_radps", "also an output frame"),
         ((COMMAND, COMMAND.replace("CtrlTorqueCommand12", "VehRoller").replace(
             "Motor1TorqueCommand", "RollerSpeed")), ("", ""),
          "plants.running-gear.commands.motor_torque_lr_nm.frame", "multiplexed"),

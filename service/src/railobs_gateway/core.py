@@ -141,8 +141,11 @@ class GatewayCore:
         parts, health = self.parts, self.parts.health
         values, ages = self.store.snapshot(now)
         index = parts.frames
-        # A frame is as old as its oldest channel: a multiplexed frame's pages come in turn.
-        frame_ages_s = np.maximum.reduceat(ages[index.age_channels], index.age_starts).tolist()
+        # A frame is as old as its oldest channel (a multiplexed frame's pages come in turn),
+        # one with a timeout of its own counted against that.
+        frame_ages_s = np.maximum.reduceat(
+            ages[index.age_channels] + index.age_offsets_s, index.age_starts
+        ).tolist()
         # A second sender follows an input's counter: its values are not used, and nothing is
         # valid while it does (which estimates a forged channel would bend is the observer's
         # model, not the bus's; a forged wheel speed taken once bent ekf-pe's by 60 sigma).

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 from cantools.database.can import Database
 
-from railobs.arrays import IndexArray
+from railobs.arrays import FloatArray, IndexArray
 from railobs.canbus.busload import DEFAULT_BITRATE_BPS, LOAD_BUDGET
 from railobs.canbus.channels import ChannelMap
 from railobs.canbus.codec import EstimateEncoder, FrameDecoder, FrameEncoder
@@ -74,9 +74,28 @@ class FrameIndex:
     age_channels: IndexArray
     """The watched frames' channels, one run a frame, for each frame's age in one reduction."""
     age_starts: IndexArray
+    age_offsets_s: FloatArray
+    """Per channel of :attr:`age_channels`, its frame's timeout less its own (0 for one with
+    none of its own): a frame is stale once a channel outlives its timeout."""
 
     @classmethod
-    def build(cls, store: LatestValues, channel_map: ChannelMap, watched: list[str]) -> FrameIndex:
+    def build(
+        cls, store: LatestValues, channel_map: ChannelMap, watched: list[str], time_scale: float
+    ) -> FrameIndex:
+        """``time_scale``: plant seconds per wall second (the ages are wall seconds)."""
+        frame_channels = {
+            frame: [channel for (of, _), channel in channel_map.inputs.items() if of == frame]
+            for frame in watched
+        }
+        offsets = [
+            (
+                channel_map.timeouts_s[frame]
+                - channel_map.channel_timeouts_s.get(channel, channel_map.timeouts_s[frame])
+            )
+            / time_scale
+            for frame in watched
+            for channel in frame_channels[frame]
+        ]
         channels_of_frame = {
             frame: store.index_of(
                 [channel for (of, _), channel in channel_map.inputs.items() if of == frame]
@@ -89,6 +108,7 @@ class FrameIndex:
             {int(i): frame for frame, indices in channels_of_frame.items() for i in indices},
             np.concatenate(runs) if runs else np.zeros(0, dtype=np.intp),
             np.cumsum([0, *map(len, runs)])[:-1],
+            np.array(offsets, dtype=float),
         )
 
 
@@ -198,7 +218,7 @@ def build_parts(config: GatewayConfig, mapping: BusMapping | None = None) -> Par
         schedule=schedule,
         second=second,
         health=health,
-        frames=FrameIndex.build(store, channel_map, health.watched),
+        frames=FrameIndex.build(store, channel_map, health.watched, loop.time_scale),
         guard=_secoc_guard(config, database.get_message_by_name(COMMAND_FRAME).frame_id),
     )
 

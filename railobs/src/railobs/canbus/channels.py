@@ -63,6 +63,9 @@ class ChannelMap:
     timeouts_s: Mapping[str, float] = field(default_factory=dict)
     """Input frame to how long each of its channels may go unrefreshed (s): the mapping's
     ``timeout_ms``, else the DBC's cycle time times the frame's pages (0: an event frame)."""
+    channel_timeouts_s: Mapping[str, float] = field(default_factory=dict)
+    """Input channel to a timeout of its own (an entry's ``timeout_ms``), where its signal is
+    refreshed apart from the rest of its frame; absent: its frame's."""
     missing_codes: Mapping[Signal, tuple[int, ...]] = field(default_factory=dict)
     """Input signal to its raw "not available" and "error" codes: a frame carrying one is
     used, but not for that signal's channel."""

@@ -371,17 +371,20 @@ def _is_code(layout: FrameLayout, signal: str, value: float) -> bool:
     return codes is not None and layout.raw(signal, value) in codes
 
 
-def spare_signals(message: Message, channel_map: ChannelMap) -> list[Signal]:
-    """The signals of an output frame that are neither an estimate slot (a signal with its
-    ``Valid`` sibling), such a sibling, nor the protection's."""
-    names = {s.name for s in message.signals}
+def spare_signals(
+    message: Message, channel_map: ChannelMap, page: Collection[str] | None = None
+) -> list[Signal]:
+    """The signals of an output frame (of its ``page``'s signals, where given) that are
+    neither an estimate slot (a signal with its ``Valid`` sibling), such a sibling, nor the
+    protection's."""
+    names = {s.name for s in message.signals if page is None or s.name in page}
     slots = {n for n in names if f"{n}{VALID_SUFFIX}" in names}
     taken = (
         slots
         | {f"{n}{VALID_SUFFIX}" for n in slots}
         | set(channel_map.protection(message.name).signals)
     )
-    return [s for s in message.signals if s.name not in taken]
+    return [s for s in message.signals if s.name in names and s.name not in taken]
 
 
 def default_value(signal: Signal) -> float:
@@ -404,7 +407,8 @@ class _TxFrame:
     conversions: tuple[Conversion, ...]
     """Each signal's channel value to the signal's (the mapping's, inverted)."""
     defaults: Mapping[str, float]
-    """What each spare signal carries (:func:`spare_signals`)."""
+    """What each spare signal carries (:func:`spare_signals`), and the multiplexer's value
+    of a multiplexed frame's page."""
 
 
 @dataclass(frozen=True)
@@ -439,7 +443,9 @@ class EstimateEncoder:
 
     A value the observer flags invalid, a non-finite value or one outside its
     signal's range goes out as 0 with its valid flag cleared; a spare signal (no estimate
-    slot) as its DBC initial value. A standard
+    slot) as its DBC initial value. A multiplexed frame goes a page each time it is due,
+    in the DBC's order (each page refreshed every cycle time times the pages, as the rig
+    sends its multiplexed inputs). A standard
     deviation goes out as it is up to its signal's last code but one, as that
     code ("this or more") beyond it, and as the top code (``NotObservable``)
     when it is infinite or the plant has no such estimate.
@@ -449,25 +455,36 @@ class EstimateEncoder:
         self, encoder: FrameEncoder, channel_map: ChannelMap, estimate_names: Sequence[str]
     ) -> None:
         self._encoder = encoder
-        self._frames = []
+        self._frames: list[tuple[str, list[_TxFrame]]] = []
+        """Each value frame's pages (a plain frame's one), sent in turn, one each time."""
+        self._next_page: dict[str, int] = {}
         for frame_name, used in _estimate_positions(channel_map.outputs, estimate_names).items():
             message = encoder.message(frame_name)
-            names = {s.name for s in message.signals}
-            flagged = [s for s in message.signals if f"{s.name}{VALID_SUFFIX}" in names]
-            self._frames.append(
-                _TxFrame(
-                    name=frame_name,
-                    positions=tuple(used.get(s.name, -1) for s in flagged),
-                    signals=tuple(s.name for s in flagged),
-                    ranges=tuple(signal_range(s) for s in flagged),
-                    conversions=tuple(
-                        channel_map.conversion((frame_name, s.name)) for s in flagged
-                    ),
-                    defaults={
-                        s.name: default_value(s) for s in spare_signals(message, channel_map)
-                    },
+            pages = []
+            for page in pages_of(message):
+                names = set(page.signals)
+                flagged = [
+                    s
+                    for s in message.signals
+                    if s.name in names and f"{s.name}{VALID_SUFFIX}" in names
+                ]
+                spare = spare_signals(message, channel_map, names)
+                pages.append(
+                    _TxFrame(
+                        name=frame_name,
+                        positions=tuple(used.get(s.name, -1) for s in flagged),
+                        signals=tuple(s.name for s in flagged),
+                        ranges=tuple(signal_range(s) for s in flagged),
+                        conversions=tuple(
+                            channel_map.conversion((frame_name, s.name)) for s in flagged
+                        ),
+                        defaults={
+                            **{s.name: default_value(s) for s in spare},
+                            **{k: float(v) for k, v in page.selector.items()},
+                        },
+                    )
                 )
-            )
+            self._frames.append((frame_name, pages))
         self._std_frames = []
         std_outputs = channel_map.std_outputs
         value_signal = {std: channel_map.outputs[name] for name, std in std_outputs.items()}
@@ -492,7 +509,7 @@ class EstimateEncoder:
 
     @property
     def frame_names(self) -> tuple[str, ...]:
-        return tuple(f.name for f in self._frames) + tuple(f.name for f in self._std_frames)
+        return tuple(name for name, _ in self._frames) + tuple(f.name for f in self._std_frames)
 
     def encode(
         self,
@@ -527,9 +544,13 @@ class EstimateEncoder:
         self, values: list[float], valid: list[bool], only: Collection[str] | None
     ) -> list[tuple[int, bytes]]:
         frames = []
-        for frame in self._frames:
-            if only is not None and frame.name not in only:
+        for name, pages in self._frames:
+            if only is not None and name not in only:
                 continue
+            page = self._next_page.get(name, 0)
+            frame = pages[page]
+            if len(pages) > 1:
+                self._next_page[name] = (page + 1) % len(pages)
             payload: dict[str, float] = dict(frame.defaults)
             for signal, position, (low, high), conversion in zip(
                 frame.signals, frame.positions, frame.ranges, frame.conversions, strict=True

@@ -7,6 +7,7 @@ frame, the signal and what was expected) for what the gateway cannot run on:
 - a DBC without the gateway's own frames (``GwStatus``, ``GwInputHealth``, ``GwCounters``,
   ``GwCommand``), or one of them without its ``Counter`` and ``Checksum``;
 - two frames the gateway sends under one id number (an 11-bit one and a 29-bit one);
+- a multiplexed sigma frame;
 - an estimate signal without its ``<signal>Valid`` sibling in the same frame;
 - more status frames than ``GwStatus.InputStale`` has bits.
 
@@ -26,6 +27,7 @@ from railobs.canbus.channels import ChannelMap
 from railobs.canbus.codec import default_value, spare_signals
 from railobs.canbus.database import CHECKSUM, COUNTER, VALID_SUFFIX
 from railobs.canbus.mapping import STATUS_FRAMES_SENT, BusMapping
+from railobs.canbus.multiplex import pages_of
 from railobs.config import ConfigError
 
 COMMAND_FRAME = "GwCommand"
@@ -68,13 +70,18 @@ def check_gateway_bus(
             )  # fmt: skip
         numbers[frame_id] = frame
     for name, (frame, signal) in channel_map.outputs.items():
-        frame_signals = {s.name for s in database.get_message_by_name(frame).signals}
-        if f"{signal}{VALID_SUFFIX}" not in frame_signals:
+        page = next(p for p in pages_of(database.get_message_by_name(frame)) if signal in p.signals)
+        if f"{signal}{VALID_SUFFIX}" not in page.signals:
             raise ConfigError(
                 source, f"plants.{plant}.outputs.{name}", f"{frame}.{signal} has no "
-                f"{signal}{VALID_SUFFIX} signal beside it: each estimate goes out with its "
-                "valid flag",
+                f"{signal}{VALID_SUFFIX} signal beside it (on its page): each estimate goes "
+                "out with its valid flag",
             )  # fmt: skip
+    for frame in sorted({f for f, _ in channel_map.std_outputs.values()}):
+        if len(pages_of(database.get_message_by_name(frame))) > 1:
+            raise ConfigError(
+                source, "std_frames", f"{frame} is multiplexed: sigmas go in plain frames"
+            )
     bits = database.get_message_by_name("GwStatus").get_signal_by_name("InputStale")
     if len(mapping.status_frames) > bits.length:
         raise ConfigError(

@@ -67,7 +67,9 @@ MAPPING_NAME = "railobs.mapping.toml"
 CLASSIC_BYTES = 8
 """The most a classic CAN frame carries."""
 KINDS = ("inputs", "outputs", "commands")
-ENTRY_KEYS = {"frame", "signal", "scale", "offset", "not_available", "error", "radius_m"}
+ENTRY_KEYS = {
+    "frame", "signal", "scale", "offset", "not_available", "error", "radius_m", "timeout_ms",
+}  # fmt: skip
 MISSING_KEYS = ("not_available", "error")
 """An input's raw codes that say its sensor has no value now: the frame is used, that
 channel is not."""
@@ -328,6 +330,7 @@ def _channel_map(
     }
     parsed: dict[str, dict[str, tuple[Signal, Conversion]]] = {}
     missing_codes: dict[Signal, tuple[int, ...]] = {}
+    channel_timeouts: dict[str, float] = {}
     for kind in KINDS:
         entries = table.get(kind, {})
         if not isinstance(entries, Mapping):
@@ -343,6 +346,8 @@ def _channel_map(
             parsed[kind][channel] = _entry(
                 channel, entry, database, kind, key, source, _radius_of(model, channel)
             )
+            if "timeout_ms" in entry:
+                channel_timeouts[channel] = _channel_timeout(entry["timeout_ms"], kind, key, source)
             codes = _missing_codes(entry, database, parsed[kind][channel][0], kind, key, source)
             if codes:
                 missing_codes[parsed[kind][channel][0]] = codes
@@ -368,8 +373,20 @@ def _channel_map(
         conversions=conversions,
         std_frames=std_frames,
         frame_order=tuple(m.name for m in sorted(database.messages, key=lambda m: m.frame_id)),
+        channel_timeouts_s=channel_timeouts,
         missing_codes=missing_codes,
     )
+
+
+def _channel_timeout(given: object, kind: str, key: str, source: str) -> float:
+    """An input's own timeout, in seconds."""
+    if kind != "inputs":
+        raise ConfigError(source, f"{key}.timeout_ms", "only inputs have timeouts")
+    if isinstance(given, bool) or not isinstance(given, int | float) or not given > 0:
+        raise ConfigError(
+            source, f"{key}.timeout_ms", f"expected milliseconds above 0, got {given!r}"
+        )
+    return float(given) / 1000.0
 
 
 def _missing_codes(
@@ -401,8 +418,8 @@ def _missing_codes(
 
 def _check_frame_kind(message: Any, kind: str, key: str, source: str) -> None:
     """Inputs may arrive in any frame railobs reads (classic or CAN FD, one multiplexer);
-    the gateway sends its estimates in frames of one page (classic or CAN FD, 11- or 29-bit),
-    and a controller its commands in classic frames of one page."""
+    the gateway sends its estimates in any of them too (11- or 29-bit; a multiplexed frame a
+    page at a time), and a controller its commands in classic frames of one page."""
     try:
         pages = pages_of(message)
     except MultiplexError as error:
@@ -423,7 +440,7 @@ def _check_frame_kind(message: Any, kind: str, key: str, source: str) -> None:
             f"{' (CAN FD)' if message.is_fd else ''}: {kind} go in classic CAN frames of at "
             f"most {CLASSIC_BYTES}",
         )  # fmt: skip
-    if len(pages) > 1:
+    if kind == "commands" and len(pages) > 1:
         raise ConfigError(source, key, f"{message.name} is multiplexed: {kind} go in plain "
                           "frames")  # fmt: skip
 
