@@ -12,7 +12,7 @@ $(STAMP): pyproject.toml railobs/pyproject.toml sim/pyproject.toml service/pypro
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade "pip>=25.1"
 	$(BIN)/python -m pip install --quiet -c constraints.txt --group dev \
-		-e 'railobs[synth]' -e 'sim[udp-multicast]' -e 'service[udp-multicast,dashboard]'
+		-e 'railobs[synth]' -e 'sim[udp-multicast,distributed]' -e 'service[udp-multicast,dashboard]'
 	touch $(STAMP)
 
 ## demo: the rig emulator, the gateway and the live monitor on paper 1's scenario

@@ -1,8 +1,15 @@
 """Run every observer over seeded variations of the shipped cases and summarise the errors.
 
     railobs sweep [--plant P ...] [--cases N] [--seed S] [--jobs J] [--radau] [--wide]
+                  [--scheduler ADDRESS [--batch B]]
                   [--markdown FILE] [--json FILE] [--figures DIR]
-    railobs sweep --brake-tests [--cases N] [--seed S] [--jobs J] [--markdown FILE]
+    railobs sweep --brake-tests [--cases N] [--seed S] [--jobs J] [--scheduler ADDRESS]
+                  [--markdown FILE]
+
+``--scheduler`` runs the cases on a Dask cluster (``tcp://host:8786``, or ``local`` for a
+``LocalCluster`` here; :mod:`railobs_sim.distributed`) instead of ``--jobs`` processes; the
+results are the same. A case that raises there is named with its error, the others finish,
+and the command then fails (1).
 
 The variations are :mod:`railobs_sim.sweep`'s, within the ranges the observers were built
 against or, ``--wide``, past them. For each observer and metric
@@ -20,6 +27,7 @@ then fails (1) where a case is beyond it.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import sys
@@ -36,8 +44,10 @@ from railobs_sim.sweep import (
     VARY,
     WIDE,
     CaseResult,
+    Variation,
     labels_of,
     metric_values,
+    run_case,
     run_sweep,
     spread,
     variations,
@@ -72,6 +82,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="vary past the ranges the observers were built against (railobs_sim.sweep.WIDE)",
     )
+    parser.add_argument(
+        "--scheduler", help="a Dask scheduler's address (tcp://host:8786), or 'local'"
+    )
+    parser.add_argument("--batch", type=int, default=1, help="with --scheduler: cases a task (1)")
     parser.add_argument("--markdown", type=Path, help="write the summary as Markdown here")
     parser.add_argument("--json", type=Path, help="write every case's metrics here")
     parser.add_argument("--figures", type=Path, help="write a figure per plant into this folder")
@@ -83,21 +97,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.cases < 1 or args.jobs < 1:
-        print("railobs sweep: --cases and --jobs must be at least 1", file=sys.stderr)
+    if args.cases < 1 or args.jobs < 1 or args.batch < 1:
+        print("railobs sweep: --cases, --jobs and --batch must be at least 1", file=sys.stderr)
         return 2
     if args.brake_tests:
         return _run_brake_tests(args)
     plants = args.plant or sorted(VARY)
     started = time.perf_counter()
-    results = {
-        plant: run_sweep(
-            variations(plant, args.cases, args.seed, WIDE if args.wide else DESIGN),
-            args.jobs,
-            against_radau=args.radau,
-        )
+    drawn = {
+        plant: variations(plant, args.cases, args.seed, WIDE if args.wide else DESIGN)
         for plant in plants
     }
+    if args.scheduler is None:
+        results = {
+            plant: run_sweep(of_plant, args.jobs, against_radau=args.radau)
+            for plant, of_plant in drawn.items()
+        }
+        failed = 0
+    else:
+        results, failed = _on_cluster(drawn, args)
     elapsed = time.perf_counter() - started
     text = markdown(results, args)
     print(text)
@@ -125,7 +143,29 @@ def run(args: argparse.Namespace) -> int:
         named = ", ".join(beyond)
         print(f"railobs sweep: truth beyond its bound of Radau: {named}", file=sys.stderr)
         return 1
+    if failed:
+        print(f"railobs sweep: {failed} cases failed (named above)", file=sys.stderr)
+        return 1
     return 0
+
+
+def _on_cluster(
+    cases: dict[str, list[Variation]], args: argparse.Namespace
+) -> tuple[dict[str, list[CaseResult]], int]:
+    """Every plant's cases in one run on the cluster; the results by plant, and how many
+    failed (left out of them)."""
+    from railobs_sim.distributed import Failed, run_on_cluster
+
+    every = [v for drawn in cases.values() for v in drawn]
+    done = run_on_cluster(
+        functools.partial(run_case, against_radau=args.radau), every, args.scheduler,
+        name=lambda v: f"{v.plant} case {v.case}", batch=args.batch,
+    )  # fmt: skip
+    results: dict[str, list[CaseResult]] = {plant: [] for plant in cases}
+    for result in done:
+        if not isinstance(result, Failed):
+            results[result.variation.plant].append(result)
+    return results, sum(isinstance(r, Failed) for r in done)
 
 
 BRAKE_METRICS = (
@@ -142,10 +182,22 @@ BRAKE_METRICS = (
 
 
 def _run_brake_tests(args: argparse.Namespace) -> int:
-    from railobs_sim.brake_sweep import brake_variations, run_brake_sweep
+    from railobs_sim.brake_sweep import brake_variations, run_brake_case, run_brake_sweep
 
     started = time.perf_counter()
-    cases = run_brake_sweep(brake_variations(args.cases, args.seed), args.jobs)
+    drawn = brake_variations(args.cases, args.seed)
+    failed = 0
+    if args.scheduler is None:
+        cases = run_brake_sweep(drawn, args.jobs)
+    else:
+        from railobs_sim.distributed import Failed, run_on_cluster
+
+        done = run_on_cluster(
+            run_brake_case, drawn, args.scheduler, name=lambda v: f"brake test {v.case}",
+            batch=args.batch,
+        )  # fmt: skip
+        cases = [c for c in done if not isinstance(c, Failed)]
+        failed = len(done) - len(cases)
     elapsed = time.perf_counter() - started
     text = brake_markdown(cases, args)
     print(text)
@@ -158,6 +210,9 @@ def _run_brake_tests(args: argparse.Namespace) -> int:
             for c in cases
         ]
         args.json.write_text(json.dumps(rows, indent=1) + "\n", encoding="utf-8")
+    if failed:
+        print(f"railobs sweep: {failed} brake tests failed (named above)", file=sys.stderr)
+        return 1
     return 0
 
 
@@ -253,6 +308,9 @@ def markdown(results: dict[str, list[CaseResult]], args: argparse.Namespace) -> 
         "(`railobs_sim.sweep` lists what varies). Worst / 95th percentile / median "
         "over the cases; for a coverage (the share of ticks whose truth lies within the "
         "estimate's published +-2 sigma) the smallest / 5th percentile / median.",
+        "",
+        "The cases run on `--jobs` processes here, or on a Dask cluster with `--scheduler` "
+        "(the same metrics, bit for bit: [sweep-cluster.md](sweep-cluster.md)).",
     ]
     for plant, cases in results.items():
         lines += ["", f"## {plant} ({len(cases)} cases)", ""]
