@@ -49,8 +49,9 @@ def run_on_cluster(
     workers: int | None = None,
 ) -> list[R | Failed[V]]:
     """``run_one`` of every case on the Dask scheduler at ``scheduler`` (``tcp://host:8786``,
-    or :data:`LOCAL`), ``batch`` cases a task, in the cases' order; a case that raised is a
-    :class:`Failed` in its place, named on stderr with ``name(case)``."""
+    or :data:`LOCAL`: a ``LocalCluster`` of ``workers``, a core each if None), ``batch`` cases
+    a task, in the cases' order; a case that raised is a :class:`Failed` in its place, named
+    on stderr with ``name(case)``."""
     try:
         from dask.distributed import Client, LocalCluster, as_completed
     except ImportError:

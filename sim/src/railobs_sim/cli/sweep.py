@@ -7,9 +7,9 @@
                   [--markdown FILE]
 
 ``--scheduler`` runs the cases on a Dask cluster (``tcp://host:8786``, or ``local`` for a
-``LocalCluster`` here; :mod:`railobs_sim.distributed`) instead of ``--jobs`` processes; the
-results are the same. A case that raises there is named with its error, the others finish,
-and the command then fails (1).
+``LocalCluster`` here of ``--jobs`` workers; :mod:`railobs_sim.distributed`) instead of
+``--jobs`` processes; the results are the same. A case that raises there is named with its
+error, the others finish, and the command then fails (1).
 
 The variations are :mod:`railobs_sim.sweep`'s, within the ranges the observers were built
 against or, ``--wide``, past them. For each observer and metric
@@ -159,7 +159,7 @@ def _on_cluster(
     every = [v for drawn in cases.values() for v in drawn]
     done = run_on_cluster(
         functools.partial(run_case, against_radau=args.radau), every, args.scheduler,
-        name=lambda v: f"{v.plant} case {v.case}", batch=args.batch,
+        name=lambda v: f"{v.plant} case {v.case}", batch=args.batch, workers=args.jobs,
     )  # fmt: skip
     results: dict[str, list[CaseResult]] = {plant: [] for plant in cases}
     for result in done:
@@ -194,7 +194,7 @@ def _run_brake_tests(args: argparse.Namespace) -> int:
 
         done = run_on_cluster(
             run_brake_case, drawn, args.scheduler, name=lambda v: f"brake test {v.case}",
-            batch=args.batch,
+            batch=args.batch, workers=args.jobs,
         )  # fmt: skip
         cases = [c for c in done if not isinstance(c, Failed)]
         failed = len(done) - len(cases)
