@@ -60,15 +60,7 @@ class Recorder:
         t = np.array([t for t, _ in self.rows]) - offset_s
         keep = t > 0
         estimates = [e for (_, e), k in zip(self.rows, keep, strict=True) if k]
-        return EstimateSeries(
-            names,
-            t[keep],
-            np.array([e.values for e in estimates]),
-            np.array([e.std for e in estimates]),
-            np.array([e.valid for e in estimates]),
-            np.array([e.health for e in estimates]),
-            np.array([e.nis for e in estimates]),
-        )
+        return EstimateSeries.of(names, t[keep], estimates)
 
 
 def open_dashboard(port: int, duration_s: float) -> subprocess.Popen[str] | None:

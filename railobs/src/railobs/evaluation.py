@@ -7,13 +7,13 @@ gateway gives it live. A channel the recording lacks is missing throughout.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from railobs.arrays import FloatArray
-from railobs.observers.base import Observer
+from railobs.observers.base import Estimate, Observer
 from railobs.runfile import Measurement
 
 
@@ -28,6 +28,21 @@ class EstimateSeries:
     valid: np.ndarray
     health: np.ndarray
     nis: FloatArray
+
+    @classmethod
+    def of(
+        cls, names: tuple[str, ...], time_s: FloatArray, estimates: Sequence[Estimate]
+    ) -> EstimateSeries:
+        """The series of ``estimates`` (one a tick, stamped ``time_s``)."""
+        return cls(
+            names,
+            np.asarray(time_s, dtype=float),
+            np.array([e.values for e in estimates]),
+            np.array([e.std for e in estimates]),
+            np.array([e.valid for e in estimates]),
+            np.array([e.health for e in estimates]),
+            np.array([e.nis for e in estimates]),
+        )
 
     def column(self, name: str) -> FloatArray:
         return np.asarray(self.values[:, self.names.index(name)], dtype=float)

@@ -19,9 +19,8 @@ from railobs.arrays import FloatArray, IndexArray
 from railobs.canbus.busload import DEFAULT_BITRATE_BPS, LOAD_BUDGET
 from railobs.canbus.channels import ChannelMap
 from railobs.canbus.codec import EstimateEncoder, FrameDecoder, FrameEncoder
-from railobs.canbus.gateway_bus import COMMAND_FRAME, check_gateway_bus
+from railobs.canbus.gateway_bus import COMMAND_FRAME, check_gateway_bus, sent_frames
 from railobs.canbus.mapping import (
-    STATUS_FRAMES_SENT,
     BusMapping,
     load_mapping,
     plant_bus_load,
@@ -85,7 +84,7 @@ class FrameIndex:
         """``time_scale``: plant seconds per wall second (the ages are wall seconds)."""
         frame_channels = {
             frame: [channel for (of, _), channel in channel_map.inputs.items() if of == frame]
-            for frame in watched
+            for frame in channel_map.input_frames
         }
         offsets = [
             (
@@ -97,10 +96,7 @@ class FrameIndex:
             for channel in frame_channels[frame]
         ]
         channels_of_frame = {
-            frame: store.index_of(
-                [channel for (of, _), channel in channel_map.inputs.items() if of == frame]
-            )
-            for frame in channel_map.input_frames
+            frame: store.index_of(channels) for frame, channels in frame_channels.items()
         }
         runs = [channels_of_frame[f] for f in watched]
         return cls(
@@ -186,8 +182,7 @@ def build_parts(config: GatewayConfig, mapping: BusMapping | None = None) -> Par
     encoder = FrameEncoder(database, channel_map.protections)
     mode_choices = database.get_message_by_name("GwStatus").get_signal_by_name("Mode").choices
     modes = {str(name): int(code) for code, name in (mode_choices or {}).items()}
-    outputs = [*channel_map.outputs.values(), *channel_map.std_outputs.values()]
-    own_outputs = [*sorted({frame for frame, _ in outputs}), *STATUS_FRAMES_SENT]
+    own_outputs = sent_frames(channel_map)
     sent_messages = [database.get_message_by_name(n) for n in own_outputs]
     second = SecondSenders(
         frozenset((m.frame_id, bool(m.is_extended_frame)) for m in sent_messages)

@@ -114,15 +114,8 @@ def _run(scenario: Scenario) -> BrakeRun:
     estimates = None
     if isinstance(reference, EstimatedReference) and reference.log:
         log = reference.log
-        estimates = EstimateSeries(
-            reference.observer.estimate_names,
-            np.array([e.time_s for e in log]),
-            np.array([e.values for e in log]),
-            np.array([e.std for e in log]),
-            np.array([e.valid for e in log]),
-            np.array([e.health for e in log]),
-            np.array([e.nis for e in log]),
-        )
+        times = np.array([e.time_s for e in log])
+        estimates = EstimateSeries.of(reference.observer.estimate_names, times, log)
     return BrakeRun(run, *_reference_series(reference, run), estimates=estimates)
 
 

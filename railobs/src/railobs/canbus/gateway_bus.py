@@ -36,6 +36,13 @@ GATEWAY_FRAMES = (*STATUS_FRAMES_SENT, COMMAND_FRAME)
 """The frames the gateway itself sends or obeys: a mapping's DBC must have them."""
 
 
+def sent_frames(channel_map: ChannelMap) -> list[str]:
+    """The frames the gateway sends on this plant's bus: its estimate and sigma frames (by
+    name), then its own status frames."""
+    outputs = [*channel_map.outputs.values(), *channel_map.std_outputs.values()]
+    return [*sorted({frame for frame, _ in outputs}), *STATUS_FRAMES_SENT]
+
+
 def check_gateway_bus(
     mapping: BusMapping, plant: str, observers: Sequence[str] = ()
 ) -> tuple[ChannelMap, list[str]]:
@@ -57,10 +64,8 @@ def check_gateway_bus(
                 "protects its own frames as railobs' DBC does",
             )  # fmt: skip
     channel_map = mapping.plants[plant]
-    sent = {*STATUS_FRAMES_SENT, *(f for f, _ in channel_map.outputs.values())}
-    sent |= {f for f, _ in channel_map.std_outputs.values()}
     numbers: dict[int, str] = {}
-    for frame in sorted(sent):
+    for frame in sorted(sent_frames(channel_map)):
         frame_id = database.get_message_by_name(frame).frame_id
         if frame_id in numbers:
             raise ConfigError(

@@ -231,11 +231,15 @@ def _timeouts(table: Mapping[str, Any], database: Database, source: str) -> dict
         if given is None:
             timeouts[message.name] = (message.cycle_time or 0) * page_count(message) / 1000.0
             continue
-        if isinstance(given, bool) or not isinstance(given, int | float) or not given > 0:
-            raise ConfigError(source, f"frames.{message.name}.timeout_ms",
-                              f"expected milliseconds above 0, got {given!r}")  # fmt: skip
-        timeouts[message.name] = float(given) / 1000.0
+        timeouts[message.name] = _seconds_of_ms(given, f"frames.{message.name}.timeout_ms", source)
     return timeouts
+
+
+def _seconds_of_ms(given: object, key: str, source: str) -> float:
+    """A ``timeout_ms`` in seconds; it must be milliseconds above 0."""
+    if isinstance(given, bool) or not isinstance(given, int | float) or not given > 0:
+        raise ConfigError(source, key, f"expected milliseconds above 0, got {given!r}")
+    return float(given) / 1000.0
 
 
 def _protection(message: Any, entry: object, key: str, source: str) -> Protection:
@@ -382,11 +386,7 @@ def _channel_timeout(given: object, kind: str, key: str, source: str) -> float:
     """An input's own timeout, in seconds."""
     if kind != "inputs":
         raise ConfigError(source, f"{key}.timeout_ms", "only inputs have timeouts")
-    if isinstance(given, bool) or not isinstance(given, int | float) or not given > 0:
-        raise ConfigError(
-            source, f"{key}.timeout_ms", f"expected milliseconds above 0, got {given!r}"
-        )
-    return float(given) / 1000.0
+    return _seconds_of_ms(given, f"{key}.timeout_ms", source)
 
 
 def _missing_codes(

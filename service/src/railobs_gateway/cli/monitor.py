@@ -102,13 +102,6 @@ class Seen:
         self.lock = threading.Lock()
         self._record = record
 
-    def _window(self, key: str, payload: EstimatePayload) -> None:
-        window = self.windows.get(key) if self.windows is not None else None
-        if window is None and self.windows is not None and len(self.windows) < WINDOW_KEYS:
-            window = self.windows[key] = EstimateWindow(tuple(payload.values))
-        if window is not None:
-            window.add(payload)
-
     def token(self, base: str, alive: bool) -> None:
         """A gateway's liveliness token appeared (``alive``) or went."""
         with self.lock:
@@ -134,7 +127,11 @@ class Seen:
             self.foreign += not live
             self.latest[key] = payload
             if self.windows is not None and isinstance(payload, EstimatePayload):
-                self._window(key, payload)
+                window = self.windows.get(key)
+                if window is None and len(self.windows) < WINDOW_KEYS:
+                    window = self.windows[key] = EstimateWindow(tuple(payload.values))
+                if window is not None:
+                    window.add(payload)
             if self._record is not None:
                 line = {"received_s": received_s, "key": key, "live": live, "payload": payload}
                 self._record.write(msgspec.json.encode(line).decode() + "\n")
