@@ -198,6 +198,11 @@ def _read(
     page: _RxPage, decoded: Mapping[str, float], missing: tuple[str, ...]
 ) -> tuple[tuple[str, ...], tuple[float, ...]]:
     """The channels ``page`` carries and their values, but those ``missing``."""
+    if not missing:  # every frame but one with a code: no filtering
+        return page.channels, tuple(
+            conversion.to_channel(float(decoded[signal]))
+            for signal, conversion in zip(page.channel_signals, page.conversions, strict=True)
+        )
     pairs = [
         (channel, conversion.to_channel(float(decoded[signal])))
         for signal, channel, conversion in zip(
