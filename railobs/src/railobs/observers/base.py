@@ -151,6 +151,45 @@ def measured_estimates(
     return dependents
 
 
+class MeasurementGaps:
+    """When each measurement was last used and when it came back after a gap: what it rests
+    on (:func:`measured_estimates`) is not valid from ``max_unmeasured_s`` after its last use
+    until ``regain_settle_s`` after it is back. Half a period more is allowed on the first, so
+    that a measurement used every tick is never in a gap (at 100 Hz a period is 10 ms)."""
+
+    def __init__(self, count: int, settings: ObserverSettings) -> None:
+        self._last_used_s = np.full(count, -math.inf)
+        self._regained_s = np.full(count, -math.inf)
+        self._limit_s = settings.max_unmeasured_s + 0.5 * settings.period_s
+        self._settle_s = settings.regain_settle_s
+        self._oldest_use_s = -math.inf
+        """The earliest of the last uses: within the limit, no measurement is in a gap."""
+        self._settled_s = -math.inf
+        """When the last one back has settled."""
+
+    def update(self, time_s: float, usable: np.ndarray) -> np.ndarray | None:
+        """Take this step's used measurements; which are in a gap or settling (None: none,
+        the common step, taken without a mask)."""
+        if (
+            time_s - self._oldest_use_s <= self._limit_s
+            and time_s >= self._settled_s
+            and usable.all()
+        ):
+            self._last_used_s.fill(time_s)
+            self._oldest_use_s = time_s
+            return None
+        back = usable & (time_s - self._last_used_s > self._limit_s)
+        if back.any():
+            self._regained_s[back] = time_s
+            self._settled_s = time_s + self._settle_s
+        self._last_used_s[usable] = time_s
+        self._oldest_use_s = float(self._last_used_s.min()) if usable.size else time_s
+        unmeasured = (time_s - self._last_used_s > self._limit_s) | (
+            time_s - self._regained_s < self._settle_s
+        )
+        return unmeasured if unmeasured.any() else None
+
+
 class Observer(abc.ABC):
     """The base of every observer; subclasses implement ``_predict`` and ``_correct``."""
 
@@ -199,11 +238,7 @@ class Observer(abc.ABC):
         )
         names = self.estimate_names
         self._measured_estimates = measured_estimates(self.measurement_names, names)
-        self._last_used_s = np.full(len(self.measurement_names), -math.inf)
-        self._regained_s = np.full(len(self.measurement_names), -math.inf)
-        """When each measurement was last used, and when it came back after a gap: an estimate
-        it measures is not valid from ``max_unmeasured_s`` after the one until
-        ``regain_settle_s`` after the other (:func:`measured_estimates`)."""
+        self._gaps = MeasurementGaps(len(self.measurement_names), settings)
         self._adhesion_forces = np.array(
             [i for i, name in enumerate(names) if adhesion_name(name) in names], dtype=int
         )
@@ -283,10 +318,7 @@ class Observer(abc.ABC):
         else:
             health |= Health.NO_MEASUREMENT
             innovation = np.full(len(self.measurement_names), np.nan)
-        back = usable & (time_s - self._last_used_s > self.settings.max_unmeasured_s)
-        if back.any():
-            self._regained_s[back] = time_s
-        self._last_used_s[usable] = time_s
+        unmeasured = self._gaps.update(time_s, usable)
         if usable.any() or not usable.size:  # an observer without measurements is never stale
             self._last_measured_s = time_s
             if self._first_measured_s is None:
@@ -316,10 +348,7 @@ class Observer(abc.ABC):
             if not certain.all():
                 valid = valid & certain
                 health |= Health.UNCERTAIN
-            unmeasured = (time_s - self._last_used_s > self.settings.max_unmeasured_s) | (
-                time_s - self._regained_s < self.settings.regain_settle_s
-            )
-            if unmeasured.any():  # a wheel whose sensor is or was just silent: guesses
+            if unmeasured is not None:  # a wheel whose sensor is or was just silent: guesses
                 valid = valid.copy()
                 for k in np.flatnonzero(unmeasured):
                     valid[self._measured_estimates[k]] = False
@@ -357,7 +386,7 @@ class Observer(abc.ABC):
         self._first_measured_s = None
         self._converged = False
         self.measurement_ages_s = self._last_ages_s = np.full(len(self.measurement_names), np.inf)
-        self._last_used_s[:] = self._regained_s[:] = -math.inf
+        self._gaps = MeasurementGaps(len(self.measurement_names), self.settings)
         self._start_pending = True
 
     @property
