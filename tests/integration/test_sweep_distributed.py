@@ -51,6 +51,7 @@ def test_a_sweep_on_a_cluster_equals_the_local_one_and_names_a_case_that_raises(
     )
     assert isinstance(remote[1], Failed) and "step_s" in remote[1].error
     assert remote[1].case.case == broken.case
+    assert len(_metrics(remote)) == CASES - 1
     assert _metrics(remote) == _metrics([local[0], *local[2:]])
 
 
@@ -80,5 +81,5 @@ def test_a_worker_killed_mid_sweep_loses_no_case(
         killed.set()
         killer.join()
     assert kills, "no worker was killed while a case ran"
-    assert not any(isinstance(r, Failed) for r in remote)
+    assert len(remote) == CASES and not any(isinstance(r, Failed) for r in remote)
     assert _metrics(remote) == _metrics(local)

@@ -41,9 +41,10 @@ class _Frames(can.Listener):
         self.messages.append(msg)
 
 
-def _stale_roller_ticks(mapping_path: Path, gap_s: float) -> int:
+def _stale_roller_ticks(mapping_path: Path, gap_s: float) -> tuple[int, int]:
     """Ticks the roller frame is flagged stale when every tenth of a second it goes silent
-    for ``gap_s`` (from 0.2 s: before its first frame, it is stale whatever its timeout)."""
+    for ``gap_s`` (from 0.2 s: before its first frame, it is stale whatever its timeout), and
+    the ticks counted."""
     path = resolve("paper1-case1")
     document = tomllib.loads(path.read_text(encoding="utf-8"))
     document["scenario"]["duration_s"] = 3.0
@@ -62,27 +63,28 @@ def _stale_roller_ticks(mapping_path: Path, gap_s: float) -> int:
         loop=LoopSettings(rate_hz=500.0),
         zenoh=ZenohSettings(enabled=False),
     )
-    stale = 0
+    stale = ticks = 0
     with can.Bus(interface="virtual", channel="timeouts") as bus:
         gateway = Gateway(config, bus)
         health = gateway.core.parts.health
         bit = 1 << list(load_mapping(mapping_path).status_frames).index("RigRoller")
 
         def count(t_s: float, name: str, estimate: object) -> None:
-            nonlocal stale
-            stale += t_s > 0.2 and bool(health.stale & bit)  # the replay's clock starts at 0
+            nonlocal stale, ticks
+            ticks += t_s > 0.2  # the replay's clock starts at 0
+            stale += t_s > 0.2 and bool(health.stale & bit)
 
         gateway._on_estimates = count
         gateway.replay(kept)
-    return stale
+    return stale, ticks
 
 
 def test_a_channel_with_a_timeout_of_its_own_is_stale_only_after_it(tmp_path: Path) -> None:
     (tmp_path / "own").mkdir()
     (tmp_path / "frames").mkdir()
-    own = _stale_roller_ticks(_mapping(tmp_path / "own", ", timeout_ms = 50"), 0.03)
-    by_frame = _stale_roller_ticks(_mapping(tmp_path / "frames", ""), 0.03)
-    assert own == 0  # 30 ms silences within its 50 ms
+    own, ticks = _stale_roller_ticks(_mapping(tmp_path / "own", ", timeout_ms = 50"), 0.03)
+    by_frame, _ = _stale_roller_ticks(_mapping(tmp_path / "frames", ""), 0.03)
+    assert ticks > 1000 and own == 0  # 30 ms silences within its 50 ms, over 2.8 s of ticks
     assert by_frame > 100  # the frame's own 2 ms cycle: stale in every silence
 
 

@@ -126,4 +126,5 @@ def test_a_wheel_not_available_for_a_second_goes_not_valid_and_the_others_carry_
     during = (t > 3.2) & (t < 3.9)
     assert during.any() and not lr[during].any()  # wheel 1: not valid while not available
     assert ll[during].all()  # wheel 2 carries on
-    assert lr[t > 4.6].all()  # and wheel 1 is back
+    after = t > 4.6
+    assert after.any() and lr[after].all()  # and wheel 1 is back
