@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.installed
 SCENARIO ?= paper1-case1
 RUN_DIR  := runs
 
-.PHONY: demo test system-test mf4-test test-under-load test-repeat docker-check lint typecheck bench soak report sweep figures clean
+.PHONY: demo test system-test mf4-test test-under-load test-repeat docker-check lint typecheck bench soak fleet-soak report sweep figures clean
 
 $(STAMP): pyproject.toml railobs/pyproject.toml sim/pyproject.toml service/pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -93,6 +93,15 @@ bench: $(STAMP)
 SOAK_MINUTES ?= 10
 soak: $(STAMP)
 	$(BIN)/python bench/soak.py --minutes $(SOAK_MINUTES)
+
+## fleet-soak: four gateways (each with its rig in a network namespace of its own), two linked
+##             Zenoh routers and the monitor; each router killed and restarted, a gateway
+##             partitioned, a gateway SIGKILLed and restarted, FLEET_CYCLES times (default 1);
+##             one JSON line at the end (docs/fleet.md). Needs root or user namespaces
+FLEET_OUTAGE_S ?= 10
+FLEET_CYCLES ?= 1
+fleet-soak: $(STAMP)
+	$(BIN)/python bench/fleet_soak.py --outage-s $(FLEET_OUTAGE_S) --cycles $(FLEET_CYCLES)
 
 ## report: every observer on every shipped scenario, beside the papers' numbers (docs/results.md)
 report: $(STAMP)

@@ -131,7 +131,10 @@ def test_positive_seconds_takes_only_finite_positive_numbers(text: str) -> None:
     assert value > 0 and value != float("inf")
 
 
-ZENOH_KEYS = ["enabled", "mode", "vehicle", "unit", "listen", "connect", "publish_rate_hz"]
+ZENOH_KEYS = [
+    "enabled", "mode", "vehicle", "unit", "listen", "connect", "publish_rate_hz", "priority",
+    "express", "congestion_control",
+]  # fmt: skip
 KEYS = {
     "bus": ["interface", "channel", "bitrate", "receive_buffer_bytes", "typo_s"],
     "loop": ["rate_hz", "time_scale", "max_input_age_s", "measurement_lag_s", "rate_khz"],
@@ -279,6 +282,8 @@ def test_a_run_of_more_steps_than_can_be_kept_is_named() -> None:
         ("listen", ["tls/127.0.0.1:7447"], "tls and quic need certificates: give them in"),
         ("connect", ["127.0.0.1:7447"], "expected tcp or udp/HOST:PORT"),
         ("listen", ["tcp/127.0.0.1"], "expected tcp or udp/HOST:PORT"),
+        ("priority", "urgent", "expected one of real_time, interactive_high,"),
+        ("congestion_control", "BLOCK", "expected one of block, drop, got 'BLOCK'"),
     ],
 )
 def test_zenoh_names_and_endpoints_are_checked_before_a_start(

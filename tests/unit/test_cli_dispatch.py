@@ -4,6 +4,8 @@ optional dependency is missing saying what to install."""
 from __future__ import annotations
 
 import argparse
+import sys
+import types
 from types import SimpleNamespace
 
 import pytest
@@ -52,3 +54,17 @@ def test_the_help_lists_each_command_by_its_docstring(capsys: pytest.CaptureFixt
         dispatch("tool", "A tool.", COMMANDS, ["--help"], default="serve")
     shown = capsys.readouterr().out
     assert "Export to a format." in shown and "Without a command: tool serve." in shown
+
+
+def test_a_command_given_by_module_name_is_imported_only_to_run_or_to_list(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The monitor of a fleet does not load the observers the daemon's modules import."""
+    module = types.ModuleType("dispatch_test_serve", "Serve.")
+    module.add_arguments = COMMANDS["serve"].add_arguments  # type: ignore[attr-defined]
+    module.run = COMMANDS["serve"].run  # type: ignore[attr-defined]
+    monkeypatch.setitem(sys.modules, "dispatch_test_serve", module)
+    lazy = {"serve": "dispatch_test_serve", "broken": "no.such.module"}
+    assert dispatch("tool", "A tool.", lazy, ["serve", "--value", "5"]) == 5  # broken: unloaded
+    with pytest.raises(ModuleNotFoundError):
+        dispatch("tool", "A tool.", lazy, ["--help"])  # the list loads every command

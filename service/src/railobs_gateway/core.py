@@ -116,6 +116,7 @@ class GatewayCore:
         self._pending_select: int | None = None
         self._latest: dict[str, Estimate] = {}
         self._sequence = 0
+        self._status_sequence = 0
         self._units: dict[str, dict[str, str]] = {}
 
     @property
@@ -202,7 +203,8 @@ class GatewayCore:
                 for name, estimate in self._latest.items()
             ]
         if schedule.status_due(tick):
-            payloads.append((status_key(base), self.status()))
+            self._status_sequence += 1
+            payloads.append((status_key(base), self.status(self._status_sequence)))
         return payloads
 
     def _estimate_sample(self, name: str, estimate: Estimate, t_s: float) -> EstimateSample:
@@ -216,11 +218,13 @@ class GatewayCore:
             estimate.valid.tolist(), estimate.std.tolist(), units,
         )  # fmt: skip
 
-    def status(self) -> StatusPayload:
+    def status(self, seq: int = 0) -> StatusPayload:
+        """The status now; ``seq`` its publication count (0: not published, a query's)."""
         health, now = self.parts.health, self._clock()
         return StatusPayload(
             version=SCHEMA_VERSION,
             t_s=now - self.started_s,
+            seq=seq,
             primary=self.primary,
             observers=self.parts.bank.names,
             health={n: int(e.health) for n, e in self._latest.items()},

@@ -20,6 +20,7 @@ import can
 import zenoh
 
 from railobs_gateway.counters import Counters
+from railobs_gateway.keys import is_estimate
 from railobs_gateway.payload import EstimateSample, Payload, encode
 
 QUEUE_LENGTH = 512
@@ -88,9 +89,16 @@ class ZenohPublisher(threading.Thread):
     and stamped with the session's hybrid logical clock (a wall-clock time and the
     session's id: ``sample.timestamp`` on the subscriber's side)."""
 
-    def __init__(self, session: Any, counters: Counters) -> None:
+    def __init__(
+        self,
+        session: Any,
+        counters: Counters,
+        options: Callable[[bool], Mapping[str, object]] = lambda estimate: {},
+    ) -> None:
+        """``options(estimate)``: the publisher options of an estimate's key or the status's
+        (:meth:`~.zenoh_settings.ZenohSettings.publisher_options`)."""
         super().__init__(name="zenoh-publish", daemon=True)
-        self._session, self._counters = session, counters
+        self._session, self._counters, self._options = session, counters, options
         self._publishers: dict[str, Any] = {}
         self._queue: queue.Queue[tuple[str, Payload | EstimateSample] | None] = queue.Queue(
             QUEUE_LENGTH
@@ -117,7 +125,7 @@ class ZenohPublisher(threading.Thread):
             publisher = self._publishers.get(key)
             if publisher is None:
                 publisher = self._publishers[key] = self._session.declare_publisher(
-                    key, encoding=zenoh.Encoding.APPLICATION_JSON
+                    key, encoding=zenoh.Encoding.APPLICATION_JSON, **self._options(is_estimate(key))
                 )
             publisher.put(encode(payload), timestamp=self._session.new_timestamp())
             self._counters.zenoh_published += 1

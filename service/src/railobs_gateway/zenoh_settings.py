@@ -11,6 +11,17 @@ from railobs.config import ConfigError, bounds
 from railobs_gateway.zenoh_session import session_config, zenoh_reason
 
 ZENOH_MODES = ("peer", "client", "router")
+PRIORITIES = {
+    "real_time": zenoh.Priority.REAL_TIME,
+    "interactive_high": zenoh.Priority.INTERACTIVE_HIGH,
+    "interactive_low": zenoh.Priority.INTERACTIVE_LOW,
+    "data_high": zenoh.Priority.DATA_HIGH,
+    "data": zenoh.Priority.DATA,
+    "data_low": zenoh.Priority.DATA_LOW,
+    "background": zenoh.Priority.BACKGROUND,
+}
+"""Zenoh's priorities, highest first: each has a queue of its own on every link."""
+CONGESTION_CONTROLS = {"block": zenoh.CongestionControl.BLOCK, "drop": zenoh.CongestionControl.DROP}
 
 
 @dataclass(frozen=True)
@@ -28,6 +39,17 @@ class ZenohSettings:
     query_rate_hz: float = field(default=20.0, metadata=bounds(gt=0, le=1000))
     """The ``<base>/info`` queryable answers at most this many queries a second; the rest
     get an error reply, unanswered (5,000 queries a second cost 10 % of the loop's ticks)."""
+    priority: str = "data_high"
+    """The estimates' priority (the status goes at ``data``): above bulk data on a shared
+    link, below the interactive and real-time traffic of whatever controls the vehicle;
+    ``real_time`` where a controller reads the estimates from Zenoh."""
+    express: bool = True
+    """Each estimate sent at once, not held to be batched with the next (Zenoh's ``express``):
+    its delay is the link's, not a batch's."""
+    congestion_control: str = "block"
+    """When a link's queue is full (a slow or partitioned network): ``block`` holds the
+    publisher's thread, whose own queue then drops the newest and counts them
+    (``zenoh_dropped``); ``drop`` lets Zenoh drop them, uncounted."""
     config_file: str | None = None
     """A Zenoh configuration file (JSON5): TLS and mutual TLS, user and password, access
     control. Mode, endpoints and scouting above are set over it (``docs/zenoh-security.md``)."""
@@ -35,6 +57,14 @@ class ZenohSettings:
     @property
     def base_key(self) -> str:
         return f"{self.prefix}/{self.vehicle}/{self.unit}"
+
+    def publisher_options(self, estimate: bool) -> dict[str, object]:
+        """``declare_publisher``'s options for an estimate's key, or for the status's."""
+        return {
+            "congestion_control": CONGESTION_CONTROLS[self.congestion_control],
+            "priority": PRIORITIES[self.priority] if estimate else zenoh.Priority.DATA,
+            "express": self.express and estimate,
+        }
 
     def session_config(self) -> zenoh.Config:
         """Zenoh's configuration for these settings (:func:`~.zenoh_session.session_config`)."""
@@ -106,4 +136,11 @@ def check_zenoh(settings: ZenohSettings, source: str) -> None:
             "zenoh.mode",
             f"expected one of {', '.join(ZENOH_MODES)}, got {settings.mode!r}",
         )
+    for key, allowed in (("priority", PRIORITIES), ("congestion_control", CONGESTION_CONTROLS)):
+        if getattr(settings, key) not in allowed:
+            raise ConfigError(
+                source,
+                f"zenoh.{key}",
+                f"expected one of {', '.join(allowed)}, got {getattr(settings, key)!r}",
+            )
     _check_zenoh_file(settings, source)

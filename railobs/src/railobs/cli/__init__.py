@@ -8,7 +8,6 @@ without this library importing it. Each command module provides
 
 from __future__ import annotations
 
-import importlib
 import sys
 from collections.abc import Sequence
 from importlib.metadata import entry_points
@@ -18,7 +17,7 @@ from railobs.cli.dispatch import dispatch
 
 def main(argv: Sequence[str] | None = None) -> int:
     commands = {
-        entry.name: importlib.import_module(entry.value)
+        entry.name: entry.value
         for entry in sorted(entry_points(group="railobs.commands"), key=lambda e: e.name)
     }
     description = "Running-gear dynamics and wheel-rail adhesion: offline tools."

@@ -8,6 +8,7 @@
                     [--record FILE.jsonl] [--plot FILE.png]
     railobs-gateway dashboard [--key 'railobs/**'] [--host 127.0.0.1] [--port 8050]
                     [--mode peer|client] [--connect E] [--zenoh-config Z.json5] [--window-s 30]
+    railobs-gateway router [--config ROUTER.json5] [--listen E]... [--connect E]...
     railobs-gateway self-check [--config gateway.toml]
     railobs-gateway replay LOG [--config gateway.toml] [--csv ESTIMATES.csv] [--mf4 EST.mf4]
     railobs-gateway health [--config gateway.toml]
@@ -23,26 +24,17 @@ import sys
 from collections.abc import Sequence
 
 from railobs.cli.dispatch import dispatch
-from railobs_gateway.cli import (
-    check_mapping,
-    dashboard,
-    health,
-    monitor,
-    replay,
-    run,
-    schema,
-    self_check,
-)
 
 COMMANDS = {
-    "run": run,
-    "monitor": monitor,
-    "dashboard": dashboard,
-    "self-check": self_check,
-    "replay": replay,
-    "health": health,
-    "check-mapping": check_mapping,
-    "schema": schema,
+    "run": "railobs_gateway.cli.run",
+    "monitor": "railobs_gateway.cli.monitor",
+    "dashboard": "railobs_gateway.cli.dashboard",
+    "router": "railobs_gateway.cli.router",
+    "self-check": "railobs_gateway.cli.self_check",
+    "replay": "railobs_gateway.cli.replay",
+    "health": "railobs_gateway.cli.health",
+    "check-mapping": "railobs_gateway.cli.check_mapping",
+    "schema": "railobs_gateway.cli.schema",
 }
 
 

@@ -6,6 +6,8 @@ status (primary observer, health, stale inputs, loop overruns and lateness,
 frame counters) and each observer's latest speeds, friction coefficients,
 creep forces, utilised adhesions (the friction is at least this) and learnt wheel radii.
 ``--record`` writes every sample it takes as JSON lines, as it takes it;
+``--ledger`` writes, at the end, what was received of each gateway's runs and what was lost
+(gaps in the estimates' sequence numbers, with when: :mod:`~railobs_gateway.ledger`);
 ``--plot`` draws every estimate of the last ``WINDOW_SAMPLES`` of each observer, as the
 dashboard and the offline figures do (:mod:`railobs.families`). Only then does it keep a
 window, of the numbers it will draw: at most ``WINDOW_KEYS`` observers'
@@ -25,6 +27,7 @@ control's to say (``--zenoh-config``, ``docs/zenoh-security.md``).
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import sys
 import threading
@@ -42,6 +45,7 @@ from railobs.exit_status import EXIT_BAD_INPUT
 from railobs.families import LOWER_BOUNDS, Drawable, drawable, families_of
 from railobs.stopping import stop_on_signals
 from railobs_gateway.keys import base_of, is_estimate, is_status, status_key
+from railobs_gateway.ledger import Ledger
 from railobs_gateway.payload import EstimatePayload, PayloadError, StatusPayload, decode
 from railobs_gateway.zenoh_session import SessionRefusedError, follow_gateways, open_watcher
 
@@ -92,7 +96,10 @@ class Seen:
     as it is taken; malformed ones counted, and those under no live gateway's token counted
     as foreign."""
 
-    def __init__(self, record: IO[str] | None = None, window: bool = False) -> None:
+    def __init__(
+        self, record: IO[str] | None = None, window: bool = False, ledger: Ledger | None = None
+    ) -> None:
+        self.ledger = ledger
         self.windows: dict[str, EstimateWindow] | None = {} if window else None
         self.latest: dict[str, Drawn] = {}
         self.alive: set[str] = set()
@@ -109,6 +116,8 @@ class Seen:
                 self.alive.add(base)
             else:
                 self.alive.discard(base)
+            if self.ledger is not None:
+                self.ledger.token(base, alive, time.monotonic())
 
     def take(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)
@@ -126,6 +135,10 @@ class Seen:
             self.taken += 1
             self.foreign += not live
             self.latest[key] = payload
+            if self.ledger is not None:
+                stamp = sample.timestamp
+                source = "unstamped" if stamp is None else str(stamp.get_id())
+                self.ledger.take(key, payload, source, received_s)
             if self.windows is not None and isinstance(payload, EstimatePayload):
                 window = self.windows.get(key)
                 if window is None and len(self.windows) < WINDOW_KEYS:
@@ -217,20 +230,33 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", type=positive_seconds, help="stop after this many seconds")
     parser.add_argument("--record", type=Path, help="write every sample taken (JSON lines)")
     parser.add_argument("--plot", type=Path, help="draw the estimates seen (.png)")
+    parser.add_argument(
+        "--ledger", type=Path, help="write what was received and lost of each gateway (.json)"
+    )
     parser.add_argument("--quiet", action="store_true", help="no live view")
 
 
 def run(args: argparse.Namespace) -> int:
+    files: dict[str, IO[str]] = {}
     try:
-        record = None if args.record is None else args.record.open("w", encoding="utf-8")
-    except OSError as error:
-        print(f"railobs-gateway monitor: --record {args.record}: {error.strerror}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    try:
-        return _monitor(args, Seen(record, window=args.plot is not None))
+        for option in ("record", "ledger"):  # a file that cannot be written: said at start
+            path = getattr(args, option)
+            if path is not None:
+                try:
+                    files[option] = path.open("w", encoding="utf-8")
+                except OSError as error:
+                    print(f"railobs-gateway monitor: --{option} {path}: {error.strerror}",
+                          file=sys.stderr)  # fmt: skip
+                    return EXIT_BAD_INPUT
+        ledger = None if args.ledger is None else Ledger()
+        seen = Seen(files.get("record"), window=args.plot is not None, ledger=ledger)
+        status = _monitor(args, seen)
+        if ledger is not None:
+            json.dump(ledger.summary(), files["ledger"])
+        return status
     finally:
-        if record is not None:
-            record.close()
+        for file in files.values():
+            file.close()
 
 
 def _monitor(args: argparse.Namespace, seen: Seen) -> int:
@@ -260,7 +286,8 @@ def _monitor(args: argparse.Namespace, seen: Seen) -> int:
         tokens.undeclare()
     with seen.lock:
         keys = len(seen.latest)
-        print(f"monitor: {seen.taken} samples from {keys} keys, {seen.malformed} malformed "
+        lost = "" if seen.ledger is None else f", {seen.ledger.lost()} lost (gaps in seq)"
+        print(f"monitor: {seen.taken} samples from {keys} keys{lost}, {seen.malformed} malformed "
               f"skipped, {seen.foreign} foreign (no liveliness token)",
               file=sys.stderr)  # fmt: skip
         windows = {k: (w.names, w.ordered().copy()) for k, w in (seen.windows or {}).items()}

@@ -16,14 +16,13 @@ import sys
 from collections.abc import Sequence
 
 from railobs.cli.dispatch import dispatch
-from railobs_sim.cli import check, controller, list_scenarios, rig, run
 
 COMMANDS = {
-    "run": run,
-    "check": check,
-    "list": list_scenarios,
-    "rig": rig,
-    "controller": controller,
+    "run": "railobs_sim.cli.run",
+    "check": "railobs_sim.cli.check",
+    "list": "railobs_sim.cli.list_scenarios",
+    "rig": "railobs_sim.cli.rig",
+    "controller": "railobs_sim.cli.controller",
 }
 
 
