@@ -27,7 +27,7 @@ def test_a_gap_in_the_sequence_is_loss_with_the_receive_times_either_side() -> N
     ledger = Ledger()
     _take(ledger, [1, 2, 3, 7, 8])
     track = ledger.gateways["railobs/rig/gear1"].runs["a"].keys[KEY]
-    assert ledger.lost() == 3 and track.received == 5
+    assert ledger.lost_by_gateway()["railobs/rig/gear1"] == 3 and track.received == 5
     assert [(g.missing, g.after_s, g.resumed_s) for g in track.gaps] == [(3, 0.04, 0.06)]
 
 
@@ -37,7 +37,7 @@ def test_a_silence_is_kept_without_loss_and_a_repeat_is_out_of_order() -> None:
     ledger.take(KEY, _sample(2), "a", SILENCE_S + 0.5)  # type: ignore[arg-type]
     ledger.take(KEY, _sample(2), "a", SILENCE_S + 0.6)  # type: ignore[arg-type]
     track = ledger.gateways["railobs/rig/gear1"].runs["a"].keys[KEY]
-    assert ledger.lost() == 0 and track.out_of_order == 1
+    assert ledger.lost_by_gateway()["railobs/rig/gear1"] == 0 and track.out_of_order == 1
     assert [(g.missing, g.resumed_s) for g in track.gaps] == [(0, SILENCE_S + 0.5)]
 
 
@@ -50,7 +50,10 @@ def test_a_restarted_gateway_is_a_new_run_not_a_jump_back() -> None:
     summary = ledger.summary()["railobs/rig/gear1"]
     assert {s: r["received"] for s, r in summary["runs"].items()} == {"first": 3, "second": 2}
     assert all(r["keys"][KEY]["out_of_order"] == 0 for r in summary["runs"].values())
-    assert summary["liveliness"] == [(4.0, False), (4.9, True)] and ledger.lost() == 0
+    assert (
+        summary["liveliness"] == [(4.0, False), (4.9, True)]
+        and ledger.lost_by_gateway()["railobs/rig/gear1"] == 0
+    )
 
 
 def test_what_is_kept_is_bounded_and_the_rest_counted(monkeypatch: object) -> None:
@@ -77,5 +80,7 @@ def test_the_status_is_sequenced_too_and_its_counters_kept() -> None:
         )  # fmt: skip
         ledger.take(status, payload, "a", k * 0.5)
     run = ledger.gateways["railobs/rig/gear1"].runs["a"]
-    assert ledger.lost() == 1 and run.keys[status].gaps[0].missing == 1
+    assert (
+        ledger.lost_by_gateway()["railobs/rig/gear1"] == 1 and run.keys[status].gaps[0].missing == 1
+    )
     assert run.published == 0 and run.dropped == 0

@@ -44,6 +44,12 @@ def test_the_view_shows_each_friction_with_its_sigma_and_the_unobservable_as_suc
     assert "stale RigRoller  overruns 2  lateness 40 us" in view
 
 
+def test_the_view_counts_each_gateways_lost_samples_when_told_them() -> None:
+    view = render({f"{BASE}/status": STATUS}, lost={BASE: 3})
+    assert view.endswith("Zenoh 0  lost 3")
+    assert "lost" not in render({f"{BASE}/status": STATUS})
+
+
 def test_the_view_shows_each_wheels_learnt_radius_in_percent_and_the_unlearnt_as_such() -> None:
     radii = EstimatePayload(
         version=SCHEMA_VERSION,

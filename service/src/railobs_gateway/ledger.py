@@ -126,14 +126,12 @@ class Ledger:
         if payload.seq > 0 and (is_estimate(key) or is_status(key)):
             run.keys.setdefault(key, KeyTrack()).take(payload.seq, received_s)
 
-    def lost(self) -> int:
-        """Samples missing from the sequences received, over every key and run."""
-        return sum(
-            track.lost
-            for gateway in self.gateways.values()
-            for run in gateway.runs.values()
-            for track in run.keys.values()
-        )
+    def lost_by_gateway(self) -> dict[str, int]:
+        """Samples missing from the sequences received, per gateway, over its keys and runs."""
+        return {
+            base: sum(track.lost for run in gateway.runs.values() for track in run.keys.values())
+            for base, gateway in self.gateways.items()
+        }
 
     def summary(self) -> dict[str, Any]:
         """Everything kept, as JSON-ready values (``docs/fleet.md``)."""

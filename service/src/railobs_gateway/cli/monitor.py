@@ -6,8 +6,9 @@ status (primary observer, health, stale inputs, loop overruns and lateness,
 frame counters) and each observer's latest speeds, friction coefficients,
 creep forces, utilised adhesions (the friction is at least this) and learnt wheel radii.
 ``--record`` writes every sample it takes as JSON lines, as it takes it;
-``--ledger`` writes, at the end, what was received of each gateway's runs and what was lost
-(gaps in the estimates' sequence numbers, with when: :mod:`~railobs_gateway.ledger`);
+The view counts, per gateway, the samples lost (gaps in the sequence numbers of its estimates
+and status: :mod:`~railobs_gateway.ledger`); ``--ledger`` writes, at the end, what was
+received of each gateway's runs and what was lost, with when;
 ``--plot`` draws every estimate of the last ``WINDOW_SAMPLES`` of each observer, as the
 dashboard and the offline figures do (:mod:`railobs.families`). Only then does it keep a
 window, of the numbers it will draw: at most ``WINDOW_KEYS`` observers'
@@ -96,10 +97,8 @@ class Seen:
     as it is taken; malformed ones counted, and those under no live gateway's token counted
     as foreign."""
 
-    def __init__(
-        self, record: IO[str] | None = None, window: bool = False, ledger: Ledger | None = None
-    ) -> None:
-        self.ledger = ledger
+    def __init__(self, record: IO[str] | None = None, window: bool = False) -> None:
+        self.ledger = Ledger()
         self.windows: dict[str, EstimateWindow] | None = {} if window else None
         self.latest: dict[str, Drawn] = {}
         self.alive: set[str] = set()
@@ -116,8 +115,7 @@ class Seen:
                 self.alive.add(base)
             else:
                 self.alive.discard(base)
-            if self.ledger is not None:
-                self.ledger.token(base, alive, time.monotonic())
+            self.ledger.token(base, alive, time.monotonic())
 
     def take(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)
@@ -135,10 +133,9 @@ class Seen:
             self.taken += 1
             self.foreign += not live
             self.latest[key] = payload
-            if self.ledger is not None:
-                stamp = sample.timestamp
-                source = "unstamped" if stamp is None else str(stamp.get_id())
-                self.ledger.take(key, payload, source, received_s)
+            stamp = sample.timestamp
+            source = "unstamped" if stamp is None else str(stamp.get_id())
+            self.ledger.take(key, payload, source, received_s)
             if self.windows is not None and isinstance(payload, EstimatePayload):
                 window = self.windows.get(key)
                 if window is None and len(self.windows) < WINDOW_KEYS:
@@ -163,8 +160,13 @@ def _with_std(value: Any, std: Any, digits: int = 3) -> str:
     return f"{_number(value, digits)}±{_number(std, digits)}"
 
 
-def render(latest: Mapping[str, Drawn], alive: set[str] | None = None) -> str:
-    """The view of the latest payloads; a base not in ``alive`` (when given) is marked."""
+def render(
+    latest: Mapping[str, Drawn],
+    alive: set[str] | None = None,
+    lost: Mapping[str, int] | None = None,
+) -> str:
+    """The view of the latest payloads; a base not in ``alive`` (when given) is marked, and
+    each base's count of samples ``lost`` (when given) shown."""
     lines = []
     bases = sorted({base_of(key) for key in latest if is_status(key) or is_estimate(key)})
     if not bases:
@@ -172,7 +174,7 @@ def render(latest: Mapping[str, Drawn], alive: set[str] | None = None) -> str:
     for base in bases:
         status = latest.get(status_key(base))
         lines.append(_status_line(base, status if isinstance(status, StatusPayload) else None,
-                                  alive))  # fmt: skip
+                                  alive, None if lost is None else lost.get(base, 0)))  # fmt: skip
         for key in sorted(k for k in latest if is_estimate(k) and base_of(k) == base):
             estimate = latest[key]
             if isinstance(estimate, EstimatePayload):
@@ -180,17 +182,20 @@ def render(latest: Mapping[str, Drawn], alive: set[str] | None = None) -> str:
     return "\n".join(lines)
 
 
-def _status_line(base: str, status: StatusPayload | None, alive: set[str] | None) -> str:
+def _status_line(
+    base: str, status: StatusPayload | None, alive: set[str] | None, lost: int | None
+) -> str:
     mark = "" if alive is None or base in alive else "[NO LIVELINESS TOKEN: not a gateway]  "
     if status is None:
         return f"{mark}{base}  no status yet"
+    lost_text = "" if lost is None else f"  lost {lost}"
     counters, loop = status.counters, status.loop
     return (
         f"{mark}{base}  primary {status.primary}  stale "
         f"{','.join(status.stale_inputs) or 'none'}  overruns {loop.overruns}  lateness "
         f"{_number(loop.last_lateness_us, 0)} us  rx {counters.received} rejected "
         f"{sum(counters.rejected.values())} tx CAN {counters.can_published} "
-        f"Zenoh {counters.zenoh_published}"
+        f"Zenoh {counters.zenoh_published}{lost_text}"
     )
 
 
@@ -248,11 +253,10 @@ def run(args: argparse.Namespace) -> int:
                     print(f"railobs-gateway monitor: --{option} {path}: {error.strerror}",
                           file=sys.stderr)  # fmt: skip
                     return EXIT_BAD_INPUT
-        ledger = None if args.ledger is None else Ledger()
-        seen = Seen(files.get("record"), window=args.plot is not None, ledger=ledger)
+        seen = Seen(files.get("record"), window=args.plot is not None)
         status = _monitor(args, seen)
-        if ledger is not None:
-            json.dump(ledger.summary(), files["ledger"])
+        if "ledger" in files:
+            json.dump(seen.ledger.summary(), files["ledger"])
         return status
     finally:
         for file in files.values():
@@ -277,7 +281,7 @@ def _monitor(args: argparse.Namespace, seen: Seen) -> int:
                 break
             if not args.quiet:
                 with seen.lock:
-                    view = render(dict(seen.latest), set(seen.alive))
+                    view = render(dict(seen.latest), set(seen.alive), seen.ledger.lost_by_gateway())
                     malformed = seen.malformed
                 print(("\x1b[H\x1b[2J" if interactive else "") + view
                       + (f"\n(malformed samples skipped: {malformed})" if malformed else ""),
@@ -286,9 +290,9 @@ def _monitor(args: argparse.Namespace, seen: Seen) -> int:
         tokens.undeclare()
     with seen.lock:
         keys = len(seen.latest)
-        lost = "" if seen.ledger is None else f", {seen.ledger.lost()} lost (gaps in seq)"
-        print(f"monitor: {seen.taken} samples from {keys} keys{lost}, {seen.malformed} malformed "
-              f"skipped, {seen.foreign} foreign (no liveliness token)",
+        lost = sum(seen.ledger.lost_by_gateway().values())
+        print(f"monitor: {seen.taken} samples from {keys} keys, {lost} lost (gaps in seq), "
+              f"{seen.malformed} malformed skipped, {seen.foreign} foreign (no liveliness token)",
               file=sys.stderr)  # fmt: skip
         windows = {k: (w.names, w.ordered().copy()) for k, w in (seen.windows or {}).items()}
     if args.plot is not None:
