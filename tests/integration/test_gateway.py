@@ -481,6 +481,7 @@ def test_the_monitor_shows_records_and_plots_what_a_gateway_publishes(tmp_path: 
         StatusPayload(
             version=SCHEMA_VERSION,
             t_s=1.0,
+            seq=1,
             primary="ekf-pe",
             observers=["ekf-pe"],
             health={},

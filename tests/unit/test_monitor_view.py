@@ -30,7 +30,7 @@ ESTIMATE = EstimatePayload(
     units={"mu_lr": "1", "mu_ll": "1", "reference_speed_mps": "m/s"},
 )
 STATUS = StatusPayload(
-    version=SCHEMA_VERSION, t_s=1.0, primary="ekf-pe", observers=["ekf-pe"], health={},
+    version=SCHEMA_VERSION, t_s=1.0, seq=1, primary="ekf-pe", observers=["ekf-pe"], health={},
     stale_inputs=["RigRoller"], foreign_sender=False, kernel_drops=False, input_conflicts=[],
     implausible_inputs=[], loop=LoopStatus(rate_hz=1000.0, overruns=2, last_lateness_us=40.0),
     counters=Counters().payload(),

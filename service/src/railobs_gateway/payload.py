@@ -82,7 +82,7 @@ class StatusPayload(msgspec.Struct, kw_only=True, frozen=True):
     t_s: Annotated[float, msgspec.Meta(description="wall seconds since the loop started")]
     seq: Annotated[
         int, msgspec.Meta(description="status publication count, 1 upwards (0: a query's answer)")
-    ] = 0
+    ]
     primary: Annotated[str, msgspec.Meta(description="the observer whose estimates go on CAN")]
     observers: Annotated[Names, msgspec.Meta(description="every observer, in config order")]
     health: Annotated[dict[str, int], msgspec.Meta(description="each observer's health bits")]
