@@ -29,6 +29,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -44,14 +45,16 @@ from soak import repeated_scenario  # bench/: run as a script
 ROOT = Path(__file__).resolve().parents[1]
 FLEET = ROOT / "docs" / "fleet"
 BIN = Path(sys.executable).parent
-INSIDE = "RAILOBS_FLEET_SOAK_INSIDE"
+INSIDE = "FLEET_SOAK_IN_NAMESPACE"
+"""Set in the namespaces' run (not ``RAILOBS_*``: the gateway warns of a variable not its own)."""
 GROUP = "239.74.163.2"
 """Each namespace's bus: python-can's default group, routed to its loopback."""
 HUB_PORTS = {"a": 7447, "b": 7448}
 """The routers' ports in the hub (on separate hosts, both would be 7447)."""
 RATE_HZ = 100.0
-"""Each gateway's loop rate: four gateways and four rigs (~40 % of a core a pair at this
-rate) beside two routers and the monitor fit on two cores."""
+"""Each gateway's loop rate, and its rig's sensors' (paper 1's cycle samples its encoders and
+torques at 500 Hz: four such rigs and their gateways overran 27 % of the gateways' ticks on
+two cores); the JSON says the overruns."""
 START_S = 180.0
 """How long the fleet may take to come up (a guard against a hang only)."""
 SEEN_AGAIN_S = 30.0
@@ -103,6 +106,16 @@ def gateway_config(index: int, folder: Path) -> Path:
     return config
 
 
+def fleet_scenario(minutes: float, folder: Path) -> Path:
+    """Paper 1's cycle repeated for ``minutes``, its sensors sampled at ``RATE_HZ``."""
+    scenario = repeated_scenario(minutes, folder)
+    text = scenario.read_text(encoding="utf-8")
+    sampled = re.sub(r"(?m)^sample_rate_hz = .*$", f"sample_rate_hz = {RATE_HZ}", text)
+    assert sampled.count(f"sample_rate_hz = {RATE_HZ}") == 4, "paper 1's sensors changed"
+    scenario.write_text(sampled, encoding="utf-8")
+    return scenario
+
+
 class Fleet:
     """Every process of the soak, and starting and stopping them."""
 
@@ -127,7 +140,7 @@ class Fleet:
 
     def start_monitor(self) -> None:
         command = [str(BIN / "railobs-gateway"), "monitor", "--mode", "peer", "--quiet",
-                   "--ledger", str(self.ledger)]  # fmt: skip
+                   "--recover", "--ledger", str(self.ledger)]  # fmt: skip
         for port in HUB_PORTS.values():
             command += ["--connect", f"tcp/127.0.0.1:{port}"]
         with (self.folder / "monitor.log").open("ab") as log:
@@ -216,11 +229,12 @@ class Watcher:
         replies = self.session.liveliness().get("railobs/**", timeout=1.0)
         return {str(r.ok.key_expr) for r in replies if r.ok is not None}
 
-    def wait_for(self, bases: set[str], timeout_s: float) -> float | None:
-        """Seconds until every one of ``bases`` is alive, or None."""
+    def wait_for(self, bases: set[str], timeout_s: float, *, gone: bool = False) -> float | None:
+        """Seconds until every one of ``bases`` is alive (``gone``: none is), or None."""
         started = time.monotonic()
         while time.monotonic() - started < timeout_s:
-            if bases <= self.alive():
+            alive = self.alive()
+            if (not alive & bases) if gone else bases <= alive:
                 return time.monotonic() - started
             time.sleep(0.1)
         return None
@@ -255,6 +269,8 @@ def run_faults(
                 record["gateway"] = victim
                 fleet.gateways[victim].kill()
                 fleet.gateways[victim].wait()
+                # Its token must be seen gone first, or the old one would be taken for it back.
+                record["gone_s"] = watcher.wait_for({base_of(victim)}, SEEN_AGAIN_S, gone=True)
                 fleet.start_gateway(victim)
             record["end_s"] = time.monotonic()
             record["liveliness_s"] = watcher.wait_for(bases, SEEN_AGAIN_S)
@@ -295,13 +311,14 @@ def account(
         base = base_of(i)
         runs = sorted(ledger.get(base, {}).get("runs", {}).values(), key=lambda r: r["first_s"])
         counters = [exit_counters(log) for log in fleet.runs[i]]
-        put = sum(c["zenoh_published"] for c in counters if c is not None)
+        said_all = [c for c in counters if c is not None]
+        put = sum(c["zenoh_published"] for c in said_all)
         killed = [r["published"] or 0 for r, c in zip(runs, counters, strict=False) if c is None]
         received = sum(r["received"] for r in runs)
         lost_in, lost_out, untimed = 0, 0, 0
         for run, said in zip(runs, counters, strict=False):
             gap_lost = 0
-            for track in run["keys"].values():
+            for key, track in run["keys"].items():
                 for missing, after_s, resumed_s in track["gaps"]:
                     gap_lost += missing
                     fault = in_window(after_s, resumed_s, faults)
@@ -310,6 +327,8 @@ def account(
                     else:
                         lost_in += missing
                         fault["lost"][base] = fault["lost"].get(base, 0) + missing
+                        if key.endswith("/status") and not missing:
+                            continue  # a late status (2 Hz) is not a gateway unheard
                         heard = resumed_s - fault["end_s"]
                         fault["heard_again_s"][base] = max(
                             fault["heard_again_s"].get(base, 0.0), heard
@@ -331,7 +350,13 @@ def account(
             "lost_in_faults": lost_in,
             "lost_outside_faults": lost_out,
             "unaccounted": untimed,
-            "dropped_before_zenoh": sum(c["zenoh_dropped"] for c in counters if c is not None),
+            "dropped_before_zenoh": sum(c["zenoh_dropped"] for c in said_all),
+            "overruns_pct": round(
+                100.0
+                * sum(c["overruns"] for c in said_all)
+                / max(1, sum(c["ticks"] for c in said_all)),
+                2,
+            ),
         }
     return {
         "per_gateway": gateways,
@@ -340,6 +365,7 @@ def account(
                 "fault": f["fault"],
                 **({"gateway": base_of(f["gateway"])} if "gateway" in f else {}),
                 "start_s": round(f["start_s"] - t0, 3),
+                **({"gone_s": round(f["gone_s"], 3)} if f.get("gone_s") is not None else {}),
                 "end_s": round(f["end_s"] - t0, 3),
                 "liveliness_again_s": None
                 if f["liveliness_s"] is None
@@ -359,7 +385,7 @@ def account(
 def soak(gateways: int, outage_s: float, settle_s: float, cycles: int) -> dict[str, Any]:
     folder = Path(tempfile.mkdtemp(prefix="railobs-fleet-"))
     minutes = (START_S / 2 + cycles * 4 * (outage_s + settle_s)) / 60.0
-    fleet = Fleet(gateways, folder, repeated_scenario(minutes, folder))
+    fleet = Fleet(gateways, folder, fleet_scenario(minutes, folder))
     build_network(gateways)
     try:
         fleet.start_router("a")

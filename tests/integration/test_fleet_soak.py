@@ -1,6 +1,6 @@
 """The fleet soak's short form (``make fleet-soak`` is the long one): four gateways, each with
 its rig in a network namespace of its own, two linked Zenoh routers, the monitor's ledger,
-and a router killed, a gateway partitioned and a gateway killed, one after the other.
+and each router killed, a gateway partitioned and a gateway killed, one after the other.
 
 What it asserts holds on any host: counts and sequence numbers, and that each gateway was
 seen again after each fault (within ``SEEN_AGAIN_S``, a guard against a hang), never how fast.
@@ -58,6 +58,13 @@ def test_during_a_routers_outage_the_gateways_on_the_other_lose_nothing(report: 
     others = [b for b, g in report["per_gateway"].items() if g["router_first"] == "b"]
     assert len(others) == 2
     assert all(first["lost"].get(base, 0) == 0 for base in others), first
+
+
+def test_with_the_fleets_history_a_router_kill_or_a_partition_loses_nothing(report: dict) -> None:  # type: ignore[type-arg]
+    """docs/fleet/gateway.toml keeps 15 s of history; the monitor asks for what it missed."""
+    survived = [f for f in report["faults"] if f["fault"] != "gateway"]
+    assert len(survived) == 3
+    assert all(sum(f["lost"].values()) == 0 for f in survived), survived
 
 
 def test_after_every_fault_every_gateway_is_seen_again(report: dict) -> None:  # type: ignore[type-arg]

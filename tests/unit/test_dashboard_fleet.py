@@ -44,7 +44,8 @@ def _estimate(t_s: float, seq: int, valid: bool = True, names: tuple[str, ...] =
 def _status() -> bytes:
     return encode(
         StatusPayload(
-            version=SCHEMA_VERSION, t_s=1.0, seq=1, primary="ekf-mu", observers=["ekf-mu"], health={},
+            version=SCHEMA_VERSION, t_s=1.0, seq=1, primary="ekf-mu", observers=["ekf-mu"],
+            health={},
             stale_inputs=["RigRoller"], foreign_sender=False, kernel_drops=False,
             input_conflicts=[], implausible_inputs=[],
             loop=LoopStatus(rate_hz=1000.0, overruns=0, last_lateness_us=0.0),

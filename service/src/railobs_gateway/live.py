@@ -76,11 +76,10 @@ def run_live(
     in_loop = receiver if receiving is Receiving.LOOP else None
     idle = None if in_loop is None else functools.partial(in_loop.receive_until, most=most)
     can_out = CanPublisher(bus, counters, sent, LATE_PERIODS / rate_hz, kinds=parts.output_kinds())
-    zenoh_out = (
-        None
-        if zenoh_session is None
-        else ZenohPublisher(zenoh_session, counters, parts.config.zenoh.publisher_options)
-    )
+    zenoh_out = None
+    if zenoh_session is not None:
+        declare = functools.partial(parts.config.zenoh.declare_publisher, zenoh_session)
+        zenoh_out = ZenohPublisher(zenoh_session, counters, declare)
     can_out.start()
     if zenoh_out is not None:
         zenoh_out.start()

@@ -9,6 +9,7 @@ seconds old would be wrong while flagged valid.
 
 from __future__ import annotations
 
+import functools
 import queue
 import threading
 import time
@@ -20,7 +21,6 @@ import can
 import zenoh
 
 from railobs_gateway.counters import Counters
-from railobs_gateway.keys import is_estimate
 from railobs_gateway.payload import EstimateSample, Payload, encode
 
 QUEUE_LENGTH = 512
@@ -90,15 +90,15 @@ class ZenohPublisher(threading.Thread):
     session's id: ``sample.timestamp`` on the subscriber's side)."""
 
     def __init__(
-        self,
-        session: Any,
-        counters: Counters,
-        options: Callable[[bool], Mapping[str, object]] = lambda estimate: {},
+        self, session: Any, counters: Counters, declare: Callable[[str], Any] | None = None
     ) -> None:
-        """``options(estimate)``: the publisher options of an estimate's key or the status's
-        (:meth:`~.zenoh_settings.ZenohSettings.publisher_options`)."""
+        """``declare(key)``: the publisher of a key (default: the session's, ``application/
+        json``; the gateway's: :meth:`~.zenoh_settings.ZenohSettings.declare_publisher`)."""
         super().__init__(name="zenoh-publish", daemon=True)
-        self._session, self._counters, self._options = session, counters, options
+        self._session, self._counters = session, counters
+        self._declare = declare or functools.partial(
+            session.declare_publisher, encoding=zenoh.Encoding.APPLICATION_JSON
+        )
         self._publishers: dict[str, Any] = {}
         self._queue: queue.Queue[tuple[str, Payload | EstimateSample] | None] = queue.Queue(
             QUEUE_LENGTH
@@ -124,8 +124,6 @@ class ZenohPublisher(threading.Thread):
             payload = taken.payload() if isinstance(taken, EstimateSample) else taken
             publisher = self._publishers.get(key)
             if publisher is None:
-                publisher = self._publishers[key] = self._session.declare_publisher(
-                    key, encoding=zenoh.Encoding.APPLICATION_JSON, **self._options(is_estimate(key))
-                )
+                publisher = self._publishers[key] = self._declare(key)
             publisher.put(encode(payload), timestamp=self._session.new_timestamp())
             self._counters.zenoh_published += 1

@@ -3,11 +3,15 @@ chunks Zenoh accepts, endpoints it can reach, a configuration file it can read."
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import zenoh
+import zenoh.ext
 
 from railobs.config import ConfigError, bounds
+from railobs_gateway.keys import is_estimate
 from railobs_gateway.zenoh_session import session_config, zenoh_reason
 
 ZENOH_MODES = ("peer", "client", "router")
@@ -21,6 +25,9 @@ PRIORITIES = {
     "background": zenoh.Priority.BACKGROUND,
 }
 """Zenoh's priorities, highest first: each has a queue of its own on every link."""
+HEARTBEAT_S = 0.5
+"""With ``history_s``: how often a publisher tells watchers its last sequence number, so a
+watcher learns of a loss at a link's return even before the next sample."""
 CONGESTION_CONTROLS = {"block": zenoh.CongestionControl.BLOCK, "drop": zenoh.CongestionControl.DROP}
 
 
@@ -50,6 +57,11 @@ class ZenohSettings:
     """When a link's queue is full (a slow or partitioned network): ``block`` holds the
     publisher's thread, whose own queue then drops the newest and counts them
     (``zenoh_dropped``); ``drop`` lets Zenoh drop them, uncounted."""
+    history_s: float = field(default=0.0, metadata=bounds(ge=0, le=600))
+    """Seconds of each key's samples the gateway keeps for a watcher that missed them
+    (Zenoh's advanced publisher: a cache, sequence numbers and a heartbeat; a watcher with
+    ``--recover`` asks for what it missed once the link is back): an outage up to this long
+    loses nothing. 0: plain publishers, nothing kept (``docs/fleet.md``)."""
     config_file: str | None = None
     """A Zenoh configuration file (JSON5): TLS and mutual TLS, user and password, access
     control. Mode, endpoints and scouting above are set over it (``docs/zenoh-security.md``)."""
@@ -58,13 +70,25 @@ class ZenohSettings:
     def base_key(self) -> str:
         return f"{self.prefix}/{self.vehicle}/{self.unit}"
 
-    def publisher_options(self, estimate: bool) -> dict[str, object]:
-        """``declare_publisher``'s options for an estimate's key, or for the status's."""
-        return {
+    def declare_publisher(self, session: zenoh.Session, key: str) -> Any:
+        """A publisher for ``key`` (an estimate's or the status's) with these settings: an
+        advanced one keeping ``history_s`` of samples when that is not 0."""
+        estimate = is_estimate(key)
+        options: dict[str, Any] = {
+            "encoding": zenoh.Encoding.APPLICATION_JSON,
             "congestion_control": CONGESTION_CONTROLS[self.congestion_control],
             "priority": PRIORITIES[self.priority] if estimate else zenoh.Priority.DATA,
             "express": self.express and estimate,
         }
+        if self.history_s == 0:
+            return session.declare_publisher(key, **options)
+        rate_hz = self.publish_rate_hz if estimate else self.status_rate_hz
+        cache = zenoh.ext.CacheConfig(max(1, math.ceil(self.history_s * rate_hz)))
+        misses = zenoh.ext.MissDetectionConfig(heartbeat=HEARTBEAT_S, sporadic_heartbeat=None)
+        return zenoh.ext.declare_advanced_publisher(
+            session, key, **options, cache=cache, sample_miss_detection=misses,
+            publisher_detection=True,
+        )  # fmt: skip
 
     def session_config(self) -> zenoh.Config:
         """Zenoh's configuration for these settings (:func:`~.zenoh_session.session_config`)."""

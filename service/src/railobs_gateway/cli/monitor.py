@@ -8,7 +8,8 @@ creep forces, utilised adhesions (the friction is at least this) and learnt whee
 ``--record`` writes every sample it takes as JSON lines, as it takes it;
 The view counts, per gateway, the samples lost (gaps in the sequence numbers of its estimates
 and status: :mod:`~railobs_gateway.ledger`); ``--ledger`` writes, at the end, what was
-received of each gateway's runs and what was lost, with when;
+received of each gateway's runs and what was lost, with when; ``--recover`` asks a gateway
+that keeps a history (``zenoh.history_s``) for the samples a lost link kept from it;
 ``--plot`` draws every estimate of the last ``WINDOW_SAMPLES`` of each observer, as the
 dashboard and the offline figures do (:mod:`railobs.families`). Only then does it keep a
 window, of the numbers it will draw: at most ``WINDOW_KEYS`` observers'
@@ -33,13 +34,14 @@ import math
 import sys
 import threading
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import IO, Any
 
 import msgspec
 import numpy as np
 import zenoh
+import zenoh.ext
 
 from railobs.config import positive_seconds
 from railobs.exit_status import EXIT_BAD_INPUT
@@ -239,6 +241,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--ledger", type=Path, help="write what was received and lost of each gateway (.json)"
     )
     parser.add_argument("--quiet", action="store_true", help="no live view")
+    parser.add_argument(
+        "--recover", action="store_true",
+        help="ask gateways that keep a history (zenoh.history_s) for the samples missed",
+    )  # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:
@@ -274,7 +280,7 @@ def _monitor(args: argparse.Namespace, seen: Seen) -> int:
         return EXIT_BAD_INPUT
     with session:
         tokens = follow_gateways(session, args.key, seen.token)
-        subscriber = session.declare_subscriber(args.key, seen.take)
+        subscriber = _subscribe(session, args.key, seen.take, args.recover)
         started = time.monotonic()
         while not stop.wait(REFRESH_S if interactive else 1.0):
             if args.duration is not None and time.monotonic() - started >= args.duration:
@@ -298,6 +304,19 @@ def _monitor(args: argparse.Namespace, seen: Seen) -> int:
     if args.plot is not None:
         plot(windows, args.plot)
     return 0
+
+
+def _subscribe(
+    session: zenoh.Session, key: str, take: Callable[[zenoh.Sample], None], recover: bool
+) -> Any:
+    """A subscriber to ``key``; with ``recover`` an advanced one that asks each gateway keeping
+    a history for the samples it missed (Zenoh's recovery on the publishers' heartbeats)."""
+    if not recover:
+        return session.declare_subscriber(key, take)
+    recovery = zenoh.ext.RecoveryConfig(periodic_queries=None, heartbeat=True)
+    return zenoh.ext.declare_advanced_subscriber(
+        session, key, take, recovery=recovery, subscriber_detection=True
+    )
 
 
 def plot(windows: Mapping[str, tuple[tuple[str, ...], np.ndarray]], path: Path) -> None:
