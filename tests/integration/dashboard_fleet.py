@@ -204,6 +204,9 @@ def main(out: str, screenshot: str) -> None:
             report["live_after_gateway_restarted"] = until(
                 lambda: state_of(page, BASES[0]) == "live", START_S
             )
+            report["lost_shown_after_restart"] = {  # a restart is a new run, not a loss
+                b: page.get_attribute(f'section[data-key="{b}"] .lost', "data-lost") for b in BASES
+            }
             processes["dashboard"].send_signal(signal.SIGTERM)
             processes["dashboard"].wait(timeout=60)
             report["page_saw_server_go"] = until(

@@ -106,3 +106,10 @@ def test_a_gateway_that_comes_back_and_a_restarted_server_reconnect_by_themselve
     assert fleet["live_after_gateway_restarted"]
     assert fleet["page_saw_server_go"]
     assert fleet["page_reconnected"]
+
+
+def test_each_panel_counts_its_lost_samples_and_a_restart_is_none(fleet: dict) -> None:  # type: ignore[type-arg]
+    """The restarted gateway numbers its samples from 1 again: a new run, not a gap."""
+    shown = fleet["lost_shown_after_restart"]
+    assert set(shown) == {"railobs/rig/gear1", "railobs/rig/gear2"}
+    assert set(shown.values()) == {"0"}, shown

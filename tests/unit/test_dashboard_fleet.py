@@ -72,6 +72,15 @@ def test_a_flush_gives_one_point_per_estimate_of_the_latest_sample() -> None:
     assert fleet.taken == 50
 
 
+def test_each_gateways_header_counts_its_lost_samples_and_a_restart_is_not_loss() -> None:
+    fleet = _live_fleet()
+    for seq in (1, 2, 5):  # 3 and 4 lost
+        fleet.take(KEY, _estimate(seq * 0.02, seq), received_s=seq * 0.02, source="first")
+    fleet.take(KEY, _estimate(0.0, 1), received_s=1.0, source="restarted")  # from 1 again
+    assert fleet.flush(now_s=2.0)["gateways"][BASE]["lost"] == 2
+    assert fleet.history(now_s=2.0)["gateways"][BASE]["lost"] == 2
+
+
 def test_an_estimate_not_valid_for_one_sample_of_an_interval_is_not_drawn_there() -> None:
     fleet = _live_fleet()
     fleet.take(KEY, _estimate(0.0, 1), received_s=0.0)

@@ -18,6 +18,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+import zenoh
+
 from railobs_gateway.keys import base_of, is_estimate, is_status
 from railobs_gateway.payload import EstimatePayload, StatusPayload
 
@@ -26,6 +28,12 @@ SILENCE_S = 1.0
 MAX_RUNS = 64
 MAX_GAPS = 1000
 MAX_EVENTS = 1000
+
+
+def source_of(sample: zenoh.Sample) -> str:
+    """The session that put ``sample``: the id in its timestamp (a gateway stamps every one)."""
+    stamp = sample.timestamp
+    return "unstamped" if stamp is None else str(stamp.get_id())
 
 
 @dataclass

@@ -26,6 +26,7 @@ import zenoh
 
 from railobs.config import positive_seconds
 from railobs.exit_status import EXIT_BAD_INPUT
+from railobs_gateway.ledger import source_of
 from railobs_gateway.zenoh_session import SessionRefusedError, follow_gateways, open_watcher
 
 NEEDS = "the dashboard needs aiohttp: pip install 'railobs-gateway[dashboard]'"
@@ -70,7 +71,8 @@ async def _serve(args: argparse.Namespace, session: zenoh.Session) -> int:
     fleet = dashboard.fleet
     tokens = follow_gateways(session, args.key, fleet.token)
     subscriber = session.declare_subscriber(
-        args.key, lambda s: fleet.take(str(s.key_expr), s.payload.to_bytes(), time.monotonic())
+        args.key,
+        lambda s: fleet.take(str(s.key_expr), s.payload.to_bytes(), time.monotonic(), source_of(s)),
     )
     runner = web.AppRunner(dashboard.app(), access_log=None)
     await runner.setup()

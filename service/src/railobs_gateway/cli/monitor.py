@@ -48,7 +48,7 @@ from railobs.exit_status import EXIT_BAD_INPUT
 from railobs.families import LOWER_BOUNDS, Drawable, drawable, families_of
 from railobs.stopping import stop_on_signals
 from railobs_gateway.keys import base_of, is_estimate, is_status, status_key
-from railobs_gateway.ledger import Ledger
+from railobs_gateway.ledger import Ledger, source_of
 from railobs_gateway.payload import EstimatePayload, PayloadError, StatusPayload, decode
 from railobs_gateway.zenoh_session import SessionRefusedError, follow_gateways, open_watcher
 
@@ -135,9 +135,7 @@ class Seen:
             self.taken += 1
             self.foreign += not live
             self.latest[key] = payload
-            stamp = sample.timestamp
-            source = "unstamped" if stamp is None else str(stamp.get_id())
-            self.ledger.take(key, payload, source, received_s)
+            self.ledger.take(key, payload, source_of(sample), received_s)
             if self.windows is not None and isinstance(payload, EstimatePayload):
                 window = self.windows.get(key)
                 if window is None and len(self.windows) < WINDOW_KEYS:

@@ -31,6 +31,7 @@ from typing import Any
 import msgspec
 
 from railobs_gateway.keys import base_of, is_estimate, is_status, observer_of
+from railobs_gateway.ledger import Ledger
 from railobs_gateway.payload import EstimatePayload, PayloadError, StatusPayload, decode
 
 WINDOW_POINTS = 600
@@ -105,10 +106,11 @@ class GatewayView:
             return "live"
         return "gone" if self.ever_alive else "foreign"
 
-    def header(self, now_s: float) -> dict[str, Any]:
+    def header(self, now_s: float, lost: int) -> dict[str, Any]:
         return {
             "state": self.state(),
             "samples": self.samples,
+            "lost": lost,
             "foreign_samples": self.foreign_samples,
             "age_s": None if self.last_sample_s is None else now_s - self.last_sample_s,
         }
@@ -120,6 +122,8 @@ class Fleet:
     def __init__(self) -> None:
         self.lock = threading.Lock()
         self.gateways: dict[str, GatewayView] = {}
+        self.ledger = Ledger()
+        """Each gateway's samples lost (gaps in its sequence numbers), a restart a new run."""
         self.taken = 0
         self.malformed = 0
         self.foreign = 0
@@ -133,8 +137,9 @@ class Fleet:
                 view.alive = alive
                 view.ever_alive |= alive
 
-    def take(self, key: str, data: bytes, received_s: float) -> None:
-        """One sample: decoded, checked against the schema, added; malformed ones counted."""
+    def take(self, key: str, data: bytes, received_s: float, source: str = "") -> None:
+        """One sample (from the session ``source``: the id in its timestamp): decoded, checked
+        against the schema, added; malformed ones counted."""
         try:
             payload = decode(key, data)
         except PayloadError:
@@ -149,6 +154,7 @@ class Fleet:
                 self.over_limits += 1
                 return
             self.taken += 1
+            self.ledger.take(key, payload, source, received_s)
             view.samples += 1
             view.last_sample_s = received_s
             if not view.alive:
@@ -186,8 +192,9 @@ class Fleet:
         one came, and one point per estimate of each observer that published since."""
         with self.lock:
             gateways = {}
+            lost = self.ledger.lost_by_gateway()
             for base, view in self.gateways.items():
-                entry = view.header(now_s)
+                entry = view.header(now_s, lost.get(base, 0))
                 if view.status_fresh and view.status is not None:
                     entry["status"] = msgspec.to_builtins(view.status)
                     view.status_fresh = False
@@ -205,8 +212,9 @@ class Fleet:
         """Everything a browser that connects now draws: each window and the latest status."""
         with self.lock:
             gateways = {}
+            lost = self.ledger.lost_by_gateway()
             for base, view in self.gateways.items():
-                entry = view.header(now_s)
+                entry = view.header(now_s, lost.get(base, 0))
                 if view.status is not None:
                     entry["status"] = msgspec.to_builtins(view.status)
                 entry["observers"] = {

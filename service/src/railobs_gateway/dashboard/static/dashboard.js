@@ -81,6 +81,9 @@
     panel.age.textContent = entry.age_s === null ? "" :
       `last sample ${entry.age_s.toFixed(1)} s ago` +
       (entry.foreign_samples ? `, ${entry.foreign_samples} foreign samples` : "");
+    panel.lost.textContent = `lost ${entry.lost}`;
+    panel.lost.dataset.lost = String(entry.lost);
+    panel.lost.dataset.alarm = String(entry.lost > 0);
     if (entry.status) showStatus(panel, entry.status);
     for (const [name, observer] of Object.entries(entry.observers || {})) {
       const view = panel.observers.get(name) || newObserver(panel, base, name, observer);
@@ -116,13 +119,14 @@
     const head = element("div", { class: "head" });
     const mark = element("span", { class: "mark", role: "status" });
     const age = element("span", { class: "age" });
-    head.append(element("h2", {}, base), mark, age);
+    const lost = element("span", { class: "lost", title: "samples missing from its sequence numbers" });
+    head.append(element("h2", {}, base), mark, age, lost);
     const status = element("div", { class: "status" });
     section.append(head, status);
     const main = document.getElementById("gateways");
     const after = [...panels.keys()].sort().find((other) => other > base);
     main.insertBefore(section, after ? panels.get(after).section : null);
-    const panel = { section, mark, age, status, observers: new Map() };
+    const panel = { section, mark, age, lost, status, observers: new Map() };
     panels.set(base, panel);
     return panel;
   }
