@@ -5,8 +5,9 @@ gateway, ``railobs/rig/gear1/**`` for one) and shows, per gateway, its
 status (primary observer, health, stale inputs, loop overruns and lateness,
 frame counters) and each observer's latest speeds, friction coefficients,
 creep forces, utilised adhesions (the friction is at least this) and learnt wheel radii.
-``--record`` writes every sample it takes as JSON lines, as it takes it. The view counts, per gateway, the samples lost (gaps in the sequence numbers of its estimates
-and status: :mod:`~railobs_gateway.ledger`); ``--ledger`` writes, at the end, what was
+``--record`` writes every sample it takes as JSON lines, as it takes it. The view
+counts, per gateway, the samples lost (gaps in the sequence numbers of its estimates and
+status: :mod:`~railobs_gateway.ledger`); ``--ledger`` writes, at the end, what was
 received of each gateway's runs and what was lost, with when; ``--recover`` asks a gateway
 that keeps a history (``zenoh.history_s``) for the samples a lost link kept from it;
 ``--plot`` draws every estimate of the last ``WINDOW_SAMPLES`` of each observer, as the
