@@ -48,6 +48,7 @@ def test_four_gateways_put_and_the_monitor_received_and_every_process_ended_clea
 
 
 def test_nothing_is_lost_outside_the_faults_and_put_and_received_add_up(report: dict) -> None:  # type: ignore[type-arg]
+    assert len(report["per_gateway"]) == 4  # not a pass over no gateway at all
     assert report["lost_outside_faults"] == 0, report["per_gateway"]
     assert all(g["unaccounted"] == 0 for g in report["per_gateway"].values())
 
