@@ -19,10 +19,6 @@ name ``adhesion_<contact>`` beside ``creep_force_<contact>_n``, from that force.
 
 from __future__ import annotations
 
-import numpy as np
-
-from railobs.arrays import FloatArray
-
 PREFIX = "adhesion_"
 
 
@@ -36,15 +32,3 @@ def adhesion_name(force_name: str) -> str | None:
 def with_adhesion(names: tuple[str, ...]) -> tuple[str, ...]:
     """``names``, then the utilised adhesion of each creep force among them, in their order."""
     return (*names, *(a for a in map(adhesion_name, names) if a is not None))
-
-
-def utilised_adhesion(
-    forces_n: FloatArray,
-    forces_std_n: FloatArray,
-    loads_n: FloatArray,
-    load_std_rel: FloatArray,
-) -> tuple[FloatArray, FloatArray]:
-    """``(a, sigma_a)`` per contact from its force, the force's sigma, its load and the load's
-    relative uncertainty (module docstring)."""
-    adhesion = np.abs(forces_n) / loads_n
-    return adhesion, np.hypot(forces_std_n / loads_n, adhesion * load_std_rel)

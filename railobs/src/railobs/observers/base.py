@@ -36,7 +36,8 @@ import numpy as np
 
 from railobs.arrays import FloatArray
 from railobs.config import bounds
-from railobs.observers.adhesion import adhesion_name, utilised_adhesion
+from railobs.observers import step_kernel as kernel
+from railobs.observers.adhesion import adhesion_name
 from railobs.observers.radius import RadiusCalibration, RadiusSettings
 from railobs.observers.uncertainty import UncertaintySettings, std_limits
 
@@ -167,13 +168,13 @@ class MeasurementGaps:
         self._settled_s = -math.inf
         """When the last one back has settled."""
 
-    def update(self, time_s: float, usable: np.ndarray) -> np.ndarray | None:
-        """Take this step's used measurements; which are in a gap or settling (None: none,
-        the common step, taken without a mask)."""
+    def update(self, time_s: float, usable: np.ndarray, *, every_used: bool) -> np.ndarray | None:
+        """Take this step's used measurements (``every_used``: all of them); which are in a
+        gap or settling (None: none, the common step, taken without a mask)."""
         if (
-            time_s - self._oldest_use_s <= self._limit_s
+            every_used
+            and time_s - self._oldest_use_s <= self._limit_s
             and time_s >= self._settled_s
-            and usable.all()
         ):
             self._last_used_s.fill(time_s)
             self._oldest_use_s = time_s
@@ -244,6 +245,12 @@ class Observer(abc.ABC):
         )
         """The creep forces whose utilised adhesion closes the estimates (:mod:`.adhesion`)."""
         self._adhesion_at = len(names) - len(self._adhesion_forces)
+        self._model_loads_n: FloatArray | None = None
+        """:meth:`_normal_forces_n`'s default, built at its first call (after the subclass has
+        set :attr:`wheel_load_n`)."""
+        self._untold_load_std_rel = np.full(
+            len(self._adhesion_forces), settings.uncertainty.wheel_load_std_rel
+        )
         closing = tuple(adhesion_name(names[i]) for i in self._adhesion_forces)
         if names[self._adhesion_at :] != closing:
             raise TypeError(f"{type(self).__name__}: the adhesions must close the estimates")
@@ -252,6 +259,7 @@ class Observer(abc.ABC):
             self._none_valid,
             self._every_input,
             self._every_measurement,
+            self._untold_load_std_rel,
         ):
             shared.flags.writeable = False
 
@@ -275,62 +283,79 @@ class Observer(abc.ABC):
         if abs(dt - self.settings.period_s) > DT_TOLERANCE * self.settings.period_s:
             health |= Health.TIME_STEP
 
-        # Plain floats: on arrays of one to five values NumPy's per-call cost is most of a step.
-        good_inputs = _fresh_and_finite(inputs, input_ages_s, self.settings.max_input_age_s)
-        if good_inputs is None:
+        settings = self.settings
+        if kernel.fresh_count(inputs, input_ages_s, settings.max_input_age_s) == len(inputs):
             self._held_inputs = inputs
             used_inputs = self._every_input
         else:
+            good_inputs = _fresh_and_finite(inputs, input_ages_s, settings.max_input_age_s)
             if not (good_inputs | self._optional_inputs).all():
                 health |= Health.INPUT_STALE
             missing = np.where(self._optional_inputs, math.nan, self._held_inputs)
             self._held_inputs = np.where(good_inputs, inputs, missing)
             used_inputs = good_inputs
 
+        count = len(measurements)
         if self._start_pending:
-            fresh = _fresh_and_finite(
-                measurements, measurement_ages_s, self.settings.max_measurement_age_s
-            )
-            if fresh is None or fresh.any():
-                self._start_from(measurements, self._every_measurement if fresh is None else fresh)
+            max_age_s = settings.max_measurement_age_s
+            fresh = kernel.fresh_count(measurements, measurement_ages_s, max_age_s)
+            if fresh or not count:
+                usable = (
+                    self._every_measurement
+                    if fresh == count
+                    else _fresh_and_finite(measurements, measurement_ages_s, max_age_s)
+                )
+                self._start_from(measurements, usable)
                 self._start_pending = False
         snapshot = self._snapshot()
         self._predict(dt, self._held_inputs)
         rates = self._measured_rates()
         if rates is not None:  # bring each measured value forward to now along the model
             # (over at most the age limit: a value older, or never seen, is not used anyway)
-            age_s = np.minimum(measurement_ages_s, self.settings.max_measurement_age_s)
-            measurements = measurements + (age_s + self.settings.measurement_lag_s) * rates
-        usable = _fresh_and_finite(
-            measurements, measurement_ages_s, self.settings.max_measurement_age_s
-        )
+            measurements = kernel.brought_forward(
+                measurements,
+                measurement_ages_s,
+                rates,
+                settings.max_measurement_age_s,
+                settings.measurement_lag_s,
+            )
+        fresh = kernel.fresh_count(measurements, measurement_ages_s, settings.max_measurement_age_s)
         self._last_ages_s, self._ages_step_s = self.measurement_ages_s, dt
         self.measurement_ages_s = measurement_ages_s
         nis = math.nan
-        if usable is None:
+        if fresh == count:
             usable = self._every_measurement
             innovation, nis = self._correct(measurements, usable)
-        elif usable.any():
-            if not (usable | self._optional_measurements).all():
-                health |= Health.MEASUREMENT_STALE
-            innovation = np.full(len(self.measurement_names), np.nan)
-            innovation[usable], nis = self._correct(np.where(usable, measurements, 0.0), usable)
         else:
-            health |= Health.NO_MEASUREMENT
-            innovation = np.full(len(self.measurement_names), np.nan)
-        unmeasured = self._gaps.update(time_s, usable)
-        if usable.any() or not usable.size:  # an observer without measurements is never stale
+            usable = _fresh_and_finite(
+                measurements, measurement_ages_s, settings.max_measurement_age_s
+            )
+            innovation = np.full(count, np.nan)
+            if fresh:
+                if not (usable | self._optional_measurements).all():
+                    health |= Health.MEASUREMENT_STALE
+                innovation[usable], nis = self._correct(np.where(usable, measurements, 0.0), usable)
+            else:
+                health |= Health.NO_MEASUREMENT
+        unmeasured = self._gaps.update(time_s, usable, every_used=fresh == count)
+        if fresh or not count:  # an observer without measurements is never stale
             self._last_measured_s = time_s
             if self._first_measured_s is None:
                 self._first_measured_s = time_s
         values = self._estimates()
-        if not all(map(math.isfinite, values.tolist())):
+        if not kernel.all_finite(values):
             self._restore(snapshot)  # hold the last good estimate rather than publish NaN
             health |= Health.REJECTED
             values = self._estimates()
         std = self._std()
         if self._adhesion_forces.size:
-            values, std = self._with_adhesion(values, std)
+            values, std = kernel.with_adhesion(
+                values,
+                std,
+                self._adhesion_forces,
+                self._normal_forces_n(),
+                self._normal_force_std_rel(),
+            )
         self._converged = self._converged or (
             self._first_measured_s is not None
             and time_s - self._first_measured_s >= self.settings.settle_s - 1e-9
@@ -343,9 +368,8 @@ class Observer(abc.ABC):
                 self._std_limits = std_limits(
                     self.estimate_names, self.settings.uncertainty, self.wheel_load_n
                 )
-            floor, share = self._std_limits
-            certain = std <= np.maximum(floor, share * np.abs(values))
-            if not certain.all():
+            certain, every_certain = kernel.within_limits(std, values, *self._std_limits)
+            if not every_certain:
                 valid = valid & certain
                 health |= Health.UNCERTAIN
             if unmeasured is not None:  # a wheel whose sensor is or was just silent: guesses
@@ -487,22 +511,16 @@ class Observer(abc.ABC):
         """
         return None
 
-    def _with_adhesion(self, values: FloatArray, std: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """The estimates and their sigmas, each creep force's utilised adhesion after them."""
-        forces = self._adhesion_forces
-        adhesion, adhesion_std = utilised_adhesion(
-            values[forces], std[forces], self._normal_forces_n(), self._normal_force_std_rel()
-        )
-        return np.concatenate((values, adhesion)), np.concatenate((std, adhesion_std))
-
     def _normal_forces_n(self) -> FloatArray:
         """Each force's contact's load, N, in the order of the creep forces: by default the
         model's (:attr:`wheel_load_n`)."""
-        return np.full(len(self._adhesion_forces), self.wheel_load_n)
+        if self._model_loads_n is None or self._model_loads_n[0] != self.wheel_load_n:
+            self._model_loads_n = np.full(len(self._adhesion_forces), self.wheel_load_n)
+        return self._model_loads_n
 
     def _normal_force_std_rel(self) -> FloatArray:
         """Those loads' relative uncertainty: by default ``epsilon_Fz``, a load untold."""
-        return np.full(len(self._adhesion_forces), self.settings.uncertainty.wheel_load_std_rel)
+        return self._untold_load_std_rel
 
     def _validity(self, recently_measured: bool) -> np.ndarray:
         """Which estimates are valid; by default all, while measurements are recent enough."""
@@ -522,15 +540,12 @@ def _attributes_getter(kind: type[Observer]) -> Callable[[Observer], tuple[objec
     return operator.attrgetter(*paths)
 
 
-def _fresh_and_finite(
-    values: FloatArray, ages_s: FloatArray, max_age_s: float
-) -> np.ndarray | None:
-    """None if every value is finite and at most ``max_age_s`` old, else the mask of those that are.
-
-    A NaN age compares False, so missing values fail the age test too.
-    """
+def _fresh_and_finite(values: FloatArray, ages_s: FloatArray, max_age_s: float) -> np.ndarray:
+    """Which values are finite and at most ``max_age_s`` old (a NaN age compares False, so
+    missing values fail the age test too): the mask behind :func:`.step_kernel.fresh_count`
+    where that is not all of them."""
     good = [
         age <= max_age_s and math.isfinite(value)
         for value, age in zip(values.tolist(), ages_s.tolist(), strict=True)
     ]
-    return None if all(good) else np.array(good, dtype=bool)
+    return np.array(good, dtype=bool)
