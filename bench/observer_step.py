@@ -19,19 +19,20 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import time
+from collections.abc import Callable
 
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
 from railobs.contact.polach import creep_force_with_partials
 from railobs.evaluation import latest_values
-from railobs.observers import ObserverSettings, build_observer
+from railobs.observers import Observer, ObserverSettings, build_observer
 from railobs.observers.ekf_pe import EkfPeTuning
 from railobs_sim.runner import simulate
 from railobs_sim.scenario import load_scenario
 
 STEPS = 3000
-REPEATS = 5
+REPEATS = 7
 OTHERS = (
     ("ekf-mu", "paper1-case1"),
     ("disturbance-kf", "paper2-wet-80"),
@@ -50,11 +51,13 @@ def _recorded(scenario_name: str, names: tuple[str, ...]) -> tuple[np.ndarray, n
     return values, ages
 
 
-def time_observer(name: str, scenario_name: str) -> float:
+def observer_run(name: str, scenario_name: str) -> Callable[[], float]:
+    """One timed run of observer ``name`` built anew over its scenario's recording: its
+    microseconds a step."""
     scenario = load_scenario(scenario_name)
-    best = np.inf
-    for _ in range(REPEATS):
-        observer = build_observer(
+
+    def build() -> Observer:
+        return build_observer(
             name,
             scenario.plant,
             settings=ObserverSettings(),
@@ -62,17 +65,38 @@ def time_observer(name: str, scenario_name: str) -> float:
             initial_speed_mps=scenario.settings.initial.speed_mps,
             initial_mu0=0.3,
         )
-        u, u_age = _recorded(scenario_name, observer.input_names)
-        y, y_age = _recorded(scenario_name, observer.measurement_names)
+
+    names = build()
+    u, u_age = _recorded(scenario_name, names.input_names)
+    y, y_age = _recorded(scenario_name, names.measurement_names)
+
+    def run() -> float:
+        observer = build()
         started = time.perf_counter()
         for k in range(STEPS):
             observer.step(0.002 * (k + 1), u[k], u_age[k], y[k], y_age[k])
-        best = min(best, (time.perf_counter() - started) / STEPS)
-    return best * 1e6
+        return (time.perf_counter() - started) / STEPS * 1e6
+
+    return run
 
 
-def time_filterpy_ekf() -> float:
-    """filterpy's EKF with plant A's model, as one would write it with that library."""
+def best_interleaved(runs: dict[str, Callable[[], float]]) -> dict[str, float]:
+    """Each run's best of :data:`REPEATS`, the runs taken in turn within each repeat, so a
+    host whose speed drifts (a shared one does, by up to 2x over minutes) slows all alike."""
+    best = dict.fromkeys(runs, np.inf)
+    for _ in range(REPEATS):
+        for label, run in runs.items():
+            best[label] = min(best[label], run())
+    return best
+
+
+def time_observer(name: str, scenario_name: str) -> float:
+    return best_interleaved({name: observer_run(name, scenario_name)})[name]
+
+
+def filterpy_run() -> Callable[[], float]:
+    """One timed run of filterpy's EKF with plant A's model, as one would write it with that
+    library: its microseconds a step."""
     scenario = load_scenario("paper1-case1")
     params = scenario.plant.params  # type: ignore[attr-defined]
     tuning = EkfPeTuning()
@@ -108,8 +132,7 @@ def time_filterpy_ekf() -> float:
             self.x = self.x + dt * (self.F @ rate)
             self.Q = self.F @ (q_rate * dt) @ self.F.T
 
-    best = np.inf
-    for _ in range(REPEATS):
+    def run() -> float:
         ekf = PlantEkf(dim_x=5, dim_z=5)
         ekf.x = np.array([1.0, 1.0, 1.0, 1.0, 0.1 / 0.18])
         ekf.P = np.eye(5) * 0.1
@@ -118,14 +141,20 @@ def time_filterpy_ekf() -> float:
         for k in range(STEPS):
             ekf.predict(u=u[k])
             ekf.update(y[k], HJacobian=lambda x: np.eye(5), Hx=lambda x: x)
-        best = min(best, (time.perf_counter() - started) / STEPS)
-    return best * 1e6
+        return (time.perf_counter() - started) / STEPS * 1e6
+
+    return run
 
 
 def main() -> None:
-    baseline = time_filterpy_ekf()
-    ekf = time_observer("ekf-pe", "paper1-case1")
-    lmi = time_observer("robust-lmi", "paper3-case2")
+    best = best_interleaved(
+        {
+            "baseline": filterpy_run(),
+            "ekf-pe": observer_run("ekf-pe", "paper1-case1"),
+            "robust-lmi": observer_run("robust-lmi", "paper3-case2"),
+        }
+    )
+    baseline, ekf, lmi = best["baseline"], best["ekf-pe"], best["robust-lmi"]
     print(f"observer step cost, best of {REPEATS} x {STEPS} steps on recorded measurements:")
     print(f"  filterpy EKF, same model (baseline) {baseline:7.1f} us")
     print(

@@ -368,16 +368,14 @@ class Observer(abc.ABC):
                 self._std_limits = std_limits(
                     self.estimate_names, self.settings.uncertainty, self.wheel_load_n
                 )
-            certain, every_certain = kernel.within_limits(std, values, *self._std_limits)
-            if not every_certain:
-                valid = valid & certain
+            limited = np.empty(len(values), dtype=bool)
+            if not kernel.limit_validity(std, values, *self._std_limits, valid, limited):
                 health |= Health.UNCERTAIN
+            valid = limited
             if unmeasured is not None:  # a wheel whose sensor is or was just silent: guesses
-                valid = valid.copy()
                 for k in np.flatnonzero(unmeasured):
                     valid[self._measured_estimates[k]] = False
             if self._adhesion_forces.size:  # valid exactly while its force is
-                valid = valid.copy()
                 valid[self._adhesion_at :] = valid[self._adhesion_forces]
         else:
             health |= Health.CONVERGING
@@ -423,19 +421,19 @@ class Observer(abc.ABC):
         """This step's new measurements and, per new one, the time since the sample before
         (NaN where held; the period for the first). A sample is new where it is younger than
         the last step's would be now, less half a period (a held sample ages by the step)."""
-        period_s = self.settings.period_s
-        new, gaps_s = [], []
-        for last_s, age_s in zip(
-            self._last_ages_s.tolist(), self.measurement_ages_s.tolist(), strict=True
-        ):
-            held_s = last_s + self._ages_step_s if math.isfinite(last_s) else math.inf
-            is_new = age_s < held_s - 0.5 * period_s  # False for a NaN or infinite age
-            new.append(is_new)
-            if not is_new:
-                gaps_s.append(math.nan)
-            else:
-                gaps_s.append(held_s - age_s if math.isfinite(held_s) else period_s)
-        return np.array(new, dtype=bool), np.array(gaps_s)
+        return kernel.new_samples(
+            self._last_ages_s, self.measurement_ages_s, self._ages_step_s, self.settings.period_s
+        )
+
+    def sample_gap_s(self, index: int) -> float:
+        """:meth:`new_samples` of measurement ``index`` alone: the time since its sample
+        before if this step's is new, else NaN."""
+        return kernel.sample_gap_s(
+            float(self._last_ages_s[index]),
+            float(self.measurement_ages_s[index]),
+            self._ages_step_s,
+            self.settings.period_s,
+        )
 
     def _refuse_lengths(self, *vectors: FloatArray) -> None:
         """Name the vector not as long as the names it is given in the order of (a caller

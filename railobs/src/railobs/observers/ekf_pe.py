@@ -192,44 +192,43 @@ class EkfPe(Observer):
 
     def _predict(self, dt_s: float, inputs: FloatArray) -> None:
         q = self._q_step if dt_s == self.settings.period_s else self._q_rate * dt_s
-        before = self.x
-        self.x, self.p, self._contacts = kernel.predict(
-            self.x, self.p, inputs, self.mu, self._constants, q, dt_s
-        )
+        prior = (np.empty(5), np.empty((5, 5)), np.empty((4, 4)), np.empty(5), np.empty(4))
+        kernel.predict(self.x, self.p, inputs, self.mu, self._constants, q, dt_s, prior)
+        self.x, self.p, self._contacts, self._rates, self._forces = prior
         self._dt_s = dt_s
-        self._rates = (self.x - before) / dt_s
-        self._forces = self._contacts[:, 0].copy()
 
     def _correct(self, measurements: FloatArray, usable: np.ndarray) -> tuple[FloatArray, float]:
-        used = self._all_measurements if usable.all() else np.flatnonzero(usable)
-        lag = self.settings.measurement_lag_s * self._rates
-        prior = np.diag(self.p).copy()
-        prior_variance = prior + self._z_diagonal + lag**2  # what the lag hides too
-        result = kernel.Update(
-            *kernel.update(
-                self.x,
-                self.p,
-                measurements,
-                used,
-                self._z_diagonal,
-                self._contacts,
-                self._constants,
-                self._gains,
-                self._integral,
-                self._mu_belief,
-                self._mu_bounds,
-                self._integral_law,
-                self.tuning.belief_return_s,
-                self._dt_s,
-            )
+        every = usable is self._every_measurement
+        used = self._all_measurements if every else np.flatnonzero(usable)
+        posterior: tuple[FloatArray, ...] = (
+            np.empty(5),
+            np.empty((5, 5)),
+            *(np.empty(k) for k in (4, 4, 4, 5, 5, 5, 5)),
         )
-        self.x, self.p, self._forces = result.x, result.p, result.forces_n
-        self.mu, self._integral = result.mu, result.integrals
-        innovation = np.zeros(5)
-        innovation[used] = result.innovation
-        self._consistency.update(innovation, prior_variance, usable, self._dt_s)
+        nis = kernel.update(
+            self.x,
+            self.p,
+            measurements,
+            used,
+            self._z_diagonal,
+            self._contacts,
+            self._constants,
+            self._gains,
+            self._integral,
+            self._mu_belief,
+            self._mu_bounds,
+            self._integral_law,
+            self.tuning.belief_return_s,
+            self._dt_s,
+            self._rates,
+            self.settings.measurement_lag_s,
+            posterior,
+        )
+        self.x, self.p, self._forces, self.mu, self._integral = posterior[:5]
+        innovation, prior, lag_variance, variance = posterior[5:]
+        self._consistency.update(innovation, variance, usable, self._dt_s)
         self._passed_noise = passed_noise(
-            prior, self._z_diagonal, lag**2, self._consistency.usual_mean_square
+            prior, self._z_diagonal, lag_variance, self._consistency.usual_mean_square
         )
         sensitivity = kernel.observed_sensitivity(
             self.x,
@@ -240,7 +239,7 @@ class EkfPe(Observer):
             self._radii,
         )
         self._friction_confidence.update(sensitivity, self.mu, self._dt_s)
-        return result.innovation, result.nis
+        return (innovation if every else innovation[used]), nis
 
     def _estimates(self) -> FloatArray:
         return np.concatenate(

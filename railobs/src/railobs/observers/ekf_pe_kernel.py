@@ -20,7 +20,6 @@ The update handles any subset of the five measurements: ``H`` selects the
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
 
 import numpy as np
 from numba import types
@@ -135,7 +134,12 @@ def _estimate_friction(
     return mu, new_integrals
 
 
-@compiled(VECTOR, MATRIX, VECTOR, VECTOR, VECTOR, MATRIX, F8)
+PRIOR = types.Tuple((VECTOR, MATRIX, MATRIX, VECTOR, VECTOR))
+""":func:`predict`'s outputs, filled in place: the prior state and covariance, the contacts,
+the speeds' rates and the creep forces."""
+
+
+@compiled(VECTOR, MATRIX, VECTOR, VECTOR, VECTOR, MATRIX, F8, PRIOR)
 def predict(
     x: FloatArray,
     p: FloatArray,
@@ -144,35 +148,32 @@ def predict(
     constants: FloatArray,
     q_step: FloatArray,
     h_s: float,
-) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """``x^- = x + h Phi f``, ``P^- = Phi (P + Q_d) Phi^T`` with ``Phi = (I - h J)^-1``.
-
-    Returns the prior state, its covariance and the contacts at ``x``
-    (a row a wheel: ``Fx, dFx/dw, dFx/dv, dFx/dmu0``).
-    """
+    prior: tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray],
+) -> None:
+    """``x^- = x + h Phi f``, ``P^- = Phi (P + Q_d) Phi^T`` with ``Phi = (I - h J)^-1``,
+    into ``prior``: the prior state, its covariance, the contacts at ``x`` (a row a wheel:
+    ``Fx, dFx/dw, dFx/dv, dFx/dmu0``), the rates ``(x^- - x) / h`` and the forces ``Fx``.
+    The caller allocates them (cheaper than returning arrays to Python)."""
+    x_prior, p_prior, contacts_out, rates, forces = prior
     rate, jac, contacts = rates_and_jacobian(x, torques_nm, mu, constants)
     phi = inverse(np.eye(5) - h_s * jac)
-    x_prior = x + h_s * times_vector(phi, rate)
-    p_prior = sandwich(phi, p + q_step)
-    return x_prior, p_prior, contacts
+    x_prior[:] = x + h_s * times_vector(phi, rate)
+    p_prior[:, :] = sandwich(phi, p + q_step)
+    contacts_out[:, :] = contacts
+    rates[:] = (x_prior - x) / h_s
+    forces[:] = contacts[:, 0]
 
 
-class Update(NamedTuple):
-    """What :func:`update` returns."""
-
-    x: FloatArray
-    p: FloatArray
-    innovation: FloatArray
-    """Of the used measurements, in their order."""
-    nis: float
-    forces_n: FloatArray
-    mu: FloatArray
-    integrals: FloatArray
+POSTERIOR = types.Tuple((VECTOR, MATRIX, *(VECTOR,) * 7))
+""":func:`update`'s outputs, filled in place: the posterior state and covariance, the
+creep forces, the frictions, the integrals, each measurement's innovation (0 where not
+used), its prior variance ``P^-_ii``, ``(T_lag domega/dt)^2`` and their sum with ``Z_ii``
+(what the innovation's variance is)."""
 
 
 @compiled(
     *(VECTOR, MATRIX, VECTOR, types.int64[:], VECTOR, MATRIX, VECTOR, MATRIX, VECTOR),
-    *(F8, types.UniTuple(F8, 2), types.boolean, F8, F8),
+    *(F8, types.UniTuple(F8, 2), types.boolean, F8, F8, VECTOR, F8, POSTERIOR),
 )
 def update(
     x_prior: FloatArray,
@@ -189,23 +190,37 @@ def update(
     integral_law: bool,
     belief_return_s: float,
     dt_s: float,
-) -> tuple[FloatArray, FloatArray, FloatArray, float, FloatArray, FloatArray, FloatArray]:
+    rates: FloatArray,
+    lag_s: float,
+    posterior: tuple[FloatArray, ...],
+) -> float:
     """The measurement update with the ``used`` measurements (indices), then the creep
-    forces moved by it and the parameter estimator on its output error (an :class:`Update`).
+    forces moved by it and the parameter estimator on its output error, into ``posterior``
+    (:data:`POSTERIOR`); returns the NIS.
 
     If ``S`` is not positive definite the state, forces and frictions come back NaN: the
     observer base then keeps the last good step and flags it ``REJECTED``.
     """
+    x_out, p_out, forces_out, mu_out, integrals_out = posterior[:5]
+    output_error, prior, lag_variance, variance = posterior[5:]
+    for i in range(5):
+        lag = lag_s * rates[i]
+        prior[i] = p_prior[i, i]
+        lag_variance[i] = lag * lag
+        variance[i] = prior[i] + z_diagonal[i] + lag_variance[i]  # what the lag hides too
     x, p, innovation, nis, positive = _kalman_update(
         x_prior, p_prior, measurements, used, z_diagonal
     )
-    if not positive:  # only from a covariance gone non-finite: a step for the base to reject
-        undefined = np.full(4, math.nan)
-        return np.full(5, math.nan), p, innovation, nis, undefined, undefined, undefined
-    forces = _moved_forces(contacts, x - x_prior, constants[0], constants[1])
-    output_error = np.zeros(5)
+    p_out[:, :] = p
+    output_error[:] = 0.0
     for a in range(used.size):
         output_error[used[a]] = innovation[a]
+    if not positive:  # only from a covariance gone non-finite: a step for the base to reject
+        x_out[:] = math.nan
+        forces_out[:] = mu_out[:] = integrals_out[:] = math.nan
+        return nis
+    x_out[:] = x
+    forces_out[:] = _moved_forces(contacts, x - x_prior, constants[0], constants[1])
     held = math.exp(-dt_s / belief_return_s)
     mu, new_integrals = _estimate_friction(
         contacts,
@@ -218,7 +233,9 @@ def update(
         dt_s,
         constants[4],
     )
-    return x, p, innovation, nis, forces, mu, new_integrals
+    mu_out[:] = mu
+    integrals_out[:] = new_integrals
+    return nis
 
 
 @compiled(VECTOR, MATRIX, F8, MATRIX, F8, types.UniTuple(F8, 2))

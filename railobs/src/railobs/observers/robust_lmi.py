@@ -113,10 +113,12 @@ def load_estimator(path: Path) -> tuple[Estimator, SynthesisedFor | None]:
         raise ConfigError(
             str(path), "estimator", f"not a synthesised estimator ({error})"
         ) from None
-    n = matrices["a_e"].shape
-    if len(n) != 2 or n[0] != n[1] or matrices["c_e"].shape != (2, n[0]):
-        raise ConfigError(str(path), "estimator", "matrix shapes do not fit together")
-    if matrices["b_ew"].shape != (n[0], 2):
+    shapes = {"a_e": (3, 3), "b_ey": (3, 1), "c_e": (2, 3)}
+    if any(matrices[name].shape != shape for name, shape in shapes.items()):
+        raise ConfigError(
+            str(path), "estimator", "a_e, b_ey, c_e must be 3 x 3, 3 x 1, 2 x 3 (three states)"
+        )
+    if matrices["b_ew"].shape != (3, 2):
         raise ConfigError(str(path), "estimator", "b_ew must have two columns: torque, resistance")
     estimator = Estimator(gamma=gamma, rolling_resistance=rolling_resistance, **matrices)
     if "synthesised_for" not in document:
@@ -196,22 +198,20 @@ class RobustLmi(Observer):
             self.x_e, self._omega_before = self._rolling_without_slip(omega * self._radius), omega
             self._speed_before = omega * self._radius
 
-    @staticmethod
-    def _dot(row: list[float], x: list[float]) -> float:
-        return row[0] * x[0] + row[1] * x[1] + row[2] * x[2]
-
     def _predict(self, dt_s: float, inputs: FloatArray) -> None:
         """Advance as if the wheel speed were the estimator's own; ``_correct`` adds the rest."""
-        x = self.x_e
-        omega = self._omega_before = self._dot(self._omega_row, x)
-        speed = self._dot(self._speed_row, x)
+        x0, x1, x2 = self.x_e
+        s0, s1, s2 = self._speed_row
+        w0, w1, w2 = self._omega_row
+        omega = self._omega_before = w0 * x0 + w1 * x1 + w2 * x2
+        speed = s0 * x0 + s1 * x1 + s2 * x2
         resistance = self._resistance.force_n(speed) - self._linear_resistance_per_mps * speed
         torque = float(inputs[0])
         self._drift.update((speed - self._speed_before) / dt_s, dt_s)
         self._speed_before = speed
         self.x_e = [
-            self._dot(row, x) + gy * omega + gt * torque + gr * resistance
-            for row, gy, gt, gr in zip(
+            p0 * x0 + p1 * x1 + p2 * x2 + gy * omega + gt * torque + gr * resistance
+            for (p0, p1, p2), gy, gt, gr in zip(
                 self._phi, self._g_y, self._g_torque, self._g_resistance, strict=True
             )
         ]
@@ -221,22 +221,25 @@ class RobustLmi(Observer):
         innovation = float(measurements[0]) - self._omega_before
         self.x_e = [v + gy * innovation for v, gy in zip(self.x_e, self._g_y, strict=True)]
         innovations = np.array([innovation])
-        new, gaps_s = self.new_samples()
-        if new[0]:  # a held sample's innovation is not another look at the encoder's error
-            self._spread.update(innovations, usable, float(gaps_s[0]))
+        gap_s = self.sample_gap_s(0)  # NaN: a held sample, not another look at the encoder
+        if not math.isnan(gap_s):
+            self._spread.update(innovations, usable, gap_s)
         return innovations, float("nan")
 
     def _std(self) -> FloatArray:
         """``sigma_omega`` from the innovation; ``sigma_v^2 = (b/2)^2 + (R sigma_omega)^2``;
         the slip's adds the wheel's circumferential speed's again."""
-        omega = float(self._spread.std[0])
+        omega = math.sqrt(self._spread.mean_square[0])
         circumferential = self._radius * omega
         vehicle = math.hypot(self._drift.std, circumferential)
         return np.array([omega, math.hypot(vehicle, circumferential), vehicle, vehicle])
 
     def _estimates(self) -> FloatArray:
-        vehicle = self._dot(self._speed_row, self.x_e)
-        omega = self._dot(self._omega_row, self.x_e)
+        x0, x1, x2 = self.x_e
+        s0, s1, s2 = self._speed_row
+        w0, w1, w2 = self._omega_row
+        vehicle = s0 * x0 + s1 * x1 + s2 * x2
+        omega = w0 * x0 + w1 * x1 + w2 * x2
         return np.array([omega, self._radius * omega - vehicle, vehicle, vehicle])
 
 

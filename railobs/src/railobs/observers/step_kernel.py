@@ -55,21 +55,61 @@ def brought_forward(
     return forward
 
 
-@compiled(VALUES, VALUES, VALUES, VALUES)
-def within_limits(
-    std: FloatArray, values: FloatArray, floor: FloatArray, share: FloatArray
-) -> tuple[np.ndarray, bool]:
-    """Per estimate ``sigma <= max(floor, share |value|)`` (:func:`.uncertainty.std_limits`),
-    and whether all are."""
-    certain = np.empty(std.size, dtype=np.bool_)
+@compiled(F8, F8, F8, F8)
+def sample_gap_s(last_age_s: float, age_s: float, step_s: float, period_s: float) -> float:
+    """If a sample is new, the time since the one before (``period_s`` for the first), else
+    NaN: :meth:`.base.Observer.new_samples` for one measurement, from its last step's age,
+    this step's and the step since. New: younger than the last would be now, less half a
+    period (a held sample ages by the step; a NaN or infinite age is never new)."""
+    held_s = last_age_s + step_s if math.isfinite(last_age_s) else math.inf
+    if not age_s < held_s - 0.5 * period_s:
+        return math.nan
+    return held_s - age_s if math.isfinite(held_s) else period_s
+
+
+@compiled(VALUES, VALUES, F8, F8)
+def new_samples(
+    last_ages_s: FloatArray, ages_s: FloatArray, step_s: float, period_s: float
+) -> tuple[np.ndarray, FloatArray]:
+    """:func:`sample_gap_s` of each measurement, and which are new (those not NaN)."""
+    new = np.empty(ages_s.size, dtype=np.bool_)
+    gaps_s = np.empty(ages_s.size)
+    for i in range(ages_s.size):
+        gaps_s[i] = sample_gap_s(last_ages_s[i], ages_s[i], step_s, period_s)
+        new[i] = not math.isnan(gaps_s[i])
+    return new, gaps_s
+
+
+@compiled(F8, F8, F8, F8)
+def within_limit(std: float, value: float, floor: float, share: float) -> bool:
+    """``sigma <= max(floor, share |value|)`` (:func:`.uncertainty.std_limits`); a NaN
+    limit, as NumPy's maximum gives it, is no limit met."""
+    limit = share * abs(value)
+    if limit < floor:
+        limit = floor
+    return std <= limit
+
+
+BOOLS = types.Array(types.boolean, 1, "A", readonly=True)
+
+
+@compiled(VALUES, VALUES, VALUES, VALUES, BOOLS, types.boolean[::1])
+def limit_validity(
+    std: FloatArray,
+    values: FloatArray,
+    floor: FloatArray,
+    share: FloatArray,
+    valid: np.ndarray,
+    out: np.ndarray,
+) -> bool:
+    """Whether every estimate is :func:`within_limit`; ``out`` gets ``valid`` and it, per
+    estimate (the caller allocates it: cheaper than an array returned to Python)."""
     every = True
     for i in range(std.size):
-        limit = share[i] * abs(values[i])
-        if limit < floor[i]:  # as NumPy's maximum: a NaN limit stays NaN
-            limit = floor[i]
-        certain[i] = std[i] <= limit
-        every = every and certain[i]
-    return certain, every
+        certain = within_limit(std[i], values[i], floor[i], share[i])
+        out[i] = valid[i] and certain
+        every = every and certain
+    return every
 
 
 @compiled(VALUES, VALUES, INDICES, VALUES, VALUES)

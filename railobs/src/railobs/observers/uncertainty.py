@@ -79,6 +79,8 @@ from railobs.config import bounds
 
 F8 = types.float64
 VECTOR = types.float64[:]
+VALUES = types.Array(types.float64, 1, "A", readonly=True)
+MATRIX = types.float64[:, ::1]
 MASK = types.Array(types.boolean, 1, "A", readonly=True)
 
 
@@ -156,22 +158,10 @@ class Spread:
         self.mean_square = np.square(np.asarray(initial_std, dtype=float))
         """Rebound, never mutated, by every update: a reference is a snapshot."""
 
-    def update(
-        self,
-        errors: FloatArray,
-        used: np.ndarray,
-        dt_s: float,
-        time_constant_s: FloatArray | None = None,
-    ) -> None:
-        """``time_constant_s`` (per quantity) for this update instead of the usual one."""
-        if time_constant_s is None:
-            weight: FloatArray | float = running_mean_weight(dt_s, self._time_constant_s)
-        else:
-            weight = 1.0 - np.exp(-dt_s / time_constant_s)
-        self.mean_square = np.where(
-            used,
-            self.mean_square + weight * (np.square(errors) - self.mean_square),
-            self.mean_square,
+    def update(self, errors: FloatArray, used: np.ndarray, dt_s: float) -> None:
+        """Take the ``used`` quantities' errors after ``dt_s``."""
+        self.mean_square = _spread_step(
+            self.mean_square, errors, used, running_mean_weight(dt_s, self._time_constant_s)
         )
 
     @property
@@ -179,10 +169,34 @@ class Spread:
         return np.sqrt(self.mean_square)
 
 
-ConsistencyState = tuple[
-    FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray
-]
-"""What a :class:`Consistency` holds, as a snapshot takes it."""
+@compiled(VECTOR, VALUES, MASK, F8)
+def _spread_step(
+    mean_square: FloatArray, errors: FloatArray, used: np.ndarray, weight: float
+) -> FloatArray:
+    """:meth:`Spread.update`'s new mean squares, compiled: each used quantity's moved by
+    ``weight`` towards its error's square."""
+    moved = mean_square.copy()
+    for i in range(moved.size):
+        if used[i]:
+            moved[i] += weight * (errors[i] * errors[i] - moved[i])
+    return moved
+
+
+CONSISTENCY_ROWS = (
+    "normalised",
+    "recent_normalised",
+    "recent",
+    "usual",
+    "seen_s",
+    "mean",
+    "mean_noise_share",
+    "excess",
+)
+"""The rows of a :class:`Consistency`'s state, a channel a column: the mean squares of the
+normalised innovations over ``T_c`` and ``T_fast``, of the innovations over ``T_fast`` and
+``T_long`` (what is usual), how long each channel has been seen, the innovations' mean over
+``T_c``, that mean's variance per unit of the noise's, and the excess they give."""
+NORMALISED, RECENT_NORMALISED, RECENT, USUAL, SEEN_S, MEAN, MEAN_NOISE_SHARE, EXCESS = range(8)
 SETTLED_NORMALISED_RMS = 2.0
 """A converging filter has settled once its recent normalised innovations' RMS is at most
 this (1 for a consistent filter; over 25 samples its scatter is +-30 %, **assumed**)."""
@@ -240,108 +254,114 @@ class Consistency:
             settings.usual_innovation_time_s,
             settings.lasting_excess_time_s,
         )
-        ones, zeros = np.ones(channels), np.zeros(channels)
-        self.state = (ones, ones.copy(), zeros, zeros.copy(), zeros.copy(), zeros.copy(), zeros)
+        state = np.zeros((len(CONSISTENCY_ROWS), channels))
+        state[NORMALISED] = state[RECENT_NORMALISED] = 1.0
+        self._state: FloatArray = state
+        self.factor: float
+        self.settled: bool
+        self.factor, self.settled = _consistency_summary(state)
 
     def update(
         self, innovation: FloatArray, variance: FloatArray, used: np.ndarray, dt_s: float
     ) -> None:
         """``innovation`` and ``variance`` (``S_ii``) per channel; ``used`` the channels
         that have them this step."""
-        self.state = _consistency_step(
-            self.state,
+        state = self._state.copy()
+        self.factor, self.settled = _consistency_step(
+            state,
             np.asarray(innovation, dtype=float),
             np.asarray(variance, dtype=float),
             np.asarray(used, dtype=np.bool_),
             dt_s,
             self._times_s,
+            self._bias_margin,
         )
-
-    @property
-    def factor(self) -> float:
-        return max(math.sqrt(float(self._normalised.max())), 1.0)
-
-    @property
-    def settled(self) -> bool:
-        limit = np.maximum(self._normalised, SETTLED_NORMALISED_RMS**2)
-        return bool(np.all(self._recent_normalised <= limit))
+        self._state = state
 
     @property
     def usual_mean_square(self) -> FloatArray:
         """``<r^2>_long`` per channel: what its innovations usually are (0 before any)."""
-        return self._usual
+        return self._state[USUAL]
 
     @property
     def excess(self) -> FloatArray:
-        beyond = self._recent - EXCESS_MARGIN * self._usual
-        offset = np.square(self._mean) - self._bias_margin**2 * self._mean_noise_share * self._usual
-        return np.sqrt(np.maximum(np.maximum(beyond, offset), 0.0))
+        return self._state[EXCESS]
 
     @property
-    def state(self) -> ConsistencyState:
-        """For a snapshot: the mean squares of the normalised innovations over ``T_c`` and
-        ``T_fast``, of the innovations over ``T_fast`` and ``T_long`` (what is usual), how
-        long each channel has been seen, the innovations' mean over ``T_c`` and that mean's
-        variance per unit of the noise's (rebound, never mutated, by updates)."""
-        return (
-            self._normalised,
-            self._recent_normalised,
-            self._recent,
-            self._usual,
-            self._seen_s,
-            self._mean,
-            self._mean_noise_share,
-        )
+    def state(self) -> FloatArray:
+        """For a snapshot: the rows of :data:`CONSISTENCY_ROWS` (rebound, never mutated, by
+        updates)."""
+        return self._state
 
     @state.setter
-    def state(self, value: ConsistencyState) -> None:
-        (
-            self._normalised,
-            self._recent_normalised,
-            self._recent,
-            self._usual,
-            self._seen_s,
-            self._mean,
-            self._mean_noise_share,
-        ) = value
+    def state(self, value: FloatArray) -> None:
+        self._state = value
+        self.factor, self.settled = _consistency_summary(value)
 
 
-@compiled(types.UniTuple(VECTOR, 7), VECTOR, VECTOR, MASK, F8, types.UniTuple(F8, 4))
+@compiled(MATRIX)
+def _consistency_summary(state: FloatArray) -> tuple[float, bool]:
+    """:attr:`Consistency.factor` and :attr:`Consistency.settled` of a state (the class's
+    equations; NaN as NumPy's reductions propagate it)."""
+    largest = -math.inf
+    settled = True
+    for i in range(state.shape[1]):
+        normalised = state[NORMALISED, i]
+        if largest == largest and not normalised <= largest:  # NaN stays the largest
+            largest = normalised
+        limit = normalised
+        if limit < SETTLED_NORMALISED_RMS**2:
+            limit = SETTLED_NORMALISED_RMS**2
+        settled = settled and state[RECENT_NORMALISED, i] <= limit
+    factor = math.sqrt(largest)
+    return (factor if factor != factor or factor > 1.0 else 1.0), settled
+
+
+@compiled(MATRIX, VALUES, VALUES, MASK, F8, types.UniTuple(F8, 4), F8)
 def _consistency_step(
-    state: ConsistencyState,
+    state: FloatArray,
     innovation: FloatArray,
     variance: FloatArray,
     used: np.ndarray,
     dt_s: float,
     times_s: tuple[float, float, float, float],
-) -> ConsistencyState:
-    """:meth:`Consistency.update`'s new state, compiled (on a few channels NumPy's per-call
-    cost would be most of the work): each used channel's running means of ``(r / sqrt(S))^2``
-    over ``T_c`` and ``T_fast`` and of ``r^2`` over ``T_fast``, then of ``r^2`` over ``T_long``
-    while it is ordinary (seen for less than ``T_long``, or its recent mean square within
-    :data:`EXCESS_MARGIN` of its usual one), else over ``T_stuck``; of ``r`` over ``T_c``, and
-    that mean's variance per unit of the noise's."""
-    normalised, recent_normalised = state[0].copy(), state[1].copy()
-    recent, usual, seen_s = state[2].copy(), state[3].copy(), state[4].copy()
-    mean, mean_noise_share = state[5].copy(), state[6].copy()
+    bias_margin: float,
+) -> tuple[float, bool]:
+    """:meth:`Consistency.update` on ``state`` in place, compiled (on a few channels NumPy's
+    per-call cost would be most of the work): each used channel's running means of
+    ``(r / sqrt(S))^2`` over ``T_c`` and ``T_fast`` and of ``r^2`` over ``T_fast``, then of
+    ``r^2`` over ``T_long`` while it is ordinary (seen for less than ``T_long``, or its recent
+    mean square within :data:`EXCESS_MARGIN` of its usual one), else over ``T_stuck``; of
+    ``r`` over ``T_c``, and that mean's variance per unit of the noise's; then every
+    channel's excess, and the factor and whether settled (:func:`_consistency_summary`)."""
     rms_s, fast_s, usual_s, stuck_s = times_s
     rms_weight = 1.0 - math.exp(-dt_s / rms_s)
     fast_weight = 1.0 - math.exp(-dt_s / fast_s)
     for i in range(innovation.size):
-        if not used[i]:
-            continue
-        z = innovation[i] / math.sqrt(variance[i])
-        square = innovation[i] * innovation[i]
-        normalised[i] += rms_weight * (z * z - normalised[i])
-        mean[i] += rms_weight * (innovation[i] - mean[i])
-        mean_noise_share[i] = (1.0 - rms_weight) ** 2 * mean_noise_share[i] + rms_weight**2
-        recent_normalised[i] += fast_weight * (z * z - recent_normalised[i])
-        recent[i] += fast_weight * (square - recent[i])
-        seen_s[i] += dt_s
-        ordinary = seen_s[i] < usual_s or recent[i] <= EXCESS_MARGIN * usual[i]
-        usual_weight = 1.0 - math.exp(-dt_s / (usual_s if ordinary else stuck_s))
-        usual[i] += usual_weight * (square - usual[i])
-    return normalised, recent_normalised, recent, usual, seen_s, mean, mean_noise_share
+        if used[i]:
+            z = innovation[i] / math.sqrt(variance[i])
+            square = innovation[i] * innovation[i]
+            state[NORMALISED, i] += rms_weight * (z * z - state[NORMALISED, i])
+            state[MEAN, i] += rms_weight * (innovation[i] - state[MEAN, i])
+            state[MEAN_NOISE_SHARE, i] = (1.0 - rms_weight) ** 2 * state[
+                MEAN_NOISE_SHARE, i
+            ] + rms_weight**2
+            state[RECENT_NORMALISED, i] += fast_weight * (z * z - state[RECENT_NORMALISED, i])
+            state[RECENT, i] += fast_weight * (square - state[RECENT, i])
+            state[SEEN_S, i] += dt_s
+            ordinary = (
+                state[SEEN_S, i] < usual_s or state[RECENT, i] <= EXCESS_MARGIN * state[USUAL, i]
+            )
+            usual_weight = 1.0 - math.exp(-dt_s / (usual_s if ordinary else stuck_s))
+            state[USUAL, i] += usual_weight * (square - state[USUAL, i])
+        beyond = state[RECENT, i] - EXCESS_MARGIN * state[USUAL, i]
+        offset = (
+            state[MEAN, i] * state[MEAN, i]
+            - bias_margin**2 * state[MEAN_NOISE_SHARE, i] * state[USUAL, i]
+        )
+        larger = beyond if beyond != beyond or beyond >= offset else offset
+        state[EXCESS, i] = math.sqrt(larger if larger != larger or larger >= 0.0 else 0.0)
+    return _consistency_summary(state)
 
 
 @compiled(VECTOR, VECTOR, VECTOR, VECTOR)
@@ -447,25 +467,39 @@ class FrictionConfidence:
         self.returns_to_belief = returns_to_belief
         """Whether the estimate returns to its belief where it is not held off (the module's
         ``sigma_W``)."""
-        self.observed_share = np.zeros(len(mu))
-        self.mean_mu = np.array(mu, dtype=float)
+        self._state = np.stack((np.zeros(len(mu)), np.array(mu, dtype=float)))
 
     @property
-    def state(self) -> tuple[FloatArray, FloatArray]:
-        """For a snapshot: each part is rebound, never mutated, by updates."""
-        return self.observed_share, self.mean_mu
+    def observed_share(self) -> FloatArray:
+        """``W`` per contact: its sensitivity's square's running mean over ``T_mu``."""
+        return self._state[0]
+
+    @property
+    def mean_mu(self) -> FloatArray:
+        """``mu_bar`` per contact: the estimate's running mean over ``T_mu``."""
+        return self._state[1]
+
+    @property
+    def state(self) -> FloatArray:
+        """For a snapshot: :attr:`observed_share` and :attr:`mean_mu`, a row each (rebound,
+        never mutated, by updates)."""
+        return self._state
 
     @state.setter
-    def state(self, value: tuple[FloatArray, FloatArray]) -> None:
-        self.observed_share, self.mean_mu = value
+    def state(self, value: FloatArray) -> None:
+        self._state = value
 
     def update(self, sensitivity: FloatArray, mu: FloatArray, dt_s: float) -> None:
         """``sensitivity``: ``(dFx/dmu0) / F_z`` per contact at this step; ``mu`` the
         estimate after it."""
-        weight = running_mean_weight(dt_s, self._settings.mu_memory_s)
-        seen = np.minimum(np.square(sensitivity), 1.0)
-        self.observed_share = self.observed_share + weight * (seen - self.observed_share)
-        self.mean_mu = self.mean_mu + weight * (mu - self.mean_mu)
+        state = self._state.copy()
+        _friction_confidence_step(
+            state,
+            np.asarray(sensitivity, dtype=float),
+            np.asarray(mu, dtype=float),
+            running_mean_weight(dt_s, self._settings.mu_memory_s),
+        )
+        self._state = state
 
     @property
     def stds(self) -> tuple[float, float, float]:
@@ -485,6 +519,20 @@ class FrictionConfidence:
             self.stds,
             self.returns_to_belief,
         )
+
+
+@compiled(MATRIX, VALUES, VALUES, F8)
+def _friction_confidence_step(
+    state: FloatArray, sensitivity: FloatArray, mu: FloatArray, weight: float
+) -> None:
+    """:meth:`FrictionConfidence.update` on ``state`` in place, compiled: each contact's
+    observed share moved by ``weight`` towards ``min(s^2, 1)``, its mean towards ``mu``."""
+    for i in range(mu.size):
+        seen = sensitivity[i] * sensitivity[i]
+        if seen > 1.0:  # as NumPy's minimum: NaN stays NaN
+            seen = 1.0
+        state[0, i] += weight * (seen - state[0, i])
+        state[1, i] += weight * (mu[i] - state[1, i])
 
 
 @compiled(VECTOR, VECTOR, VECTOR, VECTOR, VECTOR, types.UniTuple(F8, 3), types.boolean)

@@ -11,6 +11,8 @@ observer runs faster than the encoder samples).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from railobs.arrays import FloatArray
@@ -45,13 +47,13 @@ class WheelSpeed(Observer):
     def _correct(self, measurements: FloatArray, usable: np.ndarray) -> tuple[FloatArray, float]:
         innovation = np.array([float(measurements[0]) - self.omega])
         self.omega = float(measurements[0])
-        new, gaps_s = self.new_samples()
-        if new[0]:
-            self._spread.update(innovation, usable, float(gaps_s[0]))
+        gap_s = self.sample_gap_s(0)
+        if not math.isnan(gap_s):
+            self._spread.update(innovation, usable, gap_s)
         return innovation, float("nan")
 
     def _std(self) -> FloatArray:
-        omega = float(self._spread.std[0])
+        omega = math.sqrt(self._spread.mean_square[0])
         return np.array([omega, np.inf, np.inf])
 
     def _estimates(self) -> FloatArray:
