@@ -349,13 +349,16 @@ class Observer(abc.ABC):
             values = self._estimates()
         std = self._std()
         if self._adhesion_forces.size:
-            values, std = kernel.with_adhesion(
+            closed = (np.empty(len(self.estimate_names)), np.empty(len(self.estimate_names)))
+            kernel.with_adhesion(
                 values,
                 std,
                 self._adhesion_forces,
                 self._normal_forces_n(),
                 self._normal_force_std_rel(),
+                closed,
             )
+            values, std = closed
         self._converged = self._converged or (
             self._first_measured_s is not None
             and time_s - self._first_measured_s >= self.settings.settle_s - 1e-9

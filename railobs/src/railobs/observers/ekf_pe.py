@@ -66,7 +66,7 @@ from railobs.config import bounds
 from railobs.observers import ekf_pe_kernel as kernel
 from railobs.observers.adhesion import with_adhesion
 from railobs.observers.base import Observer, ObserverSettings
-from railobs.observers.uncertainty import Consistency, FrictionConfidence, passed_noise
+from railobs.observers.uncertainty import Consistency, FrictionConfidence, running_mean_weight
 from railobs.plants.base import Plant
 from railobs.plants.running_gear import (
     INPUT_NAMES,
@@ -227,18 +227,24 @@ class EkfPe(Observer):
         self.x, self.p, self._forces, self.mu, self._integral = posterior[:5]
         innovation, prior, lag_variance, variance = posterior[5:]
         self._consistency.update(innovation, variance, usable, self._dt_s)
-        self._passed_noise = passed_noise(
-            prior, self._z_diagonal, lag_variance, self._consistency.usual_mean_square
-        )
-        sensitivity = kernel.observed_sensitivity(
+        passed, friction = np.empty(5), self._friction_confidence.state.copy()
+        kernel.confidence_step(
             self.x,
             self.p,
             self._consistency.factor,
             self._contacts,
             self.wheel_load_n,
             self._radii,
+            prior,
+            self._z_diagonal,
+            lag_variance,
+            self._consistency.usual_mean_square,
+            friction,
+            self.mu,
+            running_mean_weight(self._dt_s, self.settings.uncertainty.mu_memory_s),
+            passed,
         )
-        self._friction_confidence.update(sensitivity, self.mu, self._dt_s)
+        self._passed_noise, self._friction_confidence.state = passed, friction
         return (innovation if every else innovation[used]), nis
 
     def _estimates(self) -> FloatArray:

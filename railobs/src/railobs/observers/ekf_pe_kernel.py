@@ -36,7 +36,7 @@ from railobs.observers.linalg_kernel import (
     sandwich,
     times_vector,
 )
-from railobs.observers.uncertainty import friction_std
+from railobs.observers.uncertainty import friction_confidence_step, friction_std, passed_noise
 from railobs.plants.running_gear_kernel import VECTOR, rates_and_jacobian, slip_and_std
 
 F8 = types.float64
@@ -257,6 +257,36 @@ def observed_sensitivity(
         if _slip_sign_known(x, p, scale, i, radii):
             sensitivity[i] = contacts[i, 3] / normal_force_n
     return sensitivity
+
+
+@compiled(
+    *(VECTOR, MATRIX, F8, MATRIX, F8, types.UniTuple(F8, 2), VECTOR, VECTOR, VECTOR, VECTOR),
+    *(MATRIX, VECTOR, F8, VECTOR),
+)
+def confidence_step(
+    x: FloatArray,
+    p: FloatArray,
+    consistency_factor: float,
+    contacts: FloatArray,
+    normal_force_n: float,
+    radii: tuple[float, float],
+    prior: FloatArray,
+    z_diagonal: FloatArray,
+    lag_variance: FloatArray,
+    usual_mean_square: FloatArray,
+    friction_state: FloatArray,
+    mu: FloatArray,
+    friction_weight: float,
+    passed: FloatArray,
+) -> None:
+    """After the update (:data:`POSTERIOR` gives ``prior`` and ``lag_variance``): into
+    ``passed`` the sensor noise each speed passes on
+    (:func:`~railobs.observers.uncertainty.passed_noise`), and the friction confidence's step
+    on ``friction_state`` with :func:`observed_sensitivity`
+    (:func:`~railobs.observers.uncertainty.friction_confidence_step`), both in place."""
+    passed[:] = passed_noise(prior, z_diagonal, lag_variance, usual_mean_square)
+    sensitivity = observed_sensitivity(x, p, consistency_factor, contacts, normal_force_n, radii)
+    friction_confidence_step(friction_state, sensitivity, mu, friction_weight)
 
 
 @compiled(

@@ -209,17 +209,21 @@ class RobustLmi(Observer):
         torque = float(inputs[0])
         self._drift.update((speed - self._speed_before) / dt_s, dt_s)
         self._speed_before = speed
-        self.x_e = [
-            p0 * x0 + p1 * x1 + p2 * x2 + gy * omega + gt * torque + gr * resistance
-            for (p0, p1, p2), gy, gt, gr in zip(
-                self._phi, self._g_y, self._g_torque, self._g_resistance, strict=True
-            )
+        (p00, p01, p02), (p10, p11, p12), (p20, p21, p22) = self._phi
+        gy0, gy1, gy2 = self._g_y
+        gt0, gt1, gt2 = self._g_torque
+        gr0, gr1, gr2 = self._g_resistance
+        self.x_e = [  # Phi x + G_y omega + G_w [T_m, F_R]: three rows written out
+            p00 * x0 + p01 * x1 + p02 * x2 + gy0 * omega + gt0 * torque + gr0 * resistance,
+            p10 * x0 + p11 * x1 + p12 * x2 + gy1 * omega + gt1 * torque + gr1 * resistance,
+            p20 * x0 + p21 * x1 + p22 * x2 + gy2 * omega + gt2 * torque + gr2 * resistance,
         ]
 
     def _correct(self, measurements: FloatArray, usable: np.ndarray) -> tuple[FloatArray, float]:
         """The estimator is linear: the measured speed enters as its difference from the own."""
         innovation = float(measurements[0]) - self._omega_before
-        self.x_e = [v + gy * innovation for v, gy in zip(self.x_e, self._g_y, strict=True)]
+        (x0, x1, x2), (gy0, gy1, gy2) = self.x_e, self._g_y
+        self.x_e = [x0 + gy0 * innovation, x1 + gy1 * innovation, x2 + gy2 * innovation]
         innovations = np.array([innovation])
         gap_s = self.sample_gap_s(0)  # NaN: a held sample, not another look at the encoder
         if not math.isnan(gap_s):

@@ -112,21 +112,22 @@ def limit_validity(
     return every
 
 
-@compiled(VALUES, VALUES, INDICES, VALUES, VALUES)
+@compiled(VALUES, VALUES, INDICES, VALUES, VALUES, types.UniTuple(types.float64[::1], 2))
 def with_adhesion(
     values: FloatArray,
     std: FloatArray,
     forces: np.ndarray,
     loads_n: FloatArray,
     load_std_rel: FloatArray,
-) -> tuple[FloatArray, FloatArray]:
-    """The estimates and sigmas, then each creep force's (``forces``: their positions)
-    utilised adhesion and its sigma (the equations: :mod:`.adhesion`)."""
-    n, extra = values.size, forces.size
-    all_values, all_std = np.empty(n + extra), np.empty(n + extra)
+    out: tuple[FloatArray, FloatArray],
+) -> None:
+    """Into ``out``: the estimates and sigmas, then each creep force's (``forces``: their
+    positions) utilised adhesion and its sigma (the equations: :mod:`.adhesion`). The caller
+    allocates them (cheaper than arrays returned to Python)."""
+    all_values, all_std = out
+    n = values.size
     all_values[:n], all_std[:n] = values, std
-    for k in range(extra):
+    for k in range(forces.size):
         adhesion = abs(values[forces[k]]) / loads_n[k]
         all_values[n + k] = adhesion
         all_std[n + k] = math.hypot(std[forces[k]] / loads_n[k], adhesion * load_std_rel[k])
-    return all_values, all_std

@@ -493,7 +493,7 @@ class FrictionConfidence:
         """``sensitivity``: ``(dFx/dmu0) / F_z`` per contact at this step; ``mu`` the
         estimate after it."""
         state = self._state.copy()
-        _friction_confidence_step(
+        friction_confidence_step(
             state,
             np.asarray(sensitivity, dtype=float),
             np.asarray(mu, dtype=float),
@@ -522,10 +522,11 @@ class FrictionConfidence:
 
 
 @compiled(MATRIX, VALUES, VALUES, F8)
-def _friction_confidence_step(
+def friction_confidence_step(
     state: FloatArray, sensitivity: FloatArray, mu: FloatArray, weight: float
 ) -> None:
-    """:meth:`FrictionConfidence.update` on ``state`` in place, compiled: each contact's
+    """:meth:`FrictionConfidence.update` on its ``state`` (a copy: it is never mutated) in
+    place, compiled, with ``weight`` its running means' (over ``T_mu``): each contact's
     observed share moved by ``weight`` towards ``min(s^2, 1)``, its mean towards ``mu``."""
     for i in range(mu.size):
         seen = sensitivity[i] * sensitivity[i]
