@@ -52,10 +52,17 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import types
 
 from railobs.arrays import FloatArray
+from railobs.compiled import compiled
 from railobs.config import bounds
 from railobs.plants.base import radius_correction_name
+
+F8 = types.float64
+VALUES = types.Array(types.float64, 1, "A", readonly=True)
+MASK = types.Array(types.boolean, 1, "A", readonly=True)
+INDICES = types.Array(types.int64, 1, "A", readonly=True)
 
 __all__ = ["RadiusCalibration", "RadiusSettings", "WheelRadii", "radius_correction_name"]
 
@@ -192,7 +199,7 @@ class WheelRadii:
     def __init__(
         self, wheels: tuple[int, ...], radius_m: float, settings: RadiusSettings, prior_std: float
     ) -> None:
-        self._wheels = list(wheels)
+        self._wheels = np.array(wheels, dtype=np.int64)
         self._radius_m = radius_m
         self.calibration = RadiusCalibration(len(wheels), settings, prior_std)
         self._slip_mps = np.full(len(wheels), np.nan)
@@ -219,28 +226,31 @@ class WheelRadii:
         if not (math.isfinite(reference_mps) and abs(reference_mps) >= s.min_speed_mps):
             return
         slope, saturated_n = creep
-        slip_mps = force_n / max(slope, 1e-9)
-        wheels = self._wheels
-        surface_mps = self._radius_m * measurements[wheels]
         new, gaps_s = new_samples
-        fresh = usable[wheels] & new[wheels]
-        measured_slip = surface_mps * self.calibration.scale - reference_mps
-        weight = np.where(fresh, 1.0 - np.exp(-np.where(fresh, gaps_s[wheels], 0) / s.rolling_s), 0)
-        slip_before = np.where(np.isfinite(self._slip_mps), self._slip_mps, measured_slip)
-        self._slip_mps = np.where(
-            fresh, slip_before + weight * (measured_slip - slip_before), self._slip_mps
+        slip_mps, taken, samples = (
+            self._slip_mps.copy(),
+            np.empty(len(self._wheels), bool),
+            np.empty(len(self._wheels)),
         )
-        taken = (
-            fresh
-            & (np.abs(surface_mps) >= s.min_speed_mps)
-            & (np.abs(force_n) <= s.free_utilisation * saturated_n)
-            & (np.abs(slip_mps) <= s.free_slip * abs(reference_mps))
-            & (np.abs(self._slip_mps) <= s.rolling_slip * abs(reference_mps))
+        limits = (s.min_speed_mps, s.rolling_s, s.free_utilisation, s.free_slip, s.rolling_slip)
+        count = _rolling_samples(
+            reference_mps,
+            self._radius_m,
+            self._wheels,
+            measurements,
+            usable,
+            new,
+            gaps_s,
+            force_n,
+            slope,
+            saturated_n,
+            self.calibration.scale,
+            limits,
+            (slip_mps, taken, samples),
         )
-        if taken.any():
-            safe = np.where(taken, surface_mps, 1.0)
-            samples = (reference_mps + slip_mps) / safe - 1.0
-            self.calibration.update(samples, variance_rel, taken, gaps_s[wheels])
+        self._slip_mps = slip_mps
+        if count:
+            self.calibration.update(samples, variance_rel, taken, gaps_s[self._wheels])
 
     def at_model_radius(self, measurements: FloatArray) -> FloatArray:
         """The measurements with each wheel's speed times ``1 + c``: the speed at which a wheel
@@ -248,3 +258,55 @@ class WheelRadii:
         scaled = np.array(measurements, dtype=float)
         scaled[self._wheels] *= self.calibration.scale
         return scaled
+
+
+@compiled(
+    *(F8, F8, INDICES, VALUES, MASK, MASK, VALUES, VALUES, F8, VALUES, VALUES),
+    *(
+        types.UniTuple(F8, 5),
+        types.Tuple((types.float64[::1], types.boolean[::1], types.float64[::1])),
+    ),
+)
+def _rolling_samples(
+    reference_mps: float,
+    radius_m: float,
+    wheels: np.ndarray,
+    measurements: FloatArray,
+    usable: np.ndarray,
+    new: np.ndarray,
+    gaps_s: FloatArray,
+    force_n: FloatArray,
+    slope: float,
+    saturated_n: FloatArray,
+    scale: FloatArray,
+    limits: tuple[float, float, float, float, float],
+    out: tuple[FloatArray, np.ndarray, FloatArray],
+) -> int:
+    """:meth:`WheelRadii.take`'s arithmetic, compiled (module docstring): per wheel (at
+    ``wheels`` in the measurements) its measured slip's running mean, whether it rolls freely
+    and its sample ``c_k``, into ``out`` (the running means, in place of the last ones; the
+    mask; the samples); returns how many were taken. ``limits`` are ``(min_speed_mps,
+    rolling_s, free_utilisation, free_slip, rolling_slip)``."""
+    min_speed_mps, rolling_s, free_utilisation, free_slip, rolling_slip = limits
+    slip_mean_mps, taken, samples = out
+    count = 0
+    for k in range(wheels.size):
+        w = wheels[k]
+        slip_mps = force_n[k] / max(slope, 1e-9)
+        surface_mps = radius_m * measurements[w]
+        fresh = usable[w] and new[w]
+        if fresh:
+            measured_slip = surface_mps * scale[k] - reference_mps
+            weight = 1.0 - math.exp(-gaps_s[w] / rolling_s)
+            before = slip_mean_mps[k] if math.isfinite(slip_mean_mps[k]) else measured_slip
+            slip_mean_mps[k] = before + weight * (measured_slip - before)
+        taken[k] = (
+            fresh
+            and abs(surface_mps) >= min_speed_mps
+            and abs(force_n[k]) <= free_utilisation * saturated_n[k]
+            and abs(slip_mps) <= free_slip * abs(reference_mps)
+            and abs(slip_mean_mps[k]) <= rolling_slip * abs(reference_mps)
+        )
+        samples[k] = (reference_mps + slip_mps) / (surface_mps if taken[k] else 1.0) - 1.0
+        count += taken[k]
+    return count
