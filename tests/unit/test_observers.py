@@ -442,7 +442,15 @@ def test_ekf_mu_change_test_alarms_at_its_false_alarm_rate_and_on_a_lasting_shif
         innovation = rng.normal(0.0, np.sqrt(variance))
         if shifted is not None:
             innovation[shifted] += 0.6 * np.sqrt(variance[shifted])
-        return kernel.detect_changes(p, window, innovation, variance, usable, weight, bounds, 0.01)
+        return detect(window, innovation, usable, bounds)
+
+    def detect(window, innovation, usable, bounds):  # type: ignore[no-untyped-def]
+        """The kernel's covariance, window and changes, on copies of ``p`` and ``window``."""
+        p_new, window, changed = p.copy(), np.array(window), np.zeros(4, bool)
+        kernel.detect_changes(
+            p_new, window, innovation, variance, usable, weight, bounds, 0.01, changed
+        )
+        return p_new, window, changed
 
     window = (np.zeros(5), np.zeros(5))
     alarms = 0
@@ -466,9 +474,7 @@ def test_ekf_mu_change_test_alarms_at_its_false_alarm_rate_and_on_a_lasting_shif
         assert np.array_equal(np.delete(p_new.ravel(), raised), np.delete(p.ravel(), raised))
     standoff = np.sqrt(threshold * settled[2]) * 1.01
     window = (np.array([0.0, 0.0, standoff, 0.0, 0.0]) / (1.0 - weight), settled)
-    held = kernel.detect_changes(
-        p, window, np.zeros(5), variance, wheels_only, weight, (threshold, 4 * threshold), 0.01
-    )
+    held = detect(window, np.zeros(5), wheels_only, (threshold, 4 * threshold))
     assert held[2].tolist() == [False, False, True, False] and np.array_equal(held[0], p)
 
 

@@ -65,7 +65,7 @@ from railobs.contact.polach_kernel import contact_point
 from railobs.observers import ekf_mu_kernel as kernel
 from railobs.observers.adhesion import with_adhesion
 from railobs.observers.base import Observer, ObserverSettings
-from railobs.observers.ekf_mu_kernel import SPEEDS
+from railobs.observers.ekf_mu_kernel import SPEEDS, STATES
 from railobs.observers.ekf_pe import ESTIMATE_NAMES
 from railobs.observers.radius import RadiusCalibration, WheelRadii, radius_correction_name
 from railobs.observers.uncertainty import (
@@ -180,8 +180,9 @@ class EkfMu(Observer):
         )
         self._z = self._sensor_noise.variance
         self._lost = (np.zeros(4), np.zeros(4))
-        self._change_windows = ((np.zeros(SPEEDS), np.zeros(SPEEDS)),) * 2
-        """The change test's running means over ``T_lost`` and ``T_change``."""
+        self._change_windows = np.zeros((2, 2, SPEEDS))
+        """The change test's running means over ``T_lost`` and ``T_change`` (per window, the
+        rows of :func:`~railobs.observers.ekf_mu_kernel.detect_changes`'s ``window``)."""
         self._since_change_s = np.full(4, math.inf)
         held = float(chi2.isf(tuning.change_false_alarm, 1))
         reset = float(chi2.isf(tuning.sudden_change_false_alarm, 1))
@@ -223,6 +224,9 @@ class EkfMu(Observer):
             settings.uncertainty.wheel_radius_std_rel,
         )
         self._radius = self._radii_learnt.calibration
+        self._all_speeds = np.arange(SPEEDS)
+        self._saturated_n = np.full(4, tuning.mu_min * plant.normal_force_n)
+        """Each contact's least saturated force, ``mu_min F_z`` (:mod:`.radius`)."""
         self._torques_nm = np.zeros(4)
 
     @property
@@ -269,14 +273,22 @@ class EkfMu(Observer):
         measurements = self._at_model_radius(measurements)
         self._sensor_noise.update(measurements, self.measurement_ages_s, usable, self._dt_s)
         self._z = self._sensor_noise.variance
-        used = np.flatnonzero(usable)
+        every = usable is self._every_measurement
+        used = self._all_speeds if every else np.flatnonzero(usable)
         lag = self.settings.measurement_lag_s * self._rates
         lag_variance = lag * lag
         prior = np.diag(self.p)[:SPEEDS].copy()
         frictions_move = (
             self.plant.roller_radius_m * abs(self.x[4]) >= self.tuning.friction_min_speed_mps
         )
-        self.x, self.p, self._contacts, innovation, variances, nis = kernel.update(
+        posterior = (
+            np.empty(STATES),
+            np.empty((STATES, STATES)),
+            np.empty((4, 4)),
+            np.empty(SPEEDS),
+            np.empty(SPEEDS),
+        )
+        nis = kernel.update(
             self.x,
             self.p,
             measurements,
@@ -286,10 +298,11 @@ class EkfMu(Observer):
             self._constants,
             self._mu_bounds,
             frictions_move,
+            posterior,
         )
+        self.x, self.p, self._contacts, full_innovation, variance = posterior
+        innovation = full_innovation if every else full_innovation[used]
         lost_weight, memory_weight, _, rate_weight = self._weights(self._dt_s)
-        full_innovation, variance = np.zeros(SPEEDS), np.ones(SPEEDS)
-        full_innovation[used], variance[used] = innovation, variances
         self.x, self.p, self._lost, taken = kernel.reacquire(
             self.x,
             self.p,
@@ -327,13 +340,16 @@ class EkfMu(Observer):
         slope = contact_point(0.0, v, fz, 0.3, (c[5], c[6], c[7], c[8], c[9], c[10]))[1]
         wheel_rate = self._rates[4] * r_roller / r_wheel
         force = (self._torques_nm - j_wheel * wheel_rate) / r_wheel
-        wheels = measurements[:4]
-        variance = self._z[:4] / np.maximum(wheels * wheels, 1e-12) + self._z[4] / max(
-            measurements[4] ** 2, 1e-12
-        )
-        saturated = np.full(4, self.tuning.mu_min * fz)
+        z = self._z
+
+        def variance() -> FloatArray:
+            wheels = measurements[:4]
+            return z[:4] / np.maximum(wheels * wheels, 1e-12) + z[4] / max(
+                measurements[4] ** 2, 1e-12
+            )
+
         self._radii_learnt.take(
-            v, measurements, usable, self.new_samples(), force, (slope, saturated), variance
+            v, measurements, usable, self.new_samples(), force, (slope, self._saturated_n), variance
         )
 
     def _at_model_radius(self, measurements: FloatArray) -> FloatArray:
@@ -364,23 +380,21 @@ class EkfMu(Observer):
         68 % without the test). On white innovations the test alarms 0.22 times a
         wheel-second over ``T_lost`` and 0.07 over ``T_change`` (``test_observers``)."""
         changed = np.zeros(4, dtype=bool)
-        windows = []
+        p, windows = self.p.copy(), self._change_windows.copy()
         weights = self._weights(self._dt_s)
-        pairs = zip(self._change_windows, (weights[0], weights[2]), strict=True)
-        for (window, weight), threshold in zip(pairs, self._change_thresholds, strict=True):
-            self.p, window, alarms = kernel.detect_changes(
-                self.p,
-                window,
+        for k, weight in enumerate((weights[0], weights[2])):
+            kernel.detect_changes(
+                p,
+                windows[k],
                 innovation,
                 variance,
                 usable,
                 weight,
-                threshold,
+                self._change_thresholds[k],
                 self.tuning.initial_friction_std**2,
+                changed,
             )
-            windows.append(window)
-            changed |= alarms
-        self._change_windows = (windows[0], windows[1])
+        self.p, self._change_windows = p, windows
         self._since_change_s = np.where(changed, 0.0, self._since_change_s + self._dt_s)
 
     def _friction_lag(self) -> FloatArray:
@@ -479,7 +493,7 @@ class EkfMu(Observer):
         within 50 ms the wheel gripped again at the same force, its speeds hardly showed it,
         and the friction was said to 0.01-0.02 for 55 ms, up to 0.16 off; its innovations
         stood off by 3.7 deviations over ``T_lost``, short of the lost wheels' rule's 5.
-        Compiled: :func:`~railobs.observers.ekf_mu_kernel.estimate_std`.
+        Compiled: :func:`~railobs.observers.ekf_mu_kernel.published_std`.
 
         Each wheel's radius correction's ``sigma_c`` (:mod:`~railobs.observers.radius`) is a
         slip velocity's, ``r_W omega sigma_c``: part of the slip's deviation, so of where the
@@ -489,11 +503,13 @@ class EkfMu(Observer):
         as unsure as ``c`` where the model holds it to the roller's: ``omega sigma_c`` more
         (a correction learnt 0.05 % off put a wheel's speed beyond 3 sigma on 16 % of its
         valid ticks)."""
-        sigma = kernel.estimate_std(
+        return kernel.published_std(
             self.p,
             self._consistency.factor,
             self._consistency.excess,
-            self._passed_noise + (self.settings.measurement_lag_s * self._rates) ** 2,
+            self._passed_noise,
+            self.settings.measurement_lag_s,
+            self._rates,
             self._contacts,
             self.x,
             self._mean_mu,
@@ -503,13 +519,13 @@ class EkfMu(Observer):
             self._radii,
             self._lost,
             (self.tuning.grip_sigmas, self.settings.uncertainty.mu_prior_std),
-            self.plant.wheel_radius_m * np.abs(self.x[:4]) * self._radius.std,
-            self._since_change_s < self.tuning.change_time_s,
+            self.plant.wheel_radius_m,
+            self._radius.scale,
+            self._radius.std,
+            self._since_change_s,
+            self.tuning.change_time_s,
             self._friction_lag(),
         )
-        wheels = np.abs(self.x[:4]) / self._radius.scale
-        sigma[:4] = np.hypot(sigma[:4] / self._radius.scale, wheels * self._radius.std)
-        return np.concatenate((sigma, self._radius.std))
 
     def _start_from(self, measurements: FloatArray, usable: np.ndarray) -> None:
         """The five speeds are measured directly: take them (the frictions start again

@@ -98,9 +98,15 @@ def predict(
     return x_prior, p_prior, rates, contacts
 
 
+POSTERIOR = types.Tuple((VECTOR, MATRIX, MATRIX, VECTOR, VECTOR))
+""":func:`update`'s outputs, filled in place: the posterior state and covariance, the
+contacts there, and per speed its innovation and its variance ``S_ii`` (0 and 1 where the
+speed was not used)."""
+
+
 @compiled(
     *(VECTOR, MATRIX, VECTOR, types.int64[:], VECTOR, VECTOR, VECTOR),
-    *(types.UniTuple(F8, 2), types.boolean),
+    *(types.UniTuple(F8, 2), types.boolean, POSTERIOR),
 )
 def update(
     x_prior: FloatArray,
@@ -112,22 +118,25 @@ def update(
     constants: FloatArray,
     mu_bounds: tuple[float, float],
     frictions_move: bool,
-) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, float]:
+    posterior: tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray],
+) -> float:
     """The update with the ``used`` speeds (indices); ``frictions_move``: whether the gain
-    reaches the frictions (the Joseph form holds for any gain). Returns the posterior state
-    and covariance, the contacts there, the innovations and their variances ``S_ii`` (of the
-    used speeds, in their order) and the NIS; if ``S`` is not positive definite (only from a
-    covariance gone non-finite) the state comes back NaN, for the base to reject."""
+    reaches the frictions (the Joseph form holds for any gain). Fills ``posterior``
+    (:data:`POSTERIOR`; the caller allocates it, cheaper than arrays returned to Python) and
+    returns the NIS; if ``S`` is not positive definite (only from a covariance gone
+    non-finite) the state comes back NaN, for the base to reject."""
+    x_out, p_out, contacts_out, full_innovation, full_variance = posterior
     n = used.size
     noise = z_diagonal + lag_variance
     innovation, s = innovation_and_covariance(x_prior, p_prior, measurements, used, noise)
-    variances = np.empty(n)
+    full_innovation[:], full_variance[:] = 0.0, 1.0
     for a in range(n):
-        variances[a] = s[a, a]
+        full_innovation[used[a]] = innovation[a]
+        full_variance[used[a]] = s[a, a]
     factor = cholesky(s)
     if factor.size == 0:
-        undefined = np.full(STATES, math.nan)
-        return undefined, p_prior, np.full((4, 4), math.nan), innovation, variances, math.nan
+        x_out[:], p_out[:, :], contacts_out[:, :] = math.nan, p_prior, math.nan
+        return math.nan
     gain = kalman_gain(factor, p_prior, used)
     if not frictions_move:
         gain[SPEEDS:] = 0.0
@@ -143,9 +152,10 @@ def update(
         for a in range(n):
             x[i] += gain[i, a] * innovation[a]
     _clip_frictions(x, mu_bounds[0], mu_bounds[1])
-    p = joseph_covariance(p_prior, gain, used, z_diagonal)
-    contacts = rates_and_jacobian(x[:SPEEDS], np.zeros(4), x[SPEEDS:], constants)[2]
-    return x, p, contacts, innovation, variances, nis
+    x_out[:] = x
+    p_out[:, :] = joseph_covariance(p_prior, gain, used, z_diagonal)
+    contacts_out[:, :] = rates_and_jacobian(x[:SPEEDS], np.zeros(4), x[SPEEDS:], constants)[2]
+    return nis
 
 
 @compiled(VECTOR, F8, types.UniTuple(F8, 2))
@@ -216,17 +226,20 @@ def reacquire(
     return x_new, p_new, (mean, share), taken
 
 
-@compiled(*(MATRIX, types.UniTuple(VECTOR, 2), VECTOR, VECTOR, MASK, F8, types.UniTuple(F8, 2), F8))
+@compiled(
+    *(MATRIX, MATRIX, VECTOR, VECTOR, MASK, F8, types.UniTuple(F8, 2), F8, types.boolean[::1])
+)
 def detect_changes(
     p: FloatArray,
-    window: LostState,
+    window: FloatArray,
     innovation: FloatArray,
     variance: FloatArray,
     usable: np.ndarray,
     weight: float,
     thresholds: tuple[float, float],
     friction_variance: float,
-) -> tuple[FloatArray, LostState, np.ndarray]:
+    changed: np.ndarray,
+) -> None:
     """The change test (:meth:`railobs.observers.ekf_mu.EkfMu._detect_changes`): per used
     speed (the four wheels', the roller's), the running mean ``m`` of ``r / sqrt(S)`` with
     ``weight`` and its variance per unit of the noise's, ``v``, as :func:`reacquire`'s;
@@ -234,11 +247,10 @@ def detect_changes(
     model's. Where it exceeds ``thresholds[0]`` that wheel (every wheel, for the roller) has
     changed; where it exceeds ``thresholds[1]`` too, their frictions' variances are raised
     to at least ``friction_variance`` (the diagonal only: ``P`` stays positive definite) and
-    ``m`` starts again from 0. Returns the covariance, the new running means and which
-    wheels changed."""
-    mean, share = window[0].copy(), window[1].copy()
-    p_new = p.copy()
-    changed = np.zeros(4, dtype=np.bool_)
+    ``m`` starts again from 0. In place: ``p``, ``window`` (its rows ``m`` and ``v``; both
+    copies the caller made, so that what a snapshot holds is never mutated) and ``changed``,
+    set where a wheel changed (the caller's, for both windows to mark)."""
+    mean, share = window[0], window[1]
     for i in range(SPEEDS):
         if not usable[i]:
             continue
@@ -254,8 +266,7 @@ def detect_changes(
             changed[wheel] = True
             if reset:
                 friction = SPEEDS + wheel
-                p_new[friction, friction] = max(p_new[friction, friction], friction_variance)
-    return p_new, (mean, share), changed
+                p[friction, friction] = max(p[friction, friction], friction_variance)
 
 
 @compiled()
@@ -383,3 +394,72 @@ def estimate_std(
         sigma[9 + i] = math.sqrt(variance + shown * shown)
     sigma[13] = r_roller * sigma[4]
     return sigma
+
+
+@compiled(
+    *(MATRIX, F8, VECTOR, VECTOR, F8, VECTOR, MATRIX, VECTOR, VECTOR, VECTOR, VECTOR, VECTOR),
+    *(types.UniTuple(F8, 2), types.UniTuple(VECTOR, 2), types.UniTuple(F8, 2), F8, VECTOR, VECTOR),
+    *(VECTOR, F8, VECTOR),
+)
+def published_std(
+    p: FloatArray,
+    consistency_factor: float,
+    excess: FloatArray,
+    passed_noise: FloatArray,
+    lag_s: float,
+    rates: FloatArray,
+    contacts: FloatArray,
+    x: FloatArray,
+    mean_mu: FloatArray,
+    constants: FloatArray,
+    load_ratio: FloatArray,
+    load_std_rel: FloatArray,
+    radii: tuple[float, float],
+    lost: LostState,
+    grip: tuple[float, float],
+    wheel_radius_m: float,
+    radius_scale: FloatArray,
+    radius_std: FloatArray,
+    since_change_s: FloatArray,
+    change_time_s: float,
+    friction_lag: FloatArray,
+) -> FloatArray:
+    """Every published ``sigma`` (:meth:`railobs.observers.ekf_mu.EkfMu._std`): the speeds'
+    variance beyond ``P``'s and the excess, ``passed_noise + (T_lag domega/dt)^2``; each
+    wheel's radius's slip, ``r_W |omega| sigma_c``; the change test's hold
+    (``since_change_s < change_time_s``); :func:`estimate_std` on them; then each wheel's own
+    speed's, ``hypot(sigma / (1 + c), |omega| / (1 + c) sigma_c)``, and the radius
+    corrections' ``sigma_c`` after the rest."""
+    unheld = np.empty(SPEEDS)
+    for i in range(SPEEDS):
+        lag = lag_s * rates[i]
+        unheld[i] = passed_noise[i] + lag * lag
+    radius_slip_std, changing = np.empty(4), np.empty(4, dtype=np.bool_)
+    for i in range(4):
+        radius_slip_std[i] = wheel_radius_m * abs(x[i]) * radius_std[i]
+        changing[i] = since_change_s[i] < change_time_s
+    sigma = estimate_std(
+        p,
+        consistency_factor,
+        excess,
+        unheld,
+        contacts,
+        x,
+        mean_mu,
+        constants,
+        load_ratio,
+        load_std_rel,
+        radii,
+        lost,
+        grip,
+        radius_slip_std,
+        changing,
+        friction_lag,
+    )
+    published = np.empty(sigma.size + 4)
+    published[: sigma.size] = sigma
+    for i in range(4):
+        wheel = abs(x[i]) / radius_scale[i]
+        published[i] = math.hypot(sigma[i] / radius_scale[i], wheel * radius_std[i])
+        published[sigma.size + i] = radius_std[i]
+    return published

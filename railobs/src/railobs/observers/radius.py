@@ -49,6 +49,7 @@ a friction, a speed over ground from the wheel) carries ``sigma_c`` in its own s
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -214,14 +215,14 @@ class WheelRadii:
         new_samples: tuple[np.ndarray, FloatArray],
         force_n: FloatArray,
         creep: tuple[float, FloatArray],
-        variance_rel: FloatArray,
+        variance_rel: Callable[[], FloatArray],
     ) -> None:
         """Learn from this step's new samples of the wheels that roll freely: the reference's
         surface speed (NaN: none now), the observer's measurements, which are usable and
         :meth:`~railobs.observers.base.Observer.new_samples`, each wheel's force ``F_k``,
         ``creep`` the creep law's slope at no slip (N per m/s) and each contact's least
-        saturated force ``mu_min F_z``, and each sample's relative variance (module
-        docstring)."""
+        saturated force ``mu_min F_z``, and what gives each sample's relative variance (module
+        docstring; called only when a wheel is taken)."""
         s = self.calibration.settings
         if not (math.isfinite(reference_mps) and abs(reference_mps) >= s.min_speed_mps):
             return
@@ -250,7 +251,7 @@ class WheelRadii:
         )
         self._slip_mps = slip_mps
         if count:
-            self.calibration.update(samples, variance_rel, taken, gaps_s[self._wheels])
+            self.calibration.update(samples, variance_rel(), taken, gaps_s[self._wheels])
 
     def at_model_radius(self, measurements: FloatArray) -> FloatArray:
         """The measurements with each wheel's speed times ``1 + c``: the speed at which a wheel

@@ -384,8 +384,10 @@ def passed_noise(
     return passed
 
 
-SensorNoiseState = tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]
-"""What a :class:`SensorNoise` holds, as a snapshot takes it."""
+SENSOR_NOISE_ROWS = ("variance", "last", "before", "last_age_s", "count", "at_least_floor")
+"""The rows of a :class:`SensorNoise`'s state, a channel a column: the learnt variance, the
+last two samples, the last one's age, the samples counted, and the variance at least the
+floor (what :attr:`SensorNoise.variance` gives)."""
 NOISE_CLIP = 3.0
 """A sample's share of :class:`SensorNoise`'s variance is at most this many deviations."""
 
@@ -397,8 +399,9 @@ class SensorNoise:
     def __init__(self, floor: FloatArray, time_constant_s: float) -> None:
         self._floor = np.array(floor, dtype=float)
         self._time_constant_s = time_constant_s
-        nan = np.full(self._floor.size, np.nan)
-        self.state = (self._floor.copy(), nan, nan.copy(), nan.copy(), np.zeros(self._floor.size))
+        state = np.full((len(SENSOR_NOISE_ROWS), self._floor.size), np.nan)
+        state[0], state[4], state[5] = self._floor, 0.0, self._floor
+        self.state = state
 
     def update(
         self, samples: FloatArray, ages_s: FloatArray, used: np.ndarray, dt_s: float
@@ -406,55 +409,57 @@ class SensorNoise:
         """``samples`` and their ``ages_s`` per channel at a step of ``dt_s``; a sample is
         new where it is younger than the last one would be now (a held sample ages by
         ``dt_s``)."""
-        self.state = _sensor_noise_step(
-            self.state, samples, ages_s, used, dt_s, self._time_constant_s
-        )
+        state = self._state.copy()
+        _sensor_noise_step(state, samples, ages_s, used, dt_s, self._time_constant_s, self._floor)
+        self.state = state
 
     @property
-    def state(self) -> SensorNoiseState:
-        """For a snapshot: the variance, the last two samples, the last one's age and the
-        samples counted (rebound, never mutated, by updates)."""
-        return self._variance, self._last, self._before, self._last_age_s, self._count
+    def state(self) -> FloatArray:
+        """For a snapshot: the rows of :data:`SENSOR_NOISE_ROWS` (rebound, never mutated, by
+        updates)."""
+        return self._state
 
     @state.setter
-    def state(self, value: SensorNoiseState) -> None:
-        self._variance, self._last, self._before, self._last_age_s, self._count = value
-        self.variance = np.maximum(self._variance, self._floor)
+    def state(self, value: FloatArray) -> None:
+        self._state = value
+        self.variance: FloatArray = value[5]
         """Per channel: the learnt variance, at least the floor."""
 
 
-@compiled(types.UniTuple(VECTOR, 5), VECTOR, VECTOR, MASK, F8, F8)
+@compiled(MATRIX, VALUES, VALUES, MASK, F8, F8, VALUES)
 def _sensor_noise_step(
-    state: SensorNoiseState,
+    state: FloatArray,
     samples: FloatArray,
     ages_s: FloatArray,
     used: np.ndarray,
     dt_s: float,
     time_constant_s: float,
-) -> SensorNoiseState:
-    """:meth:`SensorNoise.update`'s new state, compiled: per new sample of a used channel,
-    ``d^2 / 6`` (at most :data:`NOISE_CLIP` squared times the variance) into the running
-    mean, whose weight is ``1 / n`` over the first ``n`` samples, then
-    ``1 - exp(-gap / T)`` with ``gap`` the time since the sample before."""
-    variance, last, before = state[0].copy(), state[1].copy(), state[2].copy()
-    last_age_s, count = state[3].copy(), state[4].copy()
+    floor: FloatArray,
+) -> None:
+    """:meth:`SensorNoise.update` on ``state`` (a copy) in place, compiled: per new sample of
+    a used channel, ``d^2 / 6`` (at most :data:`NOISE_CLIP` squared times the variance) into
+    the running mean, whose weight is ``1 / n`` over the first ``n`` samples, then
+    ``1 - exp(-gap / T)`` with ``gap`` the time since the sample before; then each variance at
+    least its ``floor``."""
+    variance, last, before, last_age_s, count = state[0], state[1], state[2], state[3], state[4]
     for i in range(samples.size):
-        if not used[i]:
+        if used[i]:
+            held_age_s = last_age_s[i] + dt_s  # NaN before the first sample: that one is new
+            last_age_s[i] = ages_s[i]
+            if not ages_s[i] >= held_age_s - 0.5 * dt_s:  # a NaN held age: new
+                if not math.isnan(before[i]):
+                    curvature = samples[i] - 2.0 * last[i] + before[i]
+                    square = min(curvature * curvature / 6.0, NOISE_CLIP * NOISE_CLIP * variance[i])
+                    count[i] += 1.0
+                    gap_s = max(held_age_s - ages_s[i], 0.0)
+                    weight = max(1.0 - math.exp(-gap_s / time_constant_s), 1.0 / count[i])
+                    variance[i] += weight * (square - variance[i])
+                before[i], last[i] = last[i], samples[i]
+        else:
             last_age_s[i] += dt_s
-            continue
-        held_age_s = last_age_s[i] + dt_s  # NaN before the first sample: that one is new
-        last_age_s[i] = ages_s[i]
-        if ages_s[i] >= held_age_s - 0.5 * dt_s:
-            continue
-        if not math.isnan(before[i]):
-            curvature = samples[i] - 2.0 * last[i] + before[i]
-            square = min(curvature * curvature / 6.0, NOISE_CLIP * NOISE_CLIP * variance[i])
-            count[i] += 1.0
-            gap_weight = 1.0 - math.exp(-max(held_age_s - ages_s[i], 0.0) / time_constant_s)
-            weight = max(gap_weight, 1.0 / count[i])
-            variance[i] += weight * (square - variance[i])
-        before[i], last[i] = last[i], samples[i]
-    return variance, last, before, last_age_s, count
+        state[5, i] = (
+            variance[i] if variance[i] >= floor[i] or variance[i] != variance[i] else floor[i]
+        )
 
 
 class FrictionConfidence:

@@ -482,7 +482,7 @@ class DisturbanceKf(Observer):
             self.new_samples(),
             np.array([force]),
             (slope, saturated),
-            np.array([variance]),
+            lambda: np.array([variance]),
         )
 
     def _estimates(self) -> FloatArray:
