@@ -102,3 +102,22 @@ def test_the_bundled_estimator_is_still_verified() -> None:
     assert verify(bundled_range, estimator, points=201).passed
     a_cl, _, _ = closed_loop(bundled_range, estimator, 25.0)
     assert np.max(np.linalg.eigvals(a_cl).real) < 0
+
+
+def test_an_estimator_file_of_another_order_is_refused_by_name(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """The observer steps three states written out: a file with four is a config error that
+    says so, not an estimator read with its fourth state left out."""
+    from railobs.config import ConfigError
+
+    text = BUNDLED.read_text(encoding="utf-8")
+    estimator, _ = load_estimator(BUNDLED)
+    four = np.zeros((4, 4))
+    four[:3, :3] = estimator.a_e
+    wrong = tmp_path / "four_states.toml"
+    wrong.write_text(
+        text.replace(f"a_e = {estimator.a_e.tolist()}", f"a_e = {four.tolist()}"),
+        encoding="utf-8",
+    )
+    assert wrong.read_text(encoding="utf-8") != text
+    with pytest.raises(ConfigError, match="three states"):
+        load_estimator(wrong)
