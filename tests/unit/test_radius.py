@@ -131,7 +131,7 @@ def test_only_free_rolling_new_samples_above_the_least_speed_are_taken() -> None
             (new, np.full(7, 0.002)),
             force_n,
             (slope, saturated_n),
-            np.full(6, 1e-5),
+            lambda: np.full(6, 1e-5),
         )
     correction = radii.calibration.correction
     assert correction[0] == pytest.approx((5.0 + 0.2 / slope) / 5.04 - 1.0, rel=1e-3)
