@@ -35,6 +35,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -229,6 +230,17 @@ class Watcher:
         replies = self.session.liveliness().get("railobs/**", timeout=1.0)
         return {str(r.ok.key_expr) for r in replies if r.ok is not None}
 
+    def first_sample(self, base: str, timeout_s: float) -> float | None:
+        """Seconds until a sample under ``base`` arrives, or None: a restarted gateway's token
+        is up at its session's start, its first sample only once it has built its observers."""
+        heard = threading.Event()
+        subscriber = self.session.declare_subscriber(f"{base}/**", lambda _sample: heard.set())
+        started = time.monotonic()
+        try:
+            return time.monotonic() - started if heard.wait(timeout_s) else None
+        finally:
+            subscriber.undeclare()
+
     def wait_for(self, bases: set[str], timeout_s: float, *, gone: bool = False) -> float | None:
         """Seconds until every one of ``bases`` is alive (``gone``: none is), or None."""
         started = time.monotonic()
@@ -274,8 +286,14 @@ def run_faults(
                 fleet.start_gateway(victim)
             record["end_s"] = time.monotonic()
             record["liveliness_s"] = watcher.wait_for(bases, SEEN_AGAIN_S)
+            settled_from = record["end_s"]
+            if fault == "gateway":  # the settle counts from its first sample, not its token
+                record["first_sample_s"] = watcher.first_sample(
+                    base_of(record["gateway"]), SEEN_AGAIN_S
+                )
+                settled_from = time.monotonic()
             faults.append(record)
-            time.sleep(max(0.0, settle_s - (time.monotonic() - record["end_s"])))
+            time.sleep(max(0.0, settle_s - (time.monotonic() - settled_from)))
     return faults
 
 
