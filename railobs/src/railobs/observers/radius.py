@@ -58,12 +58,8 @@ from numba import types
 from railobs.arrays import FloatArray
 from railobs.compiled import compiled
 from railobs.config import bounds
+from railobs.observers.step_kernel import F8, INDICES, MASK, VALUES
 from railobs.plants.base import radius_correction_name
-
-F8 = types.float64
-VALUES = types.Array(types.float64, 1, "A", readonly=True)
-MASK = types.Array(types.boolean, 1, "A", readonly=True)
-INDICES = types.Array(types.int64, 1, "A", readonly=True)
 
 __all__ = ["RadiusCalibration", "RadiusSettings", "WheelRadii", "radius_correction_name"]
 

@@ -19,6 +19,9 @@ from railobs.compiled import compiled
 F8 = types.float64
 VALUES = types.Array(types.float64, 1, "A", readonly=True)
 INDICES = types.Array(types.int64, 1, "A", readonly=True)
+MASK = types.Array(types.boolean, 1, "A", readonly=True)
+"""The argument types of the observers' compiled checks (here and in :mod:`.uncertainty`,
+:mod:`.radius`): values, indices and masks in any layout, read-only allowed."""
 
 
 @compiled(VALUES, VALUES, F8)
@@ -90,10 +93,7 @@ def within_limit(std: float, value: float, floor: float, share: float) -> bool:
     return std <= limit
 
 
-BOOLS = types.Array(types.boolean, 1, "A", readonly=True)
-
-
-@compiled(VALUES, VALUES, VALUES, VALUES, BOOLS, types.boolean[::1])
+@compiled(VALUES, VALUES, VALUES, VALUES, MASK, types.boolean[::1])
 def limit_validity(
     std: FloatArray,
     values: FloatArray,

@@ -76,12 +76,10 @@ from numba import types
 from railobs.arrays import FloatArray
 from railobs.compiled import compiled
 from railobs.config import bounds
+from railobs.observers.step_kernel import F8, MASK, VALUES
 
-F8 = types.float64
 VECTOR = types.float64[:]
-VALUES = types.Array(types.float64, 1, "A", readonly=True)
 MATRIX = types.float64[:, ::1]
-MASK = types.Array(types.boolean, 1, "A", readonly=True)
 
 
 @dataclass(frozen=True)
