@@ -41,3 +41,54 @@ def test_without_its_torque_a_speed_is_not_judged() -> None:
     missing = _values(40.0, torque_nm=np.nan)
     assert check(missing, fresh, 0.0) == []
     assert check(_values(300.0, torque_nm=np.nan), fresh, 0.002) == []
+
+
+def _stated_rule(
+    values: list[np.ndarray], ages: list[np.ndarray], times: list[float]
+) -> list[list[int]]:
+    """The module's bound as its docstring states it, asked of the plant on every tick: what
+    the check must refuse, tick by tick."""
+    checked = [i for i, name in enumerate(CHANNELS) if name in PLANT.state_names]
+    taken = dict.fromkeys(checked, np.nan)
+    taken_at = dict.fromkeys(checked, -np.inf)
+    refused = []
+    for y, age, t_s in zip(values, ages, times, strict=True):
+        u = y[len(PLANT.state_names) :]
+        x = np.where(np.isfinite(y[: len(PLANT.state_names)]), y[: len(PLANT.state_names)], 0.0)
+        rates = PLANT.max_rates(x, u) if np.isfinite(u).all() else None
+        too_fast = []
+        for i in checked:
+            sampled = t_s - age[i]
+            if not (np.isfinite(y[i]) and np.isfinite(sampled)):
+                continue
+            if rates is not None and np.isfinite(taken[i]):
+                allowed = rates[i] * (sampled - taken_at[i])
+                if abs(y[i] - taken[i]) > allowed + 0.05 * abs(taken[i]) + 0.5:
+                    too_fast.append(i)
+                    continue
+            taken[i], taken_at[i] = y[i], sampled
+        refused.append(too_fast)
+    return refused
+
+
+def test_it_refuses_exactly_what_the_stated_bound_refuses_on_jumps_drifts_and_gaps() -> None:
+    """Asked of the plant only when a value moved beyond the slack, it decides as the bound
+    asked on every tick: random walks with jumps, samples older than the last taken, NaN
+    speeds and torques, and a torque beyond any motor's."""
+    rng = np.random.default_rng(7)
+    ticks = 4000
+    speeds = 40.0 + np.cumsum(rng.normal(0.0, 0.05, (ticks, 5)), axis=0)
+    jumps = rng.random((ticks, 5)) < 0.01
+    speeds[jumps] += rng.choice([-1.0, 1.0], jumps.sum()) * rng.uniform(0.5, 30.0, jumps.sum())
+    speeds[rng.random((ticks, 5)) < 0.005] = np.nan
+    torques = rng.normal(0.0, 5.0, (ticks, 4))
+    torques[rng.random((ticks, 4)) < 0.005] = np.nan
+    torques[rng.random((ticks, 4)) < 0.002] = np.inf
+    values = [np.concatenate([s, q]) for s, q in zip(speeds, torques, strict=True)]
+    ages = [np.where(rng.random(9) < 0.05, rng.uniform(0.0, 0.02, 9), 0.0) for _ in range(ticks)]
+    times = list(np.arange(ticks) * 1e-3)
+    check = SpeedPlausibility(PLANT, CHANNELS)
+    decided = [check(y, age, t) for y, age, t in zip(values, ages, times, strict=True)]
+    expected = _stated_rule(values, ages, times)
+    assert decided == expected
+    assert sum(map(len, expected)) > 50  # jumps were refused, not only taken

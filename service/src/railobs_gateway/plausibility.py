@@ -52,25 +52,36 @@ class SpeedPlausibility:
 
     def __call__(self, values: FloatArray, ages_s: FloatArray, t_s: float) -> list[int]:
         """The channels (store indices) whose value this tick moved too fast; ``ages_s`` and
-        ``t_s`` in plant seconds. Each is counted once per sample."""
+        ``t_s`` in plant seconds. Each is counted once per sample.
+
+        The plant's rates are asked only when a value moved by more than ``s`` forward in
+        time: the bound is never below ``s`` then, so within it a value is taken whatever
+        the rates (at 1 kHz nearly every tick: the rates cost most of the check)."""
         all_values, all_ages = values.tolist(), ages_s.tolist()
         value = [all_values[i] for i in self._checked]
-        bounds = self._bounds(all_values, value)
+        bounds: list[float] | None = None
+        asked = False
         too_fast = []
         for i, v, state in zip(self._checked, value, self._state_of, strict=True):
             sampled_s = t_s - all_ages[i]
             if not (math.isfinite(v) and math.isfinite(sampled_s)):
                 continue
             taken = self._taken[i]
-            if bounds is not None and math.isfinite(taken):
-                # an unbounded rate (inf) over no time is NaN: judged not too fast
-                allowed = bounds[state] * (sampled_s - self._taken_at_s[i])
-                if abs(v - taken) > allowed + SLACK_SHARE * abs(taken) + SLACK_FLOOR:
-                    too_fast.append(i)
-                    if self._refused_at_s[i] != sampled_s:
-                        self.refused += 1
-                        self._refused_at_s[i] = sampled_s
-                    continue
+            if math.isfinite(taken):
+                elapsed_s = sampled_s - self._taken_at_s[i]
+                share = SLACK_SHARE * abs(taken)
+                moved = abs(v - taken)
+                if not (elapsed_s >= 0.0 and moved <= share + SLACK_FLOOR):
+                    if not asked:
+                        bounds, asked = self._bounds(all_values, value), True
+                    # an unbounded rate (inf) over no time is NaN: judged not too fast
+                    allowed = math.nan if bounds is None else bounds[state] * elapsed_s
+                    if moved > allowed + share + SLACK_FLOOR:
+                        too_fast.append(i)
+                        if self._refused_at_s[i] != sampled_s:
+                            self.refused += 1
+                            self._refused_at_s[i] = sampled_s
+                        continue
             self._taken[i], self._taken_at_s[i] = v, sampled_s
         return too_fast
 
