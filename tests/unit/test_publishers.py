@@ -6,7 +6,7 @@ from collections.abc import Iterator
 import can
 
 from railobs_gateway.counters import Counters
-from railobs_gateway.publishers import CanPublisher
+from railobs_gateway.publishers import QUEUE_LENGTH, CanPublisher
 
 
 class _Clock:
@@ -50,3 +50,16 @@ def test_a_fresh_batch_is_sent_in_order() -> None:
         ids = [listener.recv(timeout=1.0).arbitration_id for _ in range(2)]  # type: ignore[union-attr]
     assert ids == [0x200, 0x201]
     assert counters.can_published == 2 and counters.can_late == 0
+
+
+def test_a_full_queue_drops_and_counts_what_did_not_fit_and_sends_the_rest() -> None:
+    with _publisher("full") as (publisher, listener, _, counters):
+        for k in range(QUEUE_LENGTH + 3):  # the thread not started: nothing taken yet
+            publisher.publish([(0x200 + k % 2, bytes(8)), (0x202, bytes(8))])
+        assert counters.can_dropped == 3 * 2
+        publisher.start()
+        publisher.close()
+        heard = 0
+        while listener.recv(timeout=0.2) is not None:
+            heard += 1
+    assert counters.can_published == heard == 2 * QUEUE_LENGTH

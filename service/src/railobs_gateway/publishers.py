@@ -26,6 +26,30 @@ from railobs_gateway.payload import EstimateSample, Payload, encode
 QUEUE_LENGTH = 512
 
 
+class _DropQueue:
+    """A queue of at most :data:`QUEUE_LENGTH` items that one thread offers to and one takes
+    from: C's ``SimpleQueue`` (half the handover of ``queue.Queue``'s locks and condition in
+    Python, the loop's cost of a tick's frames), bounded by its size, which only the offering
+    thread grows."""
+
+    def __init__(self) -> None:
+        self._queue: queue.SimpleQueue[Any] = queue.SimpleQueue()
+
+    def offer(self, item: Any) -> bool:
+        """Queue ``item``; False (not queued) if the queue is full."""
+        if self._queue.qsize() >= QUEUE_LENGTH:
+            return False
+        self._queue.put_nowait(item)
+        return True
+
+    def end(self) -> None:
+        """Queue the end: the taker stops after what is queued before it."""
+        self._queue.put_nowait(None)
+
+    def take(self) -> Any:
+        return self._queue.get()
+
+
 class SentFrames(Protocol):
     """Where the publisher notes each frame before it sends it (``(id, data)``)."""
 
@@ -48,23 +72,20 @@ class CanPublisher(threading.Thread):
         self._kinds = kinds or {}
         self._sent: SentFrames = deque(maxlen=1) if sent is None else sent
         self._max_latency_s, self._clock = max_latency_s, clock
-        self._queue: queue.Queue[tuple[float, list[tuple[int, bytes]]] | None] = queue.Queue(
-            QUEUE_LENGTH
-        )
+        self._queue = _DropQueue()
+        """``(queued at, frames)`` batches."""
 
     def publish(self, frames: list[tuple[int, bytes]]) -> None:
-        try:
-            self._queue.put_nowait((self._clock(), frames))
-        except queue.Full:
+        if not self._queue.offer((self._clock(), frames)):
             self._counters.can_dropped += len(frames)
 
     def close(self) -> None:
         """Send what is queued, then end the thread."""
-        self._queue.put(None)
+        self._queue.end()
         self.join(timeout=2.0)
 
     def run(self) -> None:
-        while (batch := self._queue.get()) is not None:
+        while (batch := self._queue.take()) is not None:
             queued_s, frames = batch
             if self._clock() - queued_s > self._max_latency_s:
                 self._counters.can_late += len(frames)
@@ -100,26 +121,23 @@ class ZenohPublisher(threading.Thread):
             session.declare_publisher, encoding=zenoh.Encoding.APPLICATION_JSON
         )
         self._publishers: dict[str, Any] = {}
-        self._queue: queue.Queue[tuple[str, Payload | EstimateSample] | None] = queue.Queue(
-            QUEUE_LENGTH
-        )
+        self._queue = _DropQueue()
+        """``(key, payload)`` items."""
 
     def publish(self, key: str, payload: Payload | EstimateSample) -> None:
         """Queue ``payload`` for ``key`` (an estimate sample is made a payload here, in the
         publisher's thread)."""
-        try:
-            self._queue.put_nowait((key, payload))
-        except queue.Full:
+        if not self._queue.offer((key, payload)):
             self._counters.zenoh_dropped += 1
 
     def close(self) -> None:
-        self._queue.put(None)
+        self._queue.end()
         self.join(timeout=2.0)
         for publisher in self._publishers.values():
             publisher.undeclare()
 
     def run(self) -> None:
-        while (item := self._queue.get()) is not None:
+        while (item := self._queue.take()) is not None:
             key, taken = item
             payload = taken.payload() if isinstance(taken, EstimateSample) else taken
             publisher = self._publishers.get(key)
