@@ -26,8 +26,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import threading
 import time
 import tomllib
-from collections.abc import Callable
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import can
 import numpy as np
@@ -50,8 +49,9 @@ DATABASE = load_database()
 class RecordingKeeper(RateKeeper):
     lateness_s: ClassVar[list[float]] = []
 
-    def wait(self, idle: Callable[[float], object] | None = None) -> float:
-        deadline = super().wait(idle)
+    def wait(self, *how: Any) -> float:
+        """The rate keeper's wait, as the loop asks it (its idle and spin), recorded."""
+        deadline = super().wait(*how)
         RecordingKeeper.lateness_s.append(self.last_lateness_s)
         return deadline
 

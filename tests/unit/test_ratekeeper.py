@@ -48,6 +48,26 @@ def test_the_wait_hands_its_idle_time_to_idle_and_keeps_the_grid() -> None:
     assert late == pytest.approx(first + 0.003)  # tick 4: ticks 2 and 3 were missed
 
 
+def test_the_spin_takes_frames_and_yields_only_when_none_came(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    clock = SteppingClock()
+    keeper = RateKeeper(1000.0, clock)
+    yields: list[float] = []
+    monkeypatch.setattr(time, "sleep", lambda s_: yields.append(clock.t_s))
+    spun: list[float] = []
+    frames = iter([1, 1, 0, 1])  # a frame, a frame, none (a yield), a frame, then none
+
+    def spin() -> int:
+        spun.append(clock.t_s)
+        return next(frames, 0)
+
+    deadline = keeper.wait(lambda until_s: setattr(clock, "t_s", until_s), spin)
+    assert len(spun) >= 5 and all(deadline - t <= SPIN_S for t in spun)
+    assert len(yields) == len(spun) - 3  # a yield each time the spin took nothing
+    assert clock.t_s >= deadline
+
+
 def rig_frames(count: int) -> list[can.Message]:
     frames: list[can.Message] = []
 

@@ -75,6 +75,8 @@ def run_live(
             receiver.start()
     in_loop = receiver if receiving is Receiving.LOOP else None
     idle = None if in_loop is None else functools.partial(in_loop.receive_until, most=most)
+    # A frame at a time in the spin: a flood cannot push the tick past its deadline by more.
+    spin = None if in_loop is None else functools.partial(in_loop.drain, 1)
     can_out = CanPublisher(bus, counters, sent, LATE_PERIODS / rate_hz, kinds=parts.output_kinds())
     zenoh_out = None
     if zenoh_session is not None:
@@ -98,7 +100,7 @@ def run_live(
     fed_s = keeper.start_s
     try:
         while not stop.is_set():
-            now = keeper.wait(idle)
+            now = keeper.wait(idle, spin)
             if in_loop is not None:  # what came in the last moments of the wait
                 in_loop.drain(most)
             elif child is not None:

@@ -30,12 +30,21 @@ class RateKeeper:
     def deadline_s(self, tick: int) -> float:
         return self.start_s + tick * self.period_s
 
-    def wait(self, idle: Callable[[float], object] | None = None) -> float:
+    def wait(
+        self,
+        idle: Callable[[float], object] | None = None,
+        spin: Callable[[], int] | None = None,
+    ) -> float:
         """Wait for the next tick; return its scheduled time (monotonic seconds).
 
         ``idle(until_s)``, if given, is what the wait does instead of sleeping: it must
         return by ``until_s`` (this clock's), :data:`SPIN_S` before the deadline; the gateway
-        receives frames there as they come."""
+        receives frames there as they come. ``spin()``, if given, is what the spin does
+        before it yields: it must return at once, true if it did something (then the spin
+        goes on without yielding); the gateway takes a frame the socket already holds, so
+        what comes in the spin is not left to the tick. A yield (``time.sleep(0)``) sleeps
+        for the thread's timer slack (50 us by default, more in a VM): a spin that polled
+        without yielding would keep a core busy for the last 0.2 ms of every period."""
         self.tick += 1
         deadline = self.deadline_s(self.tick)
         while True:
@@ -43,7 +52,8 @@ class RateKeeper:
             if remaining <= 0:
                 break
             if remaining <= SPIN_S:
-                time.sleep(0)  # spun, yielding the interpreter to the publish threads
+                if spin is None or not spin():
+                    time.sleep(0)  # spun, yielding the interpreter to the publish threads
             elif idle is not None:
                 idle(deadline - SPIN_S)
             else:
