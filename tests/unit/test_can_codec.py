@@ -175,8 +175,13 @@ def test_the_encoder_refuses_what_the_bus_cannot_carry() -> None:
     encoder = FrameEncoder(DATABASE)
     with pytest.raises(EncodeError, match="not a number"):
         encoder.encode("RigWheelSpeed12", {"Wheel1Speed": math.nan, "Wheel2Speed": 0.0})
-    with pytest.raises(EncodeError, match="RigWheelSpeed12"):
+    for infinite in (math.inf, -math.inf):
+        with pytest.raises(EncodeError, match=r"Wheel2Speed: -?inf is not a number"):
+            encoder.encode("RigWheelSpeed12", {"Wheel1Speed": 0.0, "Wheel2Speed": infinite})
+    with pytest.raises(EncodeError, match=r"RigWheelSpeed12\.Wheel1Speed: 401\.0 is outside"):
         encoder.encode("RigWheelSpeed12", {"Wheel1Speed": 401.0, "Wheel2Speed": 0.0})
+    with pytest.raises(EncodeError, match=r"RigWheelSpeed12\.Wheel3Speed: 1\.0 is outside"):
+        encoder.encode("RigWheelSpeed12", {"Wheel1Speed": 0.0, "Wheel3Speed": 1.0})
     with pytest.raises(EncodeError, match="RigWheelSpeed12"):
         encoder.encode("RigWheelSpeed12", {"Wheel1Speed": 1.0})
 

@@ -66,7 +66,8 @@ class OutputSchedule:
 
     def due(self, tick: int, frames: Iterable[str]) -> list[str]:
         """Those of ``frames`` due on ``tick``."""
-        return [name for name in frames if self.frame_due(tick, name)]
+        ticks, phases = self.frame_ticks, self.frame_phases
+        return [name for name in frames if (tick - phases[name]) % ticks[name] == 0]
 
     def estimates_due(self, tick: int) -> bool:
         return tick % self.estimate_ticks == 0

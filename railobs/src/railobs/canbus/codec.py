@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import enum
 import math
+import sys
 from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass
 
@@ -316,6 +317,24 @@ class FrameDecoder:
         return None
 
 
+@dataclass(frozen=True)
+class _TxLayout:
+    """What :meth:`FrameEncoder.encode` needs of a frame, looked up once."""
+
+    layout: FrameLayout
+    ranges: Mapping[str, tuple[float, float]]
+    """Each signal's :func:`encodable_range`, an infinite end as the largest float: a value
+    within it is then finite too."""
+    protection: Protection
+    owned: Mapping[str, float]
+    """The protection's signals, 0 until they are set (counter and checksum)."""
+    frame_id: int
+    extended: bool
+
+
+_LARGEST = sys.float_info.max
+
+
 class FrameEncoder:
     """Encodes frames by DBC name with their rolling counter and checksum; one per sender."""
 
@@ -326,8 +345,7 @@ class FrameEncoder:
         self._database = database
         self._protections = protections or {}
         self._counters: dict[str, int] = {}
-        self._frames: dict[str, tuple[FrameLayout, dict[str, tuple[float, float]]]] = {}
-        """Per frame: its layout and each signal's :func:`encodable_range`."""
+        self._frames: dict[str, _TxLayout] = {}
 
     def message(self, name: str) -> Message:
         return self._database.get_message_by_name(name)
@@ -340,33 +358,57 @@ class FrameEncoder:
         packed unchecked (:class:`~railobs.canbus.layout.FrameLayout`): cantools' checks and codec
         walk took three quarters of a frame's encoding, and the gateway encodes a dozen frames
         in one tick."""
-        known = self._frames.get(name)
-        if known is None:
-            message = self.message(name)
-            known = self._frames[name] = (
-                FrameLayout(message),
-                {s.name: encodable_range(s) for s in message.signals},
-            )
-        layout, ranges = known
+        frame = self._frames.get(name)
+        if frame is None:
+            frame = self._frames[name] = self._prepared(name)
+        ranges = frame.ranges
         for signal, value in values.items():
-            if not math.isfinite(value):
-                raise EncodeError(f"{name}.{signal}: {value} is not a number the bus can carry")
-            low, high = ranges.get(signal, (math.nan, math.nan))
-            if not low <= value <= high and not _is_code(layout, signal, value):
-                raise EncodeError(f"{name}.{signal}: {value} is outside [{low}, {high}]")
-        protection = self._protections.get(name, RAILOBS)
+            low, high = ranges.get(signal, _NO_RANGE)
+            if not low <= value <= high:  # NaN and infinity too
+                _check_outside(name, frame.layout, signal, value, low, high)
+        protection = frame.protection
         counter = self._counters.get(name, 0)
-        owned = {protection.counter: counter, protection.checksum: 0}
+        carried = {**values, **frame.owned}
+        if protection.counter is not None:
+            carried[protection.counter] = counter
         try:
-            data = layout.pack({**values, **{k: v for k, v in owned.items() if k is not None}})
+            data = frame.layout.pack(carried)
         except Exception as error:  # a signal left out (KeyError), a code its bits cannot hold
             raise EncodeError(f"{name}: {error!r}") from error
         if protection.counter is not None:
             self._counters[name] = (counter + 1) % protection.counter_modulus
-        message = layout.message
-        return message.frame_id, protection.signed(
-            message.frame_id, data, bool(message.is_extended_frame)
+        return frame.frame_id, protection.signed(frame.frame_id, data, frame.extended)
+
+    def _prepared(self, name: str) -> _TxLayout:
+        message = self.message(name)
+        protection = self._protections.get(name, RAILOBS)
+        return _TxLayout(
+            layout=FrameLayout(message),
+            ranges={
+                s.name: (max(low, -_LARGEST), min(high, _LARGEST))
+                for s in message.signals
+                for low, high in (encodable_range(s),)
+            },
+            protection=protection,
+            owned=dict.fromkeys(protection.signals, 0),
+            frame_id=message.frame_id,
+            extended=bool(message.is_extended_frame),
         )
+
+
+_NO_RANGE = (math.nan, math.nan)
+"""A signal the frame does not have: no value is within it."""
+
+
+def _check_outside(
+    name: str, layout: FrameLayout, signal: str, value: float, low: float, high: float
+) -> None:
+    """Raise for ``value`` of ``name.signal`` outside ``[low, high]``, unless it is one of the
+    signal's value-table codes."""
+    if not math.isfinite(value):
+        raise EncodeError(f"{name}.{signal}: {value} is not a number the bus can carry")
+    if not _is_code(layout, signal, value):
+        raise EncodeError(f"{name}.{signal}: {value} is outside [{low}, {high}]")
 
 
 def _is_code(layout: FrameLayout, signal: str, value: float) -> bool:
@@ -511,10 +553,10 @@ class EstimateEncoder:
                     factors=tuple(factors),
                 )
             )
-
-    @property
-    def frame_names(self) -> tuple[str, ...]:
-        return tuple(name for name, _ in self._frames) + tuple(f.name for f in self._std_frames)
+        self.frame_names: tuple[str, ...] = tuple(name for name, _ in self._frames) + tuple(
+            f.name for f in self._std_frames
+        )
+        """Every output frame's name, value frames first."""
 
     def encode(
         self,
