@@ -79,12 +79,8 @@ class PolachParams:
     @functools.cached_property
     def gradient_factor_n(self) -> float:
         """``K_eps * Fz``: the load-independent part of (P1-7), in newtons."""
-        base = (
-            self.shear_modulus_pa
-            * np.pi
-            * self.contact_semi_axes_product_m2
-            * self.kalker_c11
-            / 4.0
+        base = _gradient_base_n(
+            self.shear_modulus_pa, self.contact_semi_axes_product_m2, self.kalker_c11
         )
         if self.gradient_form is GradientForm.PAPER1:
             return float(base * (self.reduction_adhesion_kA + self.reduction_slip_kS) / 2.0)
@@ -101,6 +97,11 @@ class PolachParams:
             self.gradient_factor_n,
             self.min_reference_speed_mps**2,
         )
+
+
+def _gradient_base_n(shear_modulus_pa: float, semi_axes_m2: float, kalker_c11: float) -> float:
+    """``G pi a b c11 / 4``: (P1-7)'s load-independent part in both forms, N."""
+    return float(shear_modulus_pa * np.pi * semi_axes_m2 * kalker_c11 / 4.0)
 
 
 class CreepForce(NamedTuple):
@@ -281,18 +282,22 @@ def full_scale_coefficients(mu0: float) -> FullScaleCondition:
     at the nearer set outside that range (a lower ``mu0``, e.g. leaves, keeps
     the wet shape at its own level).
     """
+    return FullScaleCondition(mu0, *_full_scale_blend(mu0))
+
+
+def _full_scale_blend(mu0: float) -> tuple[float, float, float, float]:
+    """``(A, B, kA, kS)`` of :func:`full_scale_coefficients`."""
     wet, dry = POLACH_2005_WET, POLACH_2005_DRY
     share = min(max((mu0 - wet.mu0) / (dry.mu0 - wet.mu0), 0.0), 1.0)
 
     def blend(wet_value: float, dry_value: float) -> float:
         return wet_value + share * (dry_value - wet_value)
 
-    return FullScaleCondition(
-        mu0=mu0,
-        friction_ratio_A=blend(wet.friction_ratio_A, dry.friction_ratio_A),
-        friction_decay_B_s_per_m=blend(wet.friction_decay_B_s_per_m, dry.friction_decay_B_s_per_m),
-        reduction_adhesion_kA=blend(wet.reduction_adhesion_kA, dry.reduction_adhesion_kA),
-        reduction_slip_kS=blend(wet.reduction_slip_kS, dry.reduction_slip_kS),
+    return (
+        blend(wet.friction_ratio_A, dry.friction_ratio_A),
+        blend(wet.friction_decay_B_s_per_m, dry.friction_decay_B_s_per_m),
+        blend(wet.reduction_adhesion_kA, dry.reduction_adhesion_kA),
+        blend(wet.reduction_slip_kS, dry.reduction_slip_kS),
     )
 
 
@@ -324,4 +329,22 @@ class FullScaleContact:
             shear_modulus_pa=self.shear_modulus_pa,
             gradient_form=GradientForm.POLACH2005,
             min_reference_speed_mps=self.min_reference_speed_mps,
+        )
+
+    def point_constants_at(self, mu0: float) -> tuple[float, float, float, float, float, float]:
+        """``at(mu0).point_constants`` without building :meth:`at`'s parameters: an
+        observer's friction is new at every step, and a miss of that cache cost more than
+        the force."""
+        return (
+            *_full_scale_blend(mu0),
+            self._gradient_factor_n,
+            self.min_reference_speed_mps**2,
+        )
+
+    @functools.cached_property
+    def _gradient_factor_n(self) -> float:
+        """:attr:`PolachParams.gradient_factor_n` of (P1-7) in Polach's 2005 form, which
+        :meth:`at` gives."""
+        return _gradient_base_n(
+            self.shear_modulus_pa, self.contact_semi_axes_product_m2, self.kalker_c11
         )

@@ -49,9 +49,9 @@ from railobs.plants.braked_wheelset import (
     BrakedWheelsetParams,
     BrakedWheelsetPlant,
     brake_torque_nm,
-    creep_force,
     derivative,
     jacobian,
+    wheelset_force,
 )
 
 CORE_NAMES = (
@@ -124,6 +124,8 @@ class _WheelsetModel:
         self.params = params
         self.mu_belief = mu_belief
         self.mu_bounds = mu_bounds
+        self._pads = (math.nan, params)
+        """The last pad correction asked for and its parameters (NaN: none yet)."""
 
     def normal_force_n(self) -> FloatArray:
         """The load of the wheelset's one contact (its two wheels'), N."""
@@ -134,9 +136,14 @@ class _WheelsetModel:
         return min(max(self.mu_belief + wheel_rail_correction, low), high)
 
     def with_pads(self, pad_correction: float) -> BrakedWheelsetParams:
-        brake = self.params.brake
-        nominal = brake.pad_friction_nominal * max(1.0 + pad_correction, 0.05)
-        return replace(self.params, brake=replace(brake, pad_friction_nominal=min(nominal, 0.99)))
+        """The parameters with the pads' friction corrected (the last correction's kept: a
+        step asks for its prior's and its posterior's more than once each)."""
+        if pad_correction != self._pads[0]:
+            brake = self.params.brake
+            nominal = brake.pad_friction_nominal * max(1.0 + pad_correction, 0.05)
+            corrected = replace(brake, pad_friction_nominal=min(nominal, 0.99))
+            self._pads = (pad_correction, replace(self.params, brake=corrected))
+        return self._pads[1]
 
     def linearise(
         self, x: FloatArray, u: FloatArray, corrections: tuple[float, float]
@@ -154,7 +161,7 @@ class _WheelsetModel:
         return _implicit_euler(x, rate, jac, dt_s)
 
     def creep_force(self, x: FloatArray, wheel_rail_correction: float) -> float:
-        return float(creep_force(x, self.mu(wheel_rail_correction), self.params).force_n[0])
+        return wheelset_force(x, self.mu(wheel_rail_correction), self.params)[0]
 
     def estimates(self, x: FloatArray, corrections: tuple[float, float]) -> FloatArray:
         return np.array(
@@ -182,21 +189,20 @@ class _WheelsetModel:
         slip = p.wheel_radius_m * float(x[0]) - p.roller_radius_m * float(x[1])
         nearer = math.copysign(max(abs(slip) - shift_mps, 0.0), slip)
         shifted = np.array([float(x[0]) + (nearer - slip) / p.wheel_radius_m, float(x[1])])
-        there = creep_force(shifted, mu, p)
-        missing = abs(self.creep_force(x, wheel_rail_correction)) - abs(float(there.force_n[0]))
+        there_n, _, _, there_d_mu0 = wheelset_force(shifted, mu, p)
+        missing = abs(self.creep_force(x, wheel_rail_correction)) - abs(there_n)
         if missing <= 0.0:
             return 0.0
-        return min(missing / max(abs(float(there.d_mu0[0])), 1e-9) / 2.0, most)
+        return min(missing / max(abs(there_d_mu0), 1e-9) / 2.0, most)
 
     def force_partials(
         self, x: FloatArray, wheel_rail_correction: float
     ) -> tuple[FloatArray, float]:
         """``g = dFx/d(omega_W, omega_R)`` and ``dFx/dmu0`` of the creep force at ``x``."""
         p = self.params
-        force = creep_force(x, self.mu(wheel_rail_correction), p)
-        d_w, d_v = float(force.d_slip_velocity[0]), float(force.d_reference_speed[0])
+        _, d_w, d_v, d_mu0 = wheelset_force(x, self.mu(wheel_rail_correction), p)
         g = np.array([p.wheel_radius_m * d_w, p.roller_radius_m * (d_v - d_w)])
-        return g, float(force.d_mu0[0])
+        return g, d_mu0
 
     def std(
         self,
@@ -231,7 +237,7 @@ class _WheelsetModel:
     ) -> FloatArray:
         """``d(dx/dt) / d[Delta mu_WRI, Delta mu_BU]`` (2 x 2)."""
         p = self.params
-        d_mu = float(creep_force(x, self.mu(corrections[0]), p).d_mu0[0])
+        d_mu = wheelset_force(x, self.mu(corrections[0]), p)[3]
         pads = self.with_pads(corrections[1])
         torque_per_unit = brake_torque_nm(float(x[0]), float(u[1]), pads) / max(
             1.0 + corrections[1], 0.05
@@ -467,8 +473,8 @@ class DisturbanceKf(Observer):
         p = self.model.params
         wheel, roller = float(measurements[0]), float(measurements[1])
         v = p.roller_radius_m * roller
-        rolling = creep_force(np.array([v / p.wheel_radius_m, roller]), self.model.mu(0.0), p)
-        slope = float(rolling.d_slip_velocity[0])
+        rolling = np.array([v / p.wheel_radius_m, roller])
+        slope = wheelset_force(rolling, self.model.mu(0.0), p)[1]
         brake = brake_torque_nm(wheel, float(self.ekf.inputs[1]), p)
         wheel_rate = float(self._rates[1]) * p.roller_radius_m / p.wheel_radius_m
         force = (-brake - p.wheelset_inertia_kgm2 * wheel_rate) / p.wheel_radius_m

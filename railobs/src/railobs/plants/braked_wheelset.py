@@ -125,20 +125,27 @@ def brake_torque_nm(
 
 def creep_force(x: FloatArray, mu0: float, params: BrakedWheelsetParams) -> CreepForce:
     """The wheelset's creep force (both wheels) and its partials."""
+    fx, d_w, d_v, d_mu0 = wheelset_force(x, mu0, params)
+    return CreepForce(np.array([fx]), np.array([d_w]), np.array([d_v]), np.array([d_mu0]))
+
+
+def wheelset_force(
+    x: FloatArray, mu0: float, params: BrakedWheelsetParams
+) -> tuple[float, float, float, float]:
+    """:func:`creep_force` as floats, ``(Fx, dFx/dw, dFx/dv, dFx/dmu0)``: what the models'
+    steps ask of it, a dozen times a step, without four arrays each time."""
     w = params.wheel_radius_m * x[0] - params.roller_radius_m * x[1]
     v = params.roller_radius_m * x[1]
-    constants = params.contact.at(mu0).point_constants
+    constants = params.contact.point_constants_at(mu0)
     fx, d_w, d_v, d_mu0 = contact_point(w, v, params.wheel_load_n, mu0, constants)
-    return CreepForce(
-        np.array([2.0 * fx]), np.array([2.0 * d_w]), np.array([2.0 * d_v]), np.array([2.0 * d_mu0])
-    )
+    return 2.0 * fx, 2.0 * d_w, 2.0 * d_v, 2.0 * d_mu0
 
 
 def derivative(
     x: FloatArray, u: FloatArray, mu0: FloatArray, params: BrakedWheelsetParams
 ) -> FloatArray:
     """``dx/dt`` for roller torque ``u[0]`` (N m) and brake pressure ``u[1]`` (bar)."""
-    fx = float(creep_force(x, float(mu0[0]), params).force_n[0])
+    fx = wheelset_force(x, float(mu0[0]), params)[0]
     tau_b = brake_torque_nm(float(x[0]), float(u[1]), params)
     return np.array(
         [
@@ -152,10 +159,8 @@ def jacobian(
     x: FloatArray, u: FloatArray, mu0: FloatArray, params: BrakedWheelsetParams
 ) -> FloatArray:
     """``d(dx/dt)/dx``, analytic."""
-    partials = creep_force(x, float(mu0[0]), params)
+    _, dfx_dw, dfx_dv, _ = wheelset_force(x, float(mu0[0]), params)
     rW, rR = params.wheel_radius_m, params.roller_radius_m
-    dfx_dw = float(partials.d_slip_velocity[0])
-    dfx_dv = float(partials.d_reference_speed[0])
     dfx_dwheel = dfx_dw * rW
     dfx_droller = rR * (dfx_dv - dfx_dw)
     dtau_dwheel = _brake_torque_slope(float(x[0]), float(u[1]), params)
