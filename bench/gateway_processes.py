@@ -38,7 +38,7 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -105,10 +105,12 @@ def bare_loop(rate_hz: float, seconds: float) -> dict[str, float]:
 
     keeper = RateKeeper(rate_hz)
     lateness = []
+    cpu_s = time.process_time()
     while keeper.tick * keeper.period_s < seconds:
         keeper.wait()
         lateness.append(keeper.last_lateness_s)
-    return lateness_figures(lateness, keeper.overruns, keeper.tick)
+    figures = lateness_figures(lateness, keeper.overruns, keeper.tick)
+    return {**figures, "cpu_share": (time.process_time() - cpu_s) / seconds}
 
 
 def gateway_config(run: Run) -> Any:
@@ -168,8 +170,9 @@ def stamped_gateway(wheel_frame: str) -> Iterator[dict[str, Any]]:
     }  # fmt: skip
 
     class StampingKeeper(RateKeeper):
-        def wait(self, idle: Callable[[float], object] | None = None) -> float:
-            deadline = super().wait(idle)
+        def wait(self, *how: Any) -> float:
+            """The rate keeper's wait, as the loop asks it (its idle and spin), stamped."""
+            deadline = super().wait(*how)
             stamps["woke"].append(time.monotonic())
             stamps["lateness"].append(self.last_lateness_s)
             return deadline
@@ -260,11 +263,17 @@ def gateway_loop(run: Run, seconds: float) -> dict[str, float]:
         stop = threading.Event()
         threading.Timer(seconds, stop.set).start()
         realtime.apply(RealtimeSettings(priority=FIFO_PRIORITY if run.kind == "fifo" else 0))
+        cpu_s = time.process_time()
         gateway.run(stop)
+        cpu_s = time.process_time() - cpu_s
     figures = lateness_figures(
         stamps["lateness"], gateway.counters.overruns, gateway.counters.ticks
     )
-    figures.update(tick_figures(stamps, run.rate_hz), received=float(gateway.counters.received))
+    figures.update(
+        tick_figures(stamps, run.rate_hz),
+        received=float(gateway.counters.received),
+        cpu_share=cpu_s / seconds,
+    )
     return figures
 
 
