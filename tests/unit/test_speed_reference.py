@@ -130,3 +130,32 @@ def test_the_brake_sweep_draws_stops_that_meet_their_stretch_the_same_for_a_seed
         assert braking_at_m <= start_m <= braking_at_m + 60.0
         assert 0.03 <= min(variation.document["track"]["mu0"]) <= 0.10
     assert {v.parameters["accelerometer"] for v in first} == {"yes", "no"}
+
+
+def test_the_estimates_fallback_falls_from_the_last_valid_estimate_as_the_controller_does() -> None:
+    """Offline as live: once the estimates turn not valid, the fastest-axle reference starts
+    from the last valid estimate, not from where the fastest axle alone had taken it."""
+    from railobs.observers import Estimate
+    from railobs_sim.speed_reference import EstimatedReference
+    from railobs_sim.stepper import PlantStepper
+
+    stepper = PlantStepper(SCENARIO)
+    reference = EstimatedReference(SCENARIO, stepper, SCENARIO.settings.command.reference)
+    names = reference.observer.estimate_names
+    wheels_mps = reference._fallback.read(0.0, stepper.x).wheel_speed_mps
+    above_mps = float(np.max(wheels_mps)) + 1.0  # what the estimates say: above every axle
+
+    def estimate(t_s: float, valid: bool) -> Estimate:
+        values = np.full(len(names), above_mps / RADIUS_M)
+        values[names.index("reference_speed_mps")] = above_mps
+        n = len(names)
+        return Estimate(t_s, values, np.full(n, 0.01), np.full(n, valid), 0, np.array([]),
+                        math.nan, np.array([]), np.array([]))  # fmt: skip
+
+    reference.log.append(estimate(0.01, True))
+    assert reference.read(0.01, stepper.x).speed_mps == pytest.approx(above_mps, abs=0.01)
+    reference.log.append(estimate(0.11, False))
+    fallback = reference.read(0.11, stepper.x)
+    limit = SCENARIO.settings.command.reference.deceleration_limit_mps2
+    assert fallback.valid
+    assert fallback.speed_mps == pytest.approx(above_mps - 0.1 * limit, abs=0.01)

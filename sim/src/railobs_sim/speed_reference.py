@@ -16,7 +16,9 @@ whether the speed may be trusted now. Three sources, chosen by a scenario's
 
 When the estimates are not valid the controller falls back as the scenario says: ``hold``
 keeps each axle's command factor where it is; ``fastest-axle`` acts on the fastest-axle
-reference until the estimates are valid again.
+reference until the estimates are valid again, falling from the last valid estimate (not
+from where the fastest axle alone would have taken it), as the controller on the gateway's
+frames does (:mod:`railobs_sim.brake_controller`).
 """
 
 from __future__ import annotations
@@ -141,6 +143,11 @@ class AxleReference:
         self.log.append((t_s, chosen))
         return Reading(chosen, self._wheels, True)
 
+    def hold(self, t_s: float, speed_mps: float) -> None:
+        """Fall from ``speed_mps`` next, not from this reference's own last speed: a trusted
+        speed taken meanwhile (the estimates while they are valid)."""
+        self._speed.hold(t_s, speed_mps)
+
     def record_step(self) -> None:
         self._bus.record_step()
 
@@ -203,6 +210,8 @@ class EstimatedReference:
         speed_step, wheel_step = self._step[0], np.array(self._step[1:])
         speed = round(float(latest.values[self._speed_index]) / speed_step) * speed_step
         omega = np.round(latest.values[self._wheel_index] / wheel_step) * wheel_step
+        if self._fallback is not None:
+            self._fallback.hold(t_s, speed)
         return Reading(speed, self._radius * omega, True)
 
 
