@@ -63,3 +63,34 @@ def test_profile_steps_hold_from_the_later_breakpoint() -> None:
     constant = PiecewiseLinear.from_lists((3.0,), (0.4,), source="s", key="k")
     assert constant(0.0) == constant(7.0) == 0.4
     np.testing.assert_allclose(constant.sample(times), 0.4)
+
+
+def test_no_slip_rate_is_taken_across_a_change_of_reference() -> None:
+    """A jump between two references (the estimates and their fallback) is not a wheel
+    decelerating: the period after the change takes no rate."""
+    settings = ReadhesionSettings(
+        period_s=0.01, slip_threshold_mps=1.0, slip_rate_threshold_mps2=5.0
+    )
+    control = ReadhesionController(settings, 1)
+    control.update(np.array([0.0]), DRIVE)
+    control.new_reference()
+    assert control.update(np.array([0.1]), DRIVE)[0] == 1.0  # 10 m/s^2, but across the change
+    assert control.update(np.array([0.2]), DRIVE)[0] < 1.0  # the same rate on one reference
+
+
+def test_the_fallback_falls_as_fast_as_the_trusted_speed_did_when_that_was_faster() -> None:
+    from railobs_sim.controllers import LimitedAxleSpeed
+
+    fast_mps2, limit_mps2 = 1.8, 1.2
+    braking = LimitedAxleSpeed(limit_mps2, braking=True)
+    for k in range(100):  # two seconds of a trusted speed falling at 1.8 m/s^2
+        braking.hold(0.02 * k, 20.0 - fast_mps2 * 0.02 * k)
+    t_s, speed_mps = braking.last  # type: ignore[misc]
+    sliding = np.array([5.0, 5.0])  # every axle far behind: the limit decides
+    assert braking(t_s + 0.5, sliding) == pytest.approx(speed_mps - 0.5 * fast_mps2, abs=0.01)
+
+    slow = LimitedAxleSpeed(limit_mps2, braking=True)
+    for k in range(100):  # a trusted speed falling at 0.5 m/s^2: the limit is the fall
+        slow.hold(0.02 * k, 20.0 - 0.5 * 0.02 * k)
+    t_s, speed_mps = slow.last  # type: ignore[misc]
+    assert slow(t_s + 0.5, sliding) == pytest.approx(speed_mps - 0.5 * limit_mps2)

@@ -4,7 +4,8 @@ command frames to a closed-loop rig.
 
 It reads the estimates as a controller on the vehicle would: the vehicle speed and each
 axle's speed with their valid flags (``GwVehicleSpeed``, ``GwSpeed12/34``), each frame's
-counter and checksum checked by the same codec as everything else. While the vehicle speed
+counter and checksum checked by the same codec as everything else; it listens to the
+estimate frames only on SocketCAN (the kernel filters the rest). While the vehicle speed
 is not valid, or has not been heard for :data:`STALE_S`, the reference falls back to the
 fastest axle whose own estimate is valid, its fall limited as the offline fastest-axle
 reference's (:mod:`railobs_sim.speed_reference`); with none, each axle's command factor is
@@ -28,8 +29,9 @@ from railobs.canbus.codec import FrameDecoder, FrameEncoder
 from railobs.canbus.codec import Reading as FrameReading
 from railobs.canbus.ingest import ingest
 from railobs.canbus.mapping import BusMapping, shipped_mapping
-from railobs_sim.controllers import LimitedAxleSpeed, Reading, wheel_radius_m
+from railobs_sim.controllers import LimitedAxleSpeed, Reading, Source, wheel_radius_m
 from railobs_sim.demand import DemandSource
+from railobs_sim.listening import listen_only_to
 from railobs_sim.scenario import Scenario
 
 STALE_S = 0.1
@@ -47,7 +49,8 @@ class ControllerReport:
     used: int = 0
     rejected: Counter[str] = field(default_factory=Counter)
     ignored: int = 0
-    """Frames of other nodes (the rig's sensors)."""
+    """Frames of other nodes (the rig's sensors), on a bus that does not filter them out in
+    the kernel (:mod:`railobs_sim.listening`)."""
     commands_sent: int = 0
     periods: int = 0
     on_estimates: int = 0
@@ -98,13 +101,15 @@ class GatewayReference:
         if math.isfinite(speed) and np.isfinite(wheels).all():
             self._fallback.hold(t_s, speed)
             self.source = "estimates"
-            return Reading(speed, wheels, True)
+            return Reading(speed, wheels, True, Source.ESTIMATES)
         if not np.isfinite(wheels).any():
             self.source = "held"
-            return Reading(math.nan, wheels, False)
+            return Reading(math.nan, wheels, False, Source.ESTIMATES)
         fastest = self._fallback(t_s, wheels)
         self.source = "fastest-axle"
-        return Reading(fastest, np.where(np.isfinite(wheels), wheels, fastest), True)
+        return Reading(
+            fastest, np.where(np.isfinite(wheels), wheels, fastest), True, Source.FASTEST_AXLE
+        )
 
     def heard_since_s(self) -> float:
         """How long since any estimate frame was heard (0 before the first: still waiting)."""
@@ -140,6 +145,7 @@ class BrakeController:
         self._wall_clock = clock
         self._decoder = FrameDecoder(mapping.database, channel_map.outputs_as_inputs())
         self._estimate_frames = {frame for frame, _ in channel_map.outputs.values()}
+        listen_only_to(bus, mapping.database, self._estimate_frames)
         self._encoder = FrameEncoder(mapping.database, channel_map.protections)
         self._commands: dict[str, dict[str, int]] = {}
         for k, name in enumerate(scenario.plant.input_names):

@@ -26,6 +26,7 @@ import numpy as np
 
 from railobs.arrays import FloatArray
 from railobs.config import bounds
+from railobs.observers.uncertainty import running_mean_weight
 
 if TYPE_CHECKING:
     from railobs.plants import Plant
@@ -72,6 +73,8 @@ class Reading:
     speed_mps: float
     wheel_speed_mps: FloatArray
     valid: bool
+    source: Source
+    """Where the speeds came from (an estimates reference's fallback says so)."""
 
 
 class Reference(Protocol):
@@ -90,27 +93,48 @@ class TruthReference:
     def read(self, t_s: float, x: FloatArray) -> Reading:
         del t_s
         return Reading(
-            float(self._plant.reference_speed_mps(x)), self._plant.wheel_speed_mps(x), True
+            float(self._plant.reference_speed_mps(x)),
+            self._plant.wheel_speed_mps(x),
+            True,
+            Source.TRUTH,
         )
 
     def record_step(self) -> None:
         return None
 
 
+TRUSTED_RATE_S = 0.2
+"""The time constant (s) of the running mean of how fast a trusted speed was changing."""
+
+
 class LimitedAxleSpeed:
     """The fastest (braking) or slowest (traction) of the axles' speeds, moving from the last
-    one it gave no faster than ``limit_mps2`` (falling in braking, rising in traction): the
-    reference of simple slide protection when every axle slides."""
+    one it gave no faster than a limit (falling in braking, rising in traction): the reference
+    of simple slide protection when every axle slides.
+
+    The limit is ``limit_mps2``, or how fast the last trusted speed (:meth:`hold`) was
+    changing, if that was faster: a train braking on a good rail at 1.8 m/s^2 when its
+    estimates turn not valid does not slow to 1.2 m/s^2 at that moment, and a reference that
+    did would read every axle as sliding."""
 
     def __init__(self, limit_mps2: float, *, braking: bool) -> None:
         self._limit = limit_mps2
         self._braking = braking
         self.last: tuple[float, float] | None = None
         """The last speed given and when, ``(t_s, speed_mps)``."""
+        self._trusted: tuple[float, float] | None = None
+        self._trusted_rate_mps2 = 0.0
+        """How fast the trusted speed fell (braking) or rose (traction): a running mean over
+        :data:`TRUSTED_RATE_S`."""
 
     def hold(self, t_s: float, speed_mps: float) -> None:
         """Take ``speed_mps`` as the last speed given (a trusted reference meanwhile)."""
-        self.last = (t_s, speed_mps)
+        if self._trusted is not None and t_s > self._trusted[0]:
+            then_s, then_mps = self._trusted
+            change = (then_mps - speed_mps) if self._braking else (speed_mps - then_mps)
+            weight = running_mean_weight(t_s - then_s, TRUSTED_RATE_S)
+            self._trusted_rate_mps2 += weight * (change / (t_s - then_s) - self._trusted_rate_mps2)
+        self._trusted = self.last = (t_s, speed_mps)
 
     def __call__(self, t_s: float, wheel_speed_mps: FloatArray) -> float:
         """The speed at ``t_s`` from the axles' (NaN: not heard), which must not all be NaN."""
@@ -118,7 +142,7 @@ class LimitedAxleSpeed:
         chosen = float(np.nanmax(wheel_speed_mps) if braking else np.nanmin(wheel_speed_mps))
         if self.last is not None:
             last_s, last_mps = self.last
-            step = self._limit * (t_s - last_s)
+            step = max(self._limit, self._trusted_rate_mps2) * (t_s - last_s)
             chosen = max(chosen, last_mps - step) if braking else min(chosen, last_mps + step)
         self.last = (t_s, chosen)
         return chosen
@@ -156,6 +180,11 @@ class ReadhesionController:
         self.factor = np.ones(channels)
         self._quiet_s = np.zeros(channels)
         self._last_slip: FloatArray | None = None
+
+    def new_reference(self) -> None:
+        """The next update takes no slip rate: across a change of reference (the estimates
+        and their fallback) the slips' change is the references' difference, not a wheel's."""
+        self._last_slip = None
 
     def update(
         self, slip_mps: FloatArray, direction: FloatArray, reference_mps: float = 0.0

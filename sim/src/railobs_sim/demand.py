@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from railobs.arrays import FloatArray
-from railobs_sim.controllers import ReadhesionController, Reference, TruthReference
+from railobs_sim.controllers import ReadhesionController, Reference, Source, TruthReference
 from railobs_sim.scenario import Scenario
 
 
@@ -28,6 +28,8 @@ class DemandSource:
             else ReadhesionController(command.readhesion, len(self._channels.controlled_inputs))
         )
         self.reference: Reference = TruthReference(scenario.plant)
+        self._reading_source: Source | None = None
+        """The reference of the last valid reading the slip control acted on."""
         self._limit = np.ones(len(self._channels.controlled_inputs))
         self.period_s = (
             scenario.settings.simulation.step_s
@@ -55,6 +57,11 @@ class DemandSource:
                 if self._channels.torque_controlled
                 else np.full(len(controlled), -1.0)
             )
+            # A slip rate only between two readings of one reference, each valid.
+            source = reading.source if reading.valid else None
+            if source is None or source is not self._reading_source:
+                self._readhesion.new_reference()
+            self._reading_source = source
             if reading.valid:
                 slip = reading.wheel_speed_mps - reading.speed_mps
                 factor = self._readhesion.update(slip, direction, reading.speed_mps)

@@ -38,6 +38,7 @@ from railobs.canbus.database import cycle_time_s
 from railobs.canbus.ingest import ingest
 from railobs.canbus.mapping import BusMapping, shipped_mapping
 from railobs.canbus.multiplex import Page, pages_of
+from railobs_sim.listening import listen_only_to
 from railobs_sim.live_sensors import LiveSensors
 from railobs_sim.scenario import Scenario
 from railobs_sim.stepper import PlantStepper
@@ -138,6 +139,8 @@ class RigEmulator:
         inputs = scenario.plant.input_names
         self._command_index = {name: inputs.index(name) for name in channel_map.commands}
         self._command_frames = {frame for frame, _ in channel_map.commands.values()}
+        if closed_loop:
+            listen_only_to(bus, database, self._command_frames)
         self._command = np.zeros(len(inputs))
         self._command_wall_s = -math.inf
         self.report = RigReport()

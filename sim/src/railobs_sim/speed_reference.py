@@ -39,6 +39,7 @@ from railobs_sim.controllers import (
     Reading,
     Reference,
     ReferenceSettings,
+    Source,
     TruthReference,
     wheel_radius_m,
 )
@@ -120,6 +121,7 @@ class AxleReference:
         self._bus = _BusView(scenario, stepper, self._names)
         self._radius = wheel_radius_m(plant)
         self._speed = LimitedAxleSpeed(settings.deceleration_limit_mps2, braking=braking)
+        self._source = Source.FASTEST_AXLE if braking else Source.SLOWEST_AXLE
         self._filter_s = settings.wheel_filter_s
         self._wheels: FloatArray | None = None
         self.log: list[tuple[float, float]] = []
@@ -130,7 +132,7 @@ class AxleReference:
         omega, _ = self._bus.latest(t_s, self._names)
         sampled = self._radius * omega
         if not np.isfinite(sampled).any():
-            return Reading(math.nan, sampled, False)
+            return Reading(math.nan, sampled, False, self._source)
         last = self._speed.last
         if self._wheels is None or last is None:
             self._wheels = sampled
@@ -141,7 +143,7 @@ class AxleReference:
             )
         chosen = self._speed(t_s, self._wheels)
         self.log.append((t_s, chosen))
-        return Reading(chosen, self._wheels, True)
+        return Reading(chosen, self._wheels, True, self._source)
 
     def hold(self, t_s: float, speed_mps: float) -> None:
         """Fall from ``speed_mps`` next, not from this reference's own last speed: a trusted
@@ -205,14 +207,16 @@ class EstimatedReference:
         if not self.log or not self.log[-1].valid[self._speed_index]:
             if fallback is not None:
                 return fallback
-            return Reading(math.nan, np.full(len(self._wheel_index), math.nan), False)
+            return Reading(
+                math.nan, np.full(len(self._wheel_index), math.nan), False, Source.ESTIMATES
+            )
         latest = self.log[-1]
         speed_step, wheel_step = self._step[0], np.array(self._step[1:])
         speed = round(float(latest.values[self._speed_index]) / speed_step) * speed_step
         omega = np.round(latest.values[self._wheel_index] / wheel_step) * wheel_step
         if self._fallback is not None:
             self._fallback.hold(t_s, speed)
-        return Reading(speed, self._radius * omega, True)
+        return Reading(speed, self._radius * omega, True, Source.ESTIMATES)
 
 
 def _published_resolution(plant: str, channels: tuple[str, ...]) -> tuple[float, ...]:
