@@ -7,6 +7,7 @@ import time
 import can
 import pytest
 
+from railobs.canbus.listening import listen_only_to
 from railobs_gateway.config import GatewayConfig
 from railobs_gateway.counters import Counters
 from railobs_gateway.parts import build_parts
@@ -102,3 +103,23 @@ def test_receiving_while_waiting_takes_frames_as_they_come_up_to_its_cap() -> No
         assert receiver.receive_until(soon, most=2) == 1
         assert receiver.receive_until(time.monotonic() + 0.01, most=2) == 0  # none came
         assert counters.received == 3 and counters.used == 3 and counters.received_add_up()
+
+
+def test_a_drain_goes_on_past_the_frames_it_does_not_take() -> None:
+    config = GatewayConfig(zenoh=ZenohSettings(enabled=False))
+    with (
+        can.Bus(interface="virtual", channel="ratekeeper-foreign") as bus,
+        can.Bus(interface="virtual", channel="ratekeeper-foreign") as rig,
+    ):
+        parts, counters = build_parts(config), Counters()
+        hears = listen_only_to(bus, parts.received_ids(), in_kernel=False)
+        receiver = Receiver(
+            bus, parts.decoder, parts.store, counters, lambda _: None, time.monotonic,
+            threading.Event(), hears=hears,
+        )  # fmt: skip
+        foreign = next(i for i in range(0x700, 0x800) if (i, False) not in hears)
+        rig.send(can.Message(arbitration_id=foreign, is_extended_id=False, data=bytes(8)))
+        for frame in rig_frames(2):
+            rig.send(frame)
+        assert receiver.drain(most=10) == 3  # python-can's own filters would stop at the first
+        assert counters.received == 2 and counters.used == 2 and counters.received_add_up()

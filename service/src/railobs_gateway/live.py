@@ -23,6 +23,7 @@ import can
 from can.interfaces.socketcan import SocketcanBus, constants
 
 from railobs.canbus.busload import SATURATED_FPS
+from railobs.canbus.listening import listen_only_to
 from railobs.observers import Estimate
 from railobs_gateway.config import Receiving
 from railobs_gateway.core import GatewayCore, TickOutput
@@ -30,7 +31,7 @@ from railobs_gateway.counters import Counters
 from railobs_gateway.publishers import CanPublisher, SentFrames, ZenohPublisher
 from railobs_gateway.radius_file import RadiusKeeper
 from railobs_gateway.ratekeeper import RateKeeper
-from railobs_gateway.receiver import Receiver, kernel_filters
+from railobs_gateway.receiver import Receiver
 from railobs_gateway.receiver_process import ReceiverProcess
 from railobs_gateway.systemd import Notifier
 
@@ -65,10 +66,11 @@ def run_live(
         child = _receiver_process(core, bus)
         sent: SentFrames = child.sent
     else:
-        bus.set_filters(kernel_filters(parts.received_ids()))
+        in_kernel = isinstance(bus, SocketcanBus)
+        hears = listen_only_to(bus, parts.received_ids(), in_kernel=in_kernel)
         receiver = Receiver(
             bus, parts.decoder, parts.store, counters, core.command, clock, stop,
-            parts.config.loop.time_scale, parts.second,
+            parts.config.loop.time_scale, parts.second, hears,
         )  # fmt: skip
         sent = parts.second.sent
         if receiving is Receiving.THREAD:

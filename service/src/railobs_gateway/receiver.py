@@ -1,7 +1,8 @@
-"""The CAN receive thread: kernel filters, the codec's checks, the latest-value store; on
-SocketCAN, the kernel's count of the frames it dropped (:mod:`.kernel_drops`) and the time
-it took each in (on python-can's ``udp_multicast`` too, whose frames carry the kernel's
-receive time): a value's age runs from then, not from when this thread got to it."""
+"""The CAN receive thread: the frames it hears (:mod:`railobs.canbus.listening`), the
+codec's checks, the latest-value store; on SocketCAN, the kernel's count of the frames it
+dropped (:mod:`.kernel_drops`) and the time it took each in (on python-can's
+``udp_multicast`` too, whose frames carry the kernel's receive time): a value's age runs from
+then, not from when this thread got to it."""
 
 from __future__ import annotations
 
@@ -9,12 +10,11 @@ import math
 import threading
 import time
 from collections import deque
-from collections.abc import Callable, Container, MutableMapping, Sequence
+from collections.abc import Callable, Collection, Container, MutableMapping
 from typing import Protocol
 
 import can
 from can.interfaces.udp_multicast import UdpMulticastBus
-from can.typechecking import CanFilter
 
 from railobs.canbus.codec import FrameDecoder, Reading, Reject
 from railobs.canbus.gateway_bus import COMMAND_FRAME
@@ -43,15 +43,6 @@ class SecondSenders:
         """What the gateway sent last (the publisher adds each frame before it sends it): a
         bus that echoes a node's own frames (UDP multicast loops them back) is not a second
         sender, and an echo is not counted as received."""
-
-
-def kernel_filters(frames: Sequence[tuple[int, bool]]) -> list[CanFilter]:
-    """python-can filters passing exactly ``frames``, ``(id, extended)`` (SocketCAN applies
-    them in the kernel)."""
-    return [
-        {"can_id": i, "can_mask": 0x1FFFFFFF if extended else 0x7FF, "extended": extended}
-        for i, extended in frames
-    ]
 
 
 class ValueStore(Protocol):
@@ -93,8 +84,13 @@ class Receiver(threading.Thread):
         stop: threading.Event,
         time_scale: float = 1.0,
         second_senders: SenderLog | None = None,
+        hears: Collection[tuple[int, bool]] | None = None,
     ) -> None:
+        """``hears``: the ``(id, extended)`` of the frames it takes (None: every frame); the
+        rest it drops uncounted, as a kernel filter would
+        (:func:`railobs.canbus.listening.listen_only_to`)."""
         super().__init__(name="can-receive", daemon=True)
+        self._hears = hears
         self._time_scale = time_scale
         self._second: SenderLog = SecondSenders() if second_senders is None else second_senders
         self._bus, self._decoder, self._store = bus, decoder, store
@@ -150,6 +146,10 @@ class Receiver(threading.Thread):
             return True
         if message is None:
             return False
+        if self._hears is not None and (
+            (message.arbitration_id, message.is_extended_id) not in self._hears
+        ):
+            return True  # not one it takes: dropped, and the drain goes on
         arrival_s = self._clock()
         if self._kernel_stamped and message.timestamp > 0:
             # How long it waited in the socket since the kernel took it (SO_TIMESTAMPNS):

@@ -1,7 +1,7 @@
 """Receiving in a process of its own (``loop.receiver = "process"``): a flood of frames
 costs the loop nothing but a copy.
 
-The child opens its own socket on the configured bus with the gateway's kernel filters and
+The child opens its own socket on the configured bus, hearing the gateway's frames only, and
 takes every frame through the receiver's checks (:class:`~.receiver.Receiver`, the same
 code as in the loop). What it hands the loop lives in one block of shared memory, float64
 throughout (counts are exact to 2^53):
@@ -50,6 +50,7 @@ import numpy as np
 
 from railobs.arrays import FloatArray
 from railobs.canbus.codec import Reading, Reject
+from railobs.canbus.listening import listen_only_to
 from railobs_gateway.config import GatewayConfig
 from railobs_gateway.counters import COMMAND, IGNORED, USED, Counters
 from railobs_gateway.errors import StartError
@@ -58,7 +59,6 @@ from railobs_gateway.receiver import (
     FOREIGN_SENDER_REASON,
     Receiver,
     SecondSenders,
-    kernel_filters,
 )
 
 log = logging.getLogger("railobs_gateway")
@@ -440,6 +440,8 @@ def _child_main(spec: _ChildSpec, stop: Any, ready: Any, commands: Connection) -
     """The receiver process: open the bus, receive until ``stop`` (or the gateway is gone)."""
     import threading
 
+    from can.interfaces.socketcan import SocketcanBus
+
     from railobs.canbus.gateway_bus import check_gateway_bus
     from railobs.exit_status import EXIT_BAD_INPUT
     from railobs_gateway.bus import OPEN_ERRORS, cannot_open, open_bus
@@ -466,11 +468,11 @@ def _child_main(spec: _ChildSpec, stop: Any, ready: Any, commands: Connection) -
         print(f"railobs-gateway: receiver process: {cannot_open(config, error)}", file=sys.stderr)
         sys.exit(EXIT_BAD_INPUT)
     with bus:
-        bus.set_filters(kernel_filters(list(spec.received_ids)))
+        hears = listen_only_to(bus, spec.received_ids, in_kernel=isinstance(bus, SocketcanBus))
         receiver = Receiver(
             bus, decoder, shared, _ChildCounts(shared), send_command,
             time.monotonic, done, config.loop.time_scale,
-            _ChildSenders(shared, spec.own_ids),
+            _ChildSenders(shared, spec.own_ids), hears,
         )  # fmt: skip
         threading.Thread(target=watch, name="stop-watch", daemon=True).start()
         ready.set()

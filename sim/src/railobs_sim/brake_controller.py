@@ -22,16 +22,17 @@ from dataclasses import dataclass, field
 
 import can
 import numpy as np
+from can.interfaces.socketcan import SocketcanBus
 
 from railobs.arrays import FloatArray
 from railobs.canbus.channels import VALID_CHANNEL_SUFFIX
 from railobs.canbus.codec import FrameDecoder, FrameEncoder
 from railobs.canbus.codec import Reading as FrameReading
 from railobs.canbus.ingest import ingest
+from railobs.canbus.listening import frames_named, listen_only_to
 from railobs.canbus.mapping import BusMapping, shipped_mapping
 from railobs_sim.controllers import LimitedAxleSpeed, Reading, Source, wheel_radius_m
 from railobs_sim.demand import DemandSource
-from railobs_sim.listening import listen_only_to
 from railobs_sim.scenario import Scenario
 
 STALE_S = 0.1
@@ -50,7 +51,7 @@ class ControllerReport:
     rejected: Counter[str] = field(default_factory=Counter)
     ignored: int = 0
     """Frames of other nodes (the rig's sensors), on a bus that does not filter them out in
-    the kernel (:mod:`railobs_sim.listening`)."""
+    the kernel (:mod:`railobs.canbus.listening`)."""
     commands_sent: int = 0
     periods: int = 0
     on_estimates: int = 0
@@ -145,7 +146,11 @@ class BrakeController:
         self._wall_clock = clock
         self._decoder = FrameDecoder(mapping.database, channel_map.outputs_as_inputs())
         self._estimate_frames = {frame for frame, _ in channel_map.outputs.values()}
-        listen_only_to(bus, mapping.database, self._estimate_frames)
+        listen_only_to(
+            bus,
+            frames_named(mapping.database, self._estimate_frames),
+            in_kernel=isinstance(bus, SocketcanBus),
+        )
         self._encoder = FrameEncoder(mapping.database, channel_map.protections)
         self._commands: dict[str, dict[str, int]] = {}
         for k, name in enumerate(scenario.plant.input_names):

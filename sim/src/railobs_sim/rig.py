@@ -30,15 +30,16 @@ from dataclasses import dataclass, field
 
 import can
 import numpy as np
+from can.interfaces.socketcan import SocketcanBus
 from cantools.database.can import Database, Message
 
 from railobs.canbus.channels import ChannelMap, Conversion
 from railobs.canbus.codec import FrameDecoder, FrameEncoder, Reading, signal_range
 from railobs.canbus.database import cycle_time_s
 from railobs.canbus.ingest import ingest
+from railobs.canbus.listening import frames_named, listen_only_to
 from railobs.canbus.mapping import BusMapping, shipped_mapping
 from railobs.canbus.multiplex import Page, pages_of
-from railobs_sim.listening import listen_only_to
 from railobs_sim.live_sensors import LiveSensors
 from railobs_sim.scenario import Scenario
 from railobs_sim.stepper import PlantStepper
@@ -140,7 +141,11 @@ class RigEmulator:
         self._command_index = {name: inputs.index(name) for name in channel_map.commands}
         self._command_frames = {frame for frame, _ in channel_map.commands.values()}
         if closed_loop:
-            listen_only_to(bus, database, self._command_frames)
+            listen_only_to(
+                bus,
+                frames_named(database, self._command_frames),
+                in_kernel=isinstance(bus, SocketcanBus),
+            )
         self._command = np.zeros(len(inputs))
         self._command_wall_s = -math.inf
         self.report = RigReport()
