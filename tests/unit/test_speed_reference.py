@@ -12,7 +12,7 @@ from railobs.canbus.codec import FrameEncoder
 from railobs.canbus.mapping import shipped_mapping
 from railobs.config import ConfigError
 from railobs_sim.brake_controller import BrakeController, GatewayReference
-from railobs_sim.controllers import ReadhesionController, ReadhesionSettings
+from railobs_sim.controllers import ReadhesionController, ReadhesionSettings, Source
 from railobs_sim.scenario import load_scenario, parse_scenario, resolve
 
 MAPPING = shipped_mapping()
@@ -69,7 +69,7 @@ def test_valid_estimates_are_the_reference_and_every_frame_is_counted() -> None:
     clock = _Clock()
     controller = _controller_hearing(_estimate_frames(15.0, True, [14.0, 15.0, 15.0, 15.0]), clock)
     reading = controller.reference.read(3.0, None)
-    assert reading.valid and controller.reference.source == "estimates"
+    assert reading.valid and reading.source is Source.ESTIMATES
     assert reading.speed_mps == pytest.approx(15.0, abs=0.002)
     np.testing.assert_allclose(reading.wheel_speed_mps, [14.0, 15.0, 15.0, 15.0], atol=0.01)
     assert controller.report.received == controller.report.used == 3
@@ -80,11 +80,11 @@ def test_a_vehicle_speed_not_valid_falls_back_to_the_fastest_axle_then_to_holdin
     clock = _Clock()
     controller = _controller_hearing(_estimate_frames(15.0, False, [13.0, 14.5, 14.0, 12.0]), clock)
     reading = controller.reference.read(3.0, None)
-    assert reading.valid and controller.reference.source == "fastest-axle"
+    assert reading.valid and reading.source is Source.FASTEST_AXLE
     assert reading.speed_mps == pytest.approx(14.5, abs=0.01)
     clock.now = 1.0  # nothing heard for a second: stale, the command factors are held
     reading = controller.reference.read(4.0, None)
-    assert not reading.valid and controller.reference.source == "held"
+    assert not reading.valid and controller.reference.last is reading
     controller._bus.shutdown()
 
 

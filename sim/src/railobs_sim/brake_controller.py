@@ -82,8 +82,8 @@ class GatewayReference:
         self._clock = clock
         self._latest: dict[str, tuple[float, float]] = {}
         """Channel to ``(value, wall time heard)``."""
-        self.source = "held"
-        """What the last reading came from: ``estimates``, ``fastest-axle`` or ``held``."""
+        self.last = Reading(math.nan, np.full(len(self._wheels), math.nan), False, Source.ESTIMATES)
+        """The last reading given (not valid: the command factors held)."""
 
     def take(self, reading: FrameReading, wall_s: float) -> None:
         for channel, value in zip(reading.channels, reading.values, strict=True):
@@ -95,19 +95,20 @@ class GatewayReference:
         return value if flag >= 0.5 and now - heard <= STALE_S else math.nan
 
     def read(self, t_s: float, x: FloatArray | None) -> Reading:
+        self.last = self._read(t_s, x)
+        return self.last
+
+    def _read(self, t_s: float, x: FloatArray | None) -> Reading:
         del x
         now = self._clock()
         wheels = self._radius * np.array([self._valid(w, now) for w in self._wheels])
         speed = self._valid("reference_speed_mps", now)
         if math.isfinite(speed) and np.isfinite(wheels).all():
             self._fallback.hold(t_s, speed)
-            self.source = "estimates"
             return Reading(speed, wheels, True, Source.ESTIMATES)
         if not np.isfinite(wheels).any():
-            self.source = "held"
             return Reading(math.nan, wheels, False, Source.ESTIMATES)
         fastest = self._fallback(t_s, wheels)
-        self.source = "fastest-axle"
         return Reading(
             fastest, np.where(np.isfinite(wheels), wheels, fastest), True, Source.FASTEST_AXLE
         )
@@ -214,13 +215,13 @@ class BrakeController:
     def _command(self, t_s: float) -> None:
         u = self._source(t_s, np.full(len(self._scenario.plant.state_names), math.nan))
         self.report.periods += 1
-        source = self.reference.source
-        if source == "estimates":
-            self.report.on_estimates += 1
-        elif source == "fastest-axle":
-            self.report.on_fallback += 1
-        else:
+        reading = self.reference.last
+        if not reading.valid:
             self.report.held += 1
+        elif reading.source is Source.ESTIMATES:
+            self.report.on_estimates += 1
+        else:
+            self.report.on_fallback += 1
         for frame, signals in self._commands.items():
             values = {
                 signal: self._conversions[(frame, signal)].to_signal(float(u[k]))
