@@ -91,8 +91,13 @@ class AxlesEkfTuning:
     RMS with its noise)."""
     torque_noise_nm: float = field(default=20.0, metadata=bounds(ge=0))
     """Each motor torque's noise: ``n_g / R`` times it in the creep force."""
-    wheel_acceleration_walk: float = field(default=7.0, metadata=bounds(gt=0))
-    """``sqrt(q_alpha)``, rad/s^2 per sqrt(s): the axle filters' bandwidth, ~40 rad/s."""
+    wheel_acceleration_walk: float = field(default=20.0, metadata=bounds(gt=0))
+    """``sqrt(q_alpha)``, rad/s^2 per sqrt(s). With the speed sensor's error it sets the axle
+    filters' bandwidth, ``(q_alpha / (z T_s))^(1/4)``: ~63 rad/s at 100 Hz. A slide
+    protection's cut moves an axle's acceleration by tens of rad/s^2 within its period, and
+    the published axle speeds are what a slide protection on the gateway's frames acts on: at
+    ~37 rad/s (7) they lagged a sliding wheel by ~8 ms, and the stops on them came out up to
+    7.8 % longer than on the true speeds (docs/brake-sweep.md)."""
     accelerometer_noise_mps2: float = field(default=0.02, metadata=bounds(gt=0))
     """The accelerometer's white noise (docs/model.md sec. 9.2)."""
     accelerometer_bias_std_mps2: float = field(default=0.025, metadata=bounds(gt=0))
