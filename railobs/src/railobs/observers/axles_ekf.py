@@ -106,9 +106,12 @@ class AxlesEkfTuning:
     """The bias's random walk, m/s^2 per sqrt(s): it drifts slowly."""
     grade_std_mps2: float = field(default=0.1, metadata=bounds(gt=0))
     """The grade's pull's prior: a grade within +-20 per mille as ``2 sigma``."""
-    grade_walk: float = field(default=0.02, metadata=bounds(ge=0))
-    """``g_s``'s random walk, m/s^2 per sqrt(s): a grade changing by 20 per mille over
-    ~300 m at 80 km/h."""
+    grade_walk: float = field(default=0.04, metadata=bounds(ge=0))
+    """``g_s``'s random walk, m/s^2 per sqrt(s): a grade changing by up to 40 per mille over
+    50-400 m (a vertical curve), 0.01-0.05 m/s^2 a second at 40-80 km/h. A random walk
+    follows such a ramp some seconds behind: at 0.02 the estimate stood 0.04 m/s^2 off, twice
+    its sigma, for a whole stop while the axles slid in turn, and the speed dead-reckoned on it
+    held within its 2 sigma 0.88 of the time."""
     speed_walk_mps: float = field(default=0.01, metadata=bounds(gt=0))
     """The speed's own random walk, m/s per sqrt(s) (what the model leaves out)."""
     mass_walk_per_s: float = field(default=1e-4, metadata=bounds(ge=0))
