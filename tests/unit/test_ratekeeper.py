@@ -85,17 +85,23 @@ def rig_frames(count: int) -> list[can.Message]:
     return frames
 
 
+def loop_receiver(bus: can.BusABC) -> tuple[Receiver, Counters, frozenset[tuple[int, bool]]]:
+    """The loop's receiver on ``bus`` as the gateway builds it, its counters and what it hears."""
+    parts, counters = build_parts(GatewayConfig(zenoh=ZenohSettings(enabled=False))), Counters()
+    hears = listen_only_to(bus, parts.received_ids(), in_kernel=False)
+    receiver = Receiver(
+        bus, parts.decoder, parts.store, counters, lambda _: None, time.monotonic,
+        threading.Event(), hears=hears,
+    )  # fmt: skip
+    return receiver, counters, hears
+
+
 def test_receiving_while_waiting_takes_frames_as_they_come_up_to_its_cap() -> None:
-    config = GatewayConfig(zenoh=ZenohSettings(enabled=False))
     with (
         can.Bus(interface="virtual", channel="ratekeeper") as bus,
         can.Bus(interface="virtual", channel="ratekeeper") as rig,
     ):
-        parts, counters = build_parts(config), Counters()
-        receiver = Receiver(
-            bus, parts.decoder, parts.store, counters, lambda _: None, time.monotonic,
-            threading.Event(),
-        )  # fmt: skip
+        receiver, counters, _ = loop_receiver(bus)
         for frame in rig_frames(3):
             rig.send(frame)
         soon = time.monotonic() + 0.5
@@ -106,17 +112,11 @@ def test_receiving_while_waiting_takes_frames_as_they_come_up_to_its_cap() -> No
 
 
 def test_a_drain_goes_on_past_the_frames_it_does_not_take() -> None:
-    config = GatewayConfig(zenoh=ZenohSettings(enabled=False))
     with (
         can.Bus(interface="virtual", channel="ratekeeper-foreign") as bus,
         can.Bus(interface="virtual", channel="ratekeeper-foreign") as rig,
     ):
-        parts, counters = build_parts(config), Counters()
-        hears = listen_only_to(bus, parts.received_ids(), in_kernel=False)
-        receiver = Receiver(
-            bus, parts.decoder, parts.store, counters, lambda _: None, time.monotonic,
-            threading.Event(), hears=hears,
-        )  # fmt: skip
+        receiver, counters, hears = loop_receiver(bus)
         foreign = next(i for i in range(0x700, 0x800) if (i, False) not in hears)
         rig.send(can.Message(arbitration_id=foreign, is_extended_id=False, data=bytes(8)))
         for frame in rig_frames(2):
