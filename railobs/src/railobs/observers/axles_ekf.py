@@ -97,7 +97,7 @@ class AxlesEkfTuning:
     protection's cut moves an axle's acceleration by tens of rad/s^2 within its period, and
     the published axle speeds are what a slide protection on the gateway's frames acts on: at
     ~37 rad/s (7) they lagged a sliding wheel by ~8 ms, and the stops on them came out up to
-    7.8 % longer than on the true speeds (docs/brake-sweep.md)."""
+    7.8 % longer than on the true speeds over the brake sweep (docs/model.md sec. 9.1)."""
     accelerometer_noise_mps2: float = field(default=0.02, metadata=bounds(gt=0))
     """The accelerometer's white noise (docs/model.md sec. 9.2)."""
     accelerometer_bias_std_mps2: float = field(default=0.025, metadata=bounds(gt=0))
