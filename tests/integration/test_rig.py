@@ -147,9 +147,9 @@ def test_a_closed_loop_rig_follows_the_controllers_commands() -> None:
     ):
         capture = Capture()
         notifier = can.Notifier(controller, [capture], timeout=0.01)
-        sender = threading.Thread(target=command_sender, args=(controller, 2.0, stop, True))
-        sender.start()
         emulator = RigEmulator(scenario, rig_bus, speed=1.0, closed_loop=True)
+        sender = threading.Thread(target=command_sender, args=(controller, 2.0, stop, True))
+        sender.start()  # what came before the rig was built, it drops unread
         report = emulator.run(threading.Event())
         stop.set()
         sender.join()
@@ -173,6 +173,23 @@ def test_without_commands_a_closed_loop_rig_drives_nothing() -> None:
         emulator.run(threading.Event())
     assert np.all(emulator.plant.u == 0.0)
     assert np.all(emulator.plant.x <= initial + 1e-9)  # no torque: nothing spun up
+
+
+def test_a_closed_loop_rig_takes_no_command_sent_before_it_was_built() -> None:
+    with (
+        can.Bus(interface="virtual", channel="early-commands") as rig_bus,
+        can.Bus(interface="virtual", channel="early-commands") as controller,
+    ):
+        encoder = FrameEncoder(DATABASE)  # both command frames, once, to a rig not yet built
+        for frame in ("CtrlTorqueCommand12", "CtrlTorqueCommand34"):
+            index = 1 if frame.endswith("12") else 3
+            values = {f"Motor{index}TorqueCommand": 2.0, f"Motor{index + 1}TorqueCommand": 2.0}
+            frame_id, data = encoder.encode(frame, values)
+            controller.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
+        emulator = RigEmulator(short("paper1-case1", 0.3), rig_bus, speed=5.0, closed_loop=True)
+        report = emulator.run(threading.Event())
+    assert report.commands_used == 0 and not report.commands_rejected
+    assert np.all(emulator.plant.u == 0.0)
 
 
 class StopAfter(can.Listener):

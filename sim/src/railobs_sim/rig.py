@@ -146,6 +146,11 @@ class RigEmulator:
                 frames_named(database, self._command_frames),
                 in_kernel=isinstance(bus, SocketcanBus),
             )
+            # What the socket took in before the filters and before this rig ran: the
+            # controller's commands to a plant not yet started, and the other nodes' frames,
+            # which may have filled the socket and dropped commands (a gap in their counters).
+            while bus.recv(timeout=0.0) is not None:
+                pass
         self._command = np.zeros(len(inputs))
         self._command_wall_s = -math.inf
         self.report = RigReport()
