@@ -119,19 +119,21 @@ def test_a_recorded_log_evaluates_like_the_offline_run(tmp_path: Path, suffix: s
     assert from_log.mu_mae is None  # a log has no track friction
 
 
+def torque_commands(encoder: FrameEncoder, torque_nm: float) -> list[tuple[int, bytes]]:
+    """Both command frames, every motor at ``torque_nm``: ``(id, data)`` each."""
+    frames = []
+    for frame in ("CtrlTorqueCommand12", "CtrlTorqueCommand34"):
+        index = 1 if frame.endswith("12") else 3
+        motors = (f"Motor{index}TorqueCommand", f"Motor{index + 1}TorqueCommand")
+        frames.append(encoder.encode(frame, dict.fromkeys(motors, torque_nm)))
+    return frames
+
+
 def command_sender(bus: can.BusABC, torque_nm: float, stop: threading.Event, corrupt: bool) -> None:
     encoder = FrameEncoder(DATABASE)
     sent_corrupt = False
     while not stop.is_set():
-        for frame in ("CtrlTorqueCommand12", "CtrlTorqueCommand34"):
-            index = 1 if frame.endswith("12") else 3
-            frame_id, data = encoder.encode(
-                frame,
-                {
-                    f"Motor{index}TorqueCommand": torque_nm,
-                    f"Motor{index + 1}TorqueCommand": torque_nm,
-                },
-            )
+        for frame_id, data in torque_commands(encoder, torque_nm):
             if corrupt and not sent_corrupt:
                 data, sent_corrupt = data[:-1] + bytes([data[-1] ^ 0xFF]), True
             bus.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
@@ -180,14 +182,12 @@ def test_a_closed_loop_rig_takes_no_command_sent_before_it_was_built() -> None:
         can.Bus(interface="virtual", channel="early-commands") as rig_bus,
         can.Bus(interface="virtual", channel="early-commands") as controller,
     ):
-        encoder = FrameEncoder(DATABASE)  # both command frames, once, to a rig not yet built
-        for frame in ("CtrlTorqueCommand12", "CtrlTorqueCommand34"):
-            index = 1 if frame.endswith("12") else 3
-            values = {f"Motor{index}TorqueCommand": 2.0, f"Motor{index + 1}TorqueCommand": 2.0}
-            frame_id, data = encoder.encode(frame, values)
+        # both command frames, once, to a rig not yet built
+        for frame_id, data in torque_commands(FrameEncoder(DATABASE), 2.0):
             controller.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
         emulator = RigEmulator(short("paper1-case1", 0.3), rig_bus, speed=5.0, closed_loop=True)
         report = emulator.run(threading.Event())
+    assert sum(report.sent.values()) > 0  # it ran
     assert report.commands_used == 0 and not report.commands_rejected
     assert np.all(emulator.plant.u == 0.0)
 
