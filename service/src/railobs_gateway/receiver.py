@@ -29,6 +29,32 @@ ECHO_MEMORY = 512
 """Frames the gateway remembers having sent: far more than it sends while an echo is in flight."""
 
 
+class EchoMemory:
+    """The last :data:`ECHO_MEMORY` frames the gateway sent, ``(id, data)``, asked in constant
+    time (a deque asked ``in`` walks from its oldest entry, and an echo is among the newest:
+    ~8 us a frame heard back). One thread appends (the publisher), another asks (the
+    receiver); a frame sent twice is remembered until its last sending leaves."""
+
+    def __init__(self, size: int = ECHO_MEMORY) -> None:
+        self._order: deque[tuple[int, bytes]] = deque()
+        self._count: dict[tuple[int, bytes], int] = {}
+        self._size = size
+
+    def append(self, frame: tuple[int, bytes]) -> None:
+        self._count[frame] = self._count.get(frame, 0) + 1
+        self._order.append(frame)
+        if len(self._order) > self._size:
+            oldest = self._order.popleft()
+            left = self._count[oldest] - 1
+            if left:
+                self._count[oldest] = left
+            else:
+                del self._count[oldest]
+
+    def __contains__(self, frame: object) -> bool:
+        return frame in self._count
+
+
 class SecondSenders:
     """When a second sender was last seen (the gateway's clock, s): on one of the gateway's
     own output ids (it never receives its own frames back), and on each input frame, as a
@@ -39,7 +65,7 @@ class SecondSenders:
         """The gateway's output frames, ``(id, extended)``."""
         self.on_outputs_s = -math.inf
         self.on_inputs_s: dict[str, float] = {}
-        self.sent: deque[tuple[int, bytes]] = deque(maxlen=ECHO_MEMORY)
+        self.sent = EchoMemory()
         """What the gateway sent last (the publisher adds each frame before it sends it): a
         bus that echoes a node's own frames (UDP multicast loops them back) is not a second
         sender, and an echo is not counted as received."""
