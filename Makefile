@@ -83,6 +83,7 @@ bench: $(STAMP)
 	$(BIN)/python bench/sim_speed.py
 	$(BIN)/python bench/observer_step.py
 	$(BIN)/python bench/rig_timing.py
+	$(BIN)/python bench/tick_replay.py
 	$(BIN)/python bench/gateway_loop.py
 	$(BIN)/python bench/gateway_processes.py
 	$(BIN)/python bench/gateway_ingest.py
