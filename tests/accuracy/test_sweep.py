@@ -213,10 +213,10 @@ def test_mass_ekfs_wheel_speed_is_covered_under_a_slide_protections_torque_cuts(
 
 
 def test_speeds_are_covered_by_their_published_two_sigma() -> None:
-    """The coverage target, 90 %. Over the full sweep the worst are mass-ekf's wheel speed
-    (91 %) and ekf-pe's wheels (92 %); 81 %, 86 % and 86 % before their sigmas looked only at
-    new encoder samples (robust-lmi's, mass-ekf's consistency) and counted every offset of
-    ekf-pe's innovations."""
+    """The coverage target, 90 %. Over the full sweep the worst are ekf-pe's wheels (92 %)
+    and mass-ekf's wheel speed (96 %; 91 % before its sigma took in a torque step); 81 %, 86 %
+    and 86 % before their sigmas looked only at new encoder samples (robust-lmi's, mass-ekf's
+    consistency) and counted every offset of ekf-pe's innovations."""
     for result in _all():
         for observer, metrics in result.metrics.items():
             if observer in BASELINES:
