@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from railobs.runfile import Run
+from railobs_sim.evaluate import build_for, score
 from railobs_sim.reference import integration_error
 from railobs_sim.runner import simulate
 from railobs_sim.scenario import Scenario, load_scenario
@@ -57,3 +58,21 @@ def test_the_four_axle_truth_is_within_its_stated_bound_of_radau(name: str) -> N
     scenario, run = _simulated(name)
     error = integration_error(scenario, run)
     assert error.within_bound, error
+
+
+def test_axles_ekfs_forces_under_a_slide_protections_torque_steps_are_within_their_sigma() -> None:
+    """The soap brake test on the truth reference: the slide protection cuts and restores
+    each axle's braking torque every 20 ms, and ``F = (n_g T - J alpha) / R`` is off by the
+    step until the axle filter's acceleration follows. Each force's and friction's sigma
+    holds that (6 % of a force's valid ticks were beyond 3 sigma, and 15 % of a friction's,
+    while it did not)."""
+    scenario, run = _simulated("brake-test-soap-80")
+    metrics = score(build_for("axles-ekf", scenario, run), run)[0].as_dict()
+    for axle in AXLES:
+        force = f"creep_force_{axle}_n"
+        assert metrics["not_valid_share"][force] <= 0.1, axle
+        assert metrics["valid_beyond_3sigma"][force] <= 0.01, axle
+        assert metrics["coverage"][force] >= 0.95, axle
+    frictions = [metrics["valid_beyond_3sigma"][f"mu_{axle}"] for axle in AXLES]
+    assert any(share is not None for share in frictions)  # some friction was observable
+    assert all(share is None or share <= 0.01 for share in frictions), frictions

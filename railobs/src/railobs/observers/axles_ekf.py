@@ -80,6 +80,12 @@ SLIPS = slice(4 + AXLES, 4 + 2 * AXLES)
 """Where the axles' slip velocities lie among the estimates."""
 FRICTION_ITERATIONS = 4
 """Fixed-point steps of the friction's inversion (``A(mu_0)`` varies only above 0.3)."""
+TORQUE_FAST_S = 0.02
+"""Each torque's fast running mean, against its sensor's noise: ``T - T_fast`` is its latest
+step."""
+SENSOR_PERIOD_S = 0.01
+"""The axle speed sensors' period (100 Hz) in the axle filters' bandwidth (the tuning's
+``wheel_acceleration_walk``)."""
 
 
 @dataclass(frozen=True)
@@ -185,6 +191,8 @@ class AxlesEkf(Observer):
         "_taken",
         "_mu",
         "_mu_std",
+        "_torque_fast_nm",
+        "_alpha_rate",
     )
 
     def __init__(
@@ -207,9 +215,15 @@ class AxlesEkf(Observer):
         self.wheel_load_n = plant.static_axle_load_n()
         self._q_alpha = tuning.wheel_acceleration_walk**2
         self._z_omega = tuning.wheel_speed_noise_radps**2
+        self._filter_lag_s = (self._z_omega * SENSOR_PERIOD_S / self._q_alpha) ** 0.25
+        """How far the axle filters' accelerations lag a changing one: one over their
+        bandwidth ``(q_alpha / (z T_s))^(1/4)``, ~16 ms."""
         self._gate = float(chi2.ppf(1.0 - tuning.gate_false_alarm, df=1))
         omega = initial_speed_mps / self._radius
         self._torques_nm = np.zeros(AXLES)
+        self._torque_fast_nm = np.full(AXLES, np.nan)
+        self._alpha_rate = np.zeros(AXLES)
+        """Each axle filter's acceleration's rate of change, over ``TORQUE_FAST_S``."""
         self._set_axles(
             _AxleFilters(
                 np.column_stack((np.full(AXLES, omega), np.zeros(AXLES))),
@@ -263,7 +277,9 @@ class AxlesEkf(Observer):
 
     def _predict(self, dt_s: float, inputs: FloatArray) -> None:
         self._dt_s = dt_s
-        self._torques_nm = np.asarray(inputs[:AXLES], dtype=float)
+        self._torques_nm = torques = np.asarray(inputs[:AXLES], dtype=float)
+        fast = np.where(np.isnan(self._torque_fast_nm), torques, self._torque_fast_nm)
+        self._torque_fast_nm = fast + running_mean_weight(dt_s, TORQUE_FAST_S) * (torques - fast)
         self._acceleration_mps2 = float(inputs[AXLES])
         phi = np.array([[1.0, dt_s], [0.0, 1.0]])
         q = self._q_alpha * np.array([[dt_s**3 / 3.0, dt_s**2 / 2.0], [dt_s**2 / 2.0, dt_s]])
@@ -327,7 +343,12 @@ class AxlesEkf(Observer):
         predicted = np.append(self._axles.x[:, 0], self._xv[0])
         innovation = np.where(usable, measurements - predicted, np.nan)
         s = np.append(self._axles.p[:, 0, 0] + self._z_omega, self._pv[0, 0])
+        alpha_before = self._axles.x[:, 1].copy()
         self._correct_axles(innovation[:AXLES], fresh[:AXLES])
+        rate = (self._axles.x[:, 1] - alpha_before) / self._dt_s
+        self._alpha_rate = self._alpha_rate + running_mean_weight(self._dt_s, TORQUE_FAST_S) * (
+            rate - self._alpha_rate
+        )
         if self._has_accelerometer():
             self._correct_specific_force()
         if fresh[AXLES]:
@@ -356,6 +377,23 @@ class AxlesEkf(Observer):
             i_kh = np.eye(2) - np.outer(gain, [1.0, 0.0])
             p[k] = i_kh @ p[k] @ i_kh.T + self._z_omega * np.outer(gain, gain)
         self._set_axles(_AxleFilters(x, p))
+
+    def _force_std_n(self) -> FloatArray:
+        """Each axle's creep force's ``sigma``: its acceleration's ``P`` and its torque's noise,
+        and what the axle filter's lag leaves out of ``F = (n_g T - J alpha) / R`` while a
+        slide protection steps the torque: the latest step, ``n_g (T - T_fast) / R`` (it
+        moves ``F`` at once, and ``alpha`` only as the filter follows), and the acceleration's
+        change over the lag, ``J alpha_rate T_lag / R`` (mass-ekf's two terms). Without them,
+        in the soap brake test, the force of an axle sliding behind the first went out valid
+        ~6 kN off with a sigma of 1.3 kN (5.5 % of its valid ticks beyond 3 sigma), and the
+        friction inverted from it on 15 %."""
+        t = self._tuning
+        return np.sqrt(
+            (self._gear * t.torque_noise_nm / self._radius) ** 2
+            + (self._inertia / self._radius) ** 2 * self._axles.p[:, 1, 1]
+            + (self._gear * (self._torques_nm - self._torque_fast_nm) / self._radius) ** 2
+            + (self._inertia * self._alpha_rate * self._filter_lag_s / self._radius) ** 2
+        )
 
     def _force_variance_n2(self) -> float:
         """The variance of ``sum F_k``: each axle's torque noise and acceleration's."""
@@ -480,7 +518,7 @@ class AxlesEkf(Observer):
             np.abs(slip_mps) > friction.regularisation_velocity_mps * 10.0
         )
         mu, mu_std = self._mu.copy(), self._mu_std.copy()
-        force_std = math.sqrt(self._force_variance_n2() / AXLES)
+        force_std = self._force_std_n()
         loads = self._normal_forces_n()
         for k in np.flatnonzero(sliding):
             speed = abs(float(slip_mps[k]))
@@ -503,7 +541,7 @@ class AxlesEkf(Observer):
             mu[k] = estimate
             mu_std[k] = math.sqrt(
                 (slope * float(slip_std_mps[k])) ** 2
-                + (force_std / float(loads[k]) / shape) ** 2
+                + (float(force_std[k]) / float(loads[k]) / shape) ** 2
                 + load_rel**2
             )
         grow = self._dt_s / self.settings.uncertainty.mu_memory_s
@@ -537,15 +575,12 @@ class AxlesEkf(Observer):
     def _std(self) -> FloatArray:
         """``sigma_v`` from ``P_v`` (the rolling axles' creep is in it, as their noise); each
         axle's speed from its filter, its slip from both, its force from its acceleration's
-        and torque's noise, the mass from ``sigma_theta``, the bias from ``P_v``."""
-        t = self._tuning
+        and torque's noise and the filter's lag (:meth:`_force_std_n`), the mass from
+        ``sigma_theta``, the bias from ``P_v``."""
         vehicle = math.sqrt(float(self._pv[0, 0]))
         omega = np.sqrt(self._axles.p[:, 0, 0])
         slip = self._slip_std_mps()
-        force = np.hypot(
-            self._inertia / self._radius * np.sqrt(self._axles.p[:, 1, 1]),
-            self._gear * t.torque_noise_nm / self._radius,
-        )
+        force = self._force_std_n()
         theta = max(float(self._xv[1]), 0.1)
         bias = math.sqrt(float(self._pv[3, 3])) if self._has_accelerometer() else math.inf
         mass = self._mass / theta**2 * math.sqrt(float(self._pv[1, 1]))
