@@ -60,15 +60,18 @@ def test_the_four_axle_truth_is_within_its_stated_bound_of_radau(name: str) -> N
     assert error.within_bound, error
 
 
-def test_axles_ekfs_forces_under_a_slide_protections_torque_steps_are_within_their_sigma() -> None:
+def test_axles_ekf_under_a_slide_protections_torque_steps_is_within_its_sigma() -> None:
     """The soap brake test on the truth reference: the slide protection cuts and restores
-    each axle's braking torque every 20 ms, and ``F = (n_g T - J alpha) / R`` is off by the
-    step until the axle filter's acceleration follows. Each force's and friction's sigma
-    holds that (6 % of a force's valid ticks were beyond 3 sigma, and 15 % of a friction's,
-    while it did not)."""
+    each axle's braking torque every 20 ms, and ``F = (n_g T - J alpha) / R`` and the axle's
+    speed are off until the axle filter's acceleration follows. Each force's, friction's
+    and axle speed's sigma holds that (6 % of a force's valid ticks were beyond 3 sigma, 15 %
+    of a friction's and 1.6 % of an axle speed's, while it did not)."""
     scenario, run = _simulated("brake-test-soap-80")
     metrics = score(build_for("axles-ekf", scenario, run), run)[0].as_dict()
     for axle in AXLES:
+        speed = f"omega_{axle}_radps"
+        assert metrics["not_valid_share"][speed] <= 0.2, axle
+        assert metrics["valid_beyond_3sigma"][speed] <= 0.01, axle
         force = f"creep_force_{axle}_n"
         assert metrics["not_valid_share"][force] <= 0.1, axle
         assert metrics["valid_beyond_3sigma"][force] <= 0.01, axle

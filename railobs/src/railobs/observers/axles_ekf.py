@@ -574,12 +574,15 @@ class AxlesEkf(Observer):
 
     def _std(self) -> FloatArray:
         """``sigma_v`` from ``P_v`` (the rolling axles' creep is in it, as their noise); each
-        axle's speed from its filter, its slip from both, its force from its acceleration's
-        and torque's noise and the filter's lag (:meth:`_force_std_n`), the mass from
-        ``sigma_theta``, the bias from ``P_v``."""
+        axle's speed from its filter and how far the filter runs behind a torque step's
+        acceleration and a changing one over its lag, its slip from both, its force from its
+        acceleration's and torque's noise and the filter's lag (:meth:`_force_std_n`), the
+        mass from ``sigma_theta``, the bias from ``P_v``."""
         vehicle = math.sqrt(float(self._pv[0, 0]))
-        omega = np.sqrt(self._axles.p[:, 0, 0])
-        slip = self._slip_std_mps()
+        step = self._gear / self._inertia * np.abs(self._torques_nm - self._torque_fast_nm)
+        behind = np.hypot(step, np.abs(self._alpha_rate) * self._filter_lag_s) * self._filter_lag_s
+        omega = np.hypot(np.sqrt(self._axles.p[:, 0, 0]), behind)
+        slip = np.hypot(self._slip_std_mps(), self._radius * behind)
         force = self._force_std_n()
         theta = max(float(self._xv[1]), 0.1)
         bias = math.sqrt(float(self._pv[3, 3])) if self._has_accelerometer() else math.inf
