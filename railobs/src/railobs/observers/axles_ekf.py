@@ -378,30 +378,33 @@ class AxlesEkf(Observer):
             p[k] = i_kh @ p[k] @ i_kh.T + self._z_omega * np.outer(gain, gain)
         self._set_axles(_AxleFilters(x, p))
 
+    def _force_noise_variance_n2(self) -> FloatArray:
+        """Each axle's creep force's variance from its torque's noise and its acceleration's
+        ``P``."""
+        torque_std_n = self._gear * self._tuning.torque_noise_nm / self._radius
+        return np.asarray(
+            torque_std_n**2 + (self._inertia / self._radius) ** 2 * self._axles.p[:, 1, 1]
+        )
+
     def _force_std_n(self) -> FloatArray:
-        """Each axle's creep force's ``sigma``: its acceleration's ``P`` and its torque's noise,
-        and what the axle filter's lag leaves out of ``F = (n_g T - J alpha) / R`` while a
-        slide protection steps the torque: the latest step, ``n_g (T - T_fast) / R`` (it
-        moves ``F`` at once, and ``alpha`` only as the filter follows), and the acceleration's
-        change over the lag, ``J alpha_rate T_lag / R`` (mass-ekf's two terms). Without them,
-        in the soap brake test, the force of an axle sliding behind the first went out valid
-        ~6 kN off with a sigma of 1.3 kN (5.5 % of its valid ticks beyond 3 sigma), and the
-        friction inverted from it on 15 %."""
-        t = self._tuning
+        """Each axle's creep force's ``sigma``: its noise, and what the axle filter's lag
+        leaves out of ``F = (n_g T - J alpha) / R`` while a slide protection steps the torque:
+        the latest step, ``n_g (T - T_fast) / R`` (it moves ``F`` at once, and ``alpha`` only
+        as the filter follows), and the acceleration's change over the lag,
+        ``J alpha_rate T_lag / R`` (mass-ekf's two terms). Without them, in the soap brake
+        test, the force of an axle sliding behind the first went out valid ~6 kN off with a
+        sigma of 1.3 kN (5.5 % of its valid ticks beyond 3 sigma), and the friction inverted
+        from it on 15 %."""
         return np.sqrt(
-            (self._gear * t.torque_noise_nm / self._radius) ** 2
-            + (self._inertia / self._radius) ** 2 * self._axles.p[:, 1, 1]
+            self._force_noise_variance_n2()
             + (self._gear * (self._torques_nm - self._torque_fast_nm) / self._radius) ** 2
             + (self._inertia * self._alpha_rate * self._filter_lag_s / self._radius) ** 2
         )
 
     def _force_variance_n2(self) -> float:
-        """The variance of ``sum F_k``: each axle's torque noise and acceleration's."""
-        t = self._tuning
-        per_axle = (self._gear * t.torque_noise_nm / self._radius) ** 2 + (
-            self._inertia / self._radius
-        ) ** 2 * self._axles.p[:, 1, 1]
-        return float(per_axle.sum())
+        """The variance of ``sum F_k`` the vehicle filter takes: each axle's noise only (the
+        lag's terms widen the published sigmas, not the filter's weighting)."""
+        return float(self._force_noise_variance_n2().sum())
 
     def _correct_specific_force(self) -> None:
         """``a_m = theta (sum F - F_R) / M_0 + b``: the mass and the bias."""
