@@ -67,7 +67,12 @@ from railobs.config import bounds
 from railobs.contact.polach import full_scale_coefficients
 from railobs.observers.adhesion import with_adhesion
 from railobs.observers.base import Observer, ObserverSettings
-from railobs.observers.uncertainty import mass_ratio_std, running_mean_weight, std_limits
+from railobs.observers.uncertainty import (
+    TorqueStepLag,
+    mass_ratio_std,
+    running_mean_weight,
+    std_limits,
+)
 from railobs.plants.base import Plant
 from railobs.plants.channels import ACCELEROMETER_CHANNEL, RADAR_CHANNEL
 from railobs.plants.four_axle import AXLES, CONTACTS, FourAxleParams, FourAxlePlant
@@ -80,9 +85,6 @@ SLIPS = slice(4 + AXLES, 4 + 2 * AXLES)
 """Where the axles' slip velocities lie among the estimates."""
 FRICTION_ITERATIONS = 4
 """Fixed-point steps of the friction's inversion (``A(mu_0)`` varies only above 0.3)."""
-TORQUE_FAST_S = 0.02
-"""Each torque's fast running mean, against its sensor's noise: ``T - T_fast`` is its latest
-step."""
 SENSOR_PERIOD_S = 0.01
 """The axle speed sensors' period (100 Hz) in the axle filters' bandwidth (the tuning's
 ``wheel_acceleration_walk``)."""
@@ -191,8 +193,7 @@ class AxlesEkf(Observer):
         "_taken",
         "_mu",
         "_mu_std",
-        "_torque_fast_nm",
-        "_alpha_rate",
+        "_lag.state",
     )
 
     def __init__(
@@ -221,9 +222,7 @@ class AxlesEkf(Observer):
         self._gate = float(chi2.ppf(1.0 - tuning.gate_false_alarm, df=1))
         omega = initial_speed_mps / self._radius
         self._torques_nm = np.zeros(AXLES)
-        self._torque_fast_nm = np.full(AXLES, np.nan)
-        self._alpha_rate = np.zeros(AXLES)
-        """Each axle filter's acceleration's rate of change, over ``TORQUE_FAST_S``."""
+        self._lag = TorqueStepLag(np.zeros(AXLES))
         self._set_axles(
             _AxleFilters(
                 np.column_stack((np.full(AXLES, omega), np.zeros(AXLES))),
@@ -278,8 +277,7 @@ class AxlesEkf(Observer):
     def _predict(self, dt_s: float, inputs: FloatArray) -> None:
         self._dt_s = dt_s
         self._torques_nm = torques = np.asarray(inputs[:AXLES], dtype=float)
-        fast = np.where(np.isnan(self._torque_fast_nm), torques, self._torque_fast_nm)
-        self._torque_fast_nm = fast + running_mean_weight(dt_s, TORQUE_FAST_S) * (torques - fast)
+        self._lag.take_torque(dt_s, torques)
         self._acceleration_mps2 = float(inputs[AXLES])
         phi = np.array([[1.0, dt_s], [0.0, 1.0]])
         q = self._q_alpha * np.array([[dt_s**3 / 3.0, dt_s**2 / 2.0], [dt_s**2 / 2.0, dt_s]])
@@ -345,10 +343,7 @@ class AxlesEkf(Observer):
         s = np.append(self._axles.p[:, 0, 0] + self._z_omega, self._pv[0, 0])
         alpha_before = self._axles.x[:, 1].copy()
         self._correct_axles(innovation[:AXLES], fresh[:AXLES])
-        rate = (self._axles.x[:, 1] - alpha_before) / self._dt_s
-        self._alpha_rate = self._alpha_rate + running_mean_weight(self._dt_s, TORQUE_FAST_S) * (
-            rate - self._alpha_rate
-        )
+        self._lag.take_correction(self._dt_s, alpha_before, self._axles.x[:, 1])
         if self._has_accelerometer():
             self._correct_specific_force()
         if fresh[AXLES]:
@@ -397,8 +392,8 @@ class AxlesEkf(Observer):
         from it on 15 %."""
         return np.sqrt(
             self._force_noise_variance_n2()
-            + (self._gear * (self._torques_nm - self._torque_fast_nm) / self._radius) ** 2
-            + (self._inertia * self._alpha_rate * self._filter_lag_s / self._radius) ** 2
+            + (self._gear * self._lag.torque_step_nm(self._torques_nm) / self._radius) ** 2
+            + (self._inertia * self._lag.alpha_rate * self._filter_lag_s / self._radius) ** 2
         )
 
     def _force_variance_n2(self) -> float:
@@ -582,8 +577,9 @@ class AxlesEkf(Observer):
         acceleration's and torque's noise and the filter's lag (:meth:`_force_std_n`), the
         mass from ``sigma_theta``, the bias from ``P_v``."""
         vehicle = math.sqrt(float(self._pv[0, 0]))
-        step = self._gear / self._inertia * np.abs(self._torques_nm - self._torque_fast_nm)
-        behind = np.hypot(step, np.abs(self._alpha_rate) * self._filter_lag_s) * self._filter_lag_s
+        lag_s = self._filter_lag_s
+        step = self._gear / self._inertia * np.abs(self._lag.torque_step_nm(self._torques_nm))
+        behind = np.hypot(step, np.abs(self._lag.alpha_rate) * lag_s) * lag_s
         omega = np.hypot(np.sqrt(self._axles.p[:, 0, 0]), behind)
         slip = np.hypot(self._slip_std_mps(), self._radius * behind)
         force = self._force_std_n()

@@ -80,6 +80,7 @@ from railobs.observers.radius import radius_correction_name
 from railobs.observers.robust_lmi import RobustLmi
 from railobs.observers.uncertainty import (
     Consistency,
+    TorqueStepLag,
     mass_ratio_std,
     passed_noise,
     running_mean_weight,
@@ -90,8 +91,6 @@ from railobs.plants.locomotive import LocomotiveParams, LocomotivePlant
 
 GATE_SIGMA = 3.0
 """How many standard deviations a rolling wheel's speed and acceleration may be off."""
-TORQUE_FAST_S = 0.02
-"""The torque's fast running mean, against the sensor's noise."""
 WHEEL_FILTER_LAG_S = 0.025
 """How far the wheel filter's acceleration lags a changing one (its ~40 rad/s bandwidth):
 the creep force's ``sigma`` has ``J / R`` times its rate of change over this lag, the wheel
@@ -150,7 +149,7 @@ class MassEkf(Observer):
         "_pv",
         "_rolling_s",
         "_since_excitation_s",
-        "_torque_fast_nm",
+        "_lag.state",
         "_torque_slow_nm",
         "_model_speed_mps",
         "_relative_mean_mps",
@@ -159,7 +158,6 @@ class MassEkf(Observer):
         "_window_end",
         "_consistency.state",
         "_passed_noise",
-        "_alpha_rate",
     )
 
     def __init__(
@@ -194,10 +192,10 @@ class MassEkf(Observer):
         )
         self._a_u_variance = uncertainty.resistance_std_mps2**2
         self._torque_nm = 0.0
-        self._alpha_rate = 0.0
         self._rolling_s = 0.0
         self._since_excitation_s = -math.inf  # no change of torque seen
-        self._torque_fast_nm = self._torque_slow_nm = math.nan
+        self._lag = TorqueStepLag(0.0)
+        self._torque_slow_nm = math.nan
         self._model_speed_mps = initial_speed_mps
         self._relative_mean_mps = 0.0
         self._impulse_mps = 0.0
@@ -227,11 +225,9 @@ class MassEkf(Observer):
     def _predict(self, dt_s: float, inputs: FloatArray) -> None:
         self._dt_s = dt_s
         self._torque_nm = torque = float(inputs[0])
+        self._lag.take_torque(dt_s, torque)
         if math.isnan(self._torque_slow_nm):  # the first torque is no change
-            self._torque_fast_nm = self._torque_slow_nm = torque
-        self._torque_fast_nm += running_mean_weight(dt_s, TORQUE_FAST_S) * (
-            torque - self._torque_fast_nm
-        )
+            self._torque_slow_nm = torque
         self._torque_slow_nm += running_mean_weight(dt_s, self._tuning.rolling_s) * (
             torque - self._torque_slow_nm
         )
@@ -312,10 +308,7 @@ class MassEkf(Observer):
         self._xw = self._xw + gain * innovation
         i_kh = np.eye(2) - np.outer(gain, [1.0, 0.0])
         self._pw = i_kh @ self._pw @ i_kh.T + self._z_omega * np.outer(gain, gain)
-        rate = (float(self._xw[1]) - alpha_before) / self._dt_s
-        self._alpha_rate += running_mean_weight(self._dt_s, TORQUE_FAST_S) * (
-            rate - self._alpha_rate
-        )
+        self._lag.take_correction(self._dt_s, alpha_before, float(self._xw[1]))
         return innovation, s
 
     def _slip_deviation_mps(self) -> tuple[float, float]:
@@ -358,11 +351,11 @@ class MassEkf(Observer):
             self._window_start = self._window_end = None
             # Only a change of torque while the wheel rolls shows it rolls: a slipping wheel
             # at the drive's power limit changes the torque by its own speed.
-            self._torque_slow_nm = self._torque_fast_nm
+            self._torque_slow_nm = self._lag.torque_fast_nm
             return
         self._rolling_s += self._dt_s
         self._since_excitation_s += self._dt_s
-        if abs(self._torque_fast_nm - self._torque_slow_nm) >= self._excitation_nm:
+        if abs(self._lag.torque_fast_nm - self._torque_slow_nm) >= self._excitation_nm:
             self._since_excitation_s = max(self._since_excitation_s, 0.0)
         shown = self._since_excitation_s >= t.rolling_s
         if self._rolling_s < t.rolling_s or not (shown or self._speed_known()):
@@ -477,11 +470,11 @@ class MassEkf(Observer):
             float(self._pw[0, 0]) * factor**2 + excess**2 + lag**2 + self._passed_noise + step**2
         )
         alpha = math.hypot(
-            math.sqrt(float(self._pw[1, 1])) * factor, self._alpha_rate * WHEEL_FILTER_LAG_S
+            math.sqrt(float(self._pw[1, 1])) * factor, self._lag.alpha_rate * WHEEL_FILTER_LAG_S
         )
         # A torque step moves F at once, and the wheel's acceleration only as the filter
         # follows: until then the step itself, T - T_fast, is what F may be off by.
-        torque = math.hypot(self._tuning.torque_noise_nm, self._torque_nm - self._torque_fast_nm)
+        torque = math.hypot(self._tuning.torque_noise_nm, self._lag.torque_step_nm(self._torque_nm))
         force = math.hypot(self._inertia / self._radius * alpha, self._gear * torque / self._radius)
         radius_std = self.settings.uncertainty.wheel_radius_std_rel
         force = math.hypot(force, radius_std * self._creep_force_n())
@@ -502,7 +495,7 @@ class MassEkf(Observer):
         takes the step and the term only widens ``sigma`` for ~``T_fast``. Without it, braking
         on a slippery rail under a slide protection's cuts with an encoder five times noisier
         than ``Z``, 2.8 % of the valid wheel speeds lay beyond 3 sigma."""
-        torque_step_nm = abs(self._torque_nm - self._torque_fast_nm)
+        torque_step_nm = abs(self._lag.torque_step_nm(self._torque_nm))
         return self._gear / self._inertia * torque_step_nm * WHEEL_FILTER_LAG_S
 
     def _start_from(self, measurements: FloatArray, usable: np.ndarray) -> None:

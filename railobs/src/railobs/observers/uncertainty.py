@@ -57,6 +57,13 @@ The pieces the observers build their ``sigma`` from:
   ``1 - W`` and what it has seen in ``W``: ``sigma_W = (1 - W) sigma_prior + W
   sigma_seen``; a contact used half the time is not known to better than half the
   belief's uncertainty.
+- :class:`TorqueStepLag`: what a wheel filter with a random-walk acceleration leaves out
+  while a slide protection steps the torque. A step moves a sliding wheel's acceleration by
+  ``n_g dT / J`` at once, and ``F = (n_g T - J alpha) / R`` with it, while the filter takes
+  the step on only over its lag ``T_lag``: the latest step ``T - T_fast`` (``T_fast`` the
+  torque's running mean over ``T_fast``) is what ``F`` may be off by, ``(n_g / J) |T - T_fast|
+  T_lag`` what the wheel's speed may, and ``alpha_rate T_lag`` (the filter's acceleration's
+  change per correction, over ``T_fast``) what the acceleration may.
 - :class:`DriftBound`: an estimate that follows its model, not its
   measurements, drifts as far as the model is wrong. With the model's
   acceleration off by at most ``epsilon_a |a| + epsilon_0`` (a mass not told:
@@ -69,6 +76,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Generic, TypeVar
 
 import numpy as np
 from numba import types
@@ -146,6 +154,54 @@ class UncertaintySettings:
 def running_mean_weight(dt_s: float, time_constant_s: float) -> float:
     """The new sample's weight in a first-order running mean: ``1 - exp(-dt / T)``."""
     return 1.0 - math.exp(-dt_s / time_constant_s)
+
+
+TORQUE_FAST_S = 0.02
+"""A torque's fast running mean, against its sensor's noise: ``T - T_fast`` is its latest
+step."""
+
+
+Value = TypeVar("Value", float, FloatArray)
+"""One wheel's value, or an array of several wheels'."""
+
+
+class TorqueStepLag(Generic[Value]):
+    """A wheel filter's torques' fast running mean and its acceleration's rate of change, one
+    wheel's (floats) or several's (arrays), for the terms a torque step adds to ``sigma``."""
+
+    def __init__(self, zero: Value) -> None:
+        self.state: tuple[Value | None, Value] = (None, zero)
+        """``(T_fast, alpha_rate)``, rebound, never mutated, by every update: a reference is
+        a snapshot. ``T_fast`` is ``None`` until the first torque, which is no step."""
+
+    def take_torque(self, dt_s: float, torque_nm: Value) -> None:
+        """Take the torque applied over the next ``dt_s``."""
+        fast, rate = self.state
+        if fast is None:
+            fast = torque_nm
+        self.state = (fast + running_mean_weight(dt_s, TORQUE_FAST_S) * (torque_nm - fast), rate)
+
+    def take_correction(self, dt_s: float, alpha_before: Value, alpha_after: Value) -> None:
+        """Take the acceleration's change by the filter's correction after ``dt_s``."""
+        fast, rate = self.state
+        change = (alpha_after - alpha_before) / dt_s
+        self.state = (fast, rate + running_mean_weight(dt_s, TORQUE_FAST_S) * (change - rate))
+
+    @property
+    def torque_fast_nm(self) -> Value:
+        """``T_fast`` (after the first torque)."""
+        fast = self.state[0]
+        assert fast is not None, "no torque taken yet"
+        return fast
+
+    @property
+    def alpha_rate(self) -> Value:
+        """The filter's acceleration's rate of change, ``alpha_rate``."""
+        return self.state[1]
+
+    def torque_step_nm(self, torque_nm: Value) -> Value:
+        """The latest step, ``T - T_fast``."""
+        return torque_nm - self.torque_fast_nm
 
 
 class Spread:
