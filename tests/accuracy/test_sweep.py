@@ -212,6 +212,23 @@ def test_mass_ekfs_wheel_speed_is_covered_under_a_slide_protections_torque_cuts(
     assert metrics["coverage"]["omega_wheel_radps"] >= 0.9
 
 
+def test_disturbance_kfs_speeds_are_covered_with_encoders_five_times_noisier() -> None:
+    """Past the design ranges: the wheelset's noisiest encoders (~5x), 100 Hz samples under
+    the observer's 500 Hz. The target is 1 % of the valid ticks beyond 3 sigma; over three wide
+    seeds the noisiest case is at most 0.02 % (1.8 % of the wheelset's and 1.5 % of the
+    roller's speeds before the filter took each sample once instead of at every step it was
+    held over)."""
+    wide = variations("braked-wheelset", 24, SEED, WIDE)
+    assert len(wide) == 24
+    noisiest = max(wide, key=lambda v: float(v.parameters["noise_factor"]))
+    assert float(noisiest.parameters["noise_factor"]) > 4
+    metrics = run_case(noisiest).metrics["disturbance-kf"]
+    for name in ("omega_wheelset_radps", "omega_roller_radps"):
+        assert metrics["not_valid_share"][name] <= 0.2, (name, metrics["not_valid_share"])
+        assert metrics["valid_beyond_3sigma"][name] <= 0.005, (name, metrics)
+        assert metrics["coverage"][name] >= 0.95, (name, metrics["coverage"])
+
+
 def test_speeds_are_covered_by_their_published_two_sigma() -> None:
     """The coverage target, 90 %. Over the full sweep the worst are ekf-pe's wheels (92 %)
     and mass-ekf's wheel speed (96 %; 91 % before its sigma took in a torque step); 81 %, 86 %

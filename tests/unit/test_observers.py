@@ -1,5 +1,6 @@
 """Every observer: the shared step contract, and the Kalman filters against filterpy."""
 
+import copy
 import functools
 
 import numpy as np
@@ -234,6 +235,26 @@ def test_a_wheel_speed_followed_sample_by_sample_is_covered_on_a_slower_encoder(
             sigmas.append(estimate.std[omega])
     assert np.mean(np.abs(errors) <= 2.0 * np.array(sigmas)) >= 0.9
     assert np.median(sigmas) >= noise
+
+
+def test_disturbance_kf_takes_a_sample_once_however_long_it_is_held() -> None:
+    """500 Hz steps on the wheelset's 100 Hz encoders: a held sample is no new look at the
+    speeds, so over the steps it is held the filter moves as with no sample at all (taken at
+    every step, one sample's noise counted five times, and its covariance shrank to match)."""
+    observer, run = _observer("disturbance-kf", "braked-wheelset")
+    ticks, _ = _drive(observer, run, 1.0)
+    t = float(ticks[-1])
+    u, u_age = latest_values(run.measurements, observer.input_names, np.array([t]))
+    y, _ = latest_values(run.measurements, observer.measurement_names, np.array([t]))
+    observer.step(t + 0.002, u[0], u_age[0], y[0], np.zeros(2))  # a new sample now
+    held, missing = observer, copy.deepcopy(observer)
+    for k in range(1, 5):
+        age = np.full(2, 0.002 * k)
+        held.step(t + 0.002 * (k + 1), u[0], u_age[0], y[0], age)
+        assert not held.new_samples()[0].any()
+        missing.step(t + 0.002 * (k + 1), u[0], u_age[0], np.full(2, np.nan), age)
+    np.testing.assert_array_equal(held.ekf.x, missing.ekf.x)
+    np.testing.assert_array_equal(held.ekf.P, missing.ekf.P)
 
 
 def test_absurd_measurements_never_give_a_non_finite_estimate() -> None:

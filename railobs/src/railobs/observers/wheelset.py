@@ -436,24 +436,34 @@ class DisturbanceKf(Observer):
         return self._rates
 
     def _correct(self, measurements: FloatArray, usable: np.ndarray) -> tuple[FloatArray, float]:
-        """The filter's update with the wheelset's speed at the model's radius, after learning
-        that radius from this step's samples (:meth:`_calibrate_radius`), and ``R`` the
-        encoders' noise as learnt from their samples
+        """The filter's update with each new sample of the speeds (the wheelset's at the
+        model's radius, after learning that radius from this step's samples:
+        :meth:`_calibrate_radius`), and ``R`` the encoders' noise as learnt from their samples
         (:class:`~railobs.observers.uncertainty.SensorNoise`, at least ``measurement_noise``:
         at five times the noise it assumes, its wheelset speed was beyond 3 sigma on up to 5.6 %
-        of its valid ticks)."""
+        of its valid ticks). A sample held over the filter's later steps is not measured again:
+        updated with it at each step (at 500 Hz on 100 Hz encoders, five times), the filter
+        took one sample's noise for five independent ones' and its ``P`` shrank to match, while
+        the later steps' near-zero innovations hid that from its consistency; at five times the
+        encoders' noise, 1.8 % of the valid speeds lay beyond 3 sigma. The consistency's
+        running means step by the time since the sample before."""
         self._calibrate_radius(measurements, usable)
         measurements = self._radii_learnt.at_model_radius(measurements)
         self._sensor_noise.update(measurements, self.measurement_ages_s, usable, self._dt_s)
         self.ekf.R = np.diag(self._sensor_noise.variance)
-        h = self._H[usable]
-        r = self.ekf.R[np.ix_(usable, usable)]
-        self.ekf.update(measurements[usable], HJacobian=lambda _x: h, Hx=lambda x: h @ x, R=r)
-        innovation = np.asarray(self.ekf.y, dtype=float)
-        nis = float(innovation @ np.linalg.solve(self.ekf.S, innovation))
-        innovations, variances = np.zeros(2), np.ones(2)
-        innovations[usable], variances[usable] = innovation, np.diag(self.ekf.S)
-        self._consistency.update(innovations, variances, usable, self._dt_s)
+        innovation = (measurements - self.ekf.x[:2])[usable]
+        new, gaps_s = self.new_samples()
+        fresh = usable & new
+        nis = math.nan
+        if fresh.any():
+            h = self._H[fresh]
+            r = self.ekf.R[np.ix_(fresh, fresh)]
+            self.ekf.update(measurements[fresh], HJacobian=lambda _x: h, Hx=lambda x: h @ x, R=r)
+            taken = np.asarray(self.ekf.y, dtype=float)
+            nis = float(taken @ np.linalg.solve(self.ekf.S, taken))
+            innovations, variances = np.zeros(2), np.ones(2)
+            innovations[fresh], variances[fresh] = taken, np.diag(self.ekf.S)
+            self._consistency.update(innovations, variances, fresh, float(gaps_s[fresh].max()))
         x, correction = self.ekf.x, float(self.ekf.x[2])
         _, d_mu = self.model.force_partials(x[:2], correction)
         self._friction_confidence.update(
