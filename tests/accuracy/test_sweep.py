@@ -215,7 +215,7 @@ def test_mass_ekfs_wheel_speed_is_covered_under_a_slide_protections_torque_cuts(
 def test_disturbance_kfs_speeds_are_covered_with_encoders_five_times_noisier() -> None:
     """Past the design ranges: the wheelset's noisiest encoders (~5x), 100 Hz samples under
     the observer's 500 Hz. The target is 1 % of the valid ticks beyond 3 sigma; over three wide
-    seeds the noisiest case is at most 0.02 % (1.8 % of the wheelset's and 1.5 % of the
+    seeds the noisiest case is at most 0.05 % (1.8 % of the wheelset's and 1.5 % of the
     roller's speeds before the filter took each sample once instead of at every step it was
     held over)."""
     wide = variations("braked-wheelset", 24, SEED, WIDE)
