@@ -237,24 +237,36 @@ def test_a_wheel_speed_followed_sample_by_sample_is_covered_on_a_slower_encoder(
     assert np.median(sigmas) >= noise
 
 
-def test_disturbance_kf_takes_a_sample_once_however_long_it_is_held() -> None:
-    """500 Hz steps on the wheelset's 100 Hz encoders: a held sample is no new look at the
-    speeds, so over the steps it is held the filter moves as with no sample at all (taken at
-    every step, one sample's noise counted five times, and its covariance shrank to match)."""
-    observer, run = _observer("disturbance-kf", "braked-wheelset")
+def _filter_state(observer) -> tuple[np.ndarray, np.ndarray]:  # type: ignore[no-untyped-def]
+    """``(x, P)``: disturbance-kf's filterpy EKF's, or ekf-mu's own."""
+    if hasattr(observer, "ekf"):
+        return observer.ekf.x, observer.ekf.P
+    return observer.x, observer.p
+
+
+@pytest.mark.parametrize(
+    ("name", "plant"), [("disturbance-kf", "braked-wheelset"), ("ekf-mu", "running-gear")]
+)
+def test_a_sample_is_taken_once_however_long_it_is_held(name: str, plant: str) -> None:
+    """Steps faster than the encoders (500 Hz on the wheelset's 100 Hz, 1 kHz on the rig's
+    500 Hz): a held sample is no new look at the speeds, so over the steps it is held the
+    filter moves as with no sample at all (taken at every step, one sample's noise counted
+    as several, and the covariance shrank to match)."""
+    observer, run = _observer(name, plant)
     ticks, _ = _drive(observer, run, 1.0)
     t = float(ticks[-1])
     u, u_age = latest_values(run.measurements, observer.input_names, np.array([t]))
     y, _ = latest_values(run.measurements, observer.measurement_names, np.array([t]))
-    observer.step(t + 0.002, u[0], u_age[0], y[0], np.zeros(2))  # a new sample now
+    count = len(observer.measurement_names)
+    observer.step(t + 0.002, u[0], u_age[0], y[0], np.zeros(count))  # a new sample now
     held, missing = observer, copy.deepcopy(observer)
     for k in range(1, 5):
-        age = np.full(2, 0.002 * k)
+        age = np.full(count, 0.002 * k)
         held.step(t + 0.002 * (k + 1), u[0], u_age[0], y[0], age)
         assert not held.new_samples()[0].any()
-        missing.step(t + 0.002 * (k + 1), u[0], u_age[0], np.full(2, np.nan), age)
-    np.testing.assert_array_equal(held.ekf.x, missing.ekf.x)
-    np.testing.assert_array_equal(held.ekf.P, missing.ekf.P)
+        missing.step(t + 0.002 * (k + 1), u[0], u_age[0], np.full(count, np.nan), age)
+    for kept, predicted in zip(_filter_state(held), _filter_state(missing), strict=True):
+        np.testing.assert_array_equal(kept, predicted)
 
 
 def test_absurd_measurements_never_give_a_non_finite_estimate() -> None:

@@ -156,6 +156,7 @@ class EkfMu(Observer):
         *("x", "p", "_contacts", "_rates", "_consistency.state", "_passed_noise"),
         *("_sensor_noise.state", "_lost", "_load_ratio", "_load_std_rel", "_mean_mu", "_recent_mu"),
         *("_radius.state", "_torques_nm", "_change_windows", "_since_change_s"),
+        "_since_update_s",
     )
 
     def __init__(
@@ -207,6 +208,8 @@ class EkfMu(Observer):
         """The sensor noise beyond ``Z`` each speed's estimate passes on
         (:func:`~railobs.observers.uncertainty.passed_noise`)."""
         self._dt_s = settings.period_s
+        self._since_update_s = 0.0
+        """The time since the filter's last update with a new sample."""
         self._mu_bounds = (tuning.mu_min, tuning.mu_max)
         self._radii = (plant.wheel_radius_m, plant.roller_radius_m)
         self._load_ratio = np.ones(4)
@@ -268,12 +271,29 @@ class EkfMu(Observer):
         not have (a start at a belief above the track's), the contact's stiffness holds the
         wheel's covariance to nothing and with it the gain: the wheel spins up unseen by the
         filter until its slip saturates the model's contact too (half a second at a belief
-        0.12 over the track, 2.5 rad/s off)."""
+        0.12 over the track, 2.5 rad/s off).
+
+        Each sample is taken once, at the step it is new: a step that holds every sample it
+        has had is a prediction (its innovation the held samples against it). Taken again
+        at each step it was held over (at 1 kHz on the rig's 500 Hz encoders, twice), a
+        sample's noise counted twice, and on paper 1's second case 1.1-1.4 % of the valid
+        forces lay beyond 3 sigma against 0.7-0.9 % at 500 Hz. The running means of the
+        innovations step by the time since the last update."""
         self._calibrate_radii(measurements, usable)
         measurements = self._at_model_radius(measurements)
         self._sensor_noise.update(measurements, self.measurement_ages_s, usable, self._dt_s)
         self._z = self._sensor_noise.variance
-        every = usable is self._every_measurement
+        self._since_update_s += self._dt_s
+        against_prediction = measurements - self.x[:SPEEDS]
+        innovation = (
+            against_prediction if usable is self._every_measurement else against_prediction[usable]
+        )
+        usable = usable & self.new_samples()[0]
+        if not usable.any():
+            self._follow_frictions()
+            return innovation, math.nan
+        step_s, self._since_update_s = self._since_update_s, 0.0
+        every = bool(usable.all())
         used = self._all_speeds if every else np.flatnonzero(usable)
         lag = self.settings.measurement_lag_s * self._rates
         lag_variance = lag * lag
@@ -301,8 +321,7 @@ class EkfMu(Observer):
             posterior,
         )
         self.x, self.p, self._contacts, full_innovation, variance = posterior
-        innovation = full_innovation if every else full_innovation[used]
-        lost_weight, memory_weight, _, rate_weight = self._weights(self._dt_s)
+        lost_weight = self._weights(step_s)[0]
         self.x, self.p, self._lost, taken = kernel.reacquire(
             self.x,
             self.p,
@@ -318,14 +337,19 @@ class EkfMu(Observer):
         )
         if taken:
             self._contacts = self._contacts_at(self.x)
-        self._detect_changes(full_innovation, variance, usable)
-        self._consistency.update(full_innovation, variance, usable, self._dt_s)
-        self._mean_mu = self._mean_mu + memory_weight * (self.x[SPEEDS:] - self._mean_mu)
-        self._recent_mu = self._recent_mu + rate_weight * (self.x[SPEEDS:] - self._recent_mu)
+        self._detect_changes(full_innovation, variance, usable, step_s)
+        self._consistency.update(full_innovation, variance, usable, step_s)
+        self._follow_frictions()
         self._passed_noise = passed_noise(
             prior, self._z, lag_variance, self._consistency.usual_mean_square
         )
         return innovation, nis
+
+    def _follow_frictions(self) -> None:
+        """The frictions' running means over ``T_mu`` and ``T_rate``, each step."""
+        _, memory_weight, _, rate_weight = self._weights(self._dt_s)
+        self._mean_mu = self._mean_mu + memory_weight * (self.x[SPEEDS:] - self._mean_mu)
+        self._recent_mu = self._recent_mu + rate_weight * (self.x[SPEEDS:] - self._recent_mu)
 
     def _calibrate_radii(self, measurements: FloatArray, usable: np.ndarray) -> None:
         """Each wheel's radius against the roller's, from its new samples while it rolls
@@ -356,7 +380,7 @@ class EkfMu(Observer):
         return self._radii_learnt.at_model_radius(measurements)
 
     def _detect_changes(
-        self, innovation: FloatArray, variance: FloatArray, usable: np.ndarray
+        self, innovation: FloatArray, variance: FloatArray, usable: np.ndarray, step_s: float
     ) -> None:
         """The change test (compiled: :func:`~railobs.observers.ekf_mu_kernel.detect_changes`),
         over ``T_lost`` for a sudden change and ``T_change`` for a slower one: a wheel whose
@@ -381,7 +405,7 @@ class EkfMu(Observer):
         wheel-second over ``T_lost`` and 0.07 over ``T_change`` (``test_observers``)."""
         changed = np.zeros(4, dtype=bool)
         p, windows = self.p.copy(), self._change_windows.copy()
-        weights = self._weights(self._dt_s)
+        weights = self._weights(step_s)
         for k, weight in enumerate((weights[0], weights[2])):
             kernel.detect_changes(
                 p,
@@ -395,7 +419,7 @@ class EkfMu(Observer):
                 changed,
             )
         self.p, self._change_windows = p, windows
-        self._since_change_s = np.where(changed, 0.0, self._since_change_s + self._dt_s)
+        self._since_change_s = np.where(changed, 0.0, self._since_change_s + step_s)
 
     def _friction_lag(self) -> FloatArray:
         """How far each friction may lag the track's, ``(mu - m_rate) T_mu / T_rate``, with
