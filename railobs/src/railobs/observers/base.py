@@ -428,6 +428,12 @@ class Observer(abc.ABC):
             self._last_ages_s, self.measurement_ages_s, self._ages_step_s, self.settings.period_s
         )
 
+    def every_sample_new(self) -> bool:
+        """Whether this step has a new sample of every measurement (:meth:`new_samples`)."""
+        return kernel.every_sample_new(
+            self._last_ages_s, self.measurement_ages_s, self._ages_step_s, self.settings.period_s
+        )
+
     def sample_gap_s(self, index: int) -> float:
         """:meth:`new_samples` of measurement ``index`` alone: the time since its sample
         before if this step's is new, else NaN."""

@@ -284,16 +284,14 @@ class EkfMu(Observer):
         self._sensor_noise.update(measurements, self.measurement_ages_s, usable, self._dt_s)
         self._z = self._sensor_noise.variance
         self._since_update_s += self._dt_s
-        against_prediction = measurements - self.x[:SPEEDS]
-        innovation = (
-            against_prediction if usable is self._every_measurement else against_prediction[usable]
-        )
-        usable = usable & self.new_samples()[0]
-        if not usable.any():
-            self._follow_frictions()
-            return innovation, math.nan
+        every = usable is self._every_measurement and self.every_sample_new()
+        if not every:  # the innovations against the prediction, as every step returns them
+            innovation = (measurements - self.x[:SPEEDS])[usable]
+            usable = usable & self.new_samples()[0]
+            if not usable.any():
+                self._follow_frictions()
+                return innovation, math.nan
         step_s, self._since_update_s = self._since_update_s, 0.0
-        every = bool(usable.all())
         used = self._all_speeds if every else np.flatnonzero(usable)
         lag = self.settings.measurement_lag_s * self._rates
         lag_variance = lag * lag
@@ -343,7 +341,7 @@ class EkfMu(Observer):
         self._passed_noise = passed_noise(
             prior, self._z, lag_variance, self._consistency.usual_mean_square
         )
-        return innovation, nis
+        return (full_innovation if every else innovation), nis
 
     def _follow_frictions(self) -> None:
         """The frictions' running means over ``T_mu`` and ``T_rate``, each step."""

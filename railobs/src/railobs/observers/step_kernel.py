@@ -83,6 +83,17 @@ def new_samples(
     return new, gaps_s
 
 
+@compiled(VALUES, VALUES, F8, F8)
+def every_sample_new(
+    last_ages_s: FloatArray, ages_s: FloatArray, step_s: float, period_s: float
+) -> bool:
+    """Whether every measurement's sample is new (:func:`new_samples`, with no arrays)."""
+    for i in range(ages_s.size):
+        if math.isnan(sample_gap_s(last_ages_s[i], ages_s[i], step_s, period_s)):
+            return False
+    return True
+
+
 @compiled(F8, F8, F8, F8)
 def within_limit(std: float, value: float, floor: float, share: float) -> bool:
     """``sigma <= max(floor, share |value|)`` (:func:`.uncertainty.std_limits`); a NaN
