@@ -91,8 +91,8 @@ class DisturbanceKfTuning:
     (**assumed**). The speeds' is what the wheelset model leaves out: with each encoder sample
     taken once, their errors over the sweeps' cases were 0.6 of the sigma that (1, 0.01) gave
     (``sigma`` grows as ``q^(1/4)``); at (0.3, 0.003) the wheelset's and roller's speeds are
-    covered on at least 0.98 of every wide case, its force valid on a median 56 % of the ticks
-    against 5 %. The pads' is what their friction does in a braking: it rises ~25 % towards
+    covered on at least 0.98 of every wide case, and its force valid on a median 35-56 % of
+    the ticks against 3-6 % (three seeds, design and wide). The pads' is what their friction does in a braking: it rises ~25 % towards
     standstill, at up to ``0.25 a / v_s`` ~ 0.025 per second (``a`` ~ 1.2 m/s^2, ``v_s`` =
     12 m/s), so a walk of ``sqrt(q T)`` must reach ~0.25 within the ~10 s the rise takes
     (``q`` ~ 6e-3/s; at 1e-3 the correction was 0.062 off the rise below 12 m/s, at 1e-2
