@@ -92,11 +92,12 @@ class DisturbanceKfTuning:
     taken once, their errors over the sweeps' cases were 0.6 of the sigma that (1, 0.01) gave
     (``sigma`` grows as ``q^(1/4)``); at (0.3, 0.003) the wheelset's and roller's speeds are
     covered on at least 0.98 of every wide case, and its force valid on a median 35-56 % of
-    the ticks against 3-6 % (three seeds, design and wide). The pads' is what their friction does in a braking: it rises ~25 % towards
-    standstill, at up to ``0.25 a / v_s`` ~ 0.025 per second (``a`` ~ 1.2 m/s^2, ``v_s`` =
-    12 m/s), so a walk of ``sqrt(q T)`` must reach ~0.25 within the ~10 s the rise takes
-    (``q`` ~ 6e-3/s; at 1e-3 the correction was 0.062 off the rise below 12 m/s, at 1e-2
-    0.030). The rail's lets its correction move 0.12 within its 5 s regression."""
+    the ticks against 3-6 % (three seeds, design and wide). The pads' is what their friction
+    does in a braking: it rises ~25 % towards standstill, at up to ``0.25 a / v_s`` ~ 0.025
+    per second (``a`` ~ 1.2 m/s^2, ``v_s`` = 12 m/s), so a walk of ``sqrt(q T)`` must reach
+    ~0.25 within the ~10 s the rise takes (``q`` ~ 6e-3/s; at 1e-3 the correction was 0.062
+    off the rise below 12 m/s, at 1e-2 0.030). The rail's lets its correction move 0.12
+    within its 5 s regression."""
     measurement_noise: tuple[float, ...] = (0.01, 0.001)
     """Diagonal of ``R``, (rad/s)^2."""
     wheel_rail_time_constant_s: float = field(default=5.0, metadata=bounds(gt=0))
